@@ -135,6 +135,69 @@ fn model_times(n: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// Candidate sequences per measured batch: ≈ 0.5 s of physics on one core, long enough that a scheduler hiccup
+/// on a shared machine is a small part of one measurement.
+const BATCH: usize = 128;
+
+/// Per-repeat physics rates (steps/s) of the plain loop and the engine, at 1 and at all threads.
+#[derive(Default)]
+struct Rates {
+    plain1: Vec<f64>,
+    engine1: Vec<f64>,
+    plain_n: Vec<f64>,
+    engine_n: Vec<f64>,
+}
+
+impl Rates {
+    fn push(&mut self, p1: f64, e1: f64, pn: f64, en: f64) {
+        self.plain1.push(p1);
+        self.engine1.push(e1);
+        self.plain_n.push(pn);
+        self.engine_n.push(en);
+    }
+
+    /// Median and range of the per-repeat ratio a/b.
+    fn ratio(a: &[f64], b: &[f64]) -> (f64, f64, f64) {
+        let mut r: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / y).collect();
+        let med = median(&mut r);
+        (med, r[0], r[r.len() - 1])
+    }
+
+    /// Prints the table; returns the plain loop's median rate at all threads.
+    fn print(&self, all: usize) -> f64 {
+        let m = |v: &[f64]| median(&mut v.to_vec());
+        println!(
+            "{:<28} {:>14} {:>14} {:>26}",
+            "physics steps/s (median)", "plain mj_step", "MPPI rollouts", "engine / plain (range)"
+        );
+        let pct = |(med, lo, hi): (f64, f64, f64)| {
+            format!("{:.1}% ({:.1}–{:.1}%)", 100.0 * med, 100.0 * lo, 100.0 * hi)
+        };
+        println!(
+            "{:<28} {:>14.0} {:>14.0} {:>26}",
+            "1 thread",
+            m(&self.plain1),
+            m(&self.engine1),
+            pct(Self::ratio(&self.engine1, &self.plain1))
+        );
+        println!(
+            "{:<28} {:>14.0} {:>14.0} {:>26}",
+            format!("{all} threads"),
+            m(&self.plain_n),
+            m(&self.engine_n),
+            pct(Self::ratio(&self.engine_n, &self.plain_n))
+        );
+        let times = |(med, lo, hi): (f64, f64, f64)| format!("{med:.2}× ({lo:.2}–{hi:.2}×)");
+        println!(
+            "{:<28} {:>14} {:>14}",
+            format!("{all} threads vs 1"),
+            times(Self::ratio(&self.plain_n, &self.plain1)),
+            times(Self::ratio(&self.engine_n, &self.engine1))
+        );
+        m(&self.plain_n)
+    }
+}
+
 /// Runs the benchmark and prints its table.
 pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String> {
     model_times(50)?;
@@ -143,7 +206,7 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     let task = Task::new(&scene, settings.reward.clone());
     let all = settings.threads.max(1);
     let h = settings.mppi.horizon;
-    let seqs = sample_sequences(&scene, settings, 64, 7);
+    let seqs = sample_sequences(&scene, settings, BATCH, 7);
     let start = {
         let sim = scene.sim_at_home();
         let mut s = Vec::new();
@@ -154,45 +217,29 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     let engine1 = RolloutEngine::new(&scene, &task, 1);
     let engine_n = RolloutEngine::new(&scene, &task, all);
     println!(
-        "dexco bench: baseline hand + 5 cm cube, 64 sequences × H={h} control steps × {sub} physics steps, {repeats} repeats, {all} threads"
+        "dexco bench: baseline hand + 5 cm cube, {BATCH} sequences × H={h} control steps × {sub} physics steps, {repeats} repeats, {all} threads"
     );
-    let (mut p1, mut e1, mut pn, mut en) = (vec![], vec![], vec![], vec![]);
-    for _ in 0..repeats {
-        p1.push(plain_loop(&scene, &start, &seqs, h, 1, sub));
-        e1.push(engine_rate(&engine1, &start, &scene.home.ctrl, &seqs, h));
-        pn.push(plain_loop(&scene, &start, &seqs, h, all, sub));
-        en.push(engine_rate(&engine_n, &start, &scene.home.ctrl, &seqs, h));
+    // One repeat measures all four side by side; the order flips every repeat so that a drift in the machine's
+    // speed does not favour either side. Ratios are taken within a repeat, then their median is reported: on a
+    // shared machine a ratio of two adjacent measurements is far steadier than a ratio of two medians.
+    let mut rates = Rates::default();
+    for r in 0..repeats {
+        let plain = |threads| plain_loop(&scene, &start, &seqs, h, threads, sub);
+        let engine = |e: &RolloutEngine| engine_rate(e, &start, &scene.home.ctrl, &seqs, h);
+        let (p1, e1, pn, en) = if r % 2 == 0 {
+            let p1 = plain(1);
+            let e1 = engine(&engine1);
+            let pn = plain(all);
+            (p1, e1, pn, engine(&engine_n))
+        } else {
+            let en = engine(&engine_n);
+            let pn = plain(all);
+            let e1 = engine(&engine1);
+            (plain(1), e1, pn, en)
+        };
+        rates.push(p1, e1, pn, en);
     }
-    let (p1, e1, pn, en) = (
-        median(&mut p1),
-        median(&mut e1),
-        median(&mut pn),
-        median(&mut en),
-    );
-    println!(
-        "{:<34} {:>14} {:>14} {:>8}",
-        "physics steps/s (median)", "plain mj_step", "MPPI rollouts", "ratio"
-    );
-    println!(
-        "{:<34} {:>14.0} {:>14.0} {:>7.1}%",
-        "1 thread",
-        p1,
-        e1,
-        100.0 * e1 / p1
-    );
-    println!(
-        "{:<34} {:>14.0} {:>14.0} {:>7.1}%",
-        format!("{all} threads"),
-        pn,
-        en,
-        100.0 * en / pn
-    );
-    println!(
-        "{:<34} {:>13.2}× {:>13.2}×",
-        format!("{all} threads vs 1"),
-        pn / p1,
-        en / e1
-    );
+    let pn = rates.print(all);
 
     // Closed loop: MPPI control steps at the given settings.
     let steps = 10;
@@ -220,7 +267,7 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     let (step_s, rate) = (median(&mut per_step), median(&mut rates));
     let m = &settings.mppi;
     println!(
-        "MPPI K={} H={} N={}: {:.1} ms per control step ({:.0} physics steps/s, {:.0}% of the plain loop); a {}-step episode ≈ {:.1} s",
+        "MPPI K={} H={} N={}: {:.1} ms per control step ({:.0} physics steps/s, {:.0}% of the plain loop above, which runs from the home state); a {}-step episode ≈ {:.1} s",
         m.samples,
         m.horizon,
         m.iterations,

@@ -15,7 +15,7 @@ pub trait Objective: Sync {
     fn step_reward(&self, sim: &Sim, u: &[f64], u_prev: &[f64]) -> (f64, bool);
 }
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 /// Physics steps per control step (0.02 s control at 0.005 s physics, zero-order hold).
 pub const DEFAULT_SUBSTEPS: usize = 4;
@@ -114,28 +114,23 @@ impl<'s> RolloutEngine<'s> {
                 diverged: false,
             },
         );
-        // Static interleaved split: worker w takes samples w, w + T, w + 2T, … on its own simulation. Measured
-        // against rayon's work stealing over single samples (`dexco bench`, 2 threads): 86.6% of the plain loop's
-        // rate with stealing, see the README for the figure with this split.
-        let threads = self.sims.len();
+        // Dynamic split: each worker claims the next unclaimed sample from a shared counter, so a worker that drew
+        // cheap (contact-free) rollouts takes more of them and the batch ends with at most one rollout's wait.
+        // Each rollout depends only on its start state and controls, so which worker ran it does not matter.
+        let next = AtomicUsize::new(0);
         let parts: Vec<Vec<(usize, Rollout)>> = self.pool.broadcast(|ctx| {
-            let w = ctx.index();
-            let mut sim = self.sims[w].lock().unwrap_or_else(|e| e.into_inner());
-            (w..n)
-                .step_by(threads)
-                .map(|k| {
-                    (
-                        k,
-                        self.rollout(
-                            &mut sim,
-                            start,
-                            u_prev,
-                            &controls[k * horizon * nu..(k + 1) * horizon * nu],
-                            horizon,
-                        ),
-                    )
-                })
-                .collect()
+            let mut sim = self.sims[ctx.index()]
+                .lock()
+                .unwrap_or_else(|e| e.into_inner());
+            let mut mine = Vec::new();
+            loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= n {
+                    break mine;
+                }
+                let seq = &controls[k * horizon * nu..(k + 1) * horizon * nu];
+                mine.push((k, self.rollout(&mut sim, start, u_prev, seq, horizon)));
+            }
         });
         for (k, r) in parts.into_iter().flatten() {
             out[k] = r;
