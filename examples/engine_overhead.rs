@@ -14,7 +14,8 @@ use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::Task;
 
-/// The plain loop: restore, set controls, step. Not inlined, so callgrind reports it as one function.
+/// The plain loop: restore, set controls, step (as `dexco bench`'s, but on this thread and not inlined, so that
+/// callgrind's inclusive count of this one function is the loop's whole cost).
 #[inline(never)]
 fn plain_section(scene: &Scene, start: &[f64], seqs: &[f64], h: usize) {
     let nu = scene.model.nu();
@@ -24,7 +25,7 @@ fn plain_section(scene: &Scene, start: &[f64], seqs: &[f64], h: usize) {
         for t in 0..h {
             let off = (k * h + t) * nu;
             sim.ctrl_mut().copy_from_slice(&seqs[off..off + nu]);
-            sim.step_n(4);
+            sim.step_n(dexco::rollout::DEFAULT_SUBSTEPS);
         }
     }
 }

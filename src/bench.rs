@@ -159,7 +159,7 @@ impl Rates {
     /// Median and range of the per-repeat ratio a/b.
     fn ratio(a: &[f64], b: &[f64]) -> (f64, f64, f64) {
         let mut r: Vec<f64> = a.iter().zip(b).map(|(x, y)| x / y).collect();
-        let med = median(&mut r);
+        let med = median(&mut r); // sorts `r`, so its ends are the range
         (med, r[0], r[r.len() - 1])
     }
 
