@@ -403,7 +403,6 @@ fn run_step(
             }
         };
         store.insert_pending(&Evaluation {
-            id: 0,
             search: spec.name.clone(),
             step,
             stage: spec.stage,
@@ -413,12 +412,7 @@ fn run_step(
             objects: spec.objects.to_vec(),
             controller,
             status: "pending".into(),
-            score: None,
-            metrics: None,
-            episodes: None,
-            wall_s: None,
-            error: None,
-            finished_at: None,
+            ..Evaluation::default()
         })?;
     }
     let mut row = store

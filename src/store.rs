@@ -22,8 +22,9 @@ pub enum StoreError {
     Mismatch { path: String, problem: String },
 }
 
-/// One evaluation as stored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One evaluation as stored. `Default` is an empty row: a pending one sets what identifies it and leaves the
+/// outcome fields `None`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub id: i64,
     /// Which search it belongs to: `stage1/kp`, `stage1/baseline`, `stage2`, `fig1`, `stage3/best/dial`, …
@@ -296,7 +297,6 @@ mod tests {
 
     fn pending(step: i64) -> Evaluation {
         Evaluation {
-            id: 0,
             search: "stage2".into(),
             step,
             stage: 2,
@@ -306,12 +306,7 @@ mod tests {
             objects: vec!["cube".into()],
             controller: serde_json::json!({"name": "mppi"}),
             status: "pending".into(),
-            score: None,
-            metrics: None,
-            episodes: None,
-            wall_s: None,
-            error: None,
-            finished_at: None,
+            ..Evaluation::default()
         }
     }
 
