@@ -110,6 +110,25 @@ fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
     }
 }
 
+/// A search stage over the 5 cm cube with controller seed 0, as both presets evaluate designs.
+fn cube_stage(
+    params: Vec<String>,
+    samples: usize,
+    random_starts: usize,
+    steps: usize,
+    mppi: MppiConfig,
+) -> StageConfig {
+    StageConfig {
+        params,
+        samples,
+        random_starts,
+        objects: vec!["cube".into()],
+        seeds: vec![0],
+        steps,
+        mppi,
+    }
+}
+
 impl CodesignConfig {
     /// A preset: `paper` (the paper's budgets) or `quick` (every stage, small, in minutes).
     pub fn preset(name: &str) -> Result<CodesignConfig, PipelineError> {
@@ -127,24 +146,8 @@ impl CodesignConfig {
                 seed: 0,
                 friction_objects: (0..10).map(|i| format!("set10:{i}")).collect(),
                 reward: TaskConfig::default(),
-                stage1: StageConfig {
-                    params: all,
-                    samples: 50,
-                    random_starts: 5,
-                    objects: vec!["cube".into()],
-                    seeds: vec![0],
-                    steps: 200,
-                    mppi: mppi(30, 40, 6),
-                },
-                stage2: StageConfig {
-                    params: vec![],
-                    samples: 100,
-                    random_starts: 10,
-                    objects: vec!["cube".into()],
-                    seeds: vec![0],
-                    steps: 200,
-                    mppi: mppi(20, 60, 6),
-                },
+                stage1: cube_stage(all, 50, 5, 200, mppi(30, 40, 6)),
+                stage2: cube_stage(vec![], 100, 10, 200, mppi(20, 60, 6)),
                 grid: GridConfig { points: 8 },
                 stage3: FinalConfig {
                     objects: vec![
@@ -167,8 +170,8 @@ impl CodesignConfig {
                 seed: 0,
                 friction_objects: vec!["set10:0".into(), "set10:1".into()],
                 reward: TaskConfig::default(),
-                stage1: StageConfig {
-                    params: [
+                stage1: cube_stage(
+                    [
                         "joint_damping",
                         "kp",
                         "tip_friction",
@@ -178,22 +181,12 @@ impl CodesignConfig {
                     ]
                     .map(String::from)
                     .to_vec(),
-                    samples: 5,
-                    random_starts: 2,
-                    objects: vec!["cube".into()],
-                    seeds: vec![0],
-                    steps: 100,
-                    mppi: mppi(10, 20, 4),
-                },
-                stage2: StageConfig {
-                    params: vec![],
-                    samples: 12,
-                    random_starts: 4,
-                    objects: vec!["cube".into()],
-                    seeds: vec![0],
-                    steps: 100,
-                    mppi: mppi(10, 20, 4),
-                },
+                    5,
+                    2,
+                    100,
+                    mppi(10, 20, 4),
+                ),
+                stage2: cube_stage(vec![], 12, 4, 100, mppi(10, 20, 4)),
                 grid: GridConfig { points: 4 },
                 stage3: FinalConfig {
                     objects: vec!["heldout10:0".into(), "heldout10:1".into()],
