@@ -108,6 +108,37 @@ pub enum Command {
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
     },
+    /// Render an episode: run it as `evaluate` does and write DIR/rollout.mp4 (H.264, one frame per control
+    /// step, 50 fps), DIR/strip.png (six frames at even times) and DIR/episode.json (evaluate's metrics).
+    ///
+    /// Two or more --design give one video with the hands side by side, on the same object and seed. Needs
+    /// `ffmpeg` and offscreen OpenGL through EGL (Debian: ffmpeg libegl1 libegl-mesa0 libgl1-mesa-dri).
+    Render {
+        /// Design file (TOML or JSON); repeat for hands side by side. None: the baseline.
+        #[arg(long, value_name = "FILE")]
+        design: Vec<PathBuf>,
+        /// The object: cube, cylinder, prism or a set member (set10:3).
+        #[arg(long, default_value = "cube")]
+        object: String,
+        /// The controller.
+        #[arg(long, value_enum, default_value = "mppi")]
+        controller: ControllerKind,
+        /// The evaluator (see `evaluate --help`).
+        #[arg(long, value_enum, default_value = "default")]
+        preset: Preset,
+        /// The episode's seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Control steps (0.02 s each); the same as --set episode.steps=N.
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Controller and episode settings, as for `evaluate`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// The output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Co-design the hand: stage 1 (each parameter alone), stage 2 (the active ones jointly), the damping ×
     /// friction grid, stage 3 (DIAL-MPC and MPPI on the best hand and the baseline, held-out objects and seeds),
     /// then the report. Every evaluation is stored in DIR/runs.sqlite; the same command again resumes.
@@ -231,11 +262,91 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             println!("wrote {}", dir.join("report").display());
             Ok(())
         }
+        Command::Render {
+            design,
+            object,
+            controller,
+            preset,
+            seed,
+            steps,
+            set,
+            out,
+        } => {
+            let mut settings = load_settings(preset, &set)?;
+            if let Some(n) = steps {
+                settings
+                    .set(&format!("episode.steps={n}"))
+                    .map_err(Failure::input)?;
+            }
+            let object = ObjectSpec::named(&object).map_err(Failure::input)?;
+            let entrants = render_entrants(&design, &preset.hand())?;
+            let job = crate::render::RenderJob {
+                entrants,
+                object,
+                controller,
+                settings,
+                seed,
+                preset,
+            };
+            let outcome = crate::render::render(&job, &out, &mut |line| eprintln!("{line}"))
+                .map_err(|e| match e {
+                    crate::render::RenderFailure::Internal(_) => Failure::internal(e),
+                    _ => Failure::input(e),
+                })?;
+            for (e, r) in job.entrants.iter().zip(&outcome.results) {
+                println!(
+                    "{}: return {:.1}, rotation_z {:+.3} rad, {}",
+                    e.name,
+                    r.return_,
+                    r.rotation_z_rad,
+                    match r.time_to_drop_s {
+                        Some(t) => format!("dropped at {t:.2} s"),
+                        None => "no drop".into(),
+                    }
+                );
+            }
+            println!(
+                "wrote {}, {}, {}: {} frames; episodes {:.2} s, rendering {:.2} s ({:.1} ms per frame, {:.0} % of the whole)",
+                outcome.video.display(),
+                outcome.strip.display(),
+                outcome.episode_json.display(),
+                outcome.frames,
+                outcome.episode_wall_s,
+                outcome.render_wall_s,
+                outcome.ms_per_frame,
+                100.0 * outcome.render_share()
+            );
+            Ok(())
+        }
         Command::Bench { repeats, set, dial } => {
             let settings = load_settings(Preset::Default, &set)?;
             crate::bench::run(&settings, repeats.max(1), dial).map_err(Failure::internal)
         }
     }
+}
+
+/// The hands of `dexco render`: each design file under its file name (the baseline when there is none).
+fn render_entrants(
+    files: &[PathBuf],
+    base: &Design,
+) -> Result<Vec<crate::render::Entrant>, Failure> {
+    if files.is_empty() {
+        return Ok(vec![crate::render::Entrant {
+            name: "baseline".into(),
+            design: base.clone(),
+        }]);
+    }
+    files
+        .iter()
+        .map(|f| {
+            let design = load_design(Some(f), &[], base)?;
+            let name = f
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| design_label(&design));
+            Ok(crate::render::Entrant { name, design })
+        })
+        .collect()
 }
 
 /// Parses `--set` settings over the defaults.

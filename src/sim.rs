@@ -602,3 +602,129 @@ impl<'m> Sim<'m> {
         }
     }
 }
+
+/// Why offscreen rendering could not start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No OpenGL context could be opened offscreen through EGL (no libEGL, no Mesa driver, no device).
+    #[error(
+        "no offscreen OpenGL through EGL ({0}): install libegl1 libegl-mesa0 libgl1-mesa-dri (Debian/Ubuntu)"
+    )]
+    NoEgl(String),
+    /// The requested image is larger than the model's offscreen buffer (`<visual><global offwidth offheight>`).
+    #[error(
+        "a {width}×{height} image does not fit the model's {offwidth}×{offheight} offscreen buffer"
+    )]
+    TooLarge {
+        width: usize,
+        height: usize,
+        offwidth: usize,
+        offheight: usize,
+    },
+    /// MuJoCo's renderer failed on a frame.
+    #[error("rendering failed: {0}")]
+    Frame(String),
+}
+
+/// Where a free camera looks from: MuJoCo's `mjvCamera` of type free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraView {
+    /// The point looked at (world, m).
+    pub lookat: [f64; 3],
+    /// Distance from the point (m).
+    pub distance: f64,
+    /// Azimuth (degrees, about +z; 0 looks along +x).
+    pub azimuth: f64,
+    /// Elevation (degrees; negative looks down).
+    pub elevation: f64,
+}
+
+impl Model {
+    /// A copy of the model for rendering on a software rasteriser: no shadow maps and no multisampling, which
+    /// cost Mesa's llvmpipe most of a frame's time and add little to a picture of a hand and an object.
+    pub fn render_copy(&self) -> Model {
+        let mut copy = self.duplicate();
+        // SAFETY: exclusive access to the copy; `light_castshadow` has `nlight` entries for the model's lifetime;
+        // `vis.quality.offsamples` is a plain field read when a rendering context is made.
+        unsafe {
+            let m = copy.raw.ffi_mut();
+            m.vis.quality.offsamples = 0;
+            if m.nlight > 0 {
+                std::slice::from_raw_parts_mut(m.light_castshadow, m.nlight as usize).fill(false);
+            }
+        }
+        copy
+    }
+
+    /// The offscreen buffer's size (`<visual><global offwidth offheight>`).
+    pub fn offscreen_size(&self) -> (usize, usize) {
+        let g = &self.ffi().vis.global;
+        (g.offwidth.max(0) as usize, g.offheight.max(0) as usize)
+    }
+}
+
+/// An offscreen renderer (mujoco-rs's `MjRenderer` on a headless EGL context) for one model.
+pub struct Renderer {
+    raw: mujoco_rs::renderer::MjRenderer,
+    width: usize,
+    height: usize,
+}
+
+impl Renderer {
+    /// Opens an offscreen context of `width × height` pixels for `model`. Checks the size against the model's
+    /// offscreen buffer first (MuJoCo stops the process on a viewport larger than its buffer), and opens the EGL
+    /// context before MuJoCo loads OpenGL, so a machine without EGL gets an error, not an exit.
+    pub fn new(model: &Model, width: usize, height: usize) -> Result<Renderer, RenderError> {
+        let (offwidth, offheight) = model.offscreen_size();
+        if width == 0 || height == 0 || width > offwidth || height > offheight {
+            return Err(RenderError::TooLarge {
+                width,
+                height,
+                offwidth,
+                offheight,
+            });
+        }
+        let raw = mujoco_rs::renderer::MjRenderer::builder()
+            .width(width as u32)
+            .height(height as u32)
+            .rgb(true)
+            .depth(false)
+            .build(&model.raw)
+            .map_err(|e| match e {
+                mujoco_rs::renderer::RendererError::GlutinError(g) => {
+                    RenderError::NoEgl(g.to_string())
+                }
+                other => RenderError::Frame(other.to_string()),
+            })?;
+        Ok(Renderer { raw, width, height })
+    }
+
+    /// Image size in pixels.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Points the free camera.
+    pub fn set_view(&mut self, view: CameraView) {
+        let cam = self.raw.camera_mut();
+        cam.type_ = ffi::mjtCamera::mjCAMERA_FREE as i32;
+        cam.lookat = view.lookat;
+        cam.distance = view.distance;
+        cam.azimuth = view.azimuth;
+        cam.elevation = view.elevation;
+    }
+
+    /// Renders the simulation's current state (call [`Sim::forward`] after restoring a state) and returns the
+    /// image as RGB bytes, row-major from the top, `width × height × 3` long.
+    pub fn render(&mut self, sim: &mut Sim) -> Result<&[u8], RenderError> {
+        self.raw
+            .sync_data(&mut sim.data)
+            .map_err(|e| RenderError::Frame(e.to_string()))?;
+        self.raw
+            .render()
+            .map_err(|e| RenderError::Frame(e.to_string()))?;
+        self.raw
+            .rgb_flat()
+            .ok_or_else(|| RenderError::Frame("no RGB buffer".into()))
+    }
+}
