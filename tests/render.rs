@@ -1,0 +1,235 @@
+//! Rendering: a frame shows the hand and the object, `dexco render` writes a video with one frame per control
+//! step, a strip and evaluate's metrics, and a machine without ffmpeg or EGL gets one line and exit code 2.
+//! Needs Debian's ffmpeg and Mesa's EGL (`.ci/run` installs them).
+
+mod common;
+
+use common::dexco;
+use dexco::design::Design;
+use dexco::render::{HEIGHT, VIEW, WIDTH};
+use dexco::scene::{ObjectSpec, Scene};
+use dexco::sim::{Renderer, Sim};
+use std::path::Path;
+use std::process::Command;
+
+/// Pixels of the object's colour (rgba 0.85 0.35 0.2, shaded): red well above green and blue.
+fn orange_pixels(rgb: &[u8]) -> usize {
+    rgb.chunks(3)
+        .filter(|p| {
+            let (r, g, b) = (p[0] as i32, p[1] as i32, p[2] as i32);
+            r > 90 && r > g * 3 / 2 && r > 2 * b
+        })
+        .count()
+}
+
+fn std_dev(rgb: &[u8]) -> f64 {
+    let n = rgb.len() as f64;
+    let mean = rgb.iter().map(|&v| v as f64).sum::<f64>() / n;
+    (rgb.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+#[test]
+fn a_frame_shows_the_object_on_the_hand_and_an_empty_scene_does_not() {
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    let model = scene.model.render_copy();
+    let mut renderer = Renderer::new(&model, WIDTH, HEIGHT).unwrap();
+    renderer.set_view(VIEW);
+    let mut sim = Sim::new(&model);
+    scene.reset_to_home(&mut sim);
+    sim.forward();
+    let with_object = renderer.render(&mut sim).unwrap().to_vec();
+    assert_eq!(with_object.len(), WIDTH * HEIGHT * 3);
+
+    // The same hand with the object moved 10 m away, out of view.
+    let q = scene.ids.object_qpos;
+    sim.qpos_mut()[q..q + 3].copy_from_slice(&[10.0, 0.0, 0.0]);
+    sim.forward();
+    let empty = renderer.render(&mut sim).unwrap().to_vec();
+
+    let frame = (WIDTH * HEIGHT) as f64;
+    let (obj, none) = (orange_pixels(&with_object), orange_pixels(&empty));
+    eprintln!(
+        "object pixels: {obj} ({:.1} %) with the object, {none} without; pixel std {:.1} and {:.1}",
+        100.0 * obj as f64 / frame,
+        std_dev(&with_object),
+        std_dev(&empty)
+    );
+    // A 5 cm cube at 0.3 m fills several percent of the frame; nothing else in the scene is orange.
+    assert!(obj as f64 > 0.03 * frame, "the object is not in view");
+    assert!((none as f64) < 0.001 * frame);
+    // Not blank: the dark hand on the light floor gives a wide spread of values.
+    assert!(std_dev(&empty) > 25.0, "the empty scene renders flat");
+    // The hand is there: many dark pixels (its links are rgba 0.2 0.2 0.2).
+    let dark = empty
+        .chunks(3)
+        .filter(|p| p.iter().all(|&v| v < 90))
+        .count();
+    assert!(
+        dark as f64 > 0.1 * frame,
+        "the hand is not in view ({dark} dark pixels)"
+    );
+}
+
+/// `ffprobe`'s count of decoded frames and the video's size and codec.
+fn probe(video: &Path) -> (usize, usize, usize, String) {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args([
+            "-show_entries",
+            "stream=nb_read_frames,width,height,codec_name,r_frame_rate",
+        ])
+        .args(["-of", "default=noprint_wrappers=1"])
+        .arg(video)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ffprobe failed on {}",
+        video.display()
+    );
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let get = |k: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(&format!("{k}=")))
+            .unwrap_or_else(|| panic!("no {k} in ffprobe output: {text}"))
+            .to_string()
+    };
+    assert_eq!(get("r_frame_rate"), "50/1");
+    (
+        get("nb_read_frames").parse().unwrap(),
+        get("width").parse().unwrap(),
+        get("height").parse().unwrap(),
+        get("codec_name"),
+    )
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let reader = decoder.read_info().unwrap();
+    let info = reader.info();
+    (info.width, info.height)
+}
+
+const SMALL: [&str; 6] = [
+    "--set",
+    "mppi.samples=8",
+    "--set",
+    "mppi.horizon=10",
+    "--set",
+    "threads=2",
+];
+
+#[test]
+fn render_writes_side_by_side_video_strip_and_the_episodes_of_evaluate() {
+    let dir = tempfile::tempdir().unwrap();
+    let design = dir.path().join("grippy.toml");
+    std::fs::write(&design, "tip_friction = 0.8\n").unwrap();
+    let baseline = dir.path().join("baseline.toml");
+    std::fs::write(&baseline, "").unwrap();
+    let out = dir.path().join("out");
+    let mut args = vec![
+        "render",
+        "--design",
+        baseline.to_str().unwrap(),
+        "--design",
+        design.to_str().unwrap(),
+        "--object",
+        "cube",
+        "--seed",
+        "3",
+        "--steps",
+        "30",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(SMALL);
+    let (code, stdout, stderr) = dexco(&args);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    eprintln!("{stdout}");
+
+    let (frames, w, h, codec) = probe(&out.join("rollout.mp4"));
+    assert_eq!(codec, "h264");
+    assert_eq!((w, h), (2 * WIDTH, HEIGHT), "two hands side by side");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("episode.json")).unwrap()).unwrap();
+    let docs = doc
+        .as_array()
+        .expect("two designs: a list of two documents");
+    assert_eq!(docs.len(), 2);
+    // One frame per control step that ran (an episode stopped by a drop has fewer steps).
+    let steps: Vec<usize> = docs
+        .iter()
+        .map(|d| d["episodes"][0]["steps"].as_u64().unwrap() as usize)
+        .collect();
+    assert_eq!(frames, *steps.iter().max().unwrap());
+
+    let (sw, sh) = png_size(&out.join("strip.png"));
+    assert!(sw >= 1200, "strip is {sw} px wide");
+    assert_eq!(sh, 2 * 300, "one row per hand");
+
+    // The same episode as `evaluate` runs: same schema, same numbers.
+    let eval_json = dir.path().join("eval.json");
+    let mut eargs = vec![
+        "evaluate",
+        "--design",
+        design.to_str().unwrap(),
+        "--object",
+        "cube",
+        "--seed",
+        "3",
+        "--set",
+        "episode.steps=30",
+        "--out",
+        eval_json.to_str().unwrap(),
+    ];
+    eargs.extend(SMALL);
+    let (code, _, stderr) = dexco(&eargs);
+    assert_eq!(code, 0, "{stderr}");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&eval_json).unwrap()).unwrap();
+    let rendered = &docs[1];
+    for key in eval.as_object().unwrap().keys() {
+        assert!(rendered.get(key).is_some(), "episode.json lacks '{key}'");
+    }
+    for key in ["return", "rotation_z_rad", "steps", "dropped", "sim_steps"] {
+        assert_eq!(
+            rendered["episodes"][0][key], eval["episodes"][0][key],
+            "{key} differs from evaluate's"
+        );
+    }
+    assert_eq!(rendered["design"], eval["design"]);
+}
+
+#[test]
+fn without_ffmpeg_or_egl_render_says_what_to_install_and_exits_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let bin = env!("CARGO_BIN_EXE_dexco");
+
+    // No ffmpeg on the PATH.
+    let run = Command::new(bin)
+        .args(["render", "--steps", "2", "--out", out])
+        .env("PATH", dir.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("install ffmpeg"), "{stderr}");
+
+    // No EGL driver: glvnd finds no vendor library.
+    let run = Command::new(bin)
+        .args(["render", "--steps", "2", "--out", out])
+        .env(
+            "__EGL_VENDOR_LIBRARY_FILENAMES",
+            dir.path().join("none.json"),
+        )
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("libegl1"), "{stderr}");
+    assert!(!Path::new(out).join("rollout.mp4").exists());
+}
