@@ -252,13 +252,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 )));
             }
             let store = crate::store::Store::open(&dir).map_err(Failure::internal)?;
-            let text = store
-                .config()
-                .map_err(Failure::internal)?
-                .ok_or_else(|| Failure::input("the run store has no config"))?;
-            let cfg: crate::pipeline::CodesignConfig =
-                toml::from_str(&text).map_err(Failure::internal)?;
-            crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
+            crate::report::write(&store, &dir).map_err(Failure::internal)?;
             println!("wrote {}", dir.join("report").display());
             Ok(())
         }

@@ -12,6 +12,7 @@ pub mod pipeline;
 pub mod render;
 pub mod report;
 pub mod rollout;
+pub mod run;
 pub mod scene;
 pub mod search;
 pub mod sim;

@@ -17,7 +17,7 @@ use crate::search::{self, Dimension};
 use crate::store::{Evaluation, Store};
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::path::Path;
 use std::sync::Mutex;
 use std::time::Instant;
@@ -467,22 +467,8 @@ fn settings_for(cfg: &CodesignConfig, mppi: &MppiConfig, steps: usize, threads: 
     s
 }
 
-/// Whether a parameter is studied over the friction objects.
-pub fn is_friction(p: Param) -> bool {
-    matches!(p, Param::TipFriction | Param::LinkFriction)
-}
-
-/// One stage-1 parameter's result.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ParamResult {
-    pub param: String,
-    pub baseline_score: f64,
-    pub best_score: Option<f64>,
-    pub best_value: Option<f64>,
-    /// (best − baseline) / |baseline|.
-    pub improvement: Option<f64>,
-    pub active: bool,
-}
+// A run's results and the rows' designs live in `run`, which the report reads without the pipeline.
+pub use crate::run::{ParamResult, design_from_row, is_friction, try_design_from_row};
 
 fn bar(total: usize, stage: &str) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(total as u64);
@@ -788,7 +774,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     }
     b3.finish_and_clear();
 
-    write_outputs(&store, cfg, dir)?;
+    write_outputs(&store, dir)?;
     println!(
         "codesign finished in {:.1} s; outputs in {}",
         began.elapsed().as_secs_f64(),
@@ -820,57 +806,16 @@ fn fixed_dims(design: &Design) -> Vec<Dimension> {
         .collect()
 }
 
-/// The design a stored row holds.
-pub fn design_from_row(row: &Evaluation) -> Design {
-    try_design_from_row(row).unwrap_or_else(|_| Design::baseline())
-}
-
-/// The design a stored row holds, or why its stored values are not a valid design.
-pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::DesignError> {
-    let values: BTreeMap<String, f64> =
-        serde_json::from_value(row.design.clone()).unwrap_or_default();
-    let mut d = Design::baseline();
-    d.apply_assignments(&values)?;
-    Ok(d)
-}
-
 /// Each stage-1 parameter against its baseline.
 pub fn stage1_results(
     store: &Store,
     cfg: &CodesignConfig,
 ) -> Result<Vec<ParamResult>, PipelineError> {
-    let score = |name: &str| -> Result<f64, PipelineError> {
-        Ok(store
-            .get(name, 0)?
-            .and_then(|r| r.score)
-            .unwrap_or(f64::NAN))
-    };
-    let (base, base_f) = (
-        score("stage1/baseline")?,
-        score("stage1/baseline-friction")?,
-    );
-    let mut out = Vec::new();
-    for name in &cfg.stage1.params {
-        let Ok(p) = Param::parse(name) else { continue };
-        let rows = store.search(&format!("stage1/{name}"))?;
-        let b = if is_friction(p) { base_f } else { base };
-        let best = rows.iter().filter(|r| r.score.is_some()).max_by(|a, c| {
-            a.score
-                .partial_cmp(&c.score)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let best_score = best.and_then(|r| r.score);
-        let improvement = best_score.map(|s| (s - b) / b.abs().max(1e-9));
-        out.push(ParamResult {
-            param: name.clone(),
-            baseline_score: b,
-            best_score,
-            best_value: best.map(|r| design_from_row(r).get(p)),
-            improvement,
-            active: improvement.is_some_and(|i| i >= cfg.delta),
-        });
-    }
-    Ok(out)
+    Ok(crate::run::stage1_results(
+        store,
+        &cfg.stage1.params,
+        cfg.delta,
+    )?)
 }
 
 fn fxhash(s: &str) -> u64 {
@@ -880,7 +825,7 @@ fn fxhash(s: &str) -> u64 {
 }
 
 /// `best_design.toml`, `best_scene.xml`, `report/` (figures, `summary.md`).
-pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+pub fn write_outputs(store: &Store, dir: &Path) -> Result<(), PipelineError> {
     let rows2 = store.search("stage2")?;
     let best = rows2
         .iter()
@@ -898,5 +843,5 @@ pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<
         Ok(scene) => std::fs::write(dir.join("best_scene.xml"), scene.to_xml()).map_err(io)?,
         Err(e) => eprintln!("dexco: the best design's scene could not be built: {e}"),
     }
-    crate::report::write(store, cfg, dir, &best).map_err(PipelineError::Io)
+    crate::report::write(store, dir).map_err(PipelineError::Io)
 }

@@ -1,7 +1,7 @@
 //! The report of a run: figures (PNG and SVG) and `summary.md`, made from the run store alone.
 
 use crate::design::{Design, Param};
-use crate::pipeline::{self, CodesignConfig, ParamResult};
+use crate::run::{self, ParamResult, RunView};
 use crate::store::{Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -108,12 +108,12 @@ fn stage1_panels<DB: DrawingBackend>(
         let evals = store.search(&format!("stage1/{}", r.param)).map_err(e)?;
         let pts: Vec<(f64, f64)> = evals
             .iter()
-            .filter_map(|ev| ev.score.map(|s| (pipeline::design_from_row(ev).get(p), s)))
+            .filter_map(|ev| ev.score.map(|s| (run::design_from_row(ev).get(p), s)))
             .collect();
         let failed: Vec<f64> = evals
             .iter()
             .filter(|ev| ev.score.is_none() && ev.status != "pending")
-            .map(|ev| pipeline::design_from_row(ev).get(p))
+            .map(|ev| run::design_from_row(ev).get(p))
             .collect();
         let threshold = r.baseline_score + delta * r.baseline_score.abs();
         let (ylo, yhi) = range_of(pts.iter().map(|p| p.1).chain([r.baseline_score, threshold]));
@@ -281,7 +281,7 @@ fn heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Evaluation]
         .map_err(e)?;
     chart
         .draw_series(rows.iter().map(|r| {
-            let d = pipeline::design_from_row(r);
+            let d = run::design_from_row(r);
             let (x, y) = (d.joint_damping, d.tip_friction);
             Rectangle::new(
                 [(x - sd / 2.0, y - sf / 2.0), (x + sd / 2.0, y + sf / 2.0)],
@@ -291,7 +291,7 @@ fn heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Evaluation]
         .map_err(e)?;
     chart
         .draw_series(rows.iter().filter_map(|r| {
-            let d = pipeline::design_from_row(r);
+            let d = run::design_from_row(r);
             r.score.map(|s| {
                 Text::new(
                     format!("{s:.0}"),
@@ -453,10 +453,13 @@ fn stage3_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, cells: &[Cell
 }
 
 /// Writes every figure and `summary.md` into `dir/report/`.
-pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> Result<(), String> {
+pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
+    let cfg = &RunView::from_store(store)?;
+    let best = &run::best_design(store, dir);
     let out = dir.join("report");
     std::fs::create_dir_all(&out).map_err(e)?;
-    let results = pipeline::stage1_results(store, cfg).map_err(|x| x.to_string())?;
+    let results =
+        run::stage1_results(store, &cfg.stage1.params, cfg.delta).map_err(|x| x.to_string())?;
     let cols = (results.len().max(1) as f64).sqrt().ceil() as u32;
     let rows_n = (results.len().max(1) as u32).div_ceil(cols);
     figure!(&out, "stage1", (330 * cols, 40 + 260 * rows_n), |a| {
@@ -499,7 +502,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
 
 fn summary(
     store: &Store,
-    cfg: &CodesignConfig,
+    cfg: &RunView,
     results: &[ParamResult],
     best: &Design,
     cells: &[Cell],

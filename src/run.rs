@@ -1,0 +1,151 @@
+//! A codesign run as its directory holds it: the resolved config, the stored evaluations and what they add up to.
+//!
+//! The report is rebuilt from this alone (`dexco report DIR`), so it does not depend on the pipeline that
+//! wrote the run: [`RunView`] reads the keys of `config.toml` that the report shows and ignores the rest (a
+//! run written by a newer pipeline with more settings still reports), and the queries below read the store.
+
+use crate::design::{Design, Param};
+use crate::store::{Evaluation, Store, StoreError};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The settings of one search stage that the report shows.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct StageView {
+    pub params: Vec<String>,
+    pub samples: usize,
+    pub objects: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub steps: usize,
+}
+
+/// The grid's settings.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GridView {
+    pub points: usize,
+}
+
+/// The run's config as the report reads it (keys it does not know are ignored).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunView {
+    pub preset: String,
+    pub delta: f64,
+    pub friction_objects: Vec<String>,
+    pub stage1: StageView,
+    pub stage2: StageView,
+    pub grid: GridView,
+    pub stage3: StageView,
+    /// The whole config text, as stored.
+    #[serde(skip)]
+    pub text: String,
+}
+
+impl RunView {
+    /// Reads the config pinned in the store.
+    pub fn from_store(store: &Store) -> Result<RunView, String> {
+        let text = store
+            .config()
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| "the run store has no config".to_string())?;
+        let mut view: RunView =
+            toml::from_str(&text).map_err(|e| format!("the stored config: {e}"))?;
+        view.text = text;
+        Ok(view)
+    }
+}
+
+/// One stage-1 parameter's result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ParamResult {
+    pub param: String,
+    pub baseline_score: f64,
+    pub best_score: Option<f64>,
+    pub best_value: Option<f64>,
+    /// (best − baseline) / |baseline|.
+    pub improvement: Option<f64>,
+    pub active: bool,
+}
+
+/// Whether a parameter is studied over the friction objects.
+pub fn is_friction(p: Param) -> bool {
+    matches!(p, Param::TipFriction | Param::LinkFriction)
+}
+
+/// The design a stored row holds.
+pub fn design_from_row(row: &Evaluation) -> Design {
+    try_design_from_row(row).unwrap_or_else(|_| Design::baseline())
+}
+
+/// The design a stored row holds, or why its stored values are not a valid design.
+pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::DesignError> {
+    let values: BTreeMap<String, f64> =
+        serde_json::from_value(row.design.clone()).unwrap_or_default();
+    let mut d = Design::baseline();
+    d.apply_assignments(&values)?;
+    Ok(d)
+}
+
+/// Each stage-1 parameter of `params` against its baseline; active when it improves by δ·|baseline|.
+pub fn stage1_results(
+    store: &Store,
+    params: &[String],
+    delta: f64,
+) -> Result<Vec<ParamResult>, StoreError> {
+    let score = |name: &str| -> Result<f64, StoreError> {
+        Ok(store
+            .get(name, 0)?
+            .and_then(|r| r.score)
+            .unwrap_or(f64::NAN))
+    };
+    let (base, base_f) = (
+        score("stage1/baseline")?,
+        score("stage1/baseline-friction")?,
+    );
+    let mut out = Vec::new();
+    for name in params {
+        let Ok(p) = Param::parse(name) else { continue };
+        let rows = store.search(&format!("stage1/{name}"))?;
+        let b = if is_friction(p) { base_f } else { base };
+        let best = rows.iter().filter(|r| r.score.is_some()).max_by(|a, c| {
+            a.score
+                .partial_cmp(&c.score)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        let best_score = best.and_then(|r| r.score);
+        let improvement = best_score.map(|s| (s - b) / b.abs().max(1e-9));
+        out.push(ParamResult {
+            param: name.clone(),
+            baseline_score: b,
+            best_score,
+            best_value: best.map(|r| design_from_row(r).get(p)),
+            improvement,
+            active: improvement.is_some_and(|i| i >= delta),
+        });
+    }
+    Ok(out)
+}
+
+/// The best design of the run: `best_design.toml` in the run directory when it is there (the pipeline's
+/// choice), else the best-scoring stage-2 row, else the baseline.
+pub fn best_design(store: &Store, dir: &Path) -> Design {
+    let file = dir.join("best_design.toml");
+    if let Ok(d) = Design::from_file_over(&file, &Design::baseline()) {
+        return d;
+    }
+    store
+        .search("stage2")
+        .unwrap_or_default()
+        .iter()
+        .filter(|r| r.score.is_some())
+        .max_by(|a, b| {
+            a.score
+                .partial_cmp(&b.score)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .map(design_from_row)
+        .unwrap_or_else(Design::baseline)
+}
