@@ -153,10 +153,14 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Write the figures and summary of a codesign run directory (also done at the end of `codesign`).
+    /// Write the figures, summary.md and index.html of a codesign run directory from its store (also done at
+    /// the end of `codesign`).
     Report {
         /// The run directory.
         dir: PathBuf,
+        /// Also render the best and baseline hands again (report/media/: strip, video, episode.json).
+        #[arg(long)]
+        render: bool,
     },
     /// Measure physics throughput: steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene
     /// and controls, with 1 thread and with all cores, and the wall time per control step.
@@ -243,7 +247,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 other => Failure::internal(other),
             })
         }
-        Command::Report { dir } => {
+        Command::Report { dir, render } => {
             let store_path = dir.join("runs.sqlite");
             if !store_path.is_file() {
                 return Err(Failure::input(format!(
@@ -253,6 +257,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             }
             let store = crate::store::Store::open(&dir).map_err(Failure::internal)?;
             crate::report::write(&store, &dir).map_err(Failure::internal)?;
+            if render {
+                crate::report::media::render_for_run(&store, &dir, &mut |line| eprintln!("{line}"));
+            }
             println!("wrote {}", dir.join("report").display());
             Ok(())
         }

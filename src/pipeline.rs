@@ -775,6 +775,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     b3.finish_and_clear();
 
     write_outputs(&store, dir)?;
+    crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
     println!(
         "codesign finished in {:.1} s; outputs in {}",
         began.elapsed().as_secs_f64(),

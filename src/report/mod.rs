@@ -1,5 +1,9 @@
 //! The report of a run: figures (PNG and SVG) and `summary.md`, made from the run store alone.
 
+pub mod figures;
+pub mod html;
+pub mod media;
+
 use crate::design::{Design, Param};
 use crate::run::{self, ParamResult, RunView};
 use crate::store::{Evaluation, Store};
@@ -237,101 +241,6 @@ fn convergence<DB: DrawingBackend>(
         .map_err(e)
 }
 
-/// The joint damping × fingertip friction grid as a heat map (paper Fig. 1).
-fn heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Evaluation], n: usize) -> R {
-    let (dlo, dhi) = (Param::JointDamping.info().lo, Param::JointDamping.info().hi);
-    let (flo, fhi) = (Param::TipFriction.info().lo, Param::TipFriction.info().hi);
-    let (plot, legend) = root.split_horizontally(root.dim_in_pixel().0.saturating_sub(130));
-    let (slo, shi) = range_of(rows.iter().filter_map(|r| r.score));
-    let colour = |s: Option<f64>| match s {
-        Some(s) => {
-            let t = ((s - slo) / (shi - slo)).clamp(0.0, 1.0);
-            ramp(t)
-        }
-        None => RGBColor(200, 200, 200),
-    };
-    let step = |lo: f64, hi: f64| {
-        if n > 1 {
-            (hi - lo) / (n - 1) as f64
-        } else {
-            hi - lo
-        }
-    };
-    let (sd, sf) = (step(dlo, dhi), step(flo, fhi));
-    let mut chart = ChartBuilder::on(&plot)
-        .margin(15)
-        .caption(
-            "Joint damping × fingertip friction (MPPI mean return)",
-            ("sans-serif", 20),
-        )
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d(
-            (dlo - sd / 2.0)..(dhi + sd / 2.0),
-            (flo - sf / 2.0)..(fhi + sf / 2.0),
-        )
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc("joint_damping (N·m·s/rad)")
-        .y_desc("tip_friction")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(e)?;
-    chart
-        .draw_series(rows.iter().map(|r| {
-            let d = run::design_from_row(r);
-            let (x, y) = (d.joint_damping, d.tip_friction);
-            Rectangle::new(
-                [(x - sd / 2.0, y - sf / 2.0), (x + sd / 2.0, y + sf / 2.0)],
-                colour(r.score).filled(),
-            )
-        }))
-        .map_err(e)?;
-    chart
-        .draw_series(rows.iter().filter_map(|r| {
-            let d = run::design_from_row(r);
-            r.score.map(|s| {
-                Text::new(
-                    format!("{s:.0}"),
-                    (d.joint_damping - sd * 0.3, d.tip_friction),
-                    ("sans-serif", 12).into_font().color(&WHITE),
-                )
-            })
-        }))
-        .map_err(e)?;
-    // Colour scale.
-    let h = legend.dim_in_pixel().1 as i32;
-    for k in 0..100 {
-        let t = k as f64 / 99.0;
-        let y0 = 60 + ((1.0 - t) * (h - 140) as f64) as i32;
-        legend
-            .draw(&Rectangle::new(
-                [(20, y0), (45, y0 + (h - 140) / 99 + 1)],
-                ramp(t).filled(),
-            ))
-            .map_err(e)?;
-    }
-    legend
-        .draw(&Text::new(
-            format!("{shi:.0}"),
-            (50, 55),
-            ("sans-serif", 13),
-        ))
-        .map_err(e)?;
-    legend
-        .draw(&Text::new(
-            format!("{slo:.0}"),
-            (50, h - 85),
-            ("sans-serif", 13),
-        ))
-        .map_err(e)?;
-    legend
-        .draw(&Text::new("return", (15, 30), ("sans-serif", 13)))
-        .map_err(e)
-}
-
 /// One stage-3 cell: label, returns, rotations, drops, episodes.
 type Cell = (String, Vec<f64>, Vec<f64>, usize, usize);
 
@@ -374,84 +283,6 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m.mean, m.std)
 }
 
-fn bars<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    title: &str,
-    ylabel: &str,
-    cells: &[(String, (f64, f64))],
-) -> R {
-    let (lo, hi) = range_of(cells.iter().flat_map(|(_, (m, s))| [m - s, m + s, 0.0]));
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .caption(title, ("sans-serif", 18))
-        .x_label_area_size(40)
-        .y_label_area_size(75)
-        .build_cartesian_2d(-0.5..(cells.len() as f64 - 0.5), lo..hi)
-        .map_err(e)?;
-    let names: Vec<String> = cells.iter().map(|c| c.0.clone()).collect();
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(cells.len())
-        .x_label_formatter(&|x| {
-            names
-                .get(x.round() as usize)
-                .filter(|_| (x - x.round()).abs() < 0.01)
-                .cloned()
-                .unwrap_or_default()
-        })
-        .y_desc(ylabel)
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(e)?;
-    let palette = [
-        RGBColor(120, 120, 120),
-        RGBColor(31, 119, 180),
-        RGBColor(160, 160, 160),
-        RGBColor(255, 127, 14),
-    ];
-    chart
-        .draw_series(cells.iter().enumerate().map(|(i, (_, (m, _)))| {
-            let x = i as f64;
-            Rectangle::new([(x - 0.3, 0.0), (x + 0.3, *m)], palette[i % 4].filled())
-        }))
-        .map_err(e)?;
-    chart
-        .draw_series(
-            cells
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| c.1.1.is_finite())
-                .map(|(i, (_, (m, s)))| {
-                    PathElement::new(
-                        [(i as f64, m - s), (i as f64, m + s)],
-                        BLACK.stroke_width(2),
-                    )
-                }),
-        )
-        .map_err(e)?;
-    Ok(())
-}
-
-fn stage3_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, cells: &[Cell]) -> R {
-    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-    let ret: Vec<(String, (f64, f64))> = cells
-        .iter()
-        .map(|c| (c.0.clone(), mean_std(&c.1)))
-        .collect();
-    let rot: Vec<(String, (f64, f64))> = cells
-        .iter()
-        .map(|c| (c.0.clone(), mean_std(&c.2)))
-        .collect();
-    bars(&left, "Held-out test: return (mean ± std)", "return", &ret)?;
-    bars(
-        &right,
-        "Held-out test: rotation about z (mean ± std)",
-        "rotation_z (rad)",
-        &rot,
-    )
-}
-
 /// Writes every figure and `summary.md` into `dir/report/`.
 pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
     let cfg = &RunView::from_store(store)?;
@@ -485,19 +316,33 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
     ))?;
     let grid = store.search("grid/damping-friction").map_err(e)?;
     if !grid.is_empty() {
-        figure!(&out, "damping_friction", (900, 720), |a| heatmap(
-            a,
-            &grid,
-            cfg.grid.points
-        ))?;
+        figure!(&out, "damping_friction", (900, 720), |a| {
+            figures::damping_friction(a, &grid)
+        })?;
     }
+    figure!(&out, "tip_damping", (900, 720), |a| figures::tip_damping(
+        a, store
+    ))?;
+    figure!(&out, "fingertips", (1400, 420), |a| figures::fingertips(
+        a, store
+    ))?;
+    figure!(&out, "importance", (1400, 520), |a| figures::importance(
+        a, store, &results
+    ))?;
+    figure!(&out, "friction_objects", (1000, 680), |a| {
+        figures::friction_objects(a, store)
+    })?;
     let cells = stage3_cells(store)?;
-    figure!(&out, "stage3", (1300, 560), |a| stage3_figure(a, &cells))?;
+    let paired = stage3_pairs(store)?;
+    figure!(&out, "stage3", (1300, 560), |a| figures::stage3_paired(
+        a, &paired
+    ))?;
     std::fs::write(
         out.join("summary.md"),
         summary(store, cfg, &results, best, &cells)?,
     )
-    .map_err(e)
+    .map_err(e)?;
+    html::write(store, dir)
 }
 
 fn summary(
@@ -581,4 +426,123 @@ fn summary(
         "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `stage3.png` (and SVG). The best hand: `../best_design.toml`, `../best_scene.xml`."
     );
     Ok(s)
+}
+
+/// Stage 3's episodes of one controller paired by (object, seed): best − baseline.
+#[derive(Debug, Clone, Default)]
+pub struct Paired {
+    pub controller: String,
+    /// (object, seed, Δreturn, Δrotation_z rad) per pair.
+    pub pairs: Vec<(String, u64, f64, f64)>,
+}
+
+/// The stage-3 pairs per controller (episodes without a partner are left out).
+pub fn stage3_pairs(store: &Store) -> Result<Vec<Paired>, String> {
+    let episodes = |design: &str, ctrl: &str| -> Result<Vec<serde_json::Value>, String> {
+        Ok(store
+            .search(&format!("stage3/{design}/{ctrl}"))
+            .map_err(e)?
+            .iter()
+            .filter_map(|r| r.episodes.clone())
+            .flat_map(|v| v.as_array().cloned().unwrap_or_default())
+            .collect())
+    };
+    let key = |ep: &serde_json::Value| {
+        (
+            ep["object"].as_str().unwrap_or("").to_string(),
+            ep["seed"].as_u64().unwrap_or(0),
+        )
+    };
+    let mut out = Vec::new();
+    for ctrl in ["mppi", "dial"] {
+        let base = episodes("baseline", ctrl)?;
+        let best = episodes("best", ctrl)?;
+        let mut p = Paired {
+            controller: ctrl.to_uppercase(),
+            pairs: Vec::new(),
+        };
+        for b in &best {
+            let Some(a) = base.iter().find(|a| key(a) == key(b)) else {
+                continue;
+            };
+            let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+            let (object, seed) = key(b);
+            p.pairs.push((
+                object,
+                seed,
+                f(b, "return") - f(a, "return"),
+                f(b, "rotation_z_rad") - f(a, "rotation_z_rad"),
+            ));
+        }
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// The 97.5 % quantile of Student's t with `df` degrees of freedom (for 95 % intervals of small samples).
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        d if d <= 30 => T[d - 1],
+        _ => 1.96,
+    }
+}
+
+/// Mean and 95 % t-interval half-width of values (NaN half-width for fewer than two).
+pub fn mean_ci(v: &[f64]) -> (f64, f64) {
+    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (m, t975(n - 1) * (var / n as f64).sqrt())
+}
+
+/// Stage 3 as HTML: each cell's mean ± std, then the paired differences best − baseline per controller.
+fn stage3_html(store: &Store) -> Result<String, String> {
+    let mut h = String::from(
+        "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation_z rad (mean ± std)</th><th>drops</th></tr>\n",
+    );
+    for (label, ret, rot, drops, n) in stage3_cells(store)? {
+        let (rm, rs) = mean_std(&ret);
+        let (om, os) = mean_std(&rot);
+        let _ = writeln!(
+            h,
+            "<tr><td>{label}</td><td>{rm:.1} ± {rs:.1}</td><td>{om:.3} ± {os:.3}</td><td>{drops}/{n}</td></tr>"
+        );
+    }
+    h.push_str("</table>\n<p>Paired differences best − baseline (same object and seed), mean with 95 % t-interval:</p>\n<table><tr><th>controller</th><th>pairs</th><th>Δ return</th><th>Δ rotation_z rad</th><th>verdict on rotation</th></tr>\n");
+    for p in stage3_pairs(store)? {
+        let dr: Vec<f64> = p.pairs.iter().map(|x| x.2).collect();
+        let dz: Vec<f64> = p.pairs.iter().map(|x| x.3).collect();
+        let (rm, rc) = mean_ci(&dr);
+        let (zm, zc) = mean_ci(&dz);
+        let verdict = if !zc.is_finite() {
+            "too few pairs for an interval".to_string()
+        } else if zm - zc > 0.0 {
+            "best turns more (interval above 0)".into()
+        } else if zm + zc < 0.0 {
+            "best turns less (interval below 0)".into()
+        } else {
+            "no difference shown (interval spans 0)".into()
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{rm:+.1} ± {rc:.1}</td><td>{zm:+.3} ± {zc:.3}</td><td>{verdict}</td></tr>",
+            p.controller,
+            p.pairs.len()
+        );
+    }
+    h.push_str("</table>\n");
+    Ok(h)
 }

@@ -1,0 +1,215 @@
+//! `report/index.html`: the whole run on one page that opens from disk (no server, no network, no script
+//! from elsewhere): the config, the stage-1 table, the active parameters, best against baseline, stage 3,
+//! every figure, the rendered strips and video of the best and baseline hands, links to the best design.
+
+use crate::design::{Design, Param};
+use crate::run::{self, RunView};
+use crate::store::Store;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The figures the report draws, in the page's order, with what each shows.
+pub const FIGURES: [(&str, &str); 8] = [
+    (
+        "stage1",
+        "Stage 1: each parameter alone, score against value, baseline and the δ threshold marked.",
+    ),
+    (
+        "convergence",
+        "Stage 2: best score so far against evaluations (Bayesian optimisation over the active parameters).",
+    ),
+    (
+        "damping_friction",
+        "Fig. 1 of the paper: joint damping × fingertip friction, mean return per grid cell.",
+    ),
+    (
+        "tip_damping",
+        "Fig. 2 of the paper: fingertip length scale × contact time constant (tip_solref_timeconst).",
+    ),
+    (
+        "fingertips",
+        "Fig. 4 of the paper: one sweep per finger of tip_length_scale.<finger>.",
+    ),
+    (
+        "importance",
+        "Parameter importance, with the method named on the figure.",
+    ),
+    (
+        "friction_objects",
+        "The friction study per object and per shape: does higher fingertip friction help whatever the object?",
+    ),
+    (
+        "stage3",
+        "Stage 3: best against baseline on held-out objects and seeds, per controller.",
+    ),
+];
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\
+table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;padding:.25em .6em;text-align:right}\
+th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%;border:1px solid #ddd}\
+figure{margin:1.5em 0}figcaption{color:#444;font-size:.95em}pre{background:#f6f6f6;padding:.8em;overflow:auto}\
+.note{color:#8a4b00}video{max-width:100%}";
+
+/// Writes `dir/report/index.html` from the run store and the files beside it.
+pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
+    let cfg = RunView::from_store(store)?;
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+    let results =
+        run::stage1_results(store, &cfg.stage1.params, cfg.delta).map_err(|e| e.to_string())?;
+    let best = run::best_design(store, dir);
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+         <title>dexco codesign run ({preset})</title><style>{STYLE}</style></head><body>\n\
+         <h1>dexco codesign run <small>({preset} preset)</small></h1>\n",
+        preset = esc(&cfg.preset)
+    );
+    let all = store.all().map_err(|e| e.to_string())?;
+    let count = |s: &str| all.iter().filter(|r| r.status == s).count();
+    let mut links = Vec::new();
+    for (file, what) in [
+        ("../best_design.toml", "best_design.toml"),
+        (
+            "../best_scene.xml",
+            "best_scene.xml (MJCF, keyframe <code>home</code>)",
+        ),
+        ("summary.md", "summary.md"),
+    ] {
+        if out.join(file).is_file() {
+            links.push(format!("<a href=\"{file}\">{what}</a>"));
+        }
+    }
+    let _ = writeln!(
+        h,
+        "<p>{} evaluations ({} ok, {} failed, {} diverged), {:.0} s of evaluation time in all. \
+         The best hand and the text summary: {}.</p>",
+        all.len(),
+        count("ok"),
+        count("failed"),
+        count("diverged"),
+        all.iter().filter_map(|r| r.wall_s).sum::<f64>(),
+        if links.is_empty() {
+            "not written".to_string()
+        } else {
+            links.join(", ")
+        }
+    );
+
+    // Rendered episodes first: what the hands do.
+    let media = out.join("media");
+    h.push_str("<h2>The best hand and the baseline, rendered</h2>\n");
+    if media.join("strip.png").is_file() && media.join("rollout.mp4").is_file() {
+        let caption = std::fs::read_to_string(media.join("caption.txt")).unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<p>{}</p>\n<figure><img src=\"media/strip.png\" alt=\"frame strip of the best and baseline hands\">\
+             <figcaption>Six frames at even times (the paper's Fig. 3); top row first in the video's order.</figcaption></figure>\n\
+             <video src=\"media/rollout.mp4\" controls muted loop preload=\"metadata\" width=\"1280\"></video>\n\
+             <p><a href=\"media/rollout.mp4\">rollout.mp4</a> (H.264, 50 fps, real time) · \
+             <a href=\"media/episode.json\">episode.json</a> (the episodes' metrics)</p>",
+            esc(caption.trim())
+        );
+    } else {
+        let why = std::fs::read_to_string(media.join("missing.txt"))
+            .unwrap_or_else(|_| "not rendered yet (run `dexco codesign` to the end)".into());
+        let _ = writeln!(
+            h,
+            "<p class=\"note\">No rendered episode: {}</p>",
+            esc(why.trim())
+        );
+    }
+
+    // Stage 1.
+    let _ = writeln!(
+        h,
+        "<h2>Stage 1: each parameter alone</h2>\n<p>A parameter is active when its best mean score improves on \
+         the baseline's by at least δ = {} of |baseline|.</p>\n<table><tr><th>parameter</th><th>baseline</th>\
+         <th>best</th><th>at value</th><th>improvement</th><th>active</th></tr>",
+        cfg.delta
+    );
+    let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map(f).unwrap_or_else(|| "—".into());
+    for r in &results {
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&r.param),
+            r.baseline_score,
+            opt(r.best_score, &|v| format!("{v:.1}")),
+            opt(r.best_value, &|v| format!("{v:.4}")),
+            opt(r.improvement, &|v| format!("{:+.1} %", 100.0 * v)),
+            if r.active { "<b>yes</b>" } else { "no" }
+        );
+    }
+    h.push_str("</table>\n");
+    let active: Vec<&str> = results
+        .iter()
+        .filter(|r| r.active)
+        .map(|r| r.param.as_str())
+        .collect();
+    let _ = writeln!(
+        h,
+        "<p>Active parameters (searched jointly in stage 2): <b>{}</b></p>",
+        if active.is_empty() {
+            "none reached δ; stage 2 took the two that improved most".to_string()
+        } else {
+            esc(&active.join(", "))
+        }
+    );
+
+    // Best against baseline.
+    h.push_str("<h2>Best design against the baseline</h2>\n<table><tr><th>parameter</th><th>baseline</th><th>best</th></tr>\n");
+    let base = Design::baseline();
+    let diff = best.differences();
+    if diff.is_empty() {
+        h.push_str("<tr><td colspan=\"3\">none: the baseline stayed best</td></tr>\n");
+    }
+    for (k, v) in &diff {
+        let b = Param::parse(k).map(|p| base.get(p)).unwrap_or(f64::NAN);
+        let _ = writeln!(h, "<tr><td>{}</td><td>{b}</td><td>{v:.4}</td></tr>", esc(k));
+    }
+    h.push_str("</table>\n");
+
+    // Stage 3.
+    let _ = writeln!(
+        h,
+        "<h2>Stage 3: held-out objects and seeds</h2>\n<p>Objects {}, seeds {:?}.</p>",
+        esc(&cfg.stage3.objects.join(", ")),
+        cfg.stage3.seeds
+    );
+    h.push_str(&super::stage3_html(store)?);
+
+    // Figures.
+    h.push_str("<h2>Figures</h2>\n");
+    for (name, caption) in FIGURES {
+        if !out.join(format!("{name}.png")).is_file() {
+            continue;
+        }
+        let svg = if out.join(format!("{name}.svg")).is_file() {
+            format!(" (<a href=\"{name}.svg\">SVG</a>)")
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            h,
+            "<figure id=\"{name}\"><img src=\"{name}.png\" alt=\"{name}\"><figcaption><b>{name}</b>: {}{svg}</figcaption></figure>",
+            esc(caption)
+        );
+    }
+
+    let _ = writeln!(
+        h,
+        "<h2>Config</h2>\n<details><summary>config.toml (resolved)</summary><pre>{}</pre></details>\n</body></html>",
+        esc(&cfg.text)
+    );
+    std::fs::write(out.join("index.html"), h).map_err(|e| e.to_string())
+}

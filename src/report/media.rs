@@ -1,0 +1,127 @@
+//! The rendered episodes of a run's report: the best hand and the baseline side by side, on the first
+//! held-out object and seed of stage 3, with MPPI at stage 3's settings, in `report/media/`.
+
+use crate::config::{ControllerKind, Preset, Settings};
+use crate::render::{Entrant, RenderFailure, RenderJob, RenderOutcome};
+use crate::scene::ObjectSpec;
+use crate::store::Store;
+use std::path::Path;
+
+/// Longest clip at the end of `codesign` (control steps, 0.02 s each): stage 3's episode length up to 4 s,
+/// so the `quick` preset (100 steps) stays within its time budget.
+pub const CLIP_STEPS: usize = 200;
+
+/// The render job of a run: best and baseline, the first stage-3 object and seed, stage 3's MPPI settings.
+pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, String> {
+    let text = store
+        .config()
+        .map_err(|e| e.to_string())?
+        .ok_or("the run store has no config")?;
+    let cfg: toml::Value = toml::from_str(&text).map_err(|e| e.to_string())?;
+    let get = |path: &[&str]| {
+        path.iter()
+            .try_fold(&cfg, |v, k| v.get(k))
+            .cloned()
+            .ok_or_else(|| format!("the stored config has no {}", path.join(".")))
+    };
+    let preset: Preset = get(&["evaluator"])
+        .and_then(|v| v.try_into().map_err(|e: toml::de::Error| e.to_string()))
+        .unwrap_or(Preset::Default);
+    let mut settings: Settings = preset.settings();
+    if let Ok(v) = get(&["reward"]) {
+        settings.reward = v.try_into().map_err(|e: toml::de::Error| e.to_string())?;
+    }
+    settings.mppi = get(&["stage3", "mppi"])?
+        .try_into()
+        .map_err(|e: toml::de::Error| e.to_string())?;
+    if let Some(t) = get(&["threads"]).ok().and_then(|v| v.as_integer()) {
+        settings.threads = t.max(1) as usize;
+    }
+    let steps = get(&["stage3", "steps"])?
+        .as_integer()
+        .unwrap_or(100)
+        .max(1) as usize;
+    settings.episode.steps = steps.min(CLIP_STEPS);
+    let object = get(&["stage3", "objects"])?
+        .as_array()
+        .and_then(|a| a.first().and_then(|o| o.as_str().map(String::from)))
+        .unwrap_or_else(|| "cube".into());
+    let seed = get(&["stage3", "seeds"])?
+        .as_array()
+        .and_then(|a| a.first().and_then(|s| s.as_integer()))
+        .unwrap_or(0)
+        .max(0) as u64;
+    let best = crate::run::best_design(store, dir);
+    let baseline = preset.hand();
+    let mut entrants = vec![Entrant {
+        name: "best".into(),
+        design: best.clone(),
+    }];
+    if best.differences() != baseline.differences() {
+        entrants.push(Entrant {
+            name: "baseline".into(),
+            design: baseline,
+        });
+    } else {
+        entrants[0].name = "best = baseline".into();
+    }
+    Ok(RenderJob {
+        entrants,
+        object: ObjectSpec::named(&object).map_err(|e| e.to_string())?,
+        controller: ControllerKind::Mppi,
+        settings,
+        seed,
+        preset,
+    })
+}
+
+/// Renders the run's clips into `report/media/` and rewrites `index.html` with them. Never fails the run: a
+/// machine without ffmpeg or EGL gets one line saying what to install, and the page says so too.
+pub fn render_for_run(store: &Store, dir: &Path, progress: &mut dyn FnMut(&str)) {
+    let media = dir.join("report").join("media");
+    let _ = std::fs::create_dir_all(&media);
+    let _ = std::fs::remove_file(media.join("missing.txt"));
+    let outcome: Result<RenderOutcome, String> = job_for_run(store, dir).and_then(|job| {
+        let out = crate::render::render(&job, &media, progress).map_err(|e| match e {
+            RenderFailure::Missing(m) => m,
+            other => other.to_string(),
+        })?;
+        let caption = format!(
+            "{} on {} (seed {}), MPPI at stage 3's settings (K = {}, H = {}), {} control steps ({:.1} s){}.",
+            job.entrants
+                .iter()
+                .map(|e| e.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" and "),
+            job.object.name,
+            job.seed,
+            job.settings.mppi.samples,
+            job.settings.mppi.horizon,
+            job.settings.episode.steps,
+            job.settings.episode.steps as f64 * 0.02,
+            if job.entrants.len() > 1 {
+                ", side by side"
+            } else {
+                ""
+            }
+        );
+        let _ = std::fs::write(media.join("caption.txt"), caption);
+        Ok(out)
+    });
+    match outcome {
+        Ok(o) => progress(&format!(
+            "rendered {} frames into {} ({:.1} ms per frame, {:.0} % of episodes + rendering)",
+            o.frames,
+            media.display(),
+            o.ms_per_frame,
+            100.0 * o.render_share()
+        )),
+        Err(why) => {
+            eprintln!("dexco: the report has no rendered episode: {why}");
+            let _ = std::fs::write(media.join("missing.txt"), &why);
+        }
+    }
+    if let Err(e) = super::html::write(store, dir) {
+        eprintln!("dexco: could not write report/index.html: {e}");
+    }
+}
