@@ -44,6 +44,10 @@ pub const FIGURES: [(&str, &str); 8] = [
     ),
 ];
 
+/// Marks a picture or video that did not load, on the page and in the browser's console: a report copied
+/// without its files says so instead of showing empty frames.
+const CHECK: &str = "<script>\nwindow.addEventListener('load', function () {\n  document.querySelectorAll('img').forEach(function (img) {\n    if (!img.complete || img.naturalWidth === 0) {\n      console.error('missing image: ' + img.getAttribute('src'));\n      img.insertAdjacentHTML('afterend', '<p class=\"note\">missing: ' + img.getAttribute('src') + '</p>');\n    }\n  });\n  document.querySelectorAll('video').forEach(function (v) {\n    if (v.error) { console.error('video failed: ' + v.getAttribute('src')); }\n  });\n});\n</script>\n";
+
 /// Escapes text for HTML.
 pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
@@ -208,7 +212,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
 
     let _ = writeln!(
         h,
-        "<h2>Config</h2>\n<details><summary>config.toml (resolved)</summary><pre>{}</pre></details>\n</body></html>",
+        "<h2>Config</h2>\n<details><summary>config.toml (resolved)</summary><pre>{}</pre></details>\n{CHECK}</body></html>",
         esc(&cfg.text)
     );
     std::fs::write(out.join("index.html"), h).map_err(|e| e.to_string())
