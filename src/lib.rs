@@ -9,6 +9,7 @@ pub mod episode;
 pub mod evaluate;
 pub mod hand;
 pub mod pipeline;
+pub mod progress;
 pub mod render;
 pub mod report;
 pub mod rollout;

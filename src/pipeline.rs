@@ -470,16 +470,8 @@ fn settings_for(cfg: &CodesignConfig, mppi: &MppiConfig, steps: usize, threads: 
 // A run's results and the rows' designs live in `run`, which the report reads without the pipeline.
 pub use crate::run::{ParamResult, design_from_row, is_friction, try_design_from_row};
 
-fn bar(total: usize, stage: &str) -> indicatif::ProgressBar {
-    let b = indicatif::ProgressBar::new(total as u64);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{stage} [{{bar:25}}] {{pos}}/{{len}} evaluations, {{msg}}, {{per_sec}}, ETA {{eta}}"
-        ))
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    b
+fn bar(total: usize, stage: &str) -> crate::progress::Stage {
+    crate::progress::Stage::new(total, stage, "evaluations")
 }
 
 /// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.

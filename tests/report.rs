@@ -108,7 +108,10 @@ fn ink(png_path: &Path) -> (f64, usize) {
     let info = reader.next_frame(&mut buf).unwrap();
     let channels = info.color_type.samples();
     let px: Vec<&[u8]> = buf[..info.buffer_size()].chunks(channels).collect();
-    let inked = px.iter().filter(|p| p[..3].iter().any(|&v| v < 230)).count();
+    let inked = px
+        .iter()
+        .filter(|p| p[..3].iter().any(|&v| v < 230))
+        .count();
     let mut colours: Vec<[u8; 3]> = px.iter().map(|p| [p[0], p[1], p[2]]).collect();
     colours.sort_unstable();
     colours.dedup();
@@ -141,6 +144,22 @@ fn tiny_run() -> tempfile::TempDir {
         "codesign failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // Not a terminal: one progress line per finished evaluation (2 baselines + 2 parameters × 3 in stage 1).
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stage1: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.starts_with("stage 1: "))
+        .collect();
+    let counted: Vec<&str> = stage1
+        .iter()
+        .filter(|l| l.contains(" done"))
+        .copied()
+        .collect();
+    assert_eq!(counted.len(), 8, "{stdout}");
+    assert!(
+        counted[7].starts_with("stage 1: 8/8 done") && counted[7].contains("ETA"),
+        "{stdout}"
+    );
     dir
 }
 
@@ -170,18 +189,28 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         assert!(html.contains(part), "index.html lacks {part}");
     }
     assert_eq!(missing_links(&page), Vec::<String>::new());
-    assert!(!html.contains("http://") && !html.contains("https://"), "the page must not need the network");
+    assert!(
+        !html.contains("http://") && !html.contains("https://"),
+        "the page must not need the network"
+    );
 
     let visit = visit(&page, &dir.path().join("shot.png"));
     assert!(visit.console.is_empty(), "console: {:#?}", visit.console);
     let (share, colours) = ink(&visit.screenshot);
-    eprintln!("screenshot: {:.1} % inked, {colours} colours", 100.0 * share);
+    eprintln!(
+        "screenshot: {:.1} % inked, {colours} colours",
+        100.0 * share
+    );
     assert!(share > 0.05 && colours > 200, "the screenshot looks blank");
 
     // `dexco report DIR` rebuilds the page from the run directory alone.
     std::fs::remove_file(&page).unwrap();
     let out = dexco().arg("report").arg(&run).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let again = std::fs::read_to_string(&page).unwrap();
     assert!(again.contains("media/rollout.mp4"));
     assert_eq!(missing_links(&page), Vec::<String>::new());
