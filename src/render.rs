@@ -246,15 +246,15 @@ impl Image {
                 for sy in y0..y1.max(y0 + 1) {
                     for sx in x0..x1.max(x0 + 1) {
                         let i = (sy * self.width + sx) * 3;
-                        for c in 0..3 {
-                            acc[c] += self.rgb[i + c] as u32;
+                        for (a, &v) in acc.iter_mut().zip(&self.rgb[i..i + 3]) {
+                            *a += v as u32;
                         }
                         n += 1;
                     }
                 }
                 let o = (y * width + x) * 3;
-                for c in 0..3 {
-                    out.rgb[o + c] = (acc[c] / n.max(1)) as u8;
+                for (px, a) in out.rgb[o..o + 3].iter_mut().zip(acc) {
+                    *px = (a / n.max(1)) as u8;
                 }
             }
         }

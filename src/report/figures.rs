@@ -413,10 +413,10 @@ fn regression(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<(f64, f64)>> {
     };
     let mut a = vec![vec![0.0; 2 * k]; k];
     let mut b = vec![0.0; k];
-    for i in 0..n {
+    for (i, &yi) in y.iter().enumerate() {
         let r = row(i);
         for p in 0..k {
-            b[p] += r[p] * y[i];
+            b[p] += r[p] * yi;
             for q in 0..k {
                 a[p][q] += r[p] * r[q];
             }
