@@ -45,7 +45,8 @@ pub fn episode(
     episode_on(&scene, kind, settings, seed, progress)
 }
 
-/// One episode on an already built scene.
+/// One episode on an already built scene. A MuJoCo error inside it (`mju_error`) makes the episode `failed` with
+/// MuJoCo's message; the simulations it left mid-step are dropped with the episode's engine.
 pub fn episode_on(
     scene: &Scene,
     kind: ControllerKind,
@@ -53,18 +54,21 @@ pub fn episode_on(
     seed: u64,
     progress: &mut dyn FnMut(usize),
 ) -> EpisodeResult {
-    let task = Task::new(scene, settings.reward.clone());
-    let engine = RolloutEngine::new(scene, &task, settings.threads);
-    let mut controller = make_controller(kind, settings, scene.model.nu());
-    run_episode(
-        scene,
-        &task,
-        &engine,
-        controller.as_mut(),
-        &settings.episode,
-        seed,
-        progress,
-    )
+    crate::sim::contain(|| {
+        let task = Task::new(scene, settings.reward.clone());
+        let engine = RolloutEngine::new(scene, &task, settings.threads);
+        let mut controller = make_controller(kind, settings, scene.model.nu());
+        run_episode(
+            scene,
+            &task,
+            &engine,
+            controller.as_mut(),
+            &settings.episode,
+            seed,
+            progress,
+        )
+    })
+    .unwrap_or_else(|e| EpisodeResult::failed(&scene.object.name, seed, e.to_string()))
 }
 
 /// The JSON document `dexco evaluate --out` writes.

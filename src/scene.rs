@@ -458,6 +458,9 @@ fn is_hand_body(m: &Model, mut b: usize, palm: usize) -> bool {
 pub enum SceneError {
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// MuJoCo raised an error while the scene was compiled or settled.
+    #[error("{0} (while the scene settled)")]
+    Mujoco(#[from] crate::sim::MujocoError),
     #[error("the {object} does not settle on the hand of this design ({problem})")]
     Unsettled { object: String, problem: String },
     #[error(
@@ -488,6 +491,16 @@ impl Scene {
         Scene::settle_into(model, design.clone(), object.clone())
     }
 
+    /// A compiled model settled into a scene (what [`Scene::build`] does after compiling): for models that are not
+    /// generated from a design, e.g. one with a different `<size memory>`.
+    pub fn from_model(
+        model: Model,
+        design: &Design,
+        object: &ObjectSpec,
+    ) -> Result<Scene, SceneError> {
+        Scene::settle_into(model, design.clone(), object.clone())
+    }
+
     /// The same scene with another design: the compiled model is copied and its arrays edited in place when the
     /// geometry is unchanged; otherwise the model is regenerated. The initial state is settled again.
     pub fn with_design(&self, design: &Design) -> Result<Scene, SceneError> {
@@ -495,13 +508,14 @@ impl Scene {
             return Scene::build(design, &self.object);
         }
         let mut model = self.model.duplicate();
-        apply_runtime(&mut model, &self.ids, design, &self.object);
+        crate::sim::contain(|| apply_runtime(&mut model, &self.ids, design, &self.object))?;
         Scene::settle_into(model, design.clone(), self.object.clone())
     }
 
     fn settle_into(model: Model, design: Design, object: ObjectSpec) -> Result<Scene, SceneError> {
         let ids = SceneIds::resolve(&model)?;
-        let home = settle(&model, &ids, &object)?;
+        // A MuJoCo error while settling leaves only the settling simulation mid-step; it is dropped inside.
+        let home = crate::sim::contain(|| settle(&model, &ids, &object))??;
         Ok(Scene {
             model,
             ids,

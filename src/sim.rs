@@ -5,6 +5,25 @@
 //! (errors are returned, not raised), state buffers are length-checked, ids are bounds-checked, and MuJoCo's
 //! warnings (which it raises when a simulation diverges, then silently resets the state) are read from the
 //! warning counters instead of being printed.
+//!
+//! **MuJoCo errors.** `mju_error` ends the process unless a user error handler is installed, and MuJoCo must not
+//! continue after an error (a handler that returns lets the step go on with a failed allocation). dexco's handler
+//! ([`on_mujoco_error`]) unwinds instead: it is an `extern "C-unwind"` function that raises a Rust panic carrying
+//! MuJoCo's message, and every MuJoCo call that can raise an error is declared `extern "C-unwind"` here (below),
+//! so the unwind crosses the FFI boundary under the ABI that permits it. [`contain`] catches it and returns the
+//! message as a [`MujocoError`]. Why this is sound:
+//! - the frames unwound between the handler and the call are MuJoCo's C frames: they carry unwind tables
+//!   (`.eh_frame`, which the x86-64 ABI requires and libmujoco ships) and no cleanups, so unwinding only pops them;
+//! - what those frames leave behind is the `mjData` of the failed call (its arena stack marked but not freed,
+//!   results half-computed). The `mjModel` is read-only in every call declared here except `mj_setConst`, whose
+//!   model is a private copy being built. [`contain`]'s callers drop everything the closure touched — the
+//!   evaluation's simulations, rollout engine and scene — so no half-done `mjData` is ever stepped again;
+//! - MuJoCo keeps no global state across `mju_error` that the unwind skips: errors raised again and again on the
+//!   same threads are each caught and later simulations are bit-identical to a fresh process's (test
+//!   `mujoco_errors_are_contained_and_leave_no_trace`).
+//!
+//! Calls through mujoco-rs (compiling, `mj_makeData`, `mj_copyModel`) are declared `extern "C"`; they raise
+//! errors only when memory runs out, and MuJoCo's compiler catches its own errors and returns them as text.
 
 use mujoco_rs::mujoco_c as ffi;
 use mujoco_rs::prelude::{MjData, MjModel};
@@ -66,14 +85,73 @@ impl ObjKind {
 /// the warning counters instead (see [`Sim::divergence`]), so the text is dropped.
 unsafe extern "C" fn silent_warning(_message: *const c_char) {}
 
+/// An error MuJoCo raised (`mju_error`) inside a [`contain`]ed call; the text is MuJoCo's message.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("MuJoCo error: {0}")]
+pub struct MujocoError(pub String);
+
+// MuJoCo's error hook with the ABI that lets it unwind. Declared here rather than taken from mujoco-rs, whose
+// declaration has the `"C"` function type (a handler of that type must not unwind).
+unsafe extern "C" {
+    #[link_name = "mju_user_error"]
+    static mut MJU_USER_ERROR: Option<unsafe extern "C-unwind" fn(*const c_char)>;
+}
+
+// The MuJoCo functions that can raise `mju_error` on a model or state they are given, declared with the ABI that
+// lets the error handler's unwind pass through them (mujoco-rs declares them `"C"`, under which it must not).
+unsafe extern "C-unwind" {
+    fn mj_step(m: *const ffi::mjModel, d: *mut ffi::mjData);
+    fn mj_forward(m: *const ffi::mjModel, d: *mut ffi::mjData);
+    fn mj_setConst(m: *mut ffi::mjModel, d: *mut ffi::mjData);
+    fn mj_resetData(m: *const ffi::mjModel, d: *mut ffi::mjData);
+    fn mj_resetDataKeyframe(m: *const ffi::mjModel, d: *mut ffi::mjData, key: i32);
+    fn mj_setState(m: *const ffi::mjModel, d: *mut ffi::mjData, state: *const f64, spec: i32);
+}
+
+/// MuJoCo's error handler: turns `mju_error` into an unwind that [`contain`] catches (see the module docs).
+/// `resume_unwind` does not run the panic hook, so nothing is printed.
+unsafe extern "C-unwind" fn on_mujoco_error(message: *const c_char) {
+    let text = if message.is_null() {
+        String::from("(no message)")
+    } else {
+        // SAFETY: MuJoCo passes a NUL-terminated message that lives for the duration of the call; it is copied.
+        unsafe { CStr::from_ptr(message) }
+            .to_string_lossy()
+            .trim()
+            .to_string()
+    };
+    std::panic::resume_unwind(Box::new(MujocoError(text)));
+}
+
 static QUIET: Once = Once::new();
 
-fn silence_warnings() {
+/// Installs dexco's MuJoCo hooks (once): silent warnings, unwinding errors. Every [`Model`] constructor calls it,
+/// so no MuJoCo call on a dexco model runs before it.
+fn install_hooks() {
     QUIET.call_once(|| {
-        // SAFETY: `mju_user_warning` is MuJoCo's global warning hook; it is written once, before any simulation
-        // runs (guarded by `Once`), and the function stored never unwinds or touches MuJoCo state.
-        unsafe { ffi::mju_user_warning = Some(silent_warning) };
+        // SAFETY: `mju_user_warning` and `mju_user_error` are MuJoCo's global hooks; they are written once, before
+        // any simulation runs (guarded by `Once`, which also orders the write before every later call). The warning
+        // hook never unwinds; the error hook unwinds under "C-unwind" (module docs).
+        unsafe {
+            ffi::mju_user_warning = Some(silent_warning);
+            MJU_USER_ERROR = Some(on_mujoco_error);
+        }
     });
+}
+
+/// Runs `f`, returning MuJoCo's message if MuJoCo raised an error inside it. The caller must drop whatever
+/// simulation the closure used (it is left mid-step); the model it ran is intact. Panics that are not MuJoCo
+/// errors (bugs) go on unwinding.
+pub fn contain<T>(f: impl FnOnce() -> T) -> Result<T, MujocoError> {
+    install_hooks();
+    // AssertUnwindSafe: after an error the caller drops every simulation the closure touched (see above).
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(v) => Ok(v),
+        Err(payload) => match payload.downcast::<MujocoError>() {
+            Ok(e) => Err(*e),
+            Err(other) => std::panic::resume_unwind(other),
+        },
+    }
 }
 
 /// A compiled MuJoCo model.
@@ -117,7 +195,7 @@ macro_rules! model_arrays {
 impl Model {
     /// Compiles a model from MJCF text. Errors (bad XML, bad values) come back as [`SimError::Compile`].
     pub fn from_xml(xml: &str) -> Result<Model, SimError> {
-        silence_warnings();
+        install_hooks();
         MjModel::from_xml_string(xml)
             .map(|raw| Model { raw })
             .map_err(|e| SimError::Compile(e.to_string()))
@@ -213,7 +291,7 @@ impl Model {
             if scratch.is_null() {
                 return;
             }
-            ffi::mj_setConst(m, scratch);
+            mj_setConst(m, scratch);
             ffi::mj_deleteData(scratch);
         }
     }
@@ -369,7 +447,7 @@ impl<'m> Sim<'m> {
     /// Resets to the default state.
     pub fn reset(&mut self) {
         // SAFETY: model and data are valid and belong together.
-        unsafe { ffi::mj_resetData(self.model.ffi(), self.data.ffi_mut()) };
+        unsafe { mj_resetData(self.model.ffi(), self.data.ffi_mut()) };
     }
 
     /// Resets to keyframe `key` (checked against the model's keyframe count).
@@ -382,14 +460,14 @@ impl<'m> Sim<'m> {
         }
         // SAFETY: model and data are valid and belong together; `key` is in range (checked above), so
         // mj_resetDataKeyframe does not raise mju_error.
-        unsafe { ffi::mj_resetDataKeyframe(self.model.ffi(), self.data.ffi_mut(), key as i32) };
+        unsafe { mj_resetDataKeyframe(self.model.ffi(), self.data.ffi_mut(), key as i32) };
         Ok(())
     }
 
     /// One physics step (`mj_step`).
     pub fn step(&mut self) {
         // SAFETY: model and data are valid and belong together.
-        unsafe { ffi::mj_step(self.model.ffi(), self.data.ffi_mut()) };
+        unsafe { mj_step(self.model.ffi(), self.data.ffi_mut()) };
     }
 
     /// `n` physics steps.
@@ -402,7 +480,7 @@ impl<'m> Sim<'m> {
     /// Computes positions, velocities, contacts and forces for the current state without stepping.
     pub fn forward(&mut self) {
         // SAFETY: model and data are valid and belong together.
-        unsafe { ffi::mj_forward(self.model.ffi(), self.data.ffi_mut()) };
+        unsafe { mj_forward(self.model.ffi(), self.data.ffi_mut()) };
     }
 
     /// Length of a saved state.
@@ -435,7 +513,7 @@ impl<'m> Sim<'m> {
         }
         // SAFETY: `buf` has exactly the number of values mj_setState reads for STATE_SPEC.
         unsafe {
-            ffi::mj_setState(
+            mj_setState(
                 self.model.ffi(),
                 self.data.ffi_mut(),
                 buf.as_ptr(),

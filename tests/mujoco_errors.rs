@@ -1,0 +1,88 @@
+//! MuJoCo's `mju_error` inside an evaluation becomes that evaluation's `failed` status with MuJoCo's message, and
+//! the process goes on (src/sim.rs, "MuJoCo errors").
+
+use dexco::config::{ControllerKind, Settings};
+use dexco::design::Design;
+use dexco::episode::Status;
+use dexco::scene::{ObjectSpec, Scene};
+use dexco::sim::{Model, Sim};
+
+/// The baseline cube scene's MJCF with MuJoCo's arena cut to `memory`: too small for the contacts' solver stack.
+fn small_memory_model(scene: &Scene, memory: &str) -> Model {
+    let xml = scene.to_xml().replacen(
+        "<compiler",
+        &format!("<size memory=\"{memory}\"/>\n  <compiler"),
+        1,
+    );
+    Model::from_xml(&xml).expect("the small-memory scene compiles")
+}
+
+fn short_settings() -> Settings {
+    let mut s = Settings::default();
+    for kv in [
+        "mppi.samples=6",
+        "mppi.horizon=8",
+        "episode.steps=5",
+        "threads=2",
+    ] {
+        s.set(kv).unwrap();
+    }
+    s
+}
+
+#[test]
+fn mujoco_errors_are_contained_and_leave_no_trace() {
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    let settings = short_settings();
+    let before =
+        dexco::evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    assert_eq!(before.status, Status::Ok, "{:?}", before.error);
+
+    // A raw step: the error comes back as MuJoCo's message instead of ending the process.
+    let small = small_memory_model(&scene, "20K");
+    let err = dexco::sim::contain(|| {
+        let mut sim = Sim::new(&small);
+        scene.reset_to_home(&mut sim);
+        sim.step_n(50);
+    })
+    .expect_err("a 20 KB arena cannot hold the contact solver's stack");
+    assert!(err.0.contains("mj_stackAlloc"), "{err}");
+
+    // Settling a scene on it: the build fails with the message, no panic.
+    let built = Scene::from_model(
+        small_memory_model(&scene, "20K"),
+        &Design::baseline(),
+        &ObjectSpec::cube(),
+    );
+    let e = built
+        .err()
+        .expect("the scene cannot settle in 20 KB")
+        .to_string();
+    assert!(
+        e.contains("MuJoCo error") && e.contains("mj_stackAlloc"),
+        "{e}"
+    );
+
+    // Whole episodes, on two rollout threads, again and again: each is `failed` with MuJoCo's message.
+    let mut broken = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    broken.model = small_memory_model(&scene, "20K");
+    for seed in 0..10 {
+        let r = dexco::evaluate::episode_on(
+            &broken,
+            ControllerKind::Mppi,
+            &settings,
+            seed,
+            &mut |_| {},
+        );
+        assert_eq!(r.status, Status::Failed);
+        let msg = r.error.unwrap_or_default();
+        assert!(msg.contains("mj_stackAlloc"), "{msg}");
+    }
+
+    // Nothing is left behind: the same episode as before the errors gives exactly the same result.
+    let after =
+        dexco::evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    assert_eq!(after.status, Status::Ok);
+    assert_eq!(before.return_, after.return_);
+    assert_eq!(before.rotation_z_rad, after.rotation_z_rad);
+}
