@@ -142,6 +142,9 @@ pub enum Command {
     },
 }
 
+/// The most episodes per object `evaluate` runs.
+pub const MAX_EPISODES: usize = 10_000;
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
@@ -180,8 +183,17 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             set,
             out,
         } => {
+            if !(1..=MAX_EPISODES).contains(&episodes) {
+                return Err(Failure::input(format!(
+                    "--episodes {episodes} is out of range [1, {MAX_EPISODES}]"
+                )));
+            }
             let design = load_design(design.as_deref(), &params, &preset.hand())?;
             let settings = load_settings(preset, &set)?;
+            if let Some(path) = &out {
+                // Found out before the episodes run, not after.
+                write_file(path, "")?;
+            }
             let objects = match (object, objects) {
                 (_, Some(set)) => crate::scene::object_set(&set).map_err(Failure::input)?,
                 (Some(name), None) => vec![ObjectSpec::named(&name).map_err(Failure::input)?],
@@ -192,7 +204,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 &design,
                 controller,
                 &objects,
-                (episodes.max(1), seed),
+                (episodes, seed),
                 &settings,
                 out.as_deref(),
             )
@@ -204,12 +216,11 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
         } => {
             let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
-            crate::pipeline::run(&cfg, &out).map_err(|e| match e {
-                crate::pipeline::PipelineError::Config(_) => Failure::input(e),
-                crate::pipeline::PipelineError::Store(crate::store::StoreError::Mismatch {
-                    ..
-                }) => Failure::input(e),
-                other => Failure::internal(other),
+            crate::pipeline::run(&cfg, &out).map_err(|e| match &e {
+                crate::pipeline::PipelineError::Config(_)
+                | crate::pipeline::PipelineError::OutDir(_) => Failure::input(e),
+                crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+                _ => Failure::internal(e),
             })
         }
         Command::Report { dir } => {
@@ -220,7 +231,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     dir.display()
                 )));
             }
-            let store = crate::store::Store::open(&dir).map_err(Failure::internal)?;
+            let store = crate::store::Store::open(&dir).map_err(|e| {
+                if e.is_input() {
+                    Failure::input(e)
+                } else {
+                    Failure::internal(e)
+                }
+            })?;
             let text = store
                 .config()
                 .map_err(Failure::internal)?
@@ -232,8 +249,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
         Command::Bench { repeats, set, dial } => {
+            if !(1..=1000).contains(&repeats) {
+                return Err(Failure::input(format!(
+                    "--repeats {repeats} is out of range [1, 1000]"
+                )));
+            }
             let settings = load_settings(Preset::Default, &set)?;
-            crate::bench::run(&settings, repeats.max(1), dial).map_err(Failure::internal)
+            crate::bench::run(&settings, repeats, dial).map_err(Failure::internal)
         }
     }
 }
@@ -244,6 +266,7 @@ pub fn load_settings(preset: Preset, set: &[String]) -> Result<Settings, Failure
     for s in set {
         settings.set(s).map_err(Failure::input)?;
     }
+    settings.check().map_err(Failure::input)?;
     Ok(settings)
 }
 

@@ -170,6 +170,7 @@ impl Settings {
             "mppi.interpolation" => {
                 self.mppi.interpolation = v.parse().map_err(|e: String| err(key, e))?
             }
+            "mppi.control_cost" => self.mppi.control_cost = real(key, v, 0.0, 1e6)?,
             "dial.samples" => self.dial.samples = int(key, v, 1, 1_000_000)?,
             "dial.horizon" => self.dial.horizon = int(key, v, 1, 2000)?,
             "dial.nodes" => self.dial.nodes = int(key, v, 1, 2000)?,
@@ -207,6 +208,145 @@ impl Settings {
     }
 }
 
+/// The accepted range of every numeric setting, by its `--set` key: what [`Settings::check`] and the codesign
+/// config's checks enforce on values from TOML, and what `--set` accepts (test
+/// `set_and_check_accept_the_same_values`). Integers and reals alike; NaN is never in range.
+pub const LIMITS: &[(&str, f64, f64)] = &[
+    ("mppi.samples", 1.0, 100_000.0),
+    ("mppi.horizon", 1.0, 2000.0),
+    ("mppi.iterations", 1.0, 100.0),
+    ("mppi.sigma", 1e-6, 2.0),
+    ("mppi.temperature", 1e-6, 1e6),
+    ("mppi.knots", 0.0, 2000.0),
+    ("mppi.control_cost", 0.0, 1e6),
+    ("dial.samples", 1.0, 1_000_000.0),
+    ("dial.horizon", 1.0, 2000.0),
+    ("dial.nodes", 1.0, 2000.0),
+    ("dial.iterations", 1.0, 1000.0),
+    ("dial.iterations_init", 1.0, 1000.0),
+    ("dial.temperature", 1e-6, 1e6),
+    ("dial.horizon_factor", 1e-6, 10.0),
+    ("dial.trajectory_factor", 1e-6, 10.0),
+    ("dial.sigma", 1e-6, 10.0),
+    ("episode.steps", 1.0, 1_000_000.0),
+    ("threads", 1.0, 256.0),
+    ("reward.w_center", -1e6, 1e6),
+    ("reward.w_ang", -1e6, 1e6),
+    ("reward.w_force", -1e6, 1e6),
+    ("reward.w_smooth", -1e6, 1e6),
+    ("reward.w_finger", -1e6, 1e6),
+    ("reward.w_contact", -1e6, 1e6),
+    ("reward.w_twist", -1e6, 1e6),
+    ("reward.w_goal", -1e6, 1e6),
+    ("reward.twist_cap", 0.0, f64::INFINITY),
+    ("reward.goal_max_lead", 0.0, f64::INFINITY),
+    ("reward.omega_target", -100.0, 100.0),
+    ("reward.finger_margin", 0.0, 1.0),
+    ("reward.drop_radius", 0.01, 10.0),
+];
+
+/// Checks named values against [`LIMITS`]: `group` is the key prefix in [`LIMITS`] (`mppi`), `at` the name the
+/// error gives (`mppi`, or `stage1.mppi` in a codesign config).
+fn check_fields(group: &str, at: &str, fields: &[(&str, f64)]) -> Result<(), SettingError> {
+    for &(field, v) in fields {
+        let limit = if group.is_empty() {
+            field.to_string()
+        } else {
+            format!("{group}.{field}")
+        };
+        let &(_, lo, hi) = LIMITS.iter().find(|(k, _, _)| *k == limit).unwrap_or(&(
+            "",
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        ));
+        if !(lo..=hi).contains(&v) {
+            let key = if at.is_empty() {
+                field.to_string()
+            } else {
+                format!("{at}.{field}")
+            };
+            return Err(err(&key, format!("{v} is out of range [{lo}, {hi}]")));
+        }
+    }
+    Ok(())
+}
+
+/// Checks MPPI settings read from a file; `at` names them in the error (`mppi`, `stage2.mppi`).
+pub fn check_mppi(m: &MppiConfig, at: &str) -> Result<(), SettingError> {
+    check_fields(
+        "mppi",
+        at,
+        &[
+            ("samples", m.samples as f64),
+            ("horizon", m.horizon as f64),
+            ("iterations", m.iterations as f64),
+            ("sigma", m.sigma),
+            ("temperature", m.temperature),
+            ("knots", m.knots as f64),
+            ("control_cost", m.control_cost),
+        ],
+    )
+}
+
+/// Checks DIAL-MPC settings read from a file.
+pub fn check_dial(d: &DialConfig, at: &str) -> Result<(), SettingError> {
+    check_fields(
+        "dial",
+        at,
+        &[
+            ("samples", d.samples as f64),
+            ("horizon", d.horizon as f64),
+            ("nodes", d.nodes as f64),
+            ("iterations", d.iterations as f64),
+            ("iterations_init", d.iterations_init as f64),
+            ("temperature", d.temperature),
+            ("horizon_factor", d.horizon_factor),
+            ("trajectory_factor", d.trajectory_factor),
+            ("sigma", d.sigma),
+        ],
+    )
+}
+
+/// Checks reward settings read from a file (every component of `omega_target`).
+pub fn check_reward(r: &TaskConfig, at: &str) -> Result<(), SettingError> {
+    check_fields(
+        "reward",
+        at,
+        &[
+            ("w_center", r.w_center),
+            ("w_ang", r.w_ang),
+            ("w_force", r.w_force),
+            ("w_smooth", r.w_smooth),
+            ("w_finger", r.w_finger),
+            ("w_contact", r.w_contact),
+            ("w_twist", r.w_twist),
+            ("w_goal", r.w_goal),
+            ("twist_cap", r.twist_cap),
+            ("goal_max_lead", r.goal_max_lead),
+            ("omega_target", r.omega_target[0]),
+            ("omega_target", r.omega_target[1]),
+            ("omega_target", r.omega_target[2]),
+            ("finger_margin", r.finger_margin),
+            ("drop_radius", r.drop_radius),
+        ],
+    )
+}
+
+impl Settings {
+    /// Checks every numeric setting against [`LIMITS`] (NaN and out-of-range infinities rejected), naming the key.
+    pub fn check(&self) -> Result<(), SettingError> {
+        check_mppi(&self.mppi, "mppi")?;
+        check_dial(&self.dial, "dial")?;
+        check_reward(&self.reward, "reward")?;
+        check_fields(
+            "episode",
+            "episode",
+            &[("steps", self.episode.steps as f64)],
+        )?;
+        check_fields("", "", &[("threads", self.threads as f64)])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -236,5 +376,65 @@ mod tests {
                 .contains("unknown key")
         );
         assert!(s.set("threads").is_err());
+        s.set("mppi.control_cost=0.5").unwrap();
+        assert_eq!(s.mppi.control_cost, 0.5);
+    }
+
+    /// `--set` and [`Settings::check`] agree on every key, at both ends of its range and just outside them, and
+    /// both reject NaN and (where the range is finite) infinity.
+    #[test]
+    fn set_and_check_accept_the_same_values() {
+        for &(key, lo, hi) in LIMITS {
+            let integer = Settings::default()
+                .set(&format!("{key}=0.5"))
+                .is_err_and(|e| e.problem.contains("whole number"));
+            let step = if integer {
+                1.0
+            } else {
+                1e-9f64.max(lo.abs() * 1e-6)
+            };
+            let mut probes = vec![lo, lo - step, f64::NAN, f64::NEG_INFINITY];
+            if hi.is_finite() {
+                let hstep = if integer {
+                    1.0
+                } else {
+                    1e-9f64.max(hi.abs() * 1e-6)
+                };
+                probes.extend([hi, hi + hstep, f64::INFINITY]);
+            } else {
+                probes.push(f64::INFINITY);
+            }
+            for v in probes {
+                if integer && (v < 0.0 || !v.is_finite()) {
+                    continue; // not representable in the integer field
+                }
+                let text = if integer {
+                    format!("{key}={}", v as u64)
+                } else {
+                    format!("{key}={v}")
+                };
+                let mut s = Settings::default();
+                let by_set = s.set(&text).is_ok();
+                let in_range = (lo..=hi).contains(&v);
+                assert_eq!(by_set, in_range, "--set {text}");
+                if by_set {
+                    assert!(
+                        s.check().is_ok(),
+                        "check rejects what --set {text} accepted"
+                    );
+                }
+            }
+        }
+        let mut s = Settings::default();
+        s.mppi.horizon = 0;
+        assert!(s.check().unwrap_err().to_string().contains("mppi.horizon"));
+        let mut s = Settings::default();
+        s.reward.w_goal = f64::NAN;
+        assert!(s.check().unwrap_err().to_string().contains("reward.w_goal"));
+        let mut s = Settings::default();
+        s.threads = 0;
+        assert!(s.check().unwrap_err().to_string().contains("'threads'"));
+        assert!(Settings::default().check().is_ok());
+        assert!(Preset::Paper.settings().check().is_ok());
     }
 }

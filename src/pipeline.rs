@@ -98,6 +98,9 @@ pub enum PipelineError {
     Store(#[from] crate::store::StoreError),
     #[error("{0}")]
     Io(String),
+    /// The run directory cannot be created (bad input: the user's path).
+    #[error("{0}")]
+    OutDir(String),
 }
 
 fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
@@ -221,12 +224,17 @@ impl CodesignConfig {
         let mut merged =
             toml::Table::try_from(&base).map_err(|e| PipelineError::Config(e.to_string()))?;
         merge(&mut merged, user);
-        let cfg: CodesignConfig =
-            toml::Value::Table(merged)
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    PipelineError::Config(format!("{}: {}", path.display(), e.message().trim()))
-                })?;
+        // serde_path_to_error names the key a wrong type or value sits at (`stage1.samples: invalid value …`).
+        let cfg: CodesignConfig = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e: serde_path_to_error::Error<toml::de::Error>| {
+                let at = e.path().to_string();
+                let problem = e.into_inner().message().trim().to_string();
+                PipelineError::Config(if at.is_empty() || at == "." {
+                    format!("{}: {problem}", path.display())
+                } else {
+                    format!("{}: '{at}': {problem}", path.display())
+                })
+            })?;
         cfg.check()
             .map_err(|e| PipelineError::Config(format!("{}: {e}", path.display())))?;
         Ok(cfg)
@@ -247,18 +255,46 @@ impl CodesignConfig {
         {
             ObjectSpec::named(o).map_err(|e| e.to_string())?;
         }
-        for (name, s) in [("stage1", &self.stage1), ("stage2", &self.stage2)] {
-            if s.samples == 0 || s.objects.is_empty() || s.seeds.is_empty() || s.steps == 0 {
-                return Err(format!(
-                    "{name}: samples, objects, seeds and steps must not be empty or zero"
-                ));
+        let count = |key: &str, v: usize, lo: usize, hi: usize| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("'{key}' = {v} is out of range [{lo}, {hi}]"))
             }
+        };
+        let nonempty = |key: &str, n: usize| {
+            if n == 0 {
+                Err(format!("'{key}' is empty"))
+            } else {
+                Ok(())
+            }
+        };
+        for (name, s) in [("stage1", &self.stage1), ("stage2", &self.stage2)] {
+            count(&format!("{name}.samples"), s.samples, 1, 100_000)?;
+            count(
+                &format!("{name}.random_starts"),
+                s.random_starts,
+                1,
+                100_000,
+            )?;
+            count(&format!("{name}.steps"), s.steps, 1, 1_000_000)?;
+            nonempty(&format!("{name}.objects"), s.objects.len())?;
+            nonempty(&format!("{name}.seeds"), s.seeds.len())?;
+            crate::config::check_mppi(&s.mppi, &format!("{name}.mppi"))
+                .map_err(|e| e.to_string())?;
         }
-        if self.threads == 0 || self.parallel_designs == 0 {
-            return Err("threads and parallel_designs must be at least 1".into());
-        }
+        nonempty("friction_objects", self.friction_objects.len())?;
+        nonempty("stage3.objects", self.stage3.objects.len())?;
+        nonempty("stage3.seeds", self.stage3.seeds.len())?;
+        count("stage3.steps", self.stage3.steps, 1, 1_000_000)?;
+        count("grid.points", self.grid.points, 0, 100)?;
+        count("threads", self.threads, 1, 256)?;
+        count("parallel_designs", self.parallel_designs, 1, 256)?;
+        crate::config::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
+        crate::config::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
+        crate::config::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
         if !(0.0..=10.0).contains(&self.delta) {
-            return Err(format!("delta = {} is out of range [0, 10]", self.delta));
+            return Err(format!("'delta' = {} is out of range [0, 10]", self.delta));
         }
         Ok(())
     }
@@ -499,7 +535,8 @@ fn bar(total: usize, stage: &str) -> indicatif::ProgressBar {
 /// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
 pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir)
-        .map_err(|e| PipelineError::Io(format!("cannot create {}: {e}", dir.display())))?;
+        .map_err(|e| PipelineError::OutDir(format!("cannot create {}: {e}", dir.display())))?;
+    let _lock = crate::store::DirLock::take(dir)?;
     let store = Store::open(dir)?;
     let toml_text = cfg.to_toml();
     store.pin_config(&toml_text)?;

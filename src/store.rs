@@ -20,6 +20,72 @@ pub enum StoreError {
     },
     #[error("run store {path}: {problem}")]
     Mismatch { path: String, problem: String },
+    /// The file is not a dexco run store: not SQLite, damaged, or another program's database.
+    #[error("{path} is not a dexco run store ({problem}); use another --out directory")]
+    NotAStore { path: String, problem: String },
+    /// Another process holds the run directory.
+    #[error(
+        "run directory {dir} is in use by another running codesign{holder}; wait for it or use another --out"
+    )]
+    InUse { dir: String, holder: String },
+    #[error("run directory {dir}: {problem}")]
+    Lock { dir: String, problem: String },
+}
+
+impl StoreError {
+    /// Whether the error is the user's to fix (a wrong directory), rather than a failure of the machine.
+    pub fn is_input(&self) -> bool {
+        !matches!(self, StoreError::Sqlite { .. } | StoreError::Lock { .. })
+    }
+}
+
+/// An exclusive hold on a run directory for as long as it lives: an advisory lock on `DIR/.lock`, which the
+/// operating system releases when the process ends in any way (`kill -9` included), so a killed run never leaves
+/// a stale lock. The file holds the holder's process id, for the message another process gives.
+pub struct DirLock {
+    _file: std::fs::File,
+}
+
+impl DirLock {
+    /// Takes the lock on `dir` (which must exist), or says which process holds it.
+    pub fn take(dir: &Path) -> Result<DirLock, StoreError> {
+        use std::io::{Read, Seek, Write};
+        let path = dir.join(".lock");
+        let d = dir.display().to_string();
+        let io = |e: std::io::Error| StoreError::Lock {
+            dir: d.clone(),
+            problem: format!("cannot use {}: {e}", path.display()),
+        };
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut pid = String::new();
+                let _ = file.read_to_string(&mut pid);
+                let pid = pid.trim();
+                return Err(StoreError::InUse {
+                    dir: d,
+                    holder: if pid.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (process {pid})")
+                    },
+                });
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
+        }
+        file.set_len(0).map_err(io)?;
+        file.rewind().map_err(io)?;
+        write!(file, "{}", std::process::id()).map_err(io)?;
+        file.flush().map_err(io)?;
+        Ok(DirLock { _file: file })
+    }
 }
 
 /// One evaluation as stored. `Default` is an empty row: a pending one sets what identifies it and leaves the
@@ -89,6 +155,30 @@ impl Store {
             source,
         };
         let conn = Connection::open(&path).map_err(wrap)?;
+        // A file that is not SQLite, a damaged one or another program's database is refused with one line before
+        // anything is written to it (SQLite reads the header at the first statement).
+        let not_a_store = |problem: String| StoreError::NotAStore {
+            path: p.clone(),
+            problem,
+        };
+        let tables: Vec<String> = conn
+            .prepare(
+                "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'",
+            )
+            .and_then(|mut st| st.query_map([], |r| r.get(0))?.collect())
+            .map_err(|e| not_a_store(e.to_string()))?;
+        let ours = ["meta", "evaluations"];
+        if let Some(other) = tables.iter().find(|t| !ours.contains(&t.as_str())) {
+            return Err(not_a_store(format!("it holds a table '{other}'")));
+        }
+        if !tables.is_empty() {
+            let check: String = conn
+                .query_row("PRAGMA quick_check", [], |r| r.get(0))
+                .map_err(|e| not_a_store(e.to_string()))?;
+            if check != "ok" {
+                return Err(not_a_store(format!("damaged: {check}")));
+            }
+        }
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(wrap)?;
         conn.pragma_update(None, "synchronous", "FULL")
