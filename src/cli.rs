@@ -96,10 +96,10 @@ pub enum Command {
         #[arg(long)]
         objects: Option<String>,
         /// Episodes per object.
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
         episodes: usize,
         /// Seed of the first episode.
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
         seed: u64,
         /// Controller and episode settings: `--set mppi.samples=40 --set episode.steps=500`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -131,7 +131,7 @@ pub enum Command {
     /// and controls, with 1 thread and with all cores, and the wall time per control step.
     Bench {
         /// Repetitions of each measurement (medians are reported).
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
         repeats: usize,
         /// Controller settings, as for `evaluate`.
         #[arg(long = "set", value_name = "KEY=VALUE")]

@@ -460,6 +460,8 @@ impl Design {
                     .join("; ");
                 file_err(format!("not valid TOML{at}: {what}"))
             })?;
+            // JSON has no NaN or infinity (they would arrive as null): check them here, by name, first.
+            nonfinite_toml("", &toml::Value::Table(t.clone()))?;
             serde_json::to_value(t).map_err(|e| file_err(e.to_string()))?
         };
         let mut flat = BTreeMap::new();
@@ -510,6 +512,25 @@ impl Design {
         let e = self.range_expand[joint];
         let pi = std::f64::consts::PI;
         (lo + e * (-pi - lo), hi + e * (pi - hi))
+    }
+}
+
+/// Rejects a NaN or infinite value in a TOML design with the range error of its parameter.
+fn nonfinite_toml(prefix: &str, v: &toml::Value) -> Result<(), DesignError> {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, child) in t {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                nonfinite_toml(&key, child)?;
+            }
+            Ok(())
+        }
+        toml::Value::Float(x) if !x.is_finite() => Param::parse(prefix)?.check(*x).map(|_| ()),
+        _ => Ok(()),
     }
 }
 

@@ -176,7 +176,14 @@ impl Store {
                 .query_row("PRAGMA quick_check", [], |r| r.get(0))
                 .map_err(|e| not_a_store(e.to_string()))?;
             if check != "ok" {
-                return Err(not_a_store(format!("damaged: {check}")));
+                let first = check
+                    .lines()
+                    .map(str::trim)
+                    .find(|l| !l.is_empty() && !l.starts_with("***"));
+                return Err(not_a_store(format!(
+                    "damaged: {}",
+                    first.unwrap_or("quick_check failed")
+                )));
             }
         }
         conn.pragma_update(None, "journal_mode", "WAL")

@@ -1,0 +1,392 @@
+//! Every command's inputs, bad: each gets one line naming the input and the problem, and exit code 2 — no panic,
+//! no backtrace, no run started and lost (issue 14, item 3). Plus: a run directory in use is refused.
+
+mod common;
+use common::dexco;
+use std::path::Path;
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// A run directory holding `runs.sqlite` made by `make`.
+fn run_dir(root: &Path, name: &str, make: impl FnOnce(&Path)) -> String {
+    let d = root.join(name);
+    std::fs::create_dir_all(&d).unwrap();
+    make(&d.join("runs.sqlite"));
+    d.to_str().unwrap().to_string()
+}
+
+#[test]
+fn every_bad_input_gets_one_line_and_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let out_xml = t.join("s.xml").to_str().unwrap().to_string();
+    let a_file = write(t, "plain_file", "not a directory\n");
+    let blocked = format!("{a_file}/sub/out");
+    let blocked_json = format!("{a_file}/e.json");
+    let design_nan = write(t, "nan.toml", "kp = nan\n");
+    let design_inf = write(t, "inf.toml", "tip_friction = inf\n");
+    let design_bad = write(t, "bad.toml", "kp = = 3\n");
+    let design_json = write(t, "bad.json", "{\"kp\": \"high\"}");
+    let design_unknown = write(t, "unknown.toml", "[range_expand]\nthj9 = 0.5\n");
+    let corrupt = run_dir(t, "corrupt", |p| {
+        std::fs::write(p, b"garbage, not SQLite").unwrap()
+    });
+    let foreign = run_dir(t, "foreign", |p| {
+        let c = rusqlite::Connection::open(p).unwrap();
+        c.execute_batch("CREATE TABLE photos (id INTEGER, path TEXT);")
+            .unwrap();
+    });
+    let truncated = run_dir(t, "truncated", |p| {
+        let c = rusqlite::Connection::open(p).unwrap();
+        c.execute_batch("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);")
+            .unwrap();
+        for i in 0..2000 {
+            c.execute(
+                "INSERT INTO meta VALUES (?1, ?2)",
+                (format!("k{i}"), "x".repeat(100)),
+            )
+            .unwrap();
+        }
+        drop(c);
+        let bytes = std::fs::read(p).unwrap();
+        // Keep the header page, wipe the rest: SQLite opens it and finds the b-tree damaged.
+        let mut damaged = bytes[..4096].to_vec();
+        damaged.extend(std::iter::repeat_n(0xA5u8, bytes.len() - 4096));
+        std::fs::write(p, damaged).unwrap();
+    });
+    let no_store = t.join("empty_dir");
+    std::fs::create_dir_all(&no_store).unwrap();
+    let no_store = no_store.to_str().unwrap().to_string();
+    let cfg = |name: &str, text: &str| write(t, name, text);
+    let configs: Vec<(String, &str)> = vec![
+        (
+            cfg("c1.toml", "[stage1]\nmppi = { horizon = 0 }\n"),
+            "stage1.mppi.horizon",
+        ),
+        (cfg("c2.toml", "[stage1]\nsamples = 0\n"), "stage1.samples"),
+        (
+            cfg("c3.toml", "[stage2]\nrandom_starts = 0\n"),
+            "stage2.random_starts",
+        ),
+        (cfg("c4.toml", "delta = nan\n"), "'delta' = NaN"),
+        (cfg("c5.toml", "[reward]\nw_goal = inf\n"), "reward.w_goal"),
+        (
+            cfg("c6.toml", "[reward]\nomega_target = [0.0, 0.0, nan]\n"),
+            "reward.omega_target",
+        ),
+        (
+            cfg("c7.toml", "[stage2]\nobjects = []\n"),
+            "'stage2.objects' is empty",
+        ),
+        (
+            cfg("c8.toml", "friction_objects = []\n"),
+            "'friction_objects' is empty",
+        ),
+        (
+            cfg("c9.toml", "[stage3]\nseeds = []\n"),
+            "'stage3.seeds' is empty",
+        ),
+        (cfg("c10.toml", "threads = 0\n"), "'threads' = 0"),
+        (
+            cfg("c11.toml", "parallel_designs = 1000\n"),
+            "'parallel_designs' = 1000",
+        ),
+        (
+            cfg("c12.toml", "[grid]\npoints = 1000\n"),
+            "'grid.points' = 1000",
+        ),
+        (
+            cfg("c13.toml", "[stage3.dial]\nsigma = 0.0\n"),
+            "stage3.dial.sigma",
+        ),
+        (
+            cfg("c14.toml", "[stage3]\nmppi = { temperature = -1.0 }\n"),
+            "stage3.mppi.temperature",
+        ),
+        (
+            cfg("c15.toml", "[stage1]\nsamples = -3\n"),
+            "'stage1.samples'",
+        ),
+        (
+            cfg("c16.toml", "[stage1]\nmppi = { samples = 1.5 }\n"),
+            "'stage1.mppi.samples'",
+        ),
+        (cfg("c17.toml", "[stage1]\nparams = [\"kpp\"]\n"), "kpp"),
+        (
+            cfg("c18.toml", "[stage1]\nobjects = [\"ball\"]\n"),
+            "unknown object 'ball'",
+        ),
+        (
+            cfg("c19.toml", "friction_objects = [\"cube:edge=0.5\"]\n"),
+            "edge = 0.5 m is out of range",
+        ),
+        (cfg("c20.toml", "bogus = 1\n"), "unknown field `bogus`"),
+        (cfg("c21.toml", "evaluator = \"fast\"\n"), "'evaluator'"),
+        (cfg("c22.toml", "delta = = 1\n"), "not valid TOML"),
+        (
+            cfg("c23.toml", "[stage1]\nsteps = 0\n"),
+            "'stage1.steps' = 0",
+        ),
+        (
+            cfg(
+                "c24.toml",
+                "[stage1]\nmppi = { interpolation = \"spline\" }\n",
+            ),
+            "'stage1.mppi.interpolation'",
+        ),
+    ];
+    let mut cases: Vec<(Vec<String>, &str)> = Vec::new();
+    let mut case = |args: &[&str], needle: &'static str| {
+        cases.push((args.iter().map(|s| s.to_string()).collect(), needle));
+    };
+    let o = out_xml.as_str();
+    // dexco (no subcommand), params
+    case(&["frobnicate"], "unrecognized subcommand 'frobnicate'");
+    case(&["params", "extra"], "unexpected argument 'extra'");
+    // scene
+    case(&["scene", "--object", "cube"], "--out");
+    case(
+        &["scene", "--out", o, "--param", "tip_fricton=0.5"],
+        "tip_fricton",
+    );
+    case(&["scene", "--out", o, "--param", "kp=900"], "out of range");
+    case(&["scene", "--out", o, "--param", "kp=nan"], "'kp' = NaN");
+    case(&["scene", "--out", o, "--param", "kp=-inf"], "'kp' = -inf");
+    case(&["scene", "--out", o, "--param", "kp"], "kp");
+    case(&["scene", "--out", o, "--param", "kp=fast"], "fast");
+    case(
+        &["scene", "--out", o, "--design", &design_nan],
+        "'kp' = NaN",
+    );
+    case(
+        &["scene", "--out", o, "--design", &design_inf],
+        "tip_friction",
+    );
+    case(
+        &["scene", "--out", o, "--design", &design_bad],
+        "not valid TOML",
+    );
+    case(&["scene", "--out", o, "--design", &design_json], "kp");
+    case(&["scene", "--out", o, "--design", &design_unknown], "thj9");
+    case(
+        &["scene", "--out", o, "--design", "/no/such/design.toml"],
+        "/no/such/design.toml",
+    );
+    case(
+        &["scene", "--out", o, "--object", "ball"],
+        "unknown object 'ball'",
+    );
+    case(&["scene", "--out", o, "--object", "set10:10"], "set10:10");
+    case(
+        &["scene", "--out", o, "--object", "cube:edge=0.5"],
+        "edge = 0.5 m is out of range [0.02, 0.1]",
+    );
+    case(
+        &["scene", "--out", o, "--object", "cube:radius=0.03"],
+        "unknown key 'radius' for a cube",
+    );
+    case(
+        &["scene", "--out", o, "--object", "cylinder:mass=0.01"],
+        "mass = 0.01 kg is out of range",
+    );
+    case(
+        &["scene", "--out", o, "--object", "prism:friction=2"],
+        "friction = 2 is out of range",
+    );
+    case(
+        &["scene", "--out", o, "--object", "prism:height=nan"],
+        "height = NaN",
+    );
+    case(
+        &["scene", "--out", o, "--object", "cube:edge=0.05,edge=0.06"],
+        "'edge' is given twice",
+    );
+    case(
+        &["scene", "--out", o, "--object", "cube:edge"],
+        "'edge' is not key=value",
+    );
+    case(
+        &["scene", "--out", o, "--object", "cube:edge=wide"],
+        "'wide' is not a number",
+    );
+    case(
+        &["scene", "--out", o, "--preset", "fast"],
+        "invalid value 'fast'",
+    );
+    case(&["scene", "--out", &blocked], "cannot create");
+    // evaluate (all rejected before any episode runs)
+    case(
+        &["evaluate", "--episodes", "0"],
+        "--episodes 0 is out of range",
+    );
+    case(&["evaluate", "--episodes", "-1"], "--episodes");
+    case(
+        &["evaluate", "--episodes", "100000"],
+        "--episodes 100000 is out of range",
+    );
+    case(&["evaluate", "--seed", "-1"], "--seed");
+    case(
+        &["evaluate", "--set", "mppi.horizon=0"],
+        "'mppi.horizon': 0 is out of range",
+    );
+    case(&["evaluate", "--set", "mppi.sigma=nan"], "'mppi.sigma'");
+    case(
+        &["evaluate", "--set", "reward.w_goal=inf"],
+        "'reward.w_goal'",
+    );
+    case(&["evaluate", "--set", "episode.steps=0"], "'episode.steps'");
+    case(&["evaluate", "--set", "threads=0"], "'threads'");
+    case(
+        &["evaluate", "--set", "dial.nodes=0", "--controller", "dial"],
+        "'dial.nodes'",
+    );
+    case(&["evaluate", "--set", "mppi.samplez=3"], "unknown key");
+    case(&["evaluate", "--set", "mppi.samples"], "expected key=value");
+    case(
+        &["evaluate", "--set", "mppi.interpolation=spline"],
+        "mppi.interpolation",
+    );
+    case(
+        &["evaluate", "--objects", "set11"],
+        "unknown object set 'set11'",
+    );
+    case(&["evaluate", "--objects", ""], "unknown object set ''");
+    case(&["evaluate", "--object", ""], "unknown object ''");
+    case(
+        &["evaluate", "--object", "cube", "--objects", "set10"],
+        "cannot be used with",
+    );
+    case(&["evaluate", "--controller", "pid"], "invalid value 'pid'");
+    case(&["evaluate", "--param", "mass_scale=0"], "mass_scale");
+    case(
+        &[
+            "evaluate",
+            "--out",
+            &blocked_json,
+            "--set",
+            "episode.steps=1",
+        ],
+        "cannot create",
+    );
+    // codesign
+    case(
+        &["codesign", "--preset", "slow", "--out", &blocked],
+        "preset 'slow'",
+    );
+    case(
+        &["codesign", "--config", "/no/such.toml", "--out", &blocked],
+        "/no/such.toml",
+    );
+    case(&["codesign", "--out", &blocked], "cannot create");
+    case(
+        &["codesign", "--out", &corrupt],
+        "is not a dexco run store (file is not a database)",
+    );
+    case(
+        &["codesign", "--out", &foreign],
+        "is not a dexco run store (it holds a table 'photos')",
+    );
+    case(
+        &["codesign", "--out", &truncated],
+        "is not a dexco run store",
+    );
+    case(&["codesign"], "--out");
+    // report
+    case(&["report", &no_store], "not a codesign run directory");
+    case(&["report", &corrupt], "is not a dexco run store");
+    case(&["report", &foreign], "is not a dexco run store");
+    case(&["report", "/no/such/dir"], "/no/such/dir");
+    // bench
+    case(&["bench", "--repeats", "0"], "--repeats 0 is out of range");
+    case(&["bench", "--set", "mppi.knots=-1"], "mppi.knots");
+    for (path, needle) in &configs {
+        cases.push((
+            [
+                "codesign",
+                "--config",
+                path.as_str(),
+                "--out",
+                blocked.as_str(),
+            ]
+            .map(String::from)
+            .to_vec(),
+            needle,
+        ));
+    }
+    let mut failures = Vec::new();
+    for (args, needle) in &cases {
+        let argv: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let (code, out, err) = dexco(&argv);
+        let one_line = err.trim().lines().count() == 1;
+        if code != 2 || !one_line || !err.contains(needle) || err.contains("panicked") {
+            failures.push(format!(
+                "{argv:?}: exit {code}, stderr {err:?}, stdout {out:?}"
+            ));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+    // The rejected stores are untouched: nothing was written into another program's database.
+    let c = rusqlite::Connection::open(Path::new(&foreign).join("runs.sqlite")).unwrap();
+    let n: i64 = c
+        .query_row(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(n, 1, "the foreign database gained tables");
+}
+
+#[test]
+fn a_run_directory_in_use_is_refused_naming_the_holder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let dir_s = dir.to_str().unwrap();
+    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_dexco"))
+        .args(["codesign", "--preset", "quick", "--out", dir_s])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let lock = dir.join(".lock");
+    let pid = first.id().to_string();
+    let began = std::time::Instant::now();
+    while std::fs::read_to_string(&lock).unwrap_or_default().trim() != pid {
+        assert!(
+            began.elapsed().as_secs() < 60,
+            "the first run never took the lock"
+        );
+        assert!(
+            first.try_wait().unwrap().is_none(),
+            "the first run ended early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let (code, _, err) = dexco(&["codesign", "--preset", "quick", "--out", dir_s]);
+    let still_running = first.try_wait().unwrap().is_none();
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(
+        still_running,
+        "the first run ended before the second was tried"
+    );
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("in use by another running codesign") && err.contains(&pid),
+        "{err}"
+    );
+    // Killed, the holder leaves no stale lock: the directory can be taken again.
+    let again = dexco::store::DirLock::take(&dir);
+    assert!(again.is_ok(), "the lock outlived its holder");
+}
