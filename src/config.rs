@@ -83,7 +83,7 @@ impl Default for Settings {
 
 /// A bad `key=value` setting.
 #[derive(Debug, thiserror::Error)]
-#[error("setting '{key}': {problem}")]
+#[error("setting '{}': {}", crate::design::printable(.key), crate::design::printable(.problem))]
 pub struct SettingError {
     pub key: String,
     pub problem: String,

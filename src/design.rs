@@ -254,10 +254,24 @@ fn edit_distance(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
+/// User text as an error message shows it: control characters (a newline in a quoted TOML key, say) escaped,
+/// so that every message stays one line.
+pub fn printable(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 /// Errors in a design or a design file.
 #[derive(Debug, thiserror::Error)]
 pub enum DesignError {
-    #[error("unknown design parameter '{name}'{}; `dexco params` lists them", hint.as_ref().map(|h| format!(" (did you mean '{h}'?)")).unwrap_or_default())]
+    #[error("unknown design parameter '{}'{}; `dexco params` lists them", printable(.name), hint.as_ref().map(|h| format!(" (did you mean '{h}'?)")).unwrap_or_default())]
     UnknownParameter { name: String, hint: Option<String> },
     #[error("design parameter '{name}' = {value} is out of range [{lo}, {hi}]")]
     OutOfRange {
@@ -266,9 +280,9 @@ pub enum DesignError {
         lo: f64,
         hi: f64,
     },
-    #[error("design parameter '{name}': {problem}")]
+    #[error("design parameter '{}': {}", printable(.name), printable(.problem))]
     BadValue { name: String, problem: String },
-    #[error("design file {path}: {problem}")]
+    #[error("design file {}: {}", printable(.path), printable(.problem))]
     File { path: String, problem: String },
 }
 

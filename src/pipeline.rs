@@ -92,7 +92,7 @@ pub struct CodesignConfig {
 /// Why a codesign run could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("config {0}")]
+    #[error("config {}", crate::design::printable(.0))]
     Config(String),
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
@@ -210,10 +210,22 @@ impl CodesignConfig {
 
     /// The preset with a user's TOML file merged over it (tables merge key by key; unknown keys are errors).
     pub fn load(preset: &str, file: Option<&Path>) -> Result<CodesignConfig, PipelineError> {
-        let base = CodesignConfig::preset(preset)?;
-        let Some(path) = file else { return Ok(base) };
+        let Some(path) = file else {
+            return CodesignConfig::preset(preset);
+        };
         let text = std::fs::read_to_string(path)
             .map_err(|e| PipelineError::Config(format!("{}: {e}", path.display())))?;
+        CodesignConfig::from_toml_over(preset, &text, &path.display().to_string())
+    }
+
+    /// The preset with TOML `text` merged over it; `source` names the text in errors (a file's path).
+    pub fn from_toml_over(
+        preset: &str,
+        text: &str,
+        source: &str,
+    ) -> Result<CodesignConfig, PipelineError> {
+        let base = CodesignConfig::preset(preset)?;
+        let path = std::path::Path::new(source);
         let user: toml::Table = text.parse().map_err(|e: toml::de::Error| {
             PipelineError::Config(format!(
                 "{}: not valid TOML: {}",

@@ -101,15 +101,15 @@ pub const OBJECT_SETS: [&str; 2] = ["set10", "heldout10"];
 #[derive(Debug, thiserror::Error)]
 pub enum ObjectError {
     #[error(
-        "unknown object '{0}': choose cube, cylinder, prism, or a member of a set such as set10:3 (sets: set10, heldout10)"
+        "unknown object '{}': choose cube, cylinder, prism, a custom SHAPE:key=value,... or a member of a set such as set10:3 (sets: set10, heldout10)", crate::design::printable(.0)
     )]
     Unknown(String),
     #[error(
-        "unknown object set '{0}': choose set10 (the search set) or heldout10 (held out for the final test)"
+        "unknown object set '{}': choose set10 (the search set) or heldout10 (held out for the final test)", crate::design::printable(.0)
     )]
     UnknownSet(String),
     /// A custom object spec (`cube:edge=0.055,mass=0.1`) with a bad entry.
-    #[error("object '{spec}': {problem}")]
+    #[error("object '{}': {}", crate::design::printable(.spec), crate::design::printable(.problem))]
     BadSpec { spec: String, problem: String },
 }
 
