@@ -10,9 +10,65 @@ use dexco::sim::{Model, ObjKind, Sim};
 use std::path::PathBuf;
 use std::process::Command;
 
+/// The reference model: `DEXCO_REFERENCE_DIR` (the folder holding `menagerie_wonik_allegro/`), else
+/// `../shared/reference` next to the repository, where the project's shared files sit.
 fn reference_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/reference/menagerie_wonik_allegro/right_hand.xml")
+    std::env::var_os("DEXCO_REFERENCE_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference"))
+        .join("menagerie_wonik_allegro/right_hand.xml")
+}
+
+/// Figures computed once from the reference model (tests/fixtures/reference_kinematics.json, provenance inside):
+/// fingertip capsule centres in the palm frame at three poses, and every joint's range, control range and kp.
+#[derive(serde::Deserialize, serde::Serialize)]
+struct ReferenceFigures {
+    provenance: serde_json::Value,
+    poses: Vec<[f64; 16]>,
+    fingertips: Vec<Vec<[f64; 3]>>,
+    joint_range: Vec<[f64; 2]>,
+    ctrl_range: Vec<[f64; 2]>,
+    kp: Vec<f64>,
+}
+
+fn fixture_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/reference_kinematics.json")
+}
+
+/// The three poses: zero, a bent grasp, and each joint near an end of its range.
+fn poses() -> Vec<[f64; 16]> {
+    let bent = [
+        0.3, 1.0, 0.8, 0.6, -0.2, 0.7, 1.2, 0.4, 0.1, 1.4, 0.3, 1.0, 1.0, 0.6, 0.9, 0.5,
+    ];
+    let ends = [
+        -0.45, 1.6, 1.7, 1.6, 0.45, -0.19, -0.16, -0.22, -0.45, 1.6, 1.7, 1.6, 0.28, 1.1, 1.6, 1.7,
+    ];
+    vec![[0.0; 16], bent, ends]
+}
+
+/// The reference's figures as the fixture stores them (joint and actuator values in JOINT_NAMES order).
+fn figures_of(m: &Model, provenance: serde_json::Value) -> ReferenceFigures {
+    let poses = poses();
+    let fingertips = poses.iter().map(|q| tips_in_palm_frame(m, q)).collect();
+    let (mut joint_range, mut ctrl_range, mut kp) = (vec![], vec![], vec![]);
+    for name in JOINT_NAMES {
+        let j = m.id(ObjKind::Joint, name).unwrap();
+        joint_range.push([m.jnt_range()[2 * j], m.jnt_range()[2 * j + 1]]);
+        let a = m.id(ObjKind::Actuator, &name.replace('j', "a")).unwrap();
+        ctrl_range.push([
+            m.actuator_ctrlrange()[2 * a],
+            m.actuator_ctrlrange()[2 * a + 1],
+        ]);
+        kp.push(m.actuator_gainprm()[10 * a]);
+    }
+    ReferenceFigures {
+        provenance,
+        poses,
+        fingertips,
+        joint_range,
+        ctrl_range,
+        kp,
+    }
 }
 
 /// The reference XML without its meshes (not shipped) and with the collision boxes given mass, so it compiles.
@@ -70,67 +126,81 @@ fn tips_in_palm_frame(m: &Model, q: &[f64; 16]) -> Vec<[f64; 3]> {
         .collect()
 }
 
+/// The generated hand against the reference's figures: always against the committed fixture, and, where the
+/// reference model itself is present, the fixture against the model (so a stale fixture fails too).
 #[test]
 fn generated_hand_matches_the_reference_kinematics_and_ranges() {
-    let Some(reference) = reference_model() else {
-        eprintln!(
-            "SKIPPED: {} not found; nothing to cross-check against",
-            reference_path().display()
-        );
-        return;
-    };
+    let fixture: ReferenceFigures =
+        serde_json::from_str(&std::fs::read_to_string(fixture_path()).unwrap()).unwrap();
+    assert_eq!(
+        fixture.poses,
+        poses(),
+        "the fixture was computed at other poses"
+    );
     let ours = Scene::build(&Design::baseline(), &ObjectSpec::cube())
         .unwrap()
         .model;
-    let bent = [
-        0.3, 1.0, 0.8, 0.6, -0.2, 0.7, 1.2, 0.4, 0.1, 1.4, 0.3, 1.0, 1.0, 0.6, 0.9, 0.5,
-    ];
-    for q in [[0.0; 16], bent] {
-        let (a, b) = (
-            tips_in_palm_frame(&ours, &q),
-            tips_in_palm_frame(&reference, &q),
-        );
-        for f in 0..4 {
-            let dev = ((a[f][0] - b[f][0]).powi(2)
-                + (a[f][1] - b[f][1]).powi(2)
-                + (a[f][2] - b[f][2]).powi(2))
-            .sqrt();
-            eprintln!(
-                "fingertip {} deviation {:.2e} m",
-                Finger::ALL[f].prefix(),
-                dev
-            );
-            assert!(
-                dev < 1e-3,
-                "fingertip {f} is {dev} m from the reference at {q:?}"
-            );
+    let mine = figures_of(&ours, serde_json::Value::Null);
+    let compare = |a: &ReferenceFigures, b: &ReferenceFigures, what: &str| {
+        for (p, (ta, tb)) in a.fingertips.iter().zip(&b.fingertips).enumerate() {
+            for f in 0..4 {
+                let dev = (0..3)
+                    .map(|k| (ta[f][k] - tb[f][k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                eprintln!(
+                    "{what}: pose {p} fingertip {} deviation {dev:.2e} m",
+                    Finger::ALL[f].prefix()
+                );
+                assert!(
+                    dev < 1e-9,
+                    "{what}: fingertip {f} is {dev} m off at pose {p}"
+                );
+            }
         }
+        assert_eq!(a.fingertips.len(), 3);
+        assert_eq!(a.joint_range, b.joint_range, "{what}: joint ranges");
+        assert_eq!(a.ctrl_range, b.ctrl_range, "{what}: control ranges");
+        assert_eq!(a.kp, b.kp, "{what}: kp");
+    };
+    compare(&mine, &fixture, "generated vs fixture");
+    // The fixture's poses move every fingertip (a pose that left them all at zero would check nothing).
+    for f in 0..4 {
+        assert_ne!(fixture.fingertips[0][f], fixture.fingertips[1][f]);
+        assert_ne!(fixture.fingertips[1][f], fixture.fingertips[2][f]);
     }
-    for name in JOINT_NAMES {
-        let (ja, jb) = (
-            ours.id(ObjKind::Joint, name).unwrap(),
-            reference.id(ObjKind::Joint, name).unwrap(),
-        );
-        assert_eq!(
-            ours.jnt_range()[2 * ja..2 * ja + 2],
-            reference.jnt_range()[2 * jb..2 * jb + 2],
-            "{name}"
-        );
-        let act = name.replace('j', "a");
-        let (aa, ab) = (
-            ours.id(ObjKind::Actuator, &act).unwrap(),
-            reference.id(ObjKind::Actuator, &act).unwrap(),
-        );
-        assert_eq!(
-            ours.actuator_ctrlrange()[2 * aa..2 * aa + 2],
-            reference.actuator_ctrlrange()[2 * ab..2 * ab + 2]
-        );
-        assert_eq!(
-            ours.actuator_gainprm()[10 * aa],
-            reference.actuator_gainprm()[10 * ab],
-            "kp of {act}"
-        );
+    match reference_model() {
+        Some(reference) => compare(
+            &figures_of(&reference, serde_json::Value::Null),
+            &fixture,
+            "reference model vs fixture",
+        ),
+        None => eprintln!(
+            "{} not found: checked against the fixture only",
+            reference_path().display()
+        ),
     }
+}
+
+/// Writes the fixture from the reference model: `DEXCO_REFERENCE_DIR=/path/to/reference cargo test --release
+/// --test foundation write_reference_fixture -- --ignored`, then fill in the file's sha256 in `provenance`.
+#[test]
+#[ignore]
+fn write_reference_fixture() {
+    let reference = reference_model().expect("the reference model is needed to write the fixture");
+    let provenance = serde_json::json!({
+        "source": "MuJoCo Menagerie wonik_allegro right_hand.xml (menagerie_wonik_allegro/right_hand.xml of the project's shared reference)",
+        "sha256": "FILL IN",
+        "how": "compiled by MuJoCo 3.17 without its meshes (reference_model() in tests/foundation.rs); fingertip capsule centres in the palm frame (m) by mj_forward at each pose; ranges and kp read from the compiled model",
+        "written_by": "cargo test --release --test foundation write_reference_fixture -- --ignored",
+    });
+    let figures = figures_of(&reference, provenance);
+    std::fs::create_dir_all(fixture_path().parent().unwrap()).unwrap();
+    std::fs::write(
+        fixture_path(),
+        serde_json::to_string_pretty(&figures).unwrap() + "\n",
+    )
+    .unwrap();
 }
 
 #[test]
@@ -251,8 +321,8 @@ fn runtime_parameters_land_in_the_compiled_arrays() {
     for (name, v) in [
         ("kp", 25.0),
         ("kv", 0.5),
-        ("joint_damping", 0.3),
-        ("armature", 0.003),
+        ("joint_damping", 0.7),
+        ("armature", 0.008),
         ("frictionloss", 0.1),
         ("mass_scale", 2.0),
         ("tip_friction", 0.7),
@@ -278,7 +348,31 @@ fn runtime_parameters_land_in_the_compiled_arrays() {
                 m.dof_armature()[dof],
                 m.dof_frictionloss()[dof]
             ),
-            (0.3, 0.003, 0.1)
+            (0.7, 0.008, 0.1)
+        );
+    }
+    // Every value set above is off the baseline, so the test fails if an edit is ignored.
+    let b = Design::baseline();
+    for p in Param::all() {
+        let edited = d.get(p) != b.get(p);
+        let listed = [
+            "kp",
+            "kv",
+            "joint_damping",
+            "armature",
+            "frictionloss",
+            "mass_scale",
+            "tip_friction",
+            "link_friction",
+            "tip_solref_timeconst",
+            "tip_solref_dampratio",
+            "tip_solimp",
+            "range_expand.thj2",
+        ]
+        .contains(&p.name().as_str());
+        assert_eq!(
+            edited, listed,
+            "{p}: set to its baseline value, or changed without being listed"
         );
     }
     for &b in &s.ids.finger_bodies {
@@ -322,7 +416,33 @@ fn editing_in_place_equals_regenerating() {
     d.tip_friction = 0.8;
     d.tip_solimp = 0.97;
     d.armature = 0.01;
+    d.joint_damping = 1.7;
+    d.frictionloss = 0.4;
+    d.link_friction = 0.3;
+    d.tip_solref_timeconst = 0.05;
+    d.tip_solref_dampratio = 0.6;
     d.range_expand[5] = 0.5;
+    // Every field edited here is off the baseline (else the comparison would pass with the edit ignored).
+    let changed = d.differences();
+    for name in [
+        "kp",
+        "kv",
+        "mass_scale",
+        "tip_friction",
+        "tip_solimp",
+        "armature",
+        "joint_damping",
+        "frictionloss",
+        "link_friction",
+        "tip_solref_timeconst",
+        "tip_solref_dampratio",
+        "range_expand.mfj1",
+    ] {
+        assert!(
+            changed.contains_key(name),
+            "{name} is at its baseline value"
+        );
+    }
     let edited = base.with_design(&d).unwrap();
     let fresh = compiled(&d);
     let (a, b) = (&edited.model, &fresh.model);
@@ -345,7 +465,37 @@ fn editing_in_place_equals_regenerating() {
     close(a.pair_friction(), b.pair_friction(), "pair_friction");
     close(a.pair_solimp(), b.pair_solimp(), "pair_solimp");
     close(a.geom_friction(), b.geom_friction(), "geom_friction");
+    close(a.dof_damping(), b.dof_damping(), "dof_damping");
+    close(
+        a.dof_frictionloss(),
+        b.dof_frictionloss(),
+        "dof_frictionloss",
+    );
+    close(a.pair_solref(), b.pair_solref(), "pair_solref");
+    close(a.geom_solref(), b.geom_solref(), "geom_solref");
+    close(a.geom_solimp(), b.geom_solimp(), "geom_solimp");
     close(&edited.home.qpos, &fresh.home.qpos, "home qpos");
+    // And the edit did change each of them from the model it was made from.
+    let o = &base.model;
+    for (what, x, y) in [
+        ("gainprm", a.actuator_gainprm(), o.actuator_gainprm()),
+        ("biasprm", a.actuator_biasprm(), o.actuator_biasprm()),
+        ("ctrlrange", a.actuator_ctrlrange(), o.actuator_ctrlrange()),
+        ("jnt_range", a.jnt_range(), o.jnt_range()),
+        ("body_mass", a.body_mass(), o.body_mass()),
+        ("armature", a.dof_armature(), o.dof_armature()),
+        ("dof_damping", a.dof_damping(), o.dof_damping()),
+        (
+            "dof_frictionloss",
+            a.dof_frictionloss(),
+            o.dof_frictionloss(),
+        ),
+        ("pair_friction", a.pair_friction(), o.pair_friction()),
+        ("pair_solref", a.pair_solref(), o.pair_solref()),
+        ("pair_solimp", a.pair_solimp(), o.pair_solimp()),
+    ] {
+        assert_ne!(x, y, "{what} was not edited");
+    }
 }
 
 /// Steps joint mfj1's target by 0.3 rad and returns the time (s) the joint takes to cover 90% of it.

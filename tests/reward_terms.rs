@@ -1,0 +1,130 @@
+//! The default evaluator's own reward terms, one at a time on hand-made observations: the yaw goal −w_goal·θ²,
+//! the twist cap, and the goal's maximum lead. Every headline result rests on them.
+
+use dexco::design::Design;
+use dexco::scene::{ObjectSpec, Scene};
+use dexco::task::{Observation, Task, TaskConfig};
+
+fn task(config: TaskConfig) -> (Task, Observation) {
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    let task = Task::new(&scene, config);
+    task.reset_goal();
+    let mut sim = scene.sim_at_home();
+    sim.forward();
+    let obs = task.observe(&sim);
+    (task, obs)
+}
+
+/// `q` turned by `angle` about world z.
+fn yawed(q: [f64; 4], angle: f64) -> [f64; 4] {
+    let (c, s) = ((angle / 2.0).cos(), (angle / 2.0).sin());
+    [
+        c * q[0] - s * q[3],
+        c * q[1] - s * q[2],
+        c * q[2] + s * q[1],
+        c * q[3] + s * q[0],
+    ]
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!((a - b).abs() < 1e-9, "{what}: {a} vs {b}");
+}
+
+#[test]
+fn yaw_goal_costs_w_goal_times_the_squared_angle_to_a_goal_turning_at_omega_target() {
+    let config = TaskConfig::default();
+    assert_eq!((config.w_goal, config.omega_target[2]), (200.0, 0.5));
+    let (task, home) = task(config);
+    let u = vec![0.0; 16];
+    let goal = |obs: &Observation| task.reward(obs, &u, &u).goal;
+    // At the start the goal is the start orientation.
+    let mut obs = Observation { time: 0.0, ..home };
+    close(goal(&obs), 0.0, "t = 0, at home");
+    // One second later the goal has turned 0.5 rad; an object that stayed put is 0.5 rad off: −200·0.25.
+    obs.time = 1.0;
+    close(task.goal_yaw(1.0), 0.5, "goal yaw after 1 s");
+    close(goal(&obs), -200.0 * 0.25, "t = 1, object at home");
+    // An object that turned with the goal pays nothing; one turned the wrong way pays for the whole angle.
+    obs.object_quat = yawed(home.object_quat, 0.5);
+    close(goal(&obs), 0.0, "t = 1, object turned 0.5 rad");
+    obs.object_quat = yawed(home.object_quat, -0.3);
+    close(
+        goal(&obs),
+        -200.0 * 0.8f64.powi(2),
+        "t = 1, object turned −0.3 rad",
+    );
+    // θ is the angle of the rotation between them (0..π), not the yaw difference unwrapped.
+    obs.time = 2.0 * std::f64::consts::PI; // the goal has turned π
+    obs.object_quat = home.object_quat;
+    close(
+        goal(&obs),
+        -200.0 * std::f64::consts::PI.powi(2),
+        "half a turn behind",
+    );
+    // With w_goal = 0 (the paper's reward) the term is absent.
+    let (paper, _) = self::task(TaskConfig::paper());
+    assert_eq!(paper.reward(&obs, &u, &u).goal, 0.0);
+    // The terms add up to the reward.
+    let terms = task.reward(&obs, &u, &u);
+    close(
+        terms.total(),
+        terms.center
+            + terms.ang
+            + terms.force
+            + terms.smooth
+            + terms.finger
+            + terms.contact
+            + terms.twist
+            + terms.goal,
+        "total",
+    );
+}
+
+#[test]
+fn twist_term_rewards_omega_z_only_up_to_the_cap() {
+    let (task, home) = task(TaskConfig::default());
+    assert_eq!(task.config.twist_cap, 2.0);
+    let u = vec![0.0; 16];
+    let twist = |wz: f64| {
+        let obs = Observation {
+            omega: [0.0, 0.0, wz],
+            ..home
+        };
+        task.reward(&obs, &u, &u).twist
+    };
+    close(twist(1.0), 50.0, "below the cap");
+    close(twist(2.0), 100.0, "at the cap");
+    close(twist(5.0), 100.0, "above the cap: no more");
+    close(twist(-3.0), -150.0, "turning the wrong way is not capped");
+    // Uncapped in the paper's reward.
+    let (paper, _) = self::task(TaskConfig::paper());
+    let obs = Observation {
+        omega: [0.0, 0.0, 5.0],
+        ..home
+    };
+    close(paper.reward(&obs, &u, &u).twist, 250.0, "paper: uncapped");
+}
+
+#[test]
+fn the_goal_never_leads_the_object_by_more_than_goal_max_lead() {
+    let (task, _) = task(TaskConfig::default());
+    assert_eq!(task.config.goal_max_lead, 0.5);
+    // The object turned 0.2 rad in 3 s while the clock's goal is at 1.5 rad: the goal waits at 0.2 + 0.5 ...
+    task.pace_goal(0.2, 3.0);
+    close(task.goal_yaw(3.0), 0.7, "held at the lead");
+    // ... and turns on at ω_target from there.
+    close(task.goal_yaw(4.0), 1.2, "one second later");
+    // An object within the lead does not move the goal.
+    task.pace_goal(0.9, 4.0);
+    close(task.goal_yaw(4.0), 1.2, "lead 0.3 < 0.5: unchanged");
+    // A new episode starts the goal again from the start.
+    task.reset_goal();
+    close(task.goal_yaw(1.0), 0.5, "after reset");
+    // With an infinite lead (the paper's reward) the goal only follows the clock.
+    let (free, _) = self::task(TaskConfig {
+        w_goal: 200.0,
+        ..TaskConfig::paper()
+    });
+    free.pace_goal(0.0, 3.0);
+    close(free.goal_yaw(3.0), 1.5, "no lead limit");
+}
