@@ -113,6 +113,7 @@ pub fn run_episode(
     let (mut terms, mut total, mut worst) = (RewardTerms::default(), 0.0, f64::INFINITY);
     let (mut rotation, mut contacts, mut steps) = (0.0, 0.0, 0);
     let mut status = Status::Ok;
+    let mut error = None;
     let mut dropped_at = None;
     for t in 0..config.steps {
         sim.save_state(&mut state);
@@ -121,8 +122,11 @@ pub fn run_episode(
         sim.step_n(engine.substeps());
         steps = t + 1;
         progress(t + 1);
-        if sim.divergence().is_some() {
+        if let Some(kind) = sim.divergence() {
             status = Status::Diverged;
+            error = Some(format!(
+                "the simulation diverged at control step {steps} ({kind:?})"
+            ));
             break;
         }
         let obs = task.observe(&sim);
@@ -162,7 +166,7 @@ pub fn run_episode(
         wall_s: started.elapsed().as_secs_f64(),
         terms,
         drop_fill,
-        error: None,
+        error,
     }
 }
 
