@@ -3,7 +3,25 @@
 use clap::Parser;
 
 fn main() {
-    let cli = dexco::cli::Cli::parse();
+    // Bad arguments get one line and exit code 2, like every other bad input; help and version print as usual.
+    let cli = match dexco::cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            // clap's message may span lines (a list of missing arguments, a tip, the usage): keep its own lines,
+            // up to the usage, on one.
+            let text = e.to_string();
+            let line = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+                .collect::<Vec<_>>()
+                .join(" ");
+            eprintln!("dexco: {line}");
+            std::process::exit(2);
+        }
+    };
     if let Err(failure) = dexco::cli::run(cli) {
         eprintln!("dexco: error: {}", failure.message);
         std::process::exit(failure.code);
