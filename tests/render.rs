@@ -233,3 +233,36 @@ fn without_ffmpeg_or_egl_render_says_what_to_install_and_exits_2() {
     assert!(stderr.contains("libegl1"), "{stderr}");
     assert!(!Path::new(out).join("rollout.mp4").exists());
 }
+
+#[test]
+fn bad_render_input_gets_one_line_and_exit_2_before_any_episode() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "").unwrap();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let cases: [(Vec<&str>, &str); 5] = [
+        (vec!["--object", "nosuch", "--out", out], "nosuch"),
+        (
+            vec!["--design", "/nonexistent/hand.toml", "--out", out],
+            "/nonexistent/hand.toml",
+        ),
+        (vec!["--steps", "0", "--out", out], "episode.steps"),
+        (
+            vec!["--set", "mppi.samples=-1", "--out", out],
+            "mppi.samples",
+        ),
+        (
+            vec!["--steps", "2", "--out", file.to_str().unwrap()],
+            "a_file",
+        ),
+    ];
+    for (args, names) in cases {
+        let mut all = vec!["render"];
+        all.extend(&args);
+        let (code, _, stderr) = dexco(&all);
+        assert_eq!(code, 2, "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.contains(names), "{args:?}: {stderr}");
+    }
+}
