@@ -1,13 +1,15 @@
 //! `dexco bench`: physics throughput of the rollout engine against a plain `mj_step` loop on the same scene and
-//! the same control sequences, with one thread and with all threads, and MPPI's wall time per control step.
-//! Measurements alternate and repeat; medians are reported, and ratios are taken within one run.
+//! the same control sequences, with one thread and with all threads; the planning model's (`plan.*`) physics
+//! steps per second next to the plain loop's and its cost for the same rollouts; MPPI's (and with `--dial`
+//! DIAL-MPC's) wall time per control step and per 10 s episode, planning on the world model and on the planning
+//! model. Measurements alternate and repeat; medians are reported, and ratios are taken within one run.
 
 use crate::config::Settings;
 use crate::control::Controller;
 use crate::control::mppi::Mppi;
 use crate::control::spline::Spline;
 use crate::design::Design;
-use crate::rollout::RolloutEngine;
+use crate::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene};
 use crate::sim::Sim;
 use crate::task::Task;
@@ -45,22 +47,23 @@ pub fn sample_sequences(scene: &Scene, settings: &Settings, count: usize, seed: 
     out
 }
 
-/// Plain loop: restore, set controls, step; nothing else. Returns physics steps per second.
+/// Plain loop on `model` (the scene's or a planning model): restore, set controls, step; nothing else. Returns
+/// physics steps per second.
 fn plain_loop(
-    scene: &Scene,
+    model: &crate::sim::Model,
     start: &[f64],
     seqs: &[f64],
     horizon: usize,
     threads: usize,
     substeps: usize,
 ) -> f64 {
-    let nu = scene.model.nu();
+    let nu = model.nu();
     let n = seqs.len() / (horizon * nu);
     let began = Instant::now();
     std::thread::scope(|s| {
         for w in 0..threads {
             s.spawn(move || {
-                let mut sim = Sim::new(&scene.model);
+                let mut sim = Sim::new(model);
                 for k in (w..n).step_by(threads) {
                     sim.restore_state(start).expect("same model");
                     for t in 0..horizon {
@@ -204,6 +207,8 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     let scene =
         Scene::build(&Design::baseline(), &ObjectSpec::cube()).map_err(|e| e.to_string())?;
     let task = Task::new(&scene, settings.reward.clone());
+    let world = PlanModel::new(&scene.model, &PlanConfig::world())?;
+    let plan = PlanModel::new(&scene.model, &settings.plan)?;
     let all = settings.threads.max(1);
     let h = settings.mppi.horizon;
     let seqs = sample_sequences(&scene, settings, BATCH, 7);
@@ -224,7 +229,7 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     // shared machine a ratio of two adjacent measurements is far steadier than a ratio of two medians.
     let mut rates = Rates::default();
     for r in 0..repeats {
-        let plain = |threads| plain_loop(&scene, &start, &seqs, h, threads, sub);
+        let plain = |threads| plain_loop(&scene.model, &start, &seqs, h, threads, sub);
         let engine = |e: &RolloutEngine| engine_rate(e, &start, &scene.home.ctrl, &seqs, h);
         let (p1, e1, pn, en) = if r % 2 == 0 {
             let p1 = plain(1);
@@ -241,89 +246,156 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
     }
     let pn = rates.print(all);
 
-    // Closed loop: MPPI control steps at the given settings.
+    plan_rates(&scene, &world, &plan, &start, &seqs, h, all, repeats, pn);
+    let plan_engine = RolloutEngine::with_plan(&scene, &plan, &task, all);
+    let engines = [("world model", &engine_n), ("planning model", &plan_engine)];
+
+    // Closed loop: MPPI control steps at the given settings, on each model in turn (order flipped every repeat).
     let steps = 10;
-    let mut per_step = Vec::new();
-    let mut rates = Vec::new();
+    let mut per_step = [Vec::new(), Vec::new()];
     for r in 0..repeats {
-        let mut mppi = Mppi::new(settings.mppi.clone(), scene.model.nu());
-        mppi.reset(&scene.home.ctrl, r as u64);
-        let mut sim = scene.sim_at_home();
-        let mut state = Vec::new();
-        let mut u_prev = scene.home.ctrl.clone();
-        let before = engine_n.physics_steps();
-        let began = Instant::now();
-        for _ in 0..steps {
-            sim.save_state(&mut state);
-            let u = mppi.act(&engine_n, &state, &u_prev);
-            sim.ctrl_mut().copy_from_slice(&u);
-            sim.step_n(sub);
-            u_prev = u;
+        for e in order(r) {
+            let mut mppi = Mppi::new(settings.mppi.clone(), scene.model.nu());
+            mppi.reset(&scene.home.ctrl, r as u64);
+            per_step[e].push(closed_loop(&scene, engines[e].1, &mut mppi, steps) / steps as f64);
         }
-        let wall = began.elapsed().as_secs_f64();
-        per_step.push(wall / steps as f64);
-        rates.push((engine_n.physics_steps() - before) as f64 / wall);
     }
-    let (step_s, rate) = (median(&mut per_step), median(&mut rates));
     let m = &settings.mppi;
-    println!(
-        "MPPI K={} H={} N={}: {:.1} ms per control step ({:.0} physics steps/s, {:.0}% of the plain loop above, which runs from the home state); a {}-step episode ≈ {:.1} s",
-        m.samples,
-        m.horizon,
-        m.iterations,
-        step_s * 1e3,
-        rate,
-        100.0 * rate / pn,
-        settings.episode.steps,
-        step_s * settings.episode.steps as f64
+    print_steps(
+        &format!("MPPI K={} H={} N={}", m.samples, m.horizon, m.iterations),
+        &engines,
+        &mut per_step,
+        0.0,
     );
     if dial {
-        dial_steps(&scene, &engine_n, settings, repeats, pn);
+        // Every timed step runs Ndiffuse iterations (the first step's extra ones are added to the episode figure).
+        let mut d = settings.dial.clone();
+        let extra =
+            d.iterations_init.saturating_sub(d.iterations) as f64 / d.iterations.max(1) as f64;
+        d.iterations_init = d.iterations;
+        let mut per_step = [Vec::new(), Vec::new()];
+        for r in 0..repeats {
+            for e in order(r) {
+                let mut dial = crate::control::dial::Dial::new(d.clone(), scene.model.nu());
+                dial.reset(&scene.home.ctrl, r as u64);
+                per_step[e].push(closed_loop(&scene, engines[e].1, &mut dial, 1));
+            }
+        }
+        print_steps(
+            &format!(
+                "DIAL-MPC N={} Hsample={} Hnode={} Ndiffuse={}",
+                d.samples, d.horizon, d.nodes, d.iterations
+            ),
+            &engines,
+            &mut per_step,
+            extra,
+        );
+        println!(
+            "peak resident memory {} MB",
+            peak_rss_mb()
+                .map(|m| format!("{m:.0}"))
+                .unwrap_or_else(|| "?".into())
+        );
     }
     Ok(())
 }
 
-/// Times DIAL-MPC control steps after the first (which runs `iterations_init` iterations), and peak memory.
-fn dial_steps(
+/// Which of the two models goes first in repeat `r`.
+fn order(r: usize) -> [usize; 2] {
+    if r.is_multiple_of(2) { [0, 1] } else { [1, 0] }
+}
+
+/// Runs `steps` closed-loop control steps from the home state (the world stepping at its own time step);
+/// returns the wall time.
+fn closed_loop(
     scene: &Scene,
     engine: &RolloutEngine,
-    settings: &Settings,
-    repeats: usize,
-    plain_rate: f64,
-) {
-    let mut dial = crate::control::dial::Dial::new(settings.dial.clone(), scene.model.nu());
-    dial.reset(&scene.home.ctrl, 0);
+    controller: &mut dyn Controller,
+    steps: usize,
+) -> f64 {
     let mut sim = scene.sim_at_home();
     let mut state = Vec::new();
     let mut u_prev = scene.home.ctrl.clone();
-    let (mut walls, mut rates) = (Vec::new(), Vec::new());
-    for step in 0..=repeats {
+    let sub = crate::rollout::substeps_for(scene.model.timestep());
+    let began = Instant::now();
+    for _ in 0..steps {
         sim.save_state(&mut state);
-        let before = engine.physics_steps();
-        let began = Instant::now();
-        let u = dial.act(engine, &state, &u_prev);
-        let wall = began.elapsed().as_secs_f64();
-        if step > 0 {
-            walls.push(wall);
-            rates.push((engine.physics_steps() - before) as f64 / wall);
-        }
+        let u = controller.act(engine, &state, &u_prev);
         sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(engine.substeps());
+        sim.step_n(sub);
         u_prev = u;
     }
-    let d = &settings.dial;
+    began.elapsed().as_secs_f64()
+}
+
+/// Prints a controller's wall time per control step on both models, their ratio (median of the per-repeat
+/// ratios) and the wall time of a 10 s (500-step) episode; `extra_steps` is what the first step adds, in steps.
+fn print_steps(
+    name: &str,
+    engines: &[(&str, &RolloutEngine); 2],
+    per_step: &mut [Vec<f64>; 2],
+    extra_steps: f64,
+) {
+    let ratio = Rates::ratio(&per_step[1], &per_step[0]);
+    let steps = 500.0 + extra_steps;
+    for (e, (label, engine)) in engines.iter().enumerate() {
+        let t = median(&mut per_step[e]);
+        println!(
+            "{name} on the {label} ({} physics steps per control step): {:.1} ms per control step (median of {}); a 10 s episode ≈ {:.0} s",
+            engine.substeps(),
+            t * 1e3,
+            per_step[e].len(),
+            t * steps
+        );
+    }
     println!(
-        "DIAL-MPC N={} Hsample={} Hnode={} Ndiffuse={}: {:.2} s per control step (median of {repeats}; {:.0} physics steps/s, {:.0}% of the plain loop); peak resident memory {} MB",
-        d.samples,
-        d.horizon,
-        d.nodes,
-        d.iterations,
-        median(&mut walls),
-        median(&mut rates),
-        100.0 * median(&mut rates) / plain_rate,
-        peak_rss_mb()
-            .map(|m| format!("{m:.0}"))
-            .unwrap_or_else(|| "?".into())
+        "{name}: planning model / world model wall time per control step {:.2}× ({:.2}–{:.2}×, per-repeat ratios)",
+        ratio.0, ratio.1, ratio.2
+    );
+}
+
+/// The planning model against the world model in plain loops over the same sequences at all threads: physics
+/// steps per second, and the wall time of the whole batch (the cost of the same rollouts).
+#[allow(clippy::too_many_arguments)]
+fn plan_rates(
+    scene: &Scene,
+    world: &PlanModel,
+    plan: &PlanModel,
+    start: &[f64],
+    seqs: &[f64],
+    h: usize,
+    all: usize,
+    repeats: usize,
+    plain_rate: f64,
+) {
+    let (mut w, mut p, mut cost) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..repeats {
+        let mut rate = [0.0; 2];
+        for e in order(r) {
+            let m = if e == 0 { world } else { plan };
+            rate[e] = plain_loop(&m.model, start, seqs, h, all, m.substeps);
+        }
+        w.push(rate[0]);
+        p.push(rate[1]);
+        // Wall time of the batch ∝ physics steps / rate.
+        cost.push((plan.substeps as f64 / rate[1]) / (world.substeps as f64 / rate[0]));
+    }
+    let c = &plan.config;
+    let range = Rates::ratio(&cost, &vec![1.0; cost.len()]);
+    println!(
+        "planning model dt={} s ({} steps per control step), solver iterations {}, line search {}: plain loop {:.0} physics steps/s at {all} threads, next to the world model's {:.0} (dt {} s; {:.0} above); the same {} rollouts take {:.2}× the world model's wall time ({:.2}–{:.2}×)",
+        c.dt,
+        plan.substeps,
+        c.iterations,
+        c.ls_iterations,
+        median(&mut p),
+        median(&mut w),
+        world.config.dt,
+        plain_rate,
+        seqs.len() / (h * scene.model.nu()),
+        range.0,
+        range.1,
+        range.2
     );
 }
 

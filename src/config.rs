@@ -3,6 +3,7 @@
 use crate::control::dial::DialConfig;
 use crate::control::mppi::MppiConfig;
 use crate::episode::EpisodeConfig;
+use crate::rollout::PlanConfig;
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 
@@ -63,6 +64,8 @@ pub struct Settings {
     pub dial: DialConfig,
     pub episode: EpisodeConfig,
     pub reward: TaskConfig,
+    /// The planning model the controllers' rollouts simulate.
+    pub plan: PlanConfig,
     /// Worker threads for rollouts (default: all cores).
     pub threads: usize,
 }
@@ -74,6 +77,7 @@ impl Default for Settings {
             dial: DialConfig::default(),
             episode: EpisodeConfig::default(),
             reward: TaskConfig::default(),
+            plan: PlanConfig::default(),
             threads: std::thread::available_parallelism()
                 .map(|n| n.get())
                 .unwrap_or(1),
@@ -136,6 +140,9 @@ pub const SETTING_KEYS: &[&str] = &[
     "dial.trajectory_factor",
     "dial.sigma",
     "episode.steps",
+    "plan.dt",
+    "plan.iterations",
+    "plan.ls_iterations",
     "threads",
     "reward.w_center",
     "reward.w_ang",
@@ -180,6 +187,22 @@ impl Settings {
             "dial.trajectory_factor" => self.dial.trajectory_factor = real(key, v, 1e-6, 10.0)?,
             "dial.sigma" => self.dial.sigma = real(key, v, 1e-6, 10.0)?,
             "episode.steps" => self.episode.steps = int(key, v, 1, 1_000_000)?,
+            "plan.dt" => {
+                let dt = real(key, v, 0.0005, crate::rollout::CONTROL_DT)?;
+                let n = crate::rollout::CONTROL_DT / dt;
+                if (n - n.round()).abs() > 1e-6 {
+                    return Err(err(
+                        key,
+                        format!(
+                            "{v} s does not divide the control period {} s into whole steps (try 0.01 or 0.005)",
+                            crate::rollout::CONTROL_DT
+                        ),
+                    ));
+                }
+                self.plan.dt = dt
+            }
+            "plan.iterations" => self.plan.iterations = int(key, v, 1, 1000)?,
+            "plan.ls_iterations" => self.plan.ls_iterations = int(key, v, 1, 1000)?,
             "threads" => self.threads = int(key, v, 1, 256)?,
             "reward.w_center" => self.reward.w_center = weight(v)?,
             "reward.w_ang" => self.reward.w_ang = weight(v)?,
@@ -236,5 +259,27 @@ mod tests {
                 .contains("unknown key")
         );
         assert!(s.set("threads").is_err());
+    }
+
+    #[test]
+    fn plan_time_step_must_divide_the_control_period() {
+        let mut s = Settings::default();
+        s.set("plan.dt=0.01").unwrap();
+        s.set("plan.iterations=4").unwrap();
+        assert_eq!((s.plan.dt, s.plan.iterations), (0.01, 4));
+        for bad in [
+            "plan.dt=0.007",
+            "plan.dt=0.03",
+            "plan.dt=0",
+            "plan.dt=nan",
+            "plan.iterations=0",
+        ] {
+            let e = s.set(bad).unwrap_err().to_string();
+            assert!(e.contains(bad.split('=').next().unwrap()), "{bad}: {e}");
+        }
+        assert_eq!(
+            s.plan.dt, 0.01,
+            "a refused value leaves the setting as it was"
+        );
     }
 }

@@ -56,7 +56,7 @@ pub struct EpisodeResult {
     pub mean_contacts: f64,
     /// Control steps that ran.
     pub steps: usize,
-    /// Physics steps of the episode and of every rollout the controller ran.
+    /// Physics steps of the episode and of every rollout the controller ran (rollout steps on the planning model).
     pub sim_steps: u64,
     pub wall_s: f64,
     /// Each reward term summed over the steps that ran.
@@ -105,7 +105,9 @@ pub fn run_episode(
     let started = Instant::now();
     let physics_before = engine.physics_steps();
     let mut sim = scene.sim_at_home();
-    let dt = scene.model.timestep() * engine.substeps() as f64;
+    // The world steps at its own time step whatever model the controller plans on.
+    let world_substeps = crate::rollout::substeps_for(scene.model.timestep());
+    let dt = scene.model.timestep() * world_substeps as f64;
     controller.reset(&scene.home.ctrl, seed);
     task.reset_goal();
     let mut u_prev = scene.home.ctrl.clone();
@@ -118,7 +120,7 @@ pub fn run_episode(
         sim.save_state(&mut state);
         let u = controller.act(engine, &state, &u_prev);
         sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(engine.substeps());
+        sim.step_n(world_substeps);
         steps = t + 1;
         progress(t + 1);
         if sim.divergence().is_some() {
@@ -158,7 +160,7 @@ pub fn run_episode(
         time_to_drop_s: dropped_at,
         mean_contacts: contacts / steps.max(1) as f64,
         steps,
-        sim_steps: (steps * engine.substeps()) as u64 + engine.physics_steps() - physics_before,
+        sim_steps: (steps * world_substeps) as u64 + engine.physics_steps() - physics_before,
         wall_s: started.elapsed().as_secs_f64(),
         terms,
         drop_fill,

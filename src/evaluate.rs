@@ -7,7 +7,7 @@ use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
 use crate::design::Design;
 use crate::episode::{EpisodeResult, Summary, run_episode};
-use crate::rollout::RolloutEngine;
+use crate::rollout::{PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene};
 use crate::task::Task;
 
@@ -54,7 +54,12 @@ pub fn episode_on(
     progress: &mut dyn FnMut(usize),
 ) -> EpisodeResult {
     let task = Task::new(scene, settings.reward.clone());
-    let engine = RolloutEngine::new(scene, &task, settings.threads);
+    // The planning model is copied from this scene's model, so a design's in-place edits are in both.
+    let plan = match PlanModel::new(&scene.model, &settings.plan) {
+        Ok(p) => p,
+        Err(e) => return EpisodeResult::failed(&scene.object.name, seed, e),
+    };
+    let engine = RolloutEngine::with_plan(scene, &plan, &task, settings.threads);
     let mut controller = make_controller(kind, settings, scene.model.nu());
     run_episode(
         scene,
@@ -87,6 +92,7 @@ pub fn report_json(
         "design_changes": design.differences(),
         "controller": { "name": format!("{kind:?}").to_lowercase(), "settings": controller_settings },
         "episode": settings.episode,
+        "plan": settings.plan,
         "reward": settings.reward,
         "threads": settings.threads,
         "episodes": results,

@@ -1,12 +1,15 @@
 //! The rollout engine: many candidate control sequences simulated in parallel from one state.
 //!
-//! One read-only [`Model`](crate::sim::Model) is shared by every worker; each worker thread owns one
-//! [`Sim`] for its whole life (never one per sample). Every rollout starts with [`Sim::restore_state`], which
+//! One read-only [`Model`] is shared by every worker; each worker thread owns one [`Sim`] for its whole life (never
+//! one per sample). That model is the scene's own (the world the episode is scored in) or a [`PlanModel`]: a copy
+//! of it with coarser physics options, as judo and hydrax plan on coarser models than they simulate. Both have
+//! the same bodies and joints, so a state saved in the world restores into the planning model. Every rollout starts with [`Sim::restore_state`], which
 //! also restores the solver warm start, so a rollout's result depends only on its start state and controls:
 //! results are identical whatever the thread count or the order the samples run in.
 
 use crate::scene::Scene;
-use crate::sim::Sim;
+use crate::sim::{Model, Sim};
+use serde::{Deserialize, Serialize};
 
 /// What a rollout scores: a reward per control step, and whether the rollout must end there (a drop).
 pub trait Objective: Sync {
@@ -19,6 +22,75 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 /// Physics steps per control step (0.02 s control at 0.005 s physics, zero-order hold).
 pub const DEFAULT_SUBSTEPS: usize = 4;
+
+/// The control period (s): each control is held this long, whatever model simulates it.
+pub const CONTROL_DT: f64 = 0.02;
+
+/// Physics steps per control step for a model with time step `dt`.
+pub fn substeps_for(dt: f64) -> usize {
+    ((CONTROL_DT / dt).round() as usize).max(1)
+}
+
+/// The planning model's physics options (`plan.*` keys): what the controllers' rollouts simulate. The world the
+/// episode is scored in keeps the scene's own options (dt 0.005 s).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlanConfig {
+    /// Physics time step of the rollouts (s); [`CONTROL_DT`] must be a whole number of them.
+    pub dt: f64,
+    /// Constraint solver iterations (MuJoCo's `opt.iterations`; the world uses MuJoCo's default 100).
+    pub iterations: usize,
+    /// Solver line-search iterations (`opt.ls_iterations`; the world uses 50).
+    pub ls_iterations: usize,
+}
+
+impl PlanConfig {
+    /// The world's own options: planning on this is planning on the world model.
+    pub fn world() -> PlanConfig {
+        PlanConfig {
+            dt: crate::scene::PHYSICS_DT,
+            iterations: 100,
+            ls_iterations: 50,
+        }
+    }
+}
+
+impl Default for PlanConfig {
+    fn default() -> Self {
+        PlanConfig::world()
+    }
+}
+
+/// The model the rollouts simulate: the world model with the [`PlanConfig`]'s options.
+pub struct PlanModel {
+    pub model: Model,
+    /// Physics steps per control step on this model.
+    pub substeps: usize,
+    pub config: PlanConfig,
+}
+
+impl PlanModel {
+    /// A copy of `world` (design edits included: it is copied after them) with the planning options.
+    pub fn new(world: &Model, config: &PlanConfig) -> Result<PlanModel, String> {
+        let substeps = CONTROL_DT / config.dt;
+        if !(substeps.is_finite()
+            && substeps >= 0.999
+            && (substeps - substeps.round()).abs() < 1e-6)
+        {
+            return Err(format!(
+                "plan.dt {} s must divide the control period {CONTROL_DT} s into whole steps",
+                config.dt
+            ));
+        }
+        let mut model = world.duplicate();
+        model.set_options(config.dt, config.iterations, config.ls_iterations)?;
+        Ok(PlanModel {
+            model,
+            substeps: substeps_for(config.dt),
+            config: config.clone(),
+        })
+    }
+}
 
 /// Total reward given to a rollout that diverged: far below anything a real rollout scores.
 pub const DIVERGED_RETURN: f64 = -1.0e9;
@@ -40,13 +112,40 @@ pub struct RolloutEngine<'s> {
     task: &'s dyn Objective,
     pool: rayon::ThreadPool,
     sims: Vec<Mutex<Sim<'s>>>,
+    /// Physics steps per control step on the model the rollouts run on.
     substeps: usize,
     physics_steps: AtomicU64,
 }
 
 impl<'s> RolloutEngine<'s> {
-    /// An engine with `threads` workers (at least 1), each with its own simulation.
+    /// An engine with `threads` workers (at least 1), each with its own simulation of the world model.
     pub fn new(scene: &'s Scene, task: &'s dyn Objective, threads: usize) -> RolloutEngine<'s> {
+        Self::on_model(
+            scene,
+            &scene.model,
+            substeps_for(scene.model.timestep()),
+            task,
+            threads,
+        )
+    }
+
+    /// An engine whose rollouts simulate `plan` (made from this scene's model) instead of the world model.
+    pub fn with_plan(
+        scene: &'s Scene,
+        plan: &'s PlanModel,
+        task: &'s dyn Objective,
+        threads: usize,
+    ) -> RolloutEngine<'s> {
+        Self::on_model(scene, &plan.model, plan.substeps, task, threads)
+    }
+
+    fn on_model(
+        scene: &'s Scene,
+        model: &'s Model,
+        substeps: usize,
+        task: &'s dyn Objective,
+        threads: usize,
+    ) -> RolloutEngine<'s> {
         let threads = threads.max(1);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -54,14 +153,18 @@ impl<'s> RolloutEngine<'s> {
             .build()
             .expect("the rollout thread pool starts");
         let sims = (0..threads)
-            .map(|_| Mutex::new(scene.sim_at_home()))
+            .map(|_| {
+                let mut sim = Sim::new(model);
+                scene.reset_to_home(&mut sim);
+                Mutex::new(sim)
+            })
             .collect();
         RolloutEngine {
             scene,
             task,
             pool,
             sims,
-            substeps: DEFAULT_SUBSTEPS,
+            substeps,
             physics_steps: AtomicU64::new(0),
         }
     }
@@ -81,7 +184,7 @@ impl<'s> RolloutEngine<'s> {
         self.task
     }
 
-    /// Physics steps per control step.
+    /// Physics steps per control step of the rollouts (on the planning model when there is one).
     pub fn substeps(&self) -> usize {
         self.substeps
     }

@@ -171,6 +171,45 @@ impl Model {
         self.ffi().opt.gravity
     }
 
+    /// Constraint solver iterations (`opt.iterations`).
+    pub fn solver_iterations(&self) -> usize {
+        self.ffi().opt.iterations as usize
+    }
+    /// Line-search iterations of the solver (`opt.ls_iterations`).
+    pub fn ls_iterations(&self) -> usize {
+        self.ffi().opt.ls_iterations as usize
+    }
+
+    /// Sets the physics options a planning model may change: the time step (s, positive and finite) and the
+    /// solver's iteration limits (at least 1). Values outside that are refused, so none reaches MuJoCo.
+    pub fn set_options(
+        &mut self,
+        timestep: f64,
+        iterations: usize,
+        ls_iterations: usize,
+    ) -> Result<(), String> {
+        if !(timestep.is_finite() && timestep > 0.0) {
+            return Err(format!("time step {timestep} must be positive and finite"));
+        }
+        let count = |n: usize, what: &str| {
+            i32::try_from(n)
+                .ok()
+                .filter(|&n| n >= 1)
+                .ok_or_else(|| format!("{what} {n} must be between 1 and {}", i32::MAX))
+        };
+        let (iterations, ls_iterations) = (
+            count(iterations, "solver iterations")?,
+            count(ls_iterations, "line-search iterations")?,
+        );
+        // SAFETY: `&mut self` gives exclusive access to the model; these are plain option fields that MuJoCo reads
+        // at each step, and the values were checked above to be in the ranges MuJoCo accepts.
+        let opt = unsafe { &mut self.raw.ffi_mut().opt };
+        opt.timestep = timestep;
+        opt.iterations = iterations;
+        opt.ls_iterations = ls_iterations;
+        Ok(())
+    }
+
     /// The id of a named element, or `None`.
     pub fn find(&self, kind: ObjKind, name: &str) -> Option<usize> {
         let cname = CString::new(name).ok()?;

@@ -7,8 +7,9 @@ use dexco::control::Controller;
 use dexco::control::mppi::{Mppi, MppiConfig};
 use dexco::design::Design;
 use dexco::episode::Status;
+use dexco::episode::run_episode;
 use dexco::evaluate;
-use dexco::rollout::RolloutEngine;
+use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
 
@@ -316,4 +317,177 @@ fn status_of_a_normal_episode_is_ok() {
     assert_eq!(r.steps, 6);
     let sum = r.terms.total() + r.drop_fill;
     assert!((sum - r.return_).abs() < 1e-9 * r.return_.abs().max(1.0));
+}
+
+/// Planning on a copy of the world model with the world's own options is planning on the world model: the same
+/// episode to the last bit. (So any difference a coarser planning model makes is the options', not the copy's.)
+#[test]
+fn a_planning_model_with_the_world_options_plans_exactly_as_the_world() {
+    let scene = cube_scene();
+    let s = small_settings();
+    assert_eq!(s.plan, PlanConfig::world());
+    let via_plan = evaluate::episode_on(&scene, ControllerKind::Mppi, &s, 5, &mut |_| {});
+    let task = Task::new(&scene, s.reward.clone());
+    let engine = RolloutEngine::new(&scene, &task, 2);
+    let mut mppi = Mppi::new(s.mppi.clone(), 16);
+    let direct = run_episode(
+        &scene,
+        &task,
+        &engine,
+        &mut mppi,
+        &s.episode,
+        5,
+        &mut |_| {},
+    );
+    assert_eq!(via_plan.return_, direct.return_);
+    assert_eq!(via_plan.rotation_z_rad, direct.rotation_z_rad);
+    assert_eq!(via_plan.sim_steps, direct.sim_steps);
+}
+
+/// With plan.dt = 0.01 the rollouts take two physics steps per control step while the world keeps four; the
+/// episode stays deterministic whatever the thread count, and differs from planning on the world model.
+#[test]
+fn a_coarse_planning_model_halves_the_rollout_steps_and_stays_deterministic() {
+    let scene = cube_scene();
+    let mut s1 = small_settings();
+    s1.set("plan.dt=0.01").unwrap();
+    s1.threads = 1;
+    let mut s2 = s1.clone();
+    s2.threads = 2;
+    let a = evaluate::episode_on(&scene, ControllerKind::Mppi, &s1, 3, &mut |_| {});
+    let b = evaluate::episode_on(&scene, ControllerKind::Mppi, &s2, 3, &mut |_| {});
+    assert_eq!(
+        (a.return_, a.rotation_z_rad, a.sim_steps),
+        (b.return_, b.rotation_z_rad, b.sim_steps)
+    );
+    let world = evaluate::episode_on(
+        &scene,
+        ControllerKind::Mppi,
+        &small_settings(),
+        3,
+        &mut |_| {},
+    );
+    assert_ne!(
+        a.return_, world.return_,
+        "the planning model's rollouts are not the world's"
+    );
+    let plan = PlanModel::new(&scene.model, &s1.plan).unwrap();
+    assert_eq!((plan.substeps, plan.model.timestep()), (2, 0.01));
+    // An objective that never ends a rollout: 3 sequences × 10 control steps × 2 physics steps.
+    let objective = common::JointTarget {
+        qpos: scene.ids.hand_qpos[5],
+        target: 0.0,
+    };
+    let engine = RolloutEngine::with_plan(&scene, &plan, &objective, 2);
+    let mut start = Vec::new();
+    scene.sim_at_home().save_state(&mut start);
+    let mut out = Vec::new();
+    engine.run(
+        &start,
+        &scene.home.ctrl,
+        &scene.home.ctrl.repeat(30),
+        10,
+        &mut out,
+    );
+    assert_eq!((out.len(), engine.physics_steps()), (3, 60));
+    assert_eq!(
+        scene.model.timestep(),
+        0.005,
+        "the world keeps its time step"
+    );
+    assert!(
+        PlanModel::new(
+            &scene.model,
+            &PlanConfig {
+                dt: 0.003,
+                ..PlanConfig::world()
+            }
+        )
+        .is_err()
+    );
+}
+
+/// A design's in-place edits reach the planning model: it is copied from the edited world model.
+#[test]
+fn design_edits_reach_the_planning_model() {
+    let scene = cube_scene();
+    let mut design = Design::baseline();
+    design.kp = 20.0;
+    design.tip_friction = 0.7;
+    let edited = scene.with_design(&design).unwrap();
+    let cfg = PlanConfig {
+        dt: 0.01,
+        iterations: 10,
+        ls_iterations: 10,
+    };
+    let plan = PlanModel::new(&edited.model, &cfg).unwrap();
+    assert_eq!(
+        plan.model.actuator_gainprm(),
+        edited.model.actuator_gainprm()
+    );
+    assert_eq!(plan.model.pair_friction(), edited.model.pair_friction());
+    assert_ne!(
+        plan.model.actuator_gainprm(),
+        scene.model.actuator_gainprm()
+    );
+    assert_eq!(
+        (plan.model.solver_iterations(), plan.model.ls_iterations()),
+        (10, 10)
+    );
+    assert_eq!(edited.model.solver_iterations(), 100);
+}
+
+/// The planning model predicts the world: holding the home posture for 1 s from the settled state, the object
+/// ends within 2 mm of where the world puts it, though the planning model steps twice as coarsely.
+#[test]
+fn the_coarse_planning_model_tracks_the_world_at_rest() {
+    let scene = cube_scene();
+    let cfg = PlanConfig {
+        dt: 0.01,
+        ..PlanConfig::world()
+    };
+    let plan = PlanModel::new(&scene.model, &cfg).unwrap();
+    let mut world = scene.sim_at_home();
+    let mut coarse = dexco::sim::Sim::new(&plan.model);
+    let mut state = Vec::new();
+    world.save_state(&mut state);
+    coarse.restore_state(&state).unwrap();
+    world.step_n(200);
+    coarse.step_n(100);
+    assert!((world.time() - coarse.time()).abs() < 1e-9);
+    let q = scene.ids.object_qpos;
+    let gap: f64 = (0..3)
+        .map(|k| (world.qpos()[q + k] - coarse.qpos()[q + k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(gap < 0.002, "object 1 s apart by {gap} m");
+}
+
+#[test]
+fn evaluate_writes_the_planning_model_and_refuses_a_bad_time_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("e.json");
+    let out_s = out.to_str().unwrap();
+    let (code, _, err) = dexco(&[
+        "evaluate",
+        "--set",
+        "plan.dt=0.01",
+        "--set",
+        "episode.steps=2",
+        "--set",
+        "mppi.samples=4",
+        "--out",
+        out_s,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["plan"]["dt"], 0.01);
+    assert_eq!(json["plan"]["iterations"], 100);
+    let (code, _, err) = dexco(&["evaluate", "--set", "plan.dt=0.007"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("plan.dt") && err.trim().lines().count() == 1,
+        "{err}"
+    );
 }
