@@ -638,8 +638,20 @@ pub fn home_posture(model: &Model, ids: &SceneIds, object: &ObjectSpec) -> [f64;
     sim.qpos_mut()[q..q + 7].copy_from_slice(&[0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0]);
     let ranges = model.jnt_range().to_vec();
     let mut posture = [0.0; 16];
+    // The geoms that move as a finger closes: link k moves when any of joints 0..=k changes between the open
+    // posture and the grasp. The thumb's base does not (its rotation is the same in both), and a wide object (the
+    // 6 cm cylinder or prism) rests against it: counting that contact would stop the thumb at the open posture,
+    // 11 cm off the object, so it is left out and the thumb closes onto the object instead.
     let finger_geoms: Vec<Vec<usize>> = (0..4)
-        .map(|f| ids.hand_geoms[1 + 5 * f..1 + 5 * (f + 1)].to_vec())
+        .map(|f| {
+            (0..5)
+                .filter(|&k| {
+                    (0..=k.min(3))
+                        .any(|i| hand::OPEN_POSTURE[4 * f + i] != hand::GRASP_POSTURE[4 * f + i])
+                })
+                .map(|k| ids.hand_geoms[1 + 5 * f + k])
+                .collect()
+        })
         .collect();
     for f in 0..4 {
         let at = |c: f64| -> [f64; 4] {

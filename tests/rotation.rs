@@ -1,44 +1,92 @@
-//! The evaluator turns the cube: MPPI at the stage-2 settings on the baseline hand, `default` preset.
+//! The evaluator turns every shape: MPPI at the stage-2 settings on the baseline hand, `default` preset.
 
 use dexco::config::{ControllerKind, Preset};
+use dexco::episode::EpisodeResult;
 use dexco::evaluate;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::stats::paired_difference;
+use dexco::task::Task;
 
-fn rotation(steps: usize, seed: u64) -> (f64, bool) {
-    let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::cube()).unwrap();
+fn episode(object: &str, steps: usize, seed: u64, set: &[&str]) -> EpisodeResult {
+    let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::named(object).unwrap()).unwrap();
     let mut settings = Preset::Default.settings();
     settings.episode.steps = steps;
+    for s in set {
+        settings.set(s).unwrap();
+    }
     let r = evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, seed, &mut |_| {});
     eprintln!(
-        "seed {seed}, {steps} steps: rotation_z {:+.2} rad, dropped {}",
-        r.rotation_z_rad, r.dropped
+        "{object} seed {seed}, {steps} steps {set:?}: rotation_z {:+.2} rad, dropped {}, contacts {:.2}, {:.0} s",
+        r.rotation_z_rad, r.dropped, r.mean_contacts, r.wall_s
     );
-    (r.rotation_z_rad, r.dropped)
+    r
 }
 
 /// A short check of the same behaviour (1.5 s, one seed, ≈ 5 s of wall time): the cube turns the +z way and stays.
 #[test]
 fn the_default_evaluator_starts_turning_the_cube() {
-    let (rot, dropped) = rotation(75, 0);
+    let r = episode("cube", 75, 0, &[]);
     assert!(
-        !dropped && rot > 0.3,
-        "rotation {rot} rad, dropped {dropped}"
+        !r.dropped && r.rotation_z_rad > 0.3,
+        "rotation {} rad, dropped {}",
+        r.rotation_z_rad,
+        r.dropped
     );
 }
 
-/// The rotation target: ≥ 1.0 rad without a drop in 4 s and ≥ 2.5 rad in 10 s, each in at least 2 of 3 seeds.
-/// About 1.5 minutes on two cores: `cargo test --release --test rotation -- --ignored`.
+/// The home grasp adapts to the object's width: on the 6 cm cylinder and prism the thumb closes onto the object
+/// (it stayed open, 11 cm off, when the object resting against the thumb's base stopped its closure).
 #[test]
-#[ignore]
-fn mppi_turns_the_cube_in_two_of_three_seeds() {
-    for (steps, need) in [(200, 1.0), (500, 2.5)] {
-        let passes = (0..3)
-            .map(|seed| rotation(steps, seed))
-            .filter(|(rot, dropped)| !dropped && *rot >= need)
-            .count();
+fn the_thumb_closes_on_objects_wider_than_the_cube() {
+    for object in ["cube", "cylinder", "prism"] {
+        let scene =
+            Scene::build(&Preset::Default.hand(), &ObjectSpec::named(object).unwrap()).unwrap();
+        let task = Task::new(&scene, Preset::Default.settings().reward);
+        let tips = task.observe(&scene.sim_at_home()).tip_distance;
         assert!(
-            passes >= 2,
-            "{steps} steps: {passes}/3 seeds turned the cube {need} rad without a drop"
+            tips.iter().all(|&d| d < 0.006),
+            "{object}: fingertip distances at home {tips:?} m (ff, mf, rf, th)"
         );
     }
+}
+
+/// Issue 10, item 1: cube, cylinder and prism, 3 verdict seeds each (40–42, never tuned on), 10 s: each ≥ 2.5 rad
+/// without a drop and the mean ≥ 4 rad. About 5–10 minutes on two cores:
+/// `cargo test --release --test rotation every_shape -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn every_shape_turns_for_ten_seconds() {
+    let mut results = Vec::new();
+    for object in ["cube", "cylinder", "prism"] {
+        for seed in 40..43 {
+            results.push(episode(object, 500, seed, &[]));
+        }
+    }
+    let mean = results.iter().map(|r| r.rotation_z_rad).sum::<f64>() / results.len() as f64;
+    let passes = results
+        .iter()
+        .filter(|r| !r.dropped && r.rotation_z_rad >= 2.5)
+        .count();
+    assert!(
+        passes == results.len() && mean >= 4.0,
+        "{passes}/9 episodes turned ≥ 2.5 rad without a drop; mean {mean:.2} rad"
+    );
+}
+
+/// Issue 10, item 2: planning on the planning model is not worse than planning on the world model, paired on the
+/// same 9 episodes of 10 s (cube, cylinder, prism × seeds 40–42). About 15 minutes on two cores:
+/// `cargo test --release --test rotation planning_model -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn planning_model_is_not_worse_than_the_world_model() {
+    let (mut world, mut plan) = (Vec::new(), Vec::new());
+    for object in ["cube", "cylinder", "prism"] {
+        for seed in 40..43 {
+            world.push(episode(object, 500, seed, &["plan.dt=0.005"]).rotation_z_rad);
+            plan.push(episode(object, 500, seed, &["plan.dt=0.01"]).rotation_z_rad);
+        }
+    }
+    let d = paired_difference(&world, &plan).unwrap();
+    eprintln!("planning − world model: {d:?}");
+    assert!(d.not_worse(), "{d:?}");
 }
