@@ -389,10 +389,10 @@ fn run_step(
             .map_err(|e| PipelineError::Config(e.to_string()))?;
         let controller = match spec.kind {
             ControllerKind::Mppi => {
-                serde_json::json!({"name": "mppi", "settings": spec.settings.mppi, "steps": spec.settings.episode.steps})
+                serde_json::json!({"name": "mppi", "settings": spec.settings.mppi, "steps": spec.settings.episode.steps, "plan": spec.settings.plan})
             }
             ControllerKind::Dial => {
-                serde_json::json!({"name": "dial", "settings": spec.settings.dial, "steps": spec.settings.episode.steps})
+                serde_json::json!({"name": "dial", "settings": spec.settings.dial, "steps": spec.settings.episode.steps, "plan": spec.settings.plan})
             }
         };
         store.insert_pending(&Evaluation {

@@ -4,7 +4,7 @@ mod common;
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
 use dexco::design::Design;
-use dexco::rollout::RolloutEngine;
+use dexco::rollout::{Objective, PlanConfig, PlanModel, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
 use std::process::Command;
@@ -126,4 +126,48 @@ fn evaluate_runs_dial_and_names_it() {
     // 4 physics steps at most (fewer when a rollout drops the cube and stops early).
     let steps = v["episodes"][0]["sim_steps"].as_u64().unwrap();
     assert!(steps > 16 && steps <= 16 + 8 * 9 * 21 * 4, "{steps}");
+}
+
+/// DIAL-MPC planning on the coarse planning model (dt 0.01, 2 physics steps per control step) still controls the
+/// world (dt 0.005): it drives one joint 0.5 rad to its target, as on the world model.
+#[test]
+fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
+    let scene = cube();
+    let plan = PlanModel::new(
+        &scene.model,
+        &PlanConfig {
+            dt: 0.01,
+            ..PlanConfig::world()
+        },
+    )
+    .unwrap();
+    let j = scene.ids.hand_qpos[5];
+    let objective = common::JointTarget {
+        qpos: j,
+        target: scene.home.qpos[j] - 0.5,
+    };
+    let engine = RolloutEngine::with_plan(&scene, &plan, &objective, 2);
+    assert_eq!(engine.substeps(), 2);
+    let mut dial = Dial::new(
+        DialConfig {
+            samples: 32,
+            horizon: 10,
+            sigma: 0.3,
+            iterations_init: 3,
+            ..DialConfig::default()
+        },
+        scene.model.nu(),
+    );
+    dial.reset(&scene.home.ctrl, 0);
+    let mut sim = scene.sim_at_home();
+    let (mut state, mut u_prev) = (Vec::new(), scene.home.ctrl.clone());
+    for _ in 0..40 {
+        sim.save_state(&mut state);
+        let u = dial.act(&engine, &state, &u_prev);
+        sim.ctrl_mut().copy_from_slice(&u);
+        sim.step_n(4);
+        u_prev = u;
+    }
+    let cost = -objective.step_reward(&sim, &u_prev, &u_prev).0;
+    assert!(cost < 2.5, "cost {cost} (250 at the start)");
 }
