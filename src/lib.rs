@@ -17,5 +17,6 @@ pub mod run;
 pub mod scene;
 pub mod search;
 pub mod sim;
+pub mod stats;
 pub mod store;
 pub mod task;
