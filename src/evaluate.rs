@@ -54,6 +54,19 @@ pub fn episode_on(
     seed: u64,
     progress: &mut dyn FnMut(usize),
 ) -> EpisodeResult {
+    let mut controller = make_controller(kind, settings, scene.model.nu());
+    episode_with(scene, controller.as_mut(), settings, seed, progress)
+}
+
+/// One episode on an already built scene with a given controller: the task, planning model and engine as
+/// [`episode_on`] makes them (`dexco render` passes a controller that records the states it is shown).
+pub fn episode_with(
+    scene: &Scene,
+    controller: &mut dyn Controller,
+    settings: &Settings,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> EpisodeResult {
     crate::sim::contain(|| {
         let task = Task::new(scene, settings.reward.clone());
         // The planning model is copied from this scene's model, so a design's in-place edits are in both.
@@ -62,12 +75,11 @@ pub fn episode_on(
             Err(e) => return EpisodeResult::failed(&scene.object.name, seed, e),
         };
         let engine = RolloutEngine::with_plan(scene, &plan, &task, settings.threads);
-        let mut controller = make_controller(kind, settings, scene.model.nu());
         run_episode(
             scene,
             &task,
             &engine,
-            controller.as_mut(),
+            controller,
             &settings.episode,
             seed,
             progress,

@@ -12,7 +12,7 @@
 use crate::config::{ControllerKind, Preset, Settings};
 use crate::control::Controller;
 use crate::design::Design;
-use crate::episode::{EpisodeResult, Summary, run_episode};
+use crate::episode::{EpisodeResult, Summary};
 use crate::rollout::RolloutEngine;
 use crate::scene::{ObjectSpec, Scene};
 use crate::sim::{CameraView, RenderError, Renderer, Sim};
@@ -167,26 +167,16 @@ fn run_take(
             entrant.name, job.object.name
         ))
     })?;
-    let task = Task::new(&scene, job.settings.reward.clone());
-    let engine = RolloutEngine::new(&scene, &task, job.settings.threads);
     let mut inner =
         crate::evaluate::make_controller(job.controller, &job.settings, scene.model.nu());
     let mut rec = Recording {
         inner: inner.as_mut(),
         states: Vec::new(),
     };
-    let result = run_episode(
-        &scene,
-        &task,
-        &engine,
-        &mut rec,
-        &job.settings.episode,
-        job.seed,
-        progress,
-    );
+    let result = crate::evaluate::episode_with(&scene, &mut rec, &job.settings, job.seed, progress);
     let states = rec.states;
-    let dt = scene.model.timestep() * engine.substeps() as f64;
-    drop(engine);
+    // The world's control step (the controller may plan on a coarser model; the world steps at its own dt).
+    let dt = scene.model.timestep() * crate::rollout::substeps_for(scene.model.timestep()) as f64;
     Ok(Take {
         name: entrant.name.clone(),
         scene,
@@ -461,8 +451,18 @@ pub fn strip_indices(frames: usize, n: usize) -> Vec<usize> {
 }
 
 /// Runs the job's episodes, renders them side by side and writes `rollout.mp4`, `strip.png` and
-/// `episode.json` into `out`. `progress` gets a line of text per phase.
+/// `episode.json` into `out`. `progress` gets a line of text per phase. An error MuJoCo raises while
+/// rendering is returned, not an exit.
 pub fn render(
+    job: &RenderJob,
+    out: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<RenderOutcome, RenderFailure> {
+    crate::sim::contain(|| render_unguarded(job, out, progress))
+        .unwrap_or_else(|e| Err(RenderFailure::Internal(format!("MuJoCo: {e}"))))
+}
+
+fn render_unguarded(
     job: &RenderJob,
     out: &Path,
     progress: &mut dyn FnMut(&str),
