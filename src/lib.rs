@@ -14,5 +14,6 @@ pub mod rollout;
 pub mod scene;
 pub mod search;
 pub mod sim;
+pub mod stats;
 pub mod store;
 pub mod task;

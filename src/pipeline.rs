@@ -438,7 +438,7 @@ fn run_search(
         let (xs, scores) = training_data(&rows);
         let dim = spec.dims.len();
         let row = run_step(store, spec, base, step, &mut || {
-            search::suggest(dim, &xs, &scores, random_starts, seed)
+            search::suggest(dim, &xs, &scores, &vec![f64::NAN; scores.len()], random_starts, seed)
         })?;
         tick(&row);
         rows.push(row);

@@ -1,9 +1,21 @@
-//! The search: Bayesian optimisation (Gaussian process, expected improvement; egobox) over design parameters in
-//! normalised coordinates, as ask/tell, so that the store decides what is done and what is next.
+//! The search: a noise-aware Bayesian optimisation over design parameters in normalised coordinates, as
+//! ask/tell, so that the store decides what is done and what is next.
+//!
+//! Each design's score is a mean over replicate (object, seed) pairs with a standard error. The surrogate is a
+//! Gaussian process (egobox-gp, squared-exponential kernel, constant mean) whose nugget models the observation
+//! noise: set from the replicates' variance when standard errors are known, estimated by maximum likelihood
+//! otherwise. The acquisition is expected improvement over the best *posterior mean* at the evaluated designs
+//! rather than the best observed (noisy) score — the "plug-in" noisy EI of Picheny, Wagner & Ginsbourger, "A
+//! benchmark of kriging-based infill criteria for noisy optimization" (Struct. Multidisc. Optim. 48, 2013), the
+//! simplest of the family to which Letham et al.'s noisy EI (Bayesian Analysis 14, 2019) belongs: with noisy
+//! scores the best observed value is the luckiest draw, and EI over it chases noise (SPEC §15).
 
 use crate::design::{Design, DesignError, Param};
-use egobox_ego::{EgorServiceBuilder, InfillStrategy};
-use ndarray::Array2;
+use egobox_gp::GaussianProcess;
+use egobox_gp::correlation_models::SquaredExponentialCorr;
+use egobox_gp::mean_models::ConstantMean;
+use linfa::prelude::{Dataset, Fit};
+use ndarray::{Array1, Array2};
 use rand::{Rng, SeedableRng};
 
 /// One searched parameter and the part of its range searched.
@@ -63,45 +75,208 @@ fn random_point(dim: usize, seed: u64, step: usize) -> Vec<f64> {
     (0..dim).map(|_| rng.random_range(0.0..1.0)).collect()
 }
 
+/// A fitted surrogate of the score over normalised coordinates.
+pub struct Surrogate {
+    gp: GaussianProcess<f64, ConstantMean, SquaredExponentialCorr>,
+    dim: usize,
+    /// The nugget the GP was fitted with (noise variance relative to the process variance).
+    pub nugget: f64,
+}
+
+/// Nuggets tried when the noise is estimated by maximum likelihood (no replicate standard errors).
+const NUGGET_GRID: [f64; 8] = [1e-6, 1e-4, 1e-3, 1e-2, 0.03, 0.1, 0.3, 1.0];
+
+/// The nugget that makes the GP's noise term match the replicates: egobox-gp fits y/std(y) with correlation
+/// matrix C + nugget·I and a process variance σ² it estimates, so the noise share of the total variance is
+/// nugget/(1+nugget). With s = mean(SE²)/var(y) the share of the scores' spread that is noise, nugget = s/(1−s)
+/// (s held to [10⁻⁶, 0.9] so that a design space that looks all noise still gets a usable model).
+pub fn nugget_from_replicates(scores: &[f64], ses: &[f64]) -> Option<f64> {
+    let se2: Vec<f64> = ses
+        .iter()
+        .filter(|s| s.is_finite())
+        .map(|s| s * s)
+        .collect();
+    if se2.is_empty() || scores.len() < 2 {
+        return None;
+    }
+    let n = scores.len() as f64;
+    let mean = scores.iter().sum::<f64>() / n;
+    let var = scores.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    if var <= 0.0 || !var.is_finite() {
+        return None;
+    }
+    let share = (se2.iter().sum::<f64>() / se2.len() as f64 / var).clamp(1e-6, 0.9);
+    Some(share / (1.0 - share))
+}
+
+fn mean_square(v: &[f64]) -> f64 {
+    let f: Vec<f64> = v.iter().filter(|s| s.is_finite()).map(|s| s * s).collect();
+    f.iter().sum::<f64>() / f.len().max(1) as f64
+}
+
+impl Surrogate {
+    /// Fits the GP to `(xs, scores)`. `ses` are the scores' standard errors (NaN where unknown, e.g. a single
+    /// pair or a failed design's penalty): when any is known, the nugget comes from them, otherwise from the
+    /// likelihood over [`NUGGET_GRID`]. `None` when the data cannot be fitted (too few or degenerate points).
+    pub fn fit(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
+        let n = xs.len();
+        let dim = xs.first()?.len();
+        if n < 2 || dim == 0 || scores.len() != n || scores.iter().any(|s| !s.is_finite()) {
+            return None;
+        }
+        let x = Array2::from_shape_fn((n, dim), |(i, j)| xs[i][j]);
+        let y = Array1::from_iter(scores.iter().copied());
+        let data = Dataset::new(x, y);
+        let fit_with = |nugget: f64| {
+            std::panic::catch_unwind(|| {
+                GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
+                    ConstantMean::default(),
+                    SquaredExponentialCorr::default(),
+                )
+                .nugget(nugget)
+                .fit(&data)
+                .ok()
+            })
+            .ok()
+            .flatten()
+        };
+        let (gp, nugget) = match nugget_from_replicates(scores, ses) {
+            Some(first) => {
+                // The nugget is noise variance over the *process* variance σ², which the fit estimates; the
+                // scores' own spread is a poor stand-in once the search has gathered its points on a plateau.
+                // So: fit, set nugget = mean(SE²)/σ², refit (three rounds reach a fixed point in practice).
+                let se2 = mean_square(ses);
+                let mut nu = first;
+                let mut gp = fit_with(nu)?;
+                for _ in 0..3 {
+                    let next = (se2 / gp.variance().max(1e-300)).clamp(1e-6, 10.0);
+                    if (next / nu - 1.0).abs() < 0.05 {
+                        break;
+                    }
+                    nu = next;
+                    gp = fit_with(nu)?;
+                }
+                (gp, nu)
+            }
+            None => NUGGET_GRID
+                .iter()
+                .filter_map(|&nu| fit_with(nu).map(|gp| (gp, nu)))
+                .filter(|(gp, _)| gp.likelihood().is_finite())
+                .max_by(|a, b| a.0.likelihood().total_cmp(&b.0.likelihood()))?,
+        };
+        Some(Surrogate { gp, dim, nugget })
+    }
+
+    /// Posterior mean and variance of the latent score (without the observation noise) at `points`.
+    pub fn predict(&self, points: &[Vec<f64>]) -> Option<(Vec<f64>, Vec<f64>)> {
+        if points.is_empty() {
+            return Some((vec![], vec![]));
+        }
+        let x = Array2::from_shape_fn((points.len(), self.dim), |(i, j)| points[i][j]);
+        let (m, v) = self.gp.predict_valvar(&x).ok()?;
+        let (m, v): (Vec<f64>, Vec<f64>) = (m.to_vec(), v.to_vec());
+        (m.iter().chain(&v).all(|z| z.is_finite())).then_some((m, v))
+    }
+}
+
+/// Expected improvement of a maximisation over `incumbent` at posterior mean `mu`, variance `var`.
+pub fn expected_improvement(mu: f64, var: f64, incumbent: f64) -> f64 {
+    let s = var.max(0.0).sqrt();
+    let gain = mu - incumbent;
+    if s < 1e-12 {
+        return gain.max(0.0);
+    }
+    let z = gain / s;
+    let pdf = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt();
+    let cdf = 1.0 - crate::stats::normal_sf(z);
+    gain * cdf + s * pdf
+}
+
+/// Indices of the evaluated designs ranked by posterior mean, best first (the recommendation under noise: Ax's
+/// "best predicted" arm). Falls back to the raw scores when no model can be fitted.
+pub fn rank_by_posterior_mean(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Vec<usize> {
+    let means = Surrogate::fit(xs, scores, ses)
+        .and_then(|m| m.predict(xs))
+        .map(|(m, _)| m)
+        .unwrap_or_else(|| scores.to_vec());
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
+    order
+}
+
+/// The posterior means at the evaluated designs (the raw scores when no model can be fitted).
+pub fn posterior_means(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Vec<f64> {
+    Surrogate::fit(xs, scores, ses)
+        .and_then(|m| m.predict(xs))
+        .map(|(m, _)| m)
+        .unwrap_or_else(|| scores.to_vec())
+}
+
 /// The next point to evaluate. The first `random_starts` points are uniform random (seeded by `seed` and the
-/// step); after that, the maximiser of expected improvement of a Gaussian process fitted to `(xs, scores)`.
-/// If the Gaussian process cannot be fitted (degenerate data), a random point is taken and the search goes on.
+/// step); after that, the maximiser of expected improvement over the best posterior mean at the evaluated
+/// points, of the noise-aware GP fitted to `(xs, scores, ses)` (`ses`: standard errors, NaN where unknown). The
+/// maximiser is searched over 512·dim seeded random candidates and 64 local moves around each of the 8 best.
+/// If the GP cannot be fitted (degenerate data), a random point is taken and the search goes on.
 pub fn suggest(
     dim: usize,
     xs: &[Vec<f64>],
     scores: &[f64],
+    ses: &[f64],
     random_starts: usize,
     seed: u64,
 ) -> Vec<f64> {
     let step = xs.len();
-    if step < random_starts.max(1) || step < 2 {
+    if step < random_starts.max(2) {
         return random_point(dim, seed, step);
     }
-    let fitted = std::panic::catch_unwind(|| {
-        let mut x = Array2::zeros((step, dim));
-        let mut y = Array2::zeros((step, 1));
-        for (i, (xi, s)) in xs.iter().zip(scores).enumerate() {
-            for (j, v) in xi.iter().enumerate() {
-                x[[i, j]] = *v;
-            }
-            // egobox minimises; dexco maximises the score.
-            y[[i, 0]] = -*s;
+    let Some(model) = Surrogate::fit(xs, scores, ses) else {
+        return random_point(dim, seed, step);
+    };
+    let Some((at_data, _)) = model.predict(xs) else {
+        return random_point(dim, seed, step);
+    };
+    let incumbent = at_data.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x5EED ^ (step as u64) << 20);
+    let mut cands: Vec<Vec<f64>> = (0..512 * dim)
+        .map(|_| (0..dim).map(|_| rng.random_range(0.0..1.0)).collect())
+        .collect();
+    let score = |cands: &[Vec<f64>]| -> Option<Vec<f64>> {
+        let (m, v) = model.predict(cands)?;
+        Some(
+            m.iter()
+                .zip(&v)
+                .map(|(m, v)| expected_improvement(*m, *v, incumbent))
+                .collect(),
+        )
+    };
+    let Some(mut ei) = score(&cands) else {
+        return random_point(dim, seed, step);
+    };
+    let mut order: Vec<usize> = (0..cands.len()).collect();
+    order.sort_by(|&a, &b| ei[b].total_cmp(&ei[a]));
+    let mut local = Vec::new();
+    for &i in order.iter().take(8) {
+        for k in 0..64 {
+            let r = 0.1 * 0.5f64.powi(k % 4);
+            local.push(
+                cands[i]
+                    .iter()
+                    .map(|c| (c + r * (rng.random_range(-1.0..1.0))).clamp(0.0, 1.0))
+                    .collect::<Vec<f64>>(),
+            );
         }
-        let limits = Array2::from_shape_fn((dim, 2), |(_, k)| if k == 0 { 0.0 } else { 1.0 });
-        let ego = EgorServiceBuilder::optimize()
-            .configure(|c| {
-                c.infill_strategy(InfillStrategy::EI)
-                    .seed(seed ^ step as u64)
-            })
-            .min_within(&limits)
-            .ok()?;
-        let next = ego.suggest(&x, &y);
-        let p: Vec<f64> = next.row(0).iter().map(|v| v.clamp(0.0, 1.0)).collect();
-        p.iter().all(|v| v.is_finite()).then_some(p)
-    });
-    match fitted {
-        Ok(Some(p)) if p.len() == dim => p,
-        _ => random_point(dim, seed, step),
+    }
+    if let Some(more) = score(&local) {
+        cands.extend(local);
+        ei.extend(more);
+    }
+    let best = (0..cands.len())
+        .max_by(|&a, &b| ei[a].total_cmp(&ei[b]))
+        .unwrap_or(0);
+    if ei[best] > 0.0 {
+        cands.swap_remove(best)
+    } else {
+        random_point(dim, seed, step)
     }
 }
 
@@ -114,14 +289,102 @@ mod tests {
         let f = |x: &[f64]| -(x[0] - 0.3).powi(2) * 100.0;
         let (mut xs, mut ys) = (Vec::new(), Vec::new());
         for _ in 0..12 {
-            let x = suggest(1, &xs, &ys, 3, 7);
+            let x = suggest(1, &xs, &ys, &vec![f64::NAN; ys.len()], 3, 7);
             ys.push(f(&x));
             xs.push(x);
         }
         let best = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         assert!(best > -0.5, "best {best} at {xs:?}");
         // Deterministic: the same data and seed suggest the same point.
-        assert_eq!(suggest(1, &xs, &ys, 3, 7), suggest(1, &xs, &ys, 3, 7));
+        let nan = vec![f64::NAN; ys.len()];
+        assert_eq!(suggest(1, &xs, &ys, &nan, 3, 7), suggest(1, &xs, &ys, &nan, 3, 7));
+    }
+
+    /// A 2-D function with its global peak (height 1) at (0.7, 0.3) and a lesser one (0.5) at (0.2, 0.8).
+    fn two_peaks(x: &[f64]) -> f64 {
+        let g = |cx: f64, cy: f64, w: f64| (-((x[0] - cx).powi(2) + (x[1] - cy).powi(2)) / w).exp();
+        g(0.7, 0.3, 0.06) + 0.5 * g(0.2, 0.8, 0.04)
+    }
+
+    const OPTIMUM: [f64; 2] = [0.7, 0.3];
+    /// Noise of one replicate: σ 0.35 (a third of the peak's height), 3 replicates per design (SE ≈ 0.2).
+    const NOISE: f64 = 0.35;
+    const REPLICATES: usize = 3;
+    const BUDGET: usize = 30;
+
+    /// One design's replicated score: mean and standard error of noisy draws, as the pipeline stores them.
+    fn observe(x: &[f64], rng: &mut rand_chacha::ChaCha8Rng) -> (f64, f64) {
+        let draws: Vec<f64> = (0..REPLICATES)
+            .map(|_| {
+                let z: f64 = rand_distr::Distribution::sample(&rand_distr::StandardNormal, rng);
+                two_peaks(x) + NOISE * z
+            })
+            .collect();
+        crate::stats::mean_se(&draws)
+    }
+
+    fn distance(x: &[f64]) -> f64 {
+        ((x[0] - OPTIMUM[0]).powi(2) + (x[1] - OPTIMUM[1]).powi(2)).sqrt()
+    }
+
+    /// The noise-aware search against random search at the same budget (30 designs × 3 replicates), over 20
+    /// seeded runs: its pick (the best posterior mean) must be nearer the optimum than random search's pick (the
+    /// best observed mean) in most runs. Random search against itself wins half the runs on average, so with 20
+    /// runs the bound of 14 fails for random search with probability ~6 % (binomial(20, ½) ≥ 14); the search
+    /// this replaced (EI over the best observed value, picking the best observed) was not better than random
+    /// search at picking under this noise.
+    #[test]
+    fn noise_aware_search_picks_nearer_the_optimum_than_random_search() {
+        let (mut wins, mut d_bo, mut d_rs) = (0, Vec::new(), Vec::new());
+        for run in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + run);
+            let (mut xs, mut ys, mut ses) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..BUDGET {
+                let x = suggest(2, &xs, &ys, &ses, 8, run);
+                let (m, se) = observe(&x, &mut rng);
+                xs.push(x);
+                ys.push(m);
+                ses.push(se);
+            }
+            let pick = &xs[rank_by_posterior_mean(&xs, &ys, &ses)[0]];
+            let (mut rx, mut ry) = (Vec::new(), Vec::new());
+            for _ in 0..BUDGET {
+                let x: Vec<f64> = (0..2).map(|_| rng.random_range(0.0..1.0)).collect();
+                ry.push(observe(&x, &mut rng).0);
+                rx.push(x);
+            }
+            let best_random = (0..BUDGET).max_by(|&a, &b| ry[a].total_cmp(&ry[b])).unwrap();
+            d_bo.push(distance(pick));
+            d_rs.push(distance(&rx[best_random]));
+            if distance(pick) < distance(&rx[best_random]) {
+                wins += 1;
+            }
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(|a, b| a.total_cmp(b));
+            (v[9] + v[10]) / 2.0
+        };
+        let (mb, mr) = (median(&mut d_bo), median(&mut d_rs));
+        eprintln!("noise-aware search nearer in {wins}/20 runs; median distance {mb:.3} vs random {mr:.3}");
+        assert!(wins >= 14, "nearer in only {wins}/20 runs (median {mb:.3} vs {mr:.3})");
+    }
+
+    #[test]
+    fn the_nugget_follows_the_replicates() {
+        // Scores spread 1 (variance 1); SE² 0.25 → a quarter of the spread is noise → nugget 1/3.
+        let scores = [-1.0, 1.0, -1.0, 1.0];
+        let var = 4.0 / 3.0;
+        let se = (0.25f64 * var).sqrt();
+        let nu = nugget_from_replicates(&scores, &[se; 4]).unwrap();
+        assert!((nu - 1.0 / 3.0).abs() < 1e-12, "{nu}");
+        assert!(nugget_from_replicates(&scores, &[f64::NAN; 4]).is_none());
+        // A smooth noiseless function gets a small estimated nugget and a posterior mean that interpolates it.
+        let xs: Vec<Vec<f64>> = (0..8).map(|i| vec![i as f64 / 7.0]).collect();
+        let ys: Vec<f64> = xs.iter().map(|x| (3.0 * x[0]).sin()).collect();
+        let m = Surrogate::fit(&xs, &ys, &[f64::NAN; 8]).unwrap();
+        assert!(m.nugget <= 1e-3, "{}", m.nugget);
+        let (mu, _) = m.predict(&[vec![0.5]]).unwrap();
+        assert!((mu[0] - 1.5f64.sin()).abs() < 0.02, "{mu:?}");
     }
 
     #[test]

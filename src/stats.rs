@@ -1,0 +1,241 @@
+//! Statistics of paired comparisons: mean and standard error, a percentile bootstrap interval of a mean, the
+//! Wilcoxon signed-rank test, and the verdict of a paired difference.
+//!
+//! dexco compares two hands on the same (object, seed) pairs (common random numbers): the per-pair differences
+//! remove the variation that both hands share (the object, the controller's random stream), which is most of it
+//! (SPEC §14: the same object under two seeds differs by up to 0.6 rad).
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// Bootstrap resamples of [`bootstrap_ci`].
+pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+
+/// Mean and standard error of the mean (sample standard deviation / √n). The standard error is `NaN` for fewer
+/// than two values; the mean is `NaN` for none.
+pub fn mean_se(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, f64::NAN);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, (var / n as f64).sqrt())
+}
+
+/// 95 % percentile-bootstrap interval of the mean of `values` ([`BOOTSTRAP_RESAMPLES`] resamples, seeded, so
+/// the same data give the same interval). `(NaN, NaN)` for no values.
+pub fn bootstrap_ci(values: &[f64], seed: u64) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(|a, b| a.total_cmp(b));
+    let at = |q: f64| means[((q * (means.len() - 1) as f64).round() as usize).min(means.len() - 1)];
+    (at(0.025), at(0.975))
+}
+
+/// Two-sided p-value of the Wilcoxon signed-rank test that the differences are symmetric about zero. Zero
+/// differences are dropped (Wilcoxon's rule); tied magnitudes get their mean rank. The p-value is exact (the
+/// permutation distribution of the signs given the ranks, by dynamic programming over doubled ranks) up to 60
+/// non-zero differences, and the normal approximation with tie correction above. 1 when nothing is non-zero.
+pub fn wilcoxon_signed_rank_p(diffs: &[f64]) -> f64 {
+    let mut d: Vec<f64> = diffs
+        .iter()
+        .copied()
+        .filter(|x| x.is_finite() && *x != 0.0)
+        .collect();
+    let n = d.len();
+    if n == 0 {
+        return 1.0;
+    }
+    d.sort_by(|a, b| a.abs().total_cmp(&b.abs()));
+    // Doubled mid-ranks (integers even with ties).
+    let mut rank2 = vec![0usize; n];
+    let mut ties = Vec::new();
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && d[j + 1].abs() == d[i].abs() {
+            j += 1;
+        }
+        // Ranks i+1 ..= j+1 share the mean (i+j+2)/2; doubled: i+j+2.
+        for r in rank2.iter_mut().take(j + 1).skip(i) {
+            *r = i + j + 2;
+        }
+        ties.push(j + 1 - i);
+        i = j + 1;
+    }
+    let w_plus2: usize = d
+        .iter()
+        .zip(&rank2)
+        .filter(|(x, _)| **x > 0.0)
+        .map(|(_, r)| *r)
+        .sum();
+    let total2: usize = rank2.iter().sum();
+    if n <= 60 {
+        // counts[s] = number of sign patterns whose positive doubled-rank sum is s.
+        let mut counts = vec![0.0f64; total2 + 1];
+        counts[0] = 1.0;
+        for &r in &rank2 {
+            for s in (r..=total2).rev() {
+                counts[s] += counts[s - r];
+            }
+        }
+        let all: f64 = counts.iter().sum();
+        let lower: f64 = counts[..=w_plus2].iter().sum::<f64>() / all;
+        let upper: f64 = counts[w_plus2..].iter().sum::<f64>() / all;
+        return (2.0 * lower.min(upper)).min(1.0);
+    }
+    let nf = n as f64;
+    let w = w_plus2 as f64 / 2.0;
+    let mean = nf * (nf + 1.0) / 4.0;
+    let tie: f64 = ties.iter().map(|&t| (t * t * t - t) as f64).sum::<f64>() / 48.0;
+    let sd = (nf * (nf + 1.0) * (2.0 * nf + 1.0) / 24.0 - tie).sqrt();
+    // Continuity correction of ½ towards the mean.
+    let z = ((w - mean).abs() - 0.5).max(0.0) / sd;
+    (2.0 * normal_sf(z)).min(1.0)
+}
+
+/// P(Z > z) for a standard normal Z (Abramowitz–Stegun 7.1.26 erfc, |error| < 1.5e-7).
+pub fn normal_sf(z: f64) -> f64 {
+    let x = z.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erfc = poly * (-x * x).exp();
+    if z >= 0.0 { erfc / 2.0 } else { 1.0 - erfc / 2.0 }
+}
+
+/// What a paired difference says, from its 95 % interval.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// The interval lies above zero.
+    Better,
+    /// The interval contains zero.
+    NoDifferenceShown,
+    /// The interval lies below zero.
+    Worse,
+}
+
+impl Verdict {
+    /// The verdict as a reader sees it.
+    pub fn text(self) -> &'static str {
+        match self {
+            Verdict::Better => "better",
+            Verdict::NoDifferenceShown => "no difference shown",
+            Verdict::Worse => "worse",
+        }
+    }
+}
+
+/// A paired comparison a − b over the same cases.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairedDifference {
+    pub n: usize,
+    pub mean: f64,
+    pub se: f64,
+    /// 95 % percentile-bootstrap interval of the mean difference.
+    pub ci_lo: f64,
+    pub ci_hi: f64,
+    /// Two-sided Wilcoxon signed-rank p-value.
+    pub p: f64,
+    /// Cases where a beat b.
+    pub wins: usize,
+    pub verdict: Verdict,
+    /// The per-case differences a_i − b_i.
+    pub diffs: Vec<f64>,
+}
+
+/// The paired difference a − b (a and b over the same cases in the same order; non-finite pairs left out).
+pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
+    let diffs: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| x - y)
+        .filter(|d| d.is_finite())
+        .collect();
+    let (mean, se) = mean_se(&diffs);
+    let (ci_lo, ci_hi) = bootstrap_ci(&diffs, seed);
+    let verdict = if ci_lo > 0.0 {
+        Verdict::Better
+    } else if ci_hi < 0.0 {
+        Verdict::Worse
+    } else {
+        Verdict::NoDifferenceShown
+    };
+    PairedDifference {
+        n: diffs.len(),
+        mean,
+        se,
+        ci_lo,
+        ci_hi,
+        p: wilcoxon_signed_rank_p(&diffs),
+        wins: diffs.iter().filter(|d| **d > 0.0).count(),
+        verdict,
+        diffs,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_standard_error_by_hand() {
+        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 6.0]);
+        assert_eq!(m, 3.0);
+        // Sample variance (4 + 1 + 0 + 9) / 3 = 14/3; SE = sqrt(14/3 / 4).
+        assert!((se - (14.0f64 / 12.0).sqrt()).abs() < 1e-12);
+        assert!(mean_se(&[2.0]).1.is_nan());
+    }
+
+    #[test]
+    fn wilcoxon_matches_the_exact_tables() {
+        // n = 5, all positive: W+ = 15, P = 2 / 32.
+        assert!((wilcoxon_signed_rank_p(&[1.0, 2.0, 3.0, 4.0, 5.0]) - 0.0625).abs() < 1e-12);
+        // n = 6, all positive: 2 / 64.
+        assert!((wilcoxon_signed_rank_p(&[-1.0, -2.0, -3.0, -4.0, -5.0, -6.0]) - 0.03125).abs() < 1e-12);
+        // Ranks 1..8 with 2 and 5 negative: W− = 7; 19 of the 256 sign patterns have W− ≤ 7 (counted by hand:
+        // sums 0..7 have 1, 1, 1, 2, 2, 3, 4, 5 subsets), so p = 2·19/256.
+        let p = wilcoxon_signed_rank_p(&[1.0, -2.0, 3.0, 4.0, -5.0, 6.0, 7.0, 8.0]);
+        assert!((p - 38.0 / 256.0).abs() < 1e-12, "{p}");
+        // Ties: |1| twice share rank 1.5 (doubled ranks 3, 3, 6): W+ = 4.5 of 6, patterns {0, 3, 3, 6, 6, 9, 9,
+        // 12} in doubled units: P(W+ ≥ 9) = 3/8, p = 0.75.
+        assert!((wilcoxon_signed_rank_p(&[1.0, -1.0, 3.0]) - 0.75).abs() < 1e-12);
+        assert_eq!(wilcoxon_signed_rank_p(&[0.0, 0.0]), 1.0);
+        // The normal approximation (n > 60) agrees with the exact value near n = 60.
+        // n = 70 (normal approximation): ranks 1..70, the multiples of 3 negative: W+ = 2485 − 828 = 1657,
+        // mean 1242.5, sd √(70·71·141/24) = 170.88, z = (414.5 − 0.5)/170.88 = 2.4228, p = 2·0.00770 = 0.0154.
+        let d: Vec<f64> = (1..=70).map(|i| if i % 3 == 0 { -(i as f64) } else { i as f64 }).collect();
+        let p = wilcoxon_signed_rank_p(&d);
+        assert!((p - 0.0154).abs() < 2e-4, "{p}");
+    }
+
+    #[test]
+    fn bootstrap_interval_covers_the_mean_and_gives_the_verdict() {
+        let d: Vec<f64> = (0..30).map(|i| 0.5 + ((i * 7) % 11) as f64 / 10.0 - 0.5).collect();
+        let r = paired_difference(&d, &vec![0.0; 30], 3);
+        assert!(r.ci_lo < r.mean && r.mean < r.ci_hi);
+        assert!(r.ci_lo > 0.0);
+        assert_eq!(r.verdict, Verdict::Better);
+        assert_eq!(bootstrap_ci(&d, 3), bootstrap_ci(&d, 3));
+        let mixed = [1.0, -1.0, 0.5, -0.5, 0.2, -0.3];
+        assert_eq!(
+            paired_difference(&mixed, &[0.0; 6], 1).verdict,
+            Verdict::NoDifferenceShown
+        );
+        let worse = paired_difference(&[0.0; 8], &[1.0, 1.2, 0.9, 1.1, 1.0, 1.3, 0.8, 1.0], 1);
+        assert_eq!(worse.verdict, Verdict::Worse);
+        assert_eq!(worse.wins, 0);
+    }
+}
