@@ -33,7 +33,8 @@ pub struct StageConfig {
     pub samples: usize,
     /// Random starts before expected improvement takes over.
     pub random_starts: usize,
-    /// Objects each design is evaluated on.
+    /// Objects each design is evaluated on. The stage's (object, seed) pairs are `objects` × `seeds`: every
+    /// design of the stage and its baseline run on the same pairs (common random numbers).
     pub objects: Vec<String>,
     /// Controller seeds each design is evaluated with (one episode per object and seed).
     pub seeds: Vec<u64>,
@@ -50,33 +51,65 @@ pub struct GridConfig {
     pub points: usize,
 }
 
+/// Confirmation: fresh (object, seed) pairs, never used by a search, on which each stage-1 pick and the top
+/// stage-2 designs are re-evaluated against the baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfirmConfig {
+    /// Objects of the confirmation pairs (the friction parameters use `friction_objects` with these seeds).
+    pub objects: Vec<String>,
+    /// Seeds of the confirmation pairs: disjoint from every search seed.
+    pub seeds: Vec<u64>,
+    /// Stage-2 designs (best posterior means) re-evaluated; the best confirmed mean wins.
+    pub top: usize,
+}
+
 /// Stage 3's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FinalConfig {
-    /// Held-out objects, not seen by the search.
+    /// Held-out objects, disjoint from every search and confirmation object.
     pub objects: Vec<String>,
-    /// Held-out seeds.
+    /// Held-out seeds, disjoint from every search and confirmation seed.
     pub seeds: Vec<u64>,
     pub steps: usize,
     pub dial: DialConfig,
     pub mppi: MppiConfig,
+    /// Also test the paper's reported best hand (a reference row).
+    #[serde(default = "yes")]
+    pub paper_reference: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }
 
 /// The whole run's resolved config, written to `config.toml` in the run directory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CodesignConfig {
-    /// The preset the values started from (`quick` or `paper`).
+    /// The preset the values started from (`quick`, `study` or `paper`).
     pub preset: String,
-    /// The evaluator: `default` (dexco's baseline hand, reward with a yaw goal) or `paper` (the reference hand,
-    /// the paper's eq. 1). The hand it names is the baseline design of the search.
+    /// The evaluator: `default` (dexco's baseline hand, reward with a yaw goal) or `paper` (the reference hand
+    /// and the paper's eq. 1 reward). The hand it names is the baseline design of the search; its reward is the
+    /// run's reward unless the config sets `[reward]` keys.
     pub evaluator: crate::config::Preset,
-    /// δ: the relative improvement that makes a parameter active.
+    /// What the searches maximise: `rotation` (the rotation score, rad) or `return`. Both are stored.
+    pub objective: Objective,
+    /// δ: the relative improvement (of |baseline|, confirmed on fresh pairs) that makes a parameter active.
     pub delta: f64,
-    /// Rollout threads in all.
+    /// Rollout threads in all (default: all cores). Not part of the pinned config: results do not depend on it,
+    /// so a run resumes on a machine with another core count.
+    #[serde(default = "cores")]
     pub threads: usize,
-    /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads).
+    /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads); not pinned.
+    #[serde(default = "cores")]
     pub parallel_designs: usize,
     /// Seed of the searches' random starts.
     pub seed: u64,
@@ -85,6 +118,7 @@ pub struct CodesignConfig {
     pub reward: TaskConfig,
     pub stage1: StageConfig,
     pub stage2: StageConfig,
+    pub confirm: ConfirmConfig,
     pub grid: GridConfig,
     pub stage3: FinalConfig,
 }
@@ -110,11 +144,16 @@ fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
     }
 }
 
-/// A search stage over the 5 cm cube with controller seed 0, as both presets evaluate designs.
-fn cube_stage(
+fn names(prefix: &str, range: std::ops::Range<usize>) -> Vec<String> {
+    range.map(|i| format!("{prefix}:{i}")).collect()
+}
+
+/// A search stage over `objects` × `seeds`.
+fn stage(
     params: Vec<String>,
-    samples: usize,
-    random_starts: usize,
+    (samples, random_starts): (usize, usize),
+    objects: Vec<String>,
+    seeds: Vec<u64>,
     steps: usize,
     mppi: MppiConfig,
 ) -> StageConfig {
@@ -122,55 +161,139 @@ fn cube_stage(
         params,
         samples,
         random_starts,
-        objects: vec!["cube".into()],
-        seeds: vec![0],
+        objects,
+        seeds,
         steps,
         mppi,
     }
 }
 
 impl CodesignConfig {
-    /// A preset: `paper` (the paper's budgets) or `quick` (every stage, small, in minutes).
+    /// A preset: `paper` (the paper's budgets), `study` (a co-design whose verdict is meant to hold, ≤ 60 min
+    /// on two cores without DIAL-MPC) or `quick` (every stage, small, in minutes).
+    ///
+    /// Pairs: searches use set10 members of all three shapes (cube, cylinder, prism: set10:0, :1, :2) with
+    /// seeds 0, 1, …; confirmations use other set10 members with seeds from 500; stage 3 uses heldout10 objects
+    /// with seeds from 1000, disjoint from both.
     pub fn preset(name: &str) -> Result<CodesignConfig, PipelineError> {
-        let threads = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
+        let threads = cores();
         let all: Vec<String> = Param::all().into_iter().map(|p| p.name()).collect();
+        let search_objects = names("set10", 0..3);
         match name {
             "paper" => Ok(CodesignConfig {
                 preset: name.into(),
                 evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
                 parallel_designs: 1,
                 seed: 0,
-                friction_objects: (0..10).map(|i| format!("set10:{i}")).collect(),
+                friction_objects: names("set10", 0..10),
                 reward: TaskConfig::default(),
-                stage1: cube_stage(all, 50, 5, 200, mppi(30, 40, 6)),
-                stage2: cube_stage(vec![], 100, 10, 200, mppi(20, 60, 6)),
+                stage1: stage(
+                    all,
+                    (50, 5),
+                    search_objects.clone(),
+                    vec![0, 1],
+                    200,
+                    mppi(30, 40, 6),
+                ),
+                stage2: stage(
+                    vec![],
+                    (100, 10),
+                    search_objects,
+                    vec![0, 1],
+                    200,
+                    mppi(20, 60, 6),
+                ),
+                confirm: ConfirmConfig {
+                    objects: names("set10", 3..9),
+                    seeds: vec![500, 501],
+                    top: 3,
+                },
                 grid: GridConfig { points: 8 },
                 stage3: FinalConfig {
-                    objects: vec![
-                        "heldout10:0".into(),
-                        "heldout10:1".into(),
-                        "heldout10:2".into(),
-                    ],
-                    seeds: vec![1000],
+                    objects: names("heldout10", 0..10),
+                    seeds: vec![1000, 1001, 1002],
                     steps: 200,
                     dial: DialConfig::default(),
                     mppi: mppi(20, 60, 6),
+                    paper_reference: true,
+                },
+            }),
+            "study" => Ok(CodesignConfig {
+                preset: name.into(),
+                evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
+                delta: 0.1,
+                threads,
+                parallel_designs: threads,
+                seed: 0,
+                friction_objects: vec!["set10:0".into(), "set10:4".into(), "set10:8".into()],
+                reward: TaskConfig::default(),
+                // The levers the paper and the quick runs point at; 4 pairs per design (3 shapes).
+                stage1: stage(
+                    [
+                        "tip_friction",
+                        "tip_length_scale",
+                        "tip_solref_timeconst",
+                        "joint_damping",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                    (8, 4),
+                    vec![
+                        "set10:0".into(),
+                        "set10:1".into(),
+                        "set10:2".into(),
+                        "set10:3".into(),
+                    ],
+                    vec![0],
+                    150,
+                    mppi(16, 40, 6),
+                ),
+                stage2: stage(
+                    vec![],
+                    (20, 6),
+                    vec![
+                        "set10:0".into(),
+                        "set10:1".into(),
+                        "set10:2".into(),
+                        "set10:3".into(),
+                    ],
+                    vec![0],
+                    150,
+                    mppi(16, 40, 6),
+                ),
+                confirm: ConfirmConfig {
+                    objects: names("set10", 4..10),
+                    seeds: vec![500],
+                    top: 3,
+                },
+                grid: GridConfig { points: 0 },
+                stage3: FinalConfig {
+                    objects: names("heldout10", 0..10),
+                    seeds: vec![1000, 1001],
+                    steps: 200,
+                    dial: DialConfig {
+                        samples: 256,
+                        ..DialConfig::default()
+                    },
+                    mppi: mppi(20, 60, 6),
+                    paper_reference: true,
                 },
             }),
             "quick" => Ok(CodesignConfig {
                 preset: name.into(),
                 evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
                 parallel_designs: threads,
                 seed: 0,
                 friction_objects: vec!["set10:0".into(), "set10:1".into()],
                 reward: TaskConfig::default(),
-                stage1: cube_stage(
+                stage1: stage(
                     [
                         "joint_damping",
                         "kp",
@@ -181,15 +304,32 @@ impl CodesignConfig {
                     ]
                     .map(String::from)
                     .to_vec(),
-                    5,
-                    2,
+                    (5, 2),
+                    vec!["set10:0".into(), "set10:1".into()],
+                    vec![0],
                     100,
                     mppi(10, 20, 4),
                 ),
-                stage2: cube_stage(vec![], 12, 4, 100, mppi(10, 20, 4)),
+                stage2: stage(
+                    vec![],
+                    (12, 4),
+                    vec!["set10:0".into(), "set10:2".into()],
+                    vec![0],
+                    100,
+                    mppi(10, 20, 4),
+                ),
+                confirm: ConfirmConfig {
+                    objects: vec!["set10:3".into(), "set10:4".into()],
+                    seeds: vec![500],
+                    top: 2,
+                },
                 grid: GridConfig { points: 4 },
                 stage3: FinalConfig {
-                    objects: vec!["heldout10:0".into(), "heldout10:1".into()],
+                    objects: vec![
+                        "heldout10:0".into(),
+                        "heldout10:1".into(),
+                        "heldout10:2".into(),
+                    ],
                     seeds: vec![1000],
                     steps: 100,
                     dial: DialConfig {
@@ -197,17 +337,19 @@ impl CodesignConfig {
                         ..DialConfig::default()
                     },
                     mppi: mppi(10, 20, 4),
+                    paper_reference: true,
                 },
             }),
             other => Err(PipelineError::Config(format!(
-                "preset '{other}': choose quick or paper"
+                "preset '{other}': choose quick, study or paper"
             ))),
         }
     }
 
     /// The preset with a user's TOML file merged over it (tables merge key by key; unknown keys are errors).
+    /// `evaluator = "paper"` brings the paper's reward with the reference hand; `[reward]` keys still override.
     pub fn load(preset: &str, file: Option<&Path>) -> Result<CodesignConfig, PipelineError> {
-        let base = CodesignConfig::preset(preset)?;
+        let mut base = CodesignConfig::preset(preset)?;
         let Some(path) = file else { return Ok(base) };
         let text = std::fs::read_to_string(path)
             .map_err(|e| PipelineError::Config(format!("{}: {e}", path.display())))?;
@@ -218,6 +360,18 @@ impl CodesignConfig {
                 e.message().lines().next().unwrap_or("")
             ))
         })?;
+        if let Some(v) = user.get("evaluator") {
+            let evaluator: crate::config::Preset =
+                v.clone().try_into().map_err(|e: toml::de::Error| {
+                    PipelineError::Config(format!(
+                        "{}: evaluator: {}",
+                        path.display(),
+                        e.message().trim()
+                    ))
+                })?;
+            base.evaluator = evaluator;
+            base.reward = evaluator.settings().reward;
+        }
         let mut merged =
             toml::Table::try_from(&base).map_err(|e| PipelineError::Config(e.to_string()))?;
         merge(&mut merged, user);
@@ -232,7 +386,8 @@ impl CodesignConfig {
         Ok(cfg)
     }
 
-    /// Checks names and counts.
+    /// Checks names and counts, and that stage 3's pairs are held out: its objects and seeds are disjoint from
+    /// every search's and confirmation's, and the confirmation seeds from the search seeds.
     pub fn check(&self) -> Result<(), String> {
         for p in &self.stage1.params {
             Param::parse(p).map_err(|e| e.to_string())?;
@@ -244,6 +399,7 @@ impl CodesignConfig {
             .chain(&self.stage2.objects)
             .chain(&self.stage3.objects)
             .chain(&self.friction_objects)
+            .chain(&self.confirm.objects)
         {
             ObjectSpec::named(o).map_err(|e| e.to_string())?;
         }
@@ -253,6 +409,48 @@ impl CodesignConfig {
                     "{name}: samples, objects, seeds and steps must not be empty or zero"
                 ));
             }
+        }
+        if self.confirm.objects.is_empty() || self.confirm.seeds.is_empty() || self.confirm.top == 0
+        {
+            return Err("confirm: objects, seeds and top must not be empty or zero".into());
+        }
+        if self.stage3.objects.is_empty() || self.stage3.seeds.is_empty() {
+            return Err("stage3: objects and seeds must not be empty".into());
+        }
+        let search_seeds: Vec<u64> = self
+            .stage1
+            .seeds
+            .iter()
+            .chain(&self.stage2.seeds)
+            .copied()
+            .collect();
+        if let Some(s) = self.confirm.seeds.iter().find(|s| search_seeds.contains(s)) {
+            return Err(format!(
+                "confirm.seeds: seed {s} is also a search seed; confirmation pairs must be fresh"
+            ));
+        }
+        if let Some(s) = self
+            .stage3
+            .seeds
+            .iter()
+            .find(|s| search_seeds.contains(s) || self.confirm.seeds.contains(s))
+        {
+            return Err(format!(
+                "stage3.seeds: seed {s} is also a search or confirmation seed; held-out pairs must be disjoint"
+            ));
+        }
+        let seen: Vec<&String> = self
+            .stage1
+            .objects
+            .iter()
+            .chain(&self.stage2.objects)
+            .chain(&self.friction_objects)
+            .chain(&self.confirm.objects)
+            .collect();
+        if let Some(o) = self.stage3.objects.iter().find(|o| seen.contains(o)) {
+            return Err(format!(
+                "stage3.objects: '{o}' is also a search or confirmation object; held-out objects must be disjoint"
+            ));
         }
         if self.threads == 0 || self.parallel_designs == 0 {
             return Err("threads and parallel_designs must be at least 1".into());
@@ -267,6 +465,16 @@ impl CodesignConfig {
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_default()
     }
+
+    /// The config the run store pins: everything that decides the results, i.e. the config without `threads`
+    /// and `parallel_designs` (results are the same whatever the thread count, SPEC §10), so that a run
+    /// resumes on a machine with another number of cores.
+    pub fn pinned_toml(&self) -> String {
+        let mut t = toml::Table::try_from(self).unwrap_or_default();
+        t.remove("threads");
+        t.remove("parallel_designs");
+        toml::to_string_pretty(&t).unwrap_or_default()
+    }
 }
 
 fn merge(base: &mut toml::Table, user: toml::Table) {
@@ -280,24 +488,68 @@ fn merge(base: &mut toml::Table, user: toml::Table) {
     }
 }
 
-/// What evaluating one design returned.
+/// What dexco's searches maximise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// The episode return (the reward's sum): dominated by the contact and fingertip-distance terms, so long
+    /// fingertips earn it without turning the object more (SPEC §14).
+    Return,
+    /// The rotation score: signed rotation about z (rad); a dropped episode counts its rotation only when it
+    /// is negative (so dropping never pays, and turning the wrong way before a drop still costs).
+    Rotation,
+}
+
+impl Objective {
+    /// The name stored with every evaluation.
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Return => "return",
+            Objective::Rotation => "rotation",
+        }
+    }
+}
+
+/// The rotation score of one episode (rad): ∫ω_z dt, or min(0, ∫ω_z dt) if the object dropped.
+pub fn rotation_score(e: &EpisodeResult) -> f64 {
+    if e.dropped {
+        e.rotation_z_rad.min(0.0)
+    } else {
+        e.rotation_z_rad
+    }
+}
+
+/// What evaluating one design on a list of (object, seed) pairs returned.
 pub struct Outcome {
     pub status: Status,
+    /// The objective's mean over the pairs (none if any pair failed or diverged).
     pub score: Option<f64>,
+    pub score_se: Option<f64>,
+    /// (mean, SE) of the return and of the rotation score over the pairs that ran.
+    pub return_: (Option<f64>, Option<f64>),
+    pub rotation: (Option<f64>, Option<f64>),
+    /// Per pair: object, seed, return, rotation score, status.
+    pub pair_values: serde_json::Value,
     pub summary: Summary,
     pub episodes: Vec<EpisodeResult>,
     pub wall_s: f64,
     pub error: Option<String>,
 }
 
-/// Evaluates a design: one episode per object and seed; the score is the mean return. Any failed episode makes
-/// the design failed, any diverged one diverged (score: none; the search gives it a penalty).
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+/// Evaluates a design on every (object, seed) pair of `objects` × `seeds`: one episode each, the same pairs for
+/// every design of a stage and its baseline (common random numbers). Both objectives are computed; `objective`
+/// names the score. Any failed episode makes the design failed, any diverged one diverged (score: none).
 pub fn evaluate_design(
     design: &Design,
     objects: &[String],
     seeds: &[u64],
     kind: ControllerKind,
     settings: &Settings,
+    objective: Objective,
 ) -> Outcome {
     let began = Instant::now();
     let mut episodes = Vec::new();
@@ -305,7 +557,9 @@ pub fn evaluate_design(
         let object = match ObjectSpec::named(name) {
             Ok(o) => o,
             Err(e) => {
-                episodes.push(EpisodeResult::failed(name, 0, e.to_string()));
+                for &seed in seeds {
+                    episodes.push(EpisodeResult::failed(name, seed, e.to_string()));
+                }
                 continue;
             }
         };
@@ -341,9 +595,39 @@ pub fn evaluate_design(
         Status::Ok
     };
     let error = episodes.iter().find_map(|e| e.error.clone());
+    let ran: Vec<&EpisodeResult> = episodes.iter().filter(|e| e.status == Status::Ok).collect();
+    let stat = |v: Vec<f64>| {
+        let (m, se) = crate::stats::mean_se(&v);
+        (finite(m), finite(se))
+    };
+    let return_ = stat(ran.iter().map(|e| e.return_).collect());
+    let rotation = stat(ran.iter().map(|e| rotation_score(e)).collect());
+    let (score, score_se) = match (status, objective) {
+        (Status::Ok, Objective::Return) => return_,
+        (Status::Ok, Objective::Rotation) => rotation,
+        _ => (None, None),
+    };
+    let pair_values = serde_json::Value::Array(
+        episodes
+            .iter()
+            .map(|e| {
+                serde_json::json!({
+                    "object": e.object,
+                    "seed": e.seed,
+                    "return": finite(e.return_),
+                    "rotation": finite(rotation_score(e)),
+                    "status": status_text(e.status),
+                })
+            })
+            .collect(),
+    );
     Outcome {
         status,
-        score: (status == Status::Ok).then_some(summary.return_.mean),
+        score,
+        score_se,
+        return_,
+        rotation,
+        pair_values,
         summary,
         episodes,
         wall_s: began.elapsed().as_secs_f64(),
@@ -351,7 +635,7 @@ pub fn evaluate_design(
     }
 }
 
-/// A search (stage-1 parameter, stage 2, the grid, a stage-3 cell) as the store sees it.
+/// A search (stage-1 parameter, stage 2, the grid, a confirmation, a stage-3 cell) as the store sees it.
 struct SearchSpec<'a> {
     name: String,
     stage: i64,
@@ -360,6 +644,7 @@ struct SearchSpec<'a> {
     seeds: &'a [u64],
     kind: ControllerKind,
     settings: Settings,
+    objective: Objective,
 }
 
 fn status_text(s: Status) -> &'static str {
@@ -371,7 +656,8 @@ fn status_text(s: Status) -> &'static str {
 }
 
 /// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
-/// has no row for the step yet). Returns the stored row.
+/// has no row for the step yet). The row is written pending first and completed, with its per-pair values, mean
+/// and standard error, in one transaction. Returns the stored row.
 fn run_step(
     store: &Store,
     spec: &SearchSpec,
@@ -405,6 +691,7 @@ fn run_step(
             objects: spec.objects.to_vec(),
             controller,
             status: "pending".into(),
+            objective: spec.objective.name().into(),
             ..Evaluation::default()
         })?;
     }
@@ -412,9 +699,20 @@ fn run_step(
         .get(&spec.name, step)?
         .ok_or_else(|| PipelineError::Io("pending row vanished".into()))?;
     let design = try_design_from_row(&row).map_err(|e| PipelineError::Config(e.to_string()))?;
-    let out = evaluate_design(&design, spec.objects, spec.seeds, spec.kind, &spec.settings);
+    let out = evaluate_design(
+        &design,
+        spec.objects,
+        spec.seeds,
+        spec.kind,
+        &spec.settings,
+        spec.objective,
+    );
     row.status = status_text(out.status).into();
     row.score = out.score;
+    row.score_se = out.score_se;
+    (row.return_mean, row.return_se) = out.return_;
+    (row.rotation_mean, row.rotation_se) = out.rotation;
+    row.pair_values = Some(out.pair_values);
     row.metrics = serde_json::to_value(&out.summary).ok();
     row.episodes = serde_json::to_value(&out.episodes).ok();
     row.wall_s = Some(out.wall_s);
@@ -423,7 +721,7 @@ fn run_step(
     Ok(store.get(&spec.name, step)?.unwrap_or(row))
 }
 
-/// Runs a Bayesian-optimisation search of `samples` steps, resuming from the store.
+/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store.
 fn run_search(
     store: &Store,
     spec: &SearchSpec,
@@ -435,10 +733,10 @@ fn run_search(
 ) -> Result<Vec<Evaluation>, PipelineError> {
     let mut rows: Vec<Evaluation> = Vec::new();
     for step in 0..samples as i64 {
-        let (xs, scores) = training_data(&rows);
         let dim = spec.dims.len();
         let row = run_step(store, spec, base, step, &mut || {
-            search::suggest(dim, &xs, &scores, &vec![f64::NAN; scores.len()], random_starts, seed)
+            let (xs, scores, ses) = training_data(&rows);
+            search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
         })?;
         tick(&row);
         rows.push(row);
@@ -446,14 +744,37 @@ fn run_search(
     Ok(rows)
 }
 
-/// The optimiser's data: coordinates and scores, failed designs at the penalty.
-fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>) {
+/// The optimiser's data: coordinates, scores (failed designs at the penalty) and standard errors (NaN where
+/// unknown).
+pub fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
     let ok: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
     let pen = search::penalty(&ok);
     (
         rows.iter().map(|r| r.x.clone()).collect(),
         rows.iter().map(|r| r.score.unwrap_or(pen)).collect(),
+        rows.iter()
+            .map(|r| r.score.and(r.score_se).unwrap_or(f64::NAN))
+            .collect(),
     )
+}
+
+/// The rows of a search ranked by the GP's posterior mean (best first), with that mean: what the search
+/// recommends under noise.
+pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
+    if rows.is_empty() {
+        return vec![];
+    }
+    let (xs, scores, ses) = training_data(rows);
+    let means = if rows.len() >= 2 {
+        search::posterior_means(&xs, &scores, &ses)
+    } else {
+        scores.clone()
+    };
+    let mut order: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].score.is_some())
+        .collect();
+    order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
+    order.into_iter().map(|i| (i, means[i])).collect()
 }
 
 fn settings_for(cfg: &CodesignConfig, mppi: &MppiConfig, steps: usize, threads: usize) -> Settings {
@@ -476,11 +797,19 @@ pub fn is_friction(p: Param) -> bool {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ParamResult {
     pub param: String,
+    /// The baseline's score on the search pairs.
     pub baseline_score: f64,
+    /// The posterior mean at the chosen value (the search's recommendation), on the search pairs.
     pub best_score: Option<f64>,
+    /// The chosen value: the evaluated value with the best posterior mean.
     pub best_value: Option<f64>,
-    /// (best − baseline) / |baseline|.
+    /// The chosen value against the baseline on fresh confirmation pairs (objective, chosen − baseline).
+    pub confirmed: Option<crate::stats::PairedDifference>,
+    /// The baseline's mean on the confirmation pairs.
+    pub confirmed_baseline: Option<f64>,
+    /// Confirmed mean improvement / |baseline's confirmed mean|.
     pub improvement: Option<f64>,
+    /// Improvement ≥ δ and the 95 % interval of the confirmed difference above zero.
     pub active: bool,
 }
 
@@ -496,17 +825,76 @@ fn bar(total: usize, stage: &str) -> indicatif::ProgressBar {
     b
 }
 
+/// The x of `design` over `dims` (normalised), for rows that pin a fixed design.
+fn coords_of(design: &Design, dims: &[Dimension]) -> Vec<f64> {
+    dims.iter()
+        .map(|d| {
+            if d.hi > d.lo {
+                (design.get(d.param) - d.lo) / (d.hi - d.lo)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Evaluates a fixed design as step `step` of search `name` (a confirmation or a stage-3 cell).
+#[allow(clippy::too_many_arguments)]
+fn run_fixed(
+    store: &Store,
+    name: &str,
+    stage: i64,
+    step: i64,
+    design: &Design,
+    base: &Design,
+    objects: &[String],
+    seeds: &[u64],
+    kind: ControllerKind,
+    settings: &Settings,
+    objective: Objective,
+) -> Result<Evaluation, PipelineError> {
+    let dims = fixed_dims(design, base);
+    let x = coords_of(design, &dims);
+    let spec = SearchSpec {
+        name: name.into(),
+        stage,
+        dims,
+        objects,
+        seeds,
+        kind,
+        settings: settings.clone(),
+        objective,
+    };
+    run_step(store, &spec, base, step, &mut || x.clone())
+}
+
+/// The paper's reported best hand (fingertip friction 0.70, contact time constant 0.075 s, fingertips 2.1×),
+/// on the evaluator's hand: the reference row of stage 3.
+pub fn paper_best(base: &Design) -> Design {
+    let mut d = base.clone();
+    for (name, v) in [
+        ("tip_friction", 0.70),
+        ("tip_solref_timeconst", 0.075),
+        ("tip_length_scale", 2.1),
+    ] {
+        if let Ok(p) = Param::parse(name) {
+            let _ = d.set(p, v);
+        }
+    }
+    d
+}
+
 /// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
 pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| PipelineError::Io(format!("cannot create {}: {e}", dir.display())))?;
     let store = Store::open(dir)?;
-    let toml_text = cfg.to_toml();
-    store.pin_config(&toml_text)?;
-    std::fs::write(dir.join("config.toml"), &toml_text)
+    store.pin_config(&cfg.pinned_toml())?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())
         .map_err(|e| PipelineError::Io(e.to_string()))?;
     let began = Instant::now();
     let base = cfg.evaluator.hand();
+    let objective = cfg.objective;
 
     // Stage 1.
     let params: Vec<Param> = cfg
@@ -518,6 +906,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         .map_err(|e| PipelineError::Config(e.to_string()))?;
     let per_worker = (cfg.threads / cfg.parallel_designs).max(1);
     let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
+    let s1_all = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads);
     let total1 = params.len() * cfg.stage1.samples + 2;
     let b1 = bar(total1, "stage 1");
     let best1 = Mutex::new(f64::NEG_INFINITY);
@@ -525,7 +914,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         if let Some(s) = row.score {
             let mut b = best1.lock().unwrap_or_else(|e| e.into_inner());
             *b = b.max(s);
-            b1.set_message(format!("best {:.1}", *b));
+            b1.set_message(format!("best {} {:.2}", objective.name(), *b));
         }
         b1.inc(1);
     };
@@ -565,9 +954,10 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
                         seeds: &cfg.stage1.seeds,
                         kind: ControllerKind::Mppi,
                         settings: s1.clone(),
+                        objective,
                     };
                     let seed = cfg.seed ^ fxhash(&spec.name);
-                    if let Err(e) = run_search(
+                    let run = run_search(
                         &store,
                         &spec,
                         &base,
@@ -575,7 +965,34 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
                         cfg.stage1.random_starts,
                         seed,
                         &tick,
-                    ) {
+                    )
+                    .and_then(|rows| {
+                        // The chosen value (best posterior mean) on fresh confirmation pairs.
+                        let Some(&(i, _)) = ranked_by_posterior(&rows).first() else {
+                            return Ok(());
+                        };
+                        let chosen = design_from_row(&rows[i]);
+                        let objects: &[String] = if is_friction(p) {
+                            objects_f
+                        } else {
+                            &cfg.confirm.objects
+                        };
+                        run_fixed(
+                            &store,
+                            &format!("confirm1/{}", p.name()),
+                            5,
+                            0,
+                            &chosen,
+                            &base,
+                            objects,
+                            &cfg.confirm.seeds,
+                            ControllerKind::Mppi,
+                            &s1,
+                            objective,
+                        )
+                        .map(|_| ())
+                    });
+                    if let Err(e) = run {
                         *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
                         break;
                     }
@@ -587,8 +1004,26 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         return Err(e);
     }
     b1.finish_and_clear();
+    for (name, objects) in [
+        ("confirm1/baseline", &cfg.confirm.objects),
+        ("confirm1/baseline-friction", &cfg.friction_objects),
+    ] {
+        run_fixed(
+            &store,
+            name,
+            5,
+            0,
+            &base,
+            &base,
+            objects,
+            &cfg.confirm.seeds,
+            ControllerKind::Mppi,
+            &s1_all,
+            objective,
+        )?;
+    }
     let results = stage1_results(&store, cfg)?;
-    // The active set and each parameter's improvement, kept with the run.
+    // The active set and each parameter's confirmed improvement, kept with the run.
     store.set_meta(
         "stage1_results",
         &serde_json::to_value(&results).unwrap_or_default(),
@@ -599,7 +1034,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         .filter_map(|r| Param::parse(&r.param).ok())
         .collect();
     println!(
-        "stage 1: {} evaluations; active parameters (δ = {}): {}",
+        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs): {}",
         store.all()?.iter().filter(|e| e.stage == 1).count(),
         cfg.delta,
         if active.is_empty() {
@@ -613,7 +1048,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         }
     );
 
-    // Stage 2: the active parameters jointly (if none passed δ, the two that improved most).
+    // Stage 2: the active parameters jointly (if none passed, the two whose confirmed improvement was largest).
     let mut dims: Vec<Dimension> = active.iter().map(|p| Dimension::full(*p)).collect();
     if dims.is_empty() {
         let mut ranked: Vec<&ParamResult> =
@@ -637,7 +1072,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         if let Some(s) = row.score {
             let mut b = best2.lock().unwrap_or_else(|e| e.into_inner());
             *b = b.max(s);
-            b2.set_message(format!("best {:.1}", *b));
+            b2.set_message(format!("best {} {:.2}", objective.name(), *b));
         }
         b2.inc(1);
     };
@@ -649,6 +1084,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         seeds: &cfg.stage2.seeds,
         kind: ControllerKind::Mppi,
         settings: s2.clone(),
+        objective,
     };
     let rows2 = if dims.is_empty() {
         vec![]
@@ -675,30 +1111,96 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         0,
         &mut Vec::new,
     )?;
-    let best_row = rows2.iter().filter(|r| r.score.is_some()).max_by(|a, b| {
-        a.score
-            .partial_cmp(&b.score)
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    let best = match best_row {
-        Some(r) => design_from_row(r),
+
+    // Choosing the best: the top designs by posterior mean, each re-evaluated on fresh pairs; the best
+    // confirmed mean wins.
+    let ranked = ranked_by_posterior(&rows2);
+    let mut candidates = Vec::new();
+    let confirm_base = run_fixed(
+        &store,
+        "confirm2/baseline",
+        5,
+        0,
+        &base,
+        &base,
+        &cfg.confirm.objects,
+        &cfg.confirm.seeds,
+        ControllerKind::Mppi,
+        &s2,
+        objective,
+    )?;
+    for (k, &(i, posterior)) in ranked.iter().take(cfg.confirm.top).enumerate() {
+        let design = design_from_row(&rows2[i]);
+        let row = run_fixed(
+            &store,
+            "confirm2/candidate",
+            5,
+            k as i64,
+            &design,
+            &base,
+            &cfg.confirm.objects,
+            &cfg.confirm.seeds,
+            ControllerKind::Mppi,
+            &s2,
+            objective,
+        )?;
+        candidates.push(Candidate {
+            search_step: rows2[i].step,
+            design: design.differences(),
+            posterior_mean: posterior,
+            search_score: rows2[i].score,
+            confirmed_mean: row.score,
+            confirmed_se: row.score_se,
+        });
+    }
+    let chosen = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.confirmed_mean.is_some())
+        .max_by(|a, b| {
+            a.1.confirmed_mean
+                .partial_cmp(&b.1.confirmed_mean)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .map(|(k, _)| k);
+    let best = match chosen {
+        Some(k) => {
+            // `design` holds the differences from dexco's baseline (Design::differences).
+            let mut d = Design::baseline();
+            d.apply_assignments(&candidates[k].design)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            d
+        }
         None => base.clone(),
     };
+    let choice = Choice {
+        candidates,
+        chosen,
+        baseline_confirmed_mean: confirm_base.score,
+        baseline_confirmed_se: confirm_base.score_se,
+        best: best.differences(),
+    };
+    store.set_meta("choice", &serde_json::to_value(&choice).unwrap_or_default())?;
     println!(
-        "stage 2: {} evaluations over {}; best score {} (baseline {})",
+        "stage 2: {} evaluations over {}; chosen by posterior mean and confirmed on fresh pairs: {} {} (baseline {} on the search pairs, {} on the confirmation pairs)",
         rows2.len(),
         dims.iter()
             .map(|d| d.param.name())
             .collect::<Vec<_>>()
             .join(", "),
-        best_row
-            .and_then(|r| r.score)
-            .map(|s| format!("{s:.1}"))
+        objective.name(),
+        chosen
+            .and_then(|k| choice.candidates[k].confirmed_mean)
+            .map(|s| format!("{s:.3}"))
             .unwrap_or_else(|| "n/a".into()),
         stage2_base
             .score
-            .map(|s| format!("{s:.1}"))
-            .unwrap_or_else(|| "n/a".into())
+            .map(|s| format!("{s:.3}"))
+            .unwrap_or_else(|| "n/a".into()),
+        confirm_base
+            .score
+            .map(|s| format!("{s:.3}"))
+            .unwrap_or_else(|| "n/a".into()),
     );
 
     // The damping × friction grid (paper Fig. 1).
@@ -715,7 +1217,8 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
             objects: &cfg.stage1.objects,
             seeds: &cfg.stage1.seeds,
             kind: ControllerKind::Mppi,
-            settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+            settings: s1_all.clone(),
+            objective,
         };
         for i in 0..n {
             for j in 0..n {
@@ -735,52 +1238,41 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
         bg.finish_and_clear();
     }
 
-    // Stage 3: DIAL-MPC and MPPI on the best design and the baseline, held-out objects and seeds.
+    // Stage 3: MPPI, then DIAL-MPC, on the best design, the baseline and (as a reference) the paper's best
+    // hand, one row per held-out (object, seed) pair.
     let f = &cfg.stage3;
-    let cells = [
-        ("best", &best, ControllerKind::Dial),
-        ("baseline", &base, ControllerKind::Dial),
-        ("best", &best, ControllerKind::Mppi),
-        ("baseline", &base, ControllerKind::Mppi),
-    ];
+    let paper = paper_best(&base);
+    let mut hands = vec![("best", &best), ("baseline", &base)];
+    if f.paper_reference {
+        hands.push(("paper", &paper));
+    }
+    let mut cells = Vec::new();
+    for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
+        for &(label, design) in &hands {
+            cells.push((label, design, kind));
+        }
+    }
     let b3 = bar(cells.len() * f.objects.len() * f.seeds.len(), "stage 3");
     for (label, design, kind) in cells {
         let mut settings = settings_for(cfg, &f.mppi, f.steps, cfg.threads);
         settings.dial = f.dial.clone();
-        let name = format!(
-            "stage3/{label}/{}",
-            if kind == ControllerKind::Dial {
-                "dial"
-            } else {
-                "mppi"
-            }
-        );
-        let dims = fixed_dims(design);
-        let x: Vec<f64> = dims
-            .iter()
-            .map(|d| {
-                if d.hi > d.lo {
-                    (design.get(d.param) - d.lo) / (d.hi - d.lo)
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let name = format!("stage3/{label}/{}", kind_name(kind));
         let mut step = 0;
         for o in &f.objects {
             for s in &f.seeds {
-                let objects = std::slice::from_ref(o);
-                let seeds = std::slice::from_ref(s);
-                let spec = SearchSpec {
-                    name: name.clone(),
-                    stage: 3,
-                    dims: dims.clone(),
-                    objects,
-                    seeds,
+                run_fixed(
+                    &store,
+                    &name,
+                    3,
+                    step,
+                    design,
+                    &base,
+                    std::slice::from_ref(o),
+                    std::slice::from_ref(s),
                     kind,
-                    settings: settings.clone(),
-                };
-                run_step(&store, &spec, &base, step, &mut || x.clone())?;
+                    &settings,
+                    objective,
+                )?;
                 step += 1;
                 b3.inc(1);
             }
@@ -789,12 +1281,62 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     b3.finish_and_clear();
 
     write_outputs(&store, cfg, dir)?;
+    for t in stage3_tests(&store)? {
+        println!(
+            "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",
+            t.controller,
+            t.comparison,
+            t.metric,
+            t.diff.mean,
+            t.diff.ci_lo,
+            t.diff.ci_hi,
+            t.diff.p,
+            t.diff.wins,
+            t.diff.n,
+            t.diff.verdict.text()
+        );
+    }
     println!(
         "codesign finished in {:.1} s; outputs in {}",
         began.elapsed().as_secs_f64(),
         dir.display()
     );
     Ok(())
+}
+
+fn kind_name(kind: ControllerKind) -> &'static str {
+    match kind {
+        ControllerKind::Dial => "dial",
+        ControllerKind::Mppi => "mppi",
+    }
+}
+
+/// A stage-2 design re-evaluated on the confirmation pairs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Its step in the stage-2 search.
+    pub search_step: i64,
+    /// Its parameters that differ from the baseline.
+    pub design: BTreeMap<String, f64>,
+    /// The GP's posterior mean at it (search pairs).
+    pub posterior_mean: f64,
+    /// Its own mean on the search pairs.
+    pub search_score: Option<f64>,
+    /// Mean and standard error on the fresh confirmation pairs.
+    pub confirmed_mean: Option<f64>,
+    pub confirmed_se: Option<f64>,
+}
+
+/// How the best design was chosen (stored as meta `choice`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Choice {
+    pub candidates: Vec<Candidate>,
+    /// The index of the chosen candidate (the best confirmed mean); none if no candidate ran.
+    pub chosen: Option<usize>,
+    pub baseline_confirmed_mean: Option<f64>,
+    pub baseline_confirmed_se: Option<f64>,
+    /// The chosen design's parameters that differ from the baseline.
+    pub best: BTreeMap<String, f64>,
 }
 
 /// The baseline design's evaluation at the stage-1 settings, on `objects`.
@@ -807,14 +1349,24 @@ fn baseline_spec<'a>(cfg: &'a CodesignConfig, name: &str, objects: &'a [String])
         seeds: &cfg.stage1.seeds,
         kind: ControllerKind::Mppi,
         settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+        objective: cfg.objective,
     }
 }
 
-/// Dimensions that pin every changed parameter of a design (so a stored row reproduces the design exactly).
-fn fixed_dims(design: &Design) -> Vec<Dimension> {
-    design
-        .differences()
-        .keys()
+/// Dimensions that pin every parameter in which a design differs from the run's baseline or from dexco's
+/// baseline (so a stored row reproduces the design exactly).
+fn fixed_dims(design: &Design, base: &Design) -> Vec<Dimension> {
+    let mut names: Vec<String> = design.differences().keys().cloned().collect();
+    for p in Param::all() {
+        if !matches!(p, Param::TipLengthScaleAll)
+            && (design.get(p) - base.get(p)).abs() > 0.0
+            && !names.contains(&p.name())
+        {
+            names.push(p.name());
+        }
+    }
+    names
+        .iter()
         .filter_map(|k| Param::parse(k).ok())
         .map(Dimension::full)
         .collect()
@@ -834,7 +1386,43 @@ pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::De
     Ok(d)
 }
 
-/// Each stage-1 parameter against its baseline.
+/// The per-pair values of `key` (`"rotation"` or `"return"`) of the rows of a search, keyed by (object, seed).
+fn pair_map(rows: &[Evaluation], key: &str) -> BTreeMap<(String, u64), f64> {
+    let mut out = BTreeMap::new();
+    for r in rows {
+        let Some(serde_json::Value::Array(pairs)) = &r.pair_values else {
+            continue;
+        };
+        for p in pairs {
+            if let (Some(o), Some(s), Some(v)) =
+                (p["object"].as_str(), p["seed"].as_u64(), p[key].as_f64())
+            {
+                out.insert((o.to_string(), s), v);
+            }
+        }
+    }
+    out
+}
+
+/// The paired difference a − b in `key` over the (object, seed) pairs both have.
+pub fn paired(
+    a: &[Evaluation],
+    b: &[Evaluation],
+    key: &str,
+    seed: u64,
+) -> crate::stats::PairedDifference {
+    let (ma, mb) = (pair_map(a, key), pair_map(b, key));
+    let (mut xa, mut xb) = (Vec::new(), Vec::new());
+    for (k, v) in &ma {
+        if let Some(w) = mb.get(k) {
+            xa.push(*v);
+            xb.push(*w);
+        }
+    }
+    crate::stats::paired_difference(&xa, &xb, seed)
+}
+
+/// Each stage-1 parameter against its baseline: the search's pick, and its confirmation on fresh pairs.
 pub fn stage1_results(
     store: &Store,
     cfg: &CodesignConfig,
@@ -849,26 +1437,81 @@ pub fn stage1_results(
         score("stage1/baseline")?,
         score("stage1/baseline-friction")?,
     );
+    let (cbase, cbase_f) = (
+        store.search("confirm1/baseline")?,
+        store.search("confirm1/baseline-friction")?,
+    );
+    let key = cfg.objective.name();
     let mut out = Vec::new();
     for name in &cfg.stage1.params {
         let Ok(p) = Param::parse(name) else { continue };
         let rows = store.search(&format!("stage1/{name}"))?;
         let b = if is_friction(p) { base_f } else { base };
-        let best = rows.iter().filter(|r| r.score.is_some()).max_by(|a, c| {
-            a.score
-                .partial_cmp(&c.score)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let best_score = best.and_then(|r| r.score);
-        let improvement = best_score.map(|s| (s - b) / b.abs().max(1e-9));
+        let pick = ranked_by_posterior(&rows).first().copied();
+        let confirm = store.search(&format!("confirm1/{name}"))?;
+        let cb = if is_friction(p) { &cbase_f } else { &cbase };
+        let ok = |v: &[Evaluation]| v.iter().all(|r| r.score.is_some()) && !v.is_empty();
+        let (confirmed, confirmed_baseline) = if ok(&confirm) && ok(cb) {
+            (Some(paired(&confirm, cb, key, fxhash(name))), cb[0].score)
+        } else {
+            (None, None)
+        };
+        let improvement = match (&confirmed, confirmed_baseline) {
+            (Some(d), Some(b)) => Some(d.mean / b.abs().max(1e-9)),
+            _ => None,
+        };
         out.push(ParamResult {
             param: name.clone(),
             baseline_score: b,
-            best_score,
-            best_value: best.map(|r| design_from_row(r).get(p)),
+            best_score: pick.map(|(_, m)| m),
+            best_value: pick.map(|(i, _)| design_from_row(&rows[i]).get(p)),
+            active: improvement.is_some_and(|i| i >= cfg.delta)
+                && confirmed.as_ref().is_some_and(|d| d.ci_lo > 0.0),
+            confirmed,
+            confirmed_baseline,
             improvement,
-            active: improvement.is_some_and(|i| i >= cfg.delta),
         });
+    }
+    Ok(out)
+}
+
+/// One stage-3 test: a hand against the baseline under one controller, in one metric, over the held-out pairs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Stage3Test {
+    /// `mppi` or `dial`.
+    pub controller: String,
+    /// `best − baseline` or `paper − baseline`.
+    pub comparison: String,
+    /// `rotation` (rad) or `return`.
+    pub metric: String,
+    pub diff: crate::stats::PairedDifference,
+}
+
+/// The stage-3 tests of a run: per controller, best − baseline (and paper − baseline when the reference ran),
+/// in rotation and in return, paired over the held-out (object, seed) pairs.
+pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, PipelineError> {
+    let mut out = Vec::new();
+    for ctrl in ["mppi", "dial"] {
+        let base = store.search(&format!("stage3/baseline/{ctrl}"))?;
+        for hand in ["best", "paper"] {
+            let rows = store.search(&format!("stage3/{hand}/{ctrl}"))?;
+            if rows.is_empty() || base.is_empty() {
+                continue;
+            }
+            for metric in ["rotation", "return"] {
+                out.push(Stage3Test {
+                    controller: ctrl.into(),
+                    comparison: format!("{hand} − baseline"),
+                    metric: metric.into(),
+                    diff: paired(
+                        &rows,
+                        &base,
+                        metric,
+                        fxhash(&format!("{ctrl}{hand}{metric}")),
+                    ),
+                });
+            }
+        }
     }
     Ok(out)
 }
@@ -879,19 +1522,23 @@ fn fxhash(s: &str) -> u64 {
     })
 }
 
+/// The chosen best design of a run (the baseline until stage 2's choice is stored).
+pub fn chosen_design(store: &Store, cfg: &CodesignConfig) -> Result<Design, PipelineError> {
+    let Some(v) = store.meta("choice")? else {
+        return Ok(cfg.evaluator.hand());
+    };
+    let mut d = Design::baseline();
+    {
+        let choice: Choice = serde_json::from_value(v).unwrap_or_default();
+        d.apply_assignments(&choice.best)
+            .map_err(|e| PipelineError::Config(e.to_string()))?;
+    }
+    Ok(d)
+}
+
 /// `best_design.toml`, `best_scene.xml`, `report/` (figures, `summary.md`).
 pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
-    let rows2 = store.search("stage2")?;
-    let best = rows2
-        .iter()
-        .filter(|r| r.score.is_some())
-        .max_by(|a, b| {
-            a.score
-                .partial_cmp(&b.score)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
-        .map(design_from_row)
-        .unwrap_or_else(Design::baseline);
+    let best = chosen_design(store, cfg)?;
     let io = |e: std::io::Error| PipelineError::Io(e.to_string());
     std::fs::write(dir.join("best_design.toml"), best.to_toml()).map_err(io)?;
     match Scene::build(&best, &ObjectSpec::cube()) {

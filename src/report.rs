@@ -339,10 +339,13 @@ type Cell = (String, Vec<f64>, Vec<f64>, usize, usize);
 fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
     let mut out = Vec::new();
     for ctrl in ["mppi", "dial"] {
-        for design in ["baseline", "best"] {
+        for design in ["baseline", "best", "paper"] {
             let rows = store
                 .search(&format!("stage3/{design}/{ctrl}"))
                 .map_err(e)?;
+            if rows.is_empty() {
+                continue;
+            }
             let eps: Vec<serde_json::Value> = rows
                 .iter()
                 .filter_map(|r| r.episodes.clone())
@@ -489,12 +492,19 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         ))?;
     }
     let cells = stage3_cells(store)?;
-    figure!(&out, "stage3", (1300, 560), |a| stage3_figure(a, &cells))?;
-    std::fs::write(
-        out.join("summary.md"),
-        summary(store, cfg, &results, best, &cells)?,
-    )
-    .map_err(e)
+    let tests = pipeline::stage3_tests(store).map_err(|x| x.to_string())?;
+    figure!(
+        &out,
+        "stage3",
+        (1300, 160 + 90 * (tests.len() as u32 / 2).max(1)),
+        |a| { stage3_differences(a, &tests) }
+    )?;
+    figure!(&out, "stage3_hands", (1300, 560), |a| stage3_figure(
+        a, &cells
+    ))?;
+    let mut text = summary(store, cfg, &results, best, &cells)?;
+    text.push_str(&stage3_summary(cfg, &tests));
+    std::fs::write(out.join("summary.md"), text).map_err(e)
 }
 
 fn summary(
@@ -516,33 +526,8 @@ fn summary(
         all.iter().filter(|r| r.status == "diverged").count(),
         all.iter().filter_map(|r| r.wall_s).sum::<f64>()
     );
-    let _ = writeln!(
-        s,
-        "## Stage 1: each parameter alone\n\nA parameter is active when its best mean return improves on the baseline's by at least δ = {} of |baseline|.\n",
-        cfg.delta
-    );
-    let _ = writeln!(
-        s,
-        "| parameter | baseline return | best return | at value | improvement | active |\n|---|---|---|---|---|---|"
-    );
-    for r in results {
-        let _ = writeln!(
-            s,
-            "| {} | {:.1} | {} | {} | {} | {} |",
-            r.param,
-            r.baseline_score,
-            r.best_score
-                .map(|v| format!("{v:.1}"))
-                .unwrap_or_else(|| "—".into()),
-            r.best_value
-                .map(|v| format!("{v:.4}"))
-                .unwrap_or_else(|| "—".into()),
-            r.improvement
-                .map(|v| format!("{:+.1}%", 100.0 * v))
-                .unwrap_or_else(|| "—".into()),
-            if r.active { "yes" } else { "no" }
-        );
-    }
+    s.push_str(&stage1_summary(cfg, results));
+    s.push_str(&choice_summary(store, cfg)?);
     let _ = writeln!(
         s,
         "\n## Best design against the baseline\n\n| parameter | baseline | best |\n|---|---|---|"
@@ -558,7 +543,7 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n",
+        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n\nEach hand on every held-out pair (rotation: the rotation score, a drop counting its rotation only when negative).\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(
@@ -575,7 +560,247 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `stage3.png` (and SVG). The best hand: `../best_design.toml`, `../best_scene.xml`."
+        "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `stage3.png` (paired differences), `stage3_hands.png` (and SVG). The best hand: `../best_design.toml`, `../best_scene.xml`."
     );
     Ok(s)
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.filter(|x| x.is_finite())
+        .map(|x| format!("{x:.digits$}"))
+        .unwrap_or_else(|| "—".into())
+}
+
+/// Stage 1's table: each parameter's pick by posterior mean and its improvement confirmed on fresh pairs.
+fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "Objective: **{}** (every evaluation stores both return and rotation, per (object, seed) pair).\n",
+        cfg.objective.name()
+    );
+    let _ = writeln!(
+        s,
+        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline| and its 95 % bootstrap interval excludes zero.\n",
+        cfg.delta
+    );
+    let _ = writeln!(
+        s,
+        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | active |\n|---|---|---|---|---|---|---|---|"
+    );
+    for r in results {
+        let ci = r
+            .confirmed
+            .as_ref()
+            .map(|d| {
+                format!(
+                    "{:+.3} [{:+.3}, {:+.3}] (n = {})",
+                    d.mean, d.ci_lo, d.ci_hi, d.n
+                )
+            })
+            .unwrap_or_else(|| "—".into());
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.param,
+            opt(Some(r.baseline_score), 3),
+            opt(r.best_score, 3),
+            opt(r.best_value, 4),
+            opt(r.confirmed_baseline, 3),
+            ci,
+            r.improvement
+                .map(|v| format!("{:+.1}%", 100.0 * v))
+                .unwrap_or_else(|| "—".into()),
+            if r.active { "yes" } else { "no" }
+        );
+    }
+    s
+}
+
+/// Stage 2's choice: the top designs by posterior mean and their confirmed means.
+fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String> {
+    let mut s = String::new();
+    let Some(v) = store.meta("choice").map_err(e)? else {
+        return Ok(s);
+    };
+    let choice: pipeline::Choice = serde_json::from_value(v).map_err(e)?;
+    let _ = writeln!(
+        s,
+        "\n## Stage 2: choosing the best\n\nThe top {} stage-2 designs by posterior mean, re-evaluated on fresh pairs ({:?} × seeds {:?}); the best confirmed mean wins. Baseline on those pairs: {} ± {} (SE).\n",
+        cfg.confirm.top,
+        cfg.confirm.objects,
+        cfg.confirm.seeds,
+        opt(choice.baseline_confirmed_mean, 3),
+        opt(choice.baseline_confirmed_se, 3)
+    );
+    let _ = writeln!(
+        s,
+        "| candidate (stage-2 step) | design | posterior mean (search) | search mean | confirmed mean ± SE | chosen |\n|---|---|---|---|---|---|"
+    );
+    for (k, c) in choice.candidates.iter().enumerate() {
+        let design = c
+            .design
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {} | {} ± {} | {} |",
+            c.search_step,
+            design,
+            c.posterior_mean,
+            opt(c.search_score, 3),
+            opt(c.confirmed_mean, 3),
+            opt(c.confirmed_se, 3),
+            if choice.chosen == Some(k) { "yes" } else { "" }
+        );
+    }
+    Ok(s)
+}
+
+/// Stage 3's verdict table: paired differences against the baseline on the held-out pairs.
+fn stage3_summary(cfg: &CodesignConfig, tests: &[pipeline::Stage3Test]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict the interval gives.\n",
+        cfg.stage3.objects, cfg.stage3.seeds
+    );
+    let _ = writeln!(
+        s,
+        "| controller | comparison | metric | n | mean difference | 95 % CI | Wilcoxon p | wins | verdict |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for t in tests {
+        let d = &t.diff;
+        let digits = if t.metric == "return" { 0 } else { 3 };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {:+.digits$} | {:+.digits$} … {:+.digits$} | {:.3} | {}/{} | {} |",
+            t.controller.to_uppercase(),
+            t.comparison,
+            if t.metric == "rotation" {
+                "rotation (rad)"
+            } else {
+                "return"
+            },
+            d.n,
+            d.mean,
+            d.ci_lo,
+            d.ci_hi,
+            d.p,
+            d.wins,
+            d.n,
+            d.verdict.text()
+        );
+    }
+    s
+}
+
+/// The stage-3 figure: per controller and comparison, every held-out pair's difference (dots), the mean
+/// (diamond) and its 95 % bootstrap interval (bar), rotation on the left and return on the right.
+fn stage3_differences<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    tests: &[pipeline::Stage3Test],
+) -> R {
+    let (title, body) = root.split_vertically(40);
+    title
+        .draw(&Text::new(
+            "Stage 3: paired differences against the baseline on held-out pairs (dots: pairs; ◆ mean; bar: 95 % bootstrap CI)",
+            (10, 10),
+            ("sans-serif", 18),
+        ))
+        .map_err(e)?;
+    let (left, right) = body.split_horizontally(body.dim_in_pixel().0 / 2);
+    for (area, metric, label) in [
+        (left, "rotation", "rotation difference (rad)"),
+        (right, "return", "return difference"),
+    ] {
+        let rows: Vec<&pipeline::Stage3Test> =
+            tests.iter().filter(|t| t.metric == metric).collect();
+        let names: Vec<String> = rows
+            .iter()
+            .map(|t| format!("{} {}", t.controller.to_uppercase(), t.comparison))
+            .collect();
+        let (lo, hi) = range_of(
+            rows.iter()
+                .flat_map(|t| {
+                    t.diff
+                        .diffs
+                        .iter()
+                        .copied()
+                        .chain([t.diff.ci_lo, t.diff.ci_hi])
+                })
+                .chain([0.0]),
+        );
+        let n = rows.len().max(1);
+        let mut chart = ChartBuilder::on(&area)
+            .margin(15)
+            .x_label_area_size(40)
+            .y_label_area_size(170)
+            .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_y_mesh()
+            .y_labels(n)
+            .y_label_formatter(&|y| {
+                names
+                    .get(y.round() as usize)
+                    .filter(|_| (y - y.round()).abs() < 0.01)
+                    .cloned()
+                    .unwrap_or_default()
+            })
+            .x_desc(label)
+            .label_style(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, -0.5), (0.0, n as f64 - 0.5)],
+                GREY_LINE.stroke_width(2),
+            ))
+            .map_err(e)?;
+        for (i, t) in rows.iter().enumerate() {
+            let y = i as f64;
+            let colour = match t.diff.verdict {
+                crate::stats::Verdict::Better => RGBColor(44, 160, 44),
+                crate::stats::Verdict::Worse => RGBColor(214, 39, 40),
+                crate::stats::Verdict::NoDifferenceShown => RGBColor(90, 90, 90),
+            };
+            let m = t.diff.diffs.len().max(1) as f64;
+            chart
+                .draw_series(t.diff.diffs.iter().enumerate().map(|(k, d)| {
+                    // A small deterministic vertical spread so coincident pairs stay visible.
+                    let jitter = 0.25 * ((k as f64 + 0.5) / m - 0.5);
+                    Circle::new((*d, y + jitter), 3, BLUE.mix(0.5).filled())
+                }))
+                .map_err(e)?;
+            if t.diff.ci_lo.is_finite() {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(t.diff.ci_lo, y), (t.diff.ci_hi, y)],
+                        colour.stroke_width(4),
+                    ))
+                    .map_err(e)?;
+            }
+            if t.diff.mean.is_finite() {
+                chart
+                    .draw_series([Polygon::new(
+                        {
+                            let (dx, dy) = ((hi - lo) * 0.008, 0.12);
+                            vec![
+                                (t.diff.mean - dx, y),
+                                (t.diff.mean, y + dy),
+                                (t.diff.mean + dx, y),
+                                (t.diff.mean, y - dy),
+                            ]
+                        },
+                        colour.filled(),
+                    )])
+                    .map_err(e)?;
+            }
+        }
+    }
+    Ok(())
 }

@@ -297,7 +297,10 @@ mod tests {
         assert!(best > -0.5, "best {best} at {xs:?}");
         // Deterministic: the same data and seed suggest the same point.
         let nan = vec![f64::NAN; ys.len()];
-        assert_eq!(suggest(1, &xs, &ys, &nan, 3, 7), suggest(1, &xs, &ys, &nan, 3, 7));
+        assert_eq!(
+            suggest(1, &xs, &ys, &nan, 3, 7),
+            suggest(1, &xs, &ys, &nan, 3, 7)
+        );
     }
 
     /// A 2-D function with its global peak (height 1) at (0.7, 0.3) and a lesser one (0.5) at (0.2, 0.8).
@@ -353,7 +356,9 @@ mod tests {
                 ry.push(observe(&x, &mut rng).0);
                 rx.push(x);
             }
-            let best_random = (0..BUDGET).max_by(|&a, &b| ry[a].total_cmp(&ry[b])).unwrap();
+            let best_random = (0..BUDGET)
+                .max_by(|&a, &b| ry[a].total_cmp(&ry[b]))
+                .unwrap();
             d_bo.push(distance(pick));
             d_rs.push(distance(&rx[best_random]));
             if distance(pick) < distance(&rx[best_random]) {
@@ -365,8 +370,13 @@ mod tests {
             (v[9] + v[10]) / 2.0
         };
         let (mb, mr) = (median(&mut d_bo), median(&mut d_rs));
-        eprintln!("noise-aware search nearer in {wins}/20 runs; median distance {mb:.3} vs random {mr:.3}");
-        assert!(wins >= 14, "nearer in only {wins}/20 runs (median {mb:.3} vs {mr:.3})");
+        eprintln!(
+            "noise-aware search nearer in {wins}/20 runs; median distance {mb:.3} vs random {mr:.3}"
+        );
+        assert!(
+            wins >= 14,
+            "nearer in only {wins}/20 runs (median {mb:.3} vs {mr:.3})"
+        );
     }
 
     #[test]

@@ -110,9 +110,14 @@ pub fn normal_sf(z: f64) -> f64 {
     let t = 1.0 / (1.0 + 0.327_591_1 * x);
     let poly = t
         * (0.254_829_592
-            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     let erfc = poly * (-x * x).exp();
-    if z >= 0.0 { erfc / 2.0 } else { 1.0 - erfc / 2.0 }
+    if z >= 0.0 {
+        erfc / 2.0
+    } else {
+        1.0 - erfc / 2.0
+    }
 }
 
 /// What a paired difference says, from its 95 % interval.
@@ -204,7 +209,9 @@ mod tests {
         // n = 5, all positive: W+ = 15, P = 2 / 32.
         assert!((wilcoxon_signed_rank_p(&[1.0, 2.0, 3.0, 4.0, 5.0]) - 0.0625).abs() < 1e-12);
         // n = 6, all positive: 2 / 64.
-        assert!((wilcoxon_signed_rank_p(&[-1.0, -2.0, -3.0, -4.0, -5.0, -6.0]) - 0.03125).abs() < 1e-12);
+        assert!(
+            (wilcoxon_signed_rank_p(&[-1.0, -2.0, -3.0, -4.0, -5.0, -6.0]) - 0.03125).abs() < 1e-12
+        );
         // Ranks 1..8 with 2 and 5 negative: W− = 7; 19 of the 256 sign patterns have W− ≤ 7 (counted by hand:
         // sums 0..7 have 1, 1, 1, 2, 2, 3, 4, 5 subsets), so p = 2·19/256.
         let p = wilcoxon_signed_rank_p(&[1.0, -2.0, 3.0, 4.0, -5.0, 6.0, 7.0, 8.0]);
@@ -216,14 +223,18 @@ mod tests {
         // The normal approximation (n > 60) agrees with the exact value near n = 60.
         // n = 70 (normal approximation): ranks 1..70, the multiples of 3 negative: W+ = 2485 − 828 = 1657,
         // mean 1242.5, sd √(70·71·141/24) = 170.88, z = (414.5 − 0.5)/170.88 = 2.4228, p = 2·0.00770 = 0.0154.
-        let d: Vec<f64> = (1..=70).map(|i| if i % 3 == 0 { -(i as f64) } else { i as f64 }).collect();
+        let d: Vec<f64> = (1..=70)
+            .map(|i| if i % 3 == 0 { -(i as f64) } else { i as f64 })
+            .collect();
         let p = wilcoxon_signed_rank_p(&d);
         assert!((p - 0.0154).abs() < 2e-4, "{p}");
     }
 
     #[test]
     fn bootstrap_interval_covers_the_mean_and_gives_the_verdict() {
-        let d: Vec<f64> = (0..30).map(|i| 0.5 + ((i * 7) % 11) as f64 / 10.0 - 0.5).collect();
+        let d: Vec<f64> = (0..30)
+            .map(|i| 0.5 + ((i * 7) % 11) as f64 / 10.0 - 0.5)
+            .collect();
         let r = paired_difference(&d, &vec![0.0; 30], 3);
         assert!(r.ci_lo < r.mean && r.mean < r.ci_hi);
         assert!(r.ci_lo > 0.0);

@@ -41,8 +41,21 @@ pub struct Evaluation {
     pub controller: serde_json::Value,
     /// `pending`, `ok`, `failed` or `diverged`.
     pub status: String,
-    /// The score the search maximises (mean return), or the penalty given to a failed design.
+    /// The objective this row was scored by (`return` or `rotation`).
+    pub objective: String,
+    /// The score the search maximises: the objective's mean over the row's (object, seed) pairs (none for a
+    /// failed or diverged design; the search gives it a penalty).
     pub score: Option<f64>,
+    /// Standard error of `score` over the pairs (none for fewer than two pairs).
+    pub score_se: Option<f64>,
+    /// Mean and standard error of the episode return over the pairs.
+    pub return_mean: Option<f64>,
+    pub return_se: Option<f64>,
+    /// Mean and standard error of the rotation score (rad; see `pipeline::rotation_score`) over the pairs.
+    pub rotation_mean: Option<f64>,
+    pub rotation_se: Option<f64>,
+    /// Per pair: `{"object", "seed", "return", "rotation", "status"}`, in the order of `objects` × `seeds`.
+    pub pair_values: Option<serde_json::Value>,
     pub metrics: Option<serde_json::Value>,
     pub episodes: Option<serde_json::Value>,
     pub wall_s: Option<f64>,
@@ -69,7 +82,14 @@ CREATE TABLE IF NOT EXISTS evaluations (
     objects TEXT NOT NULL,
     controller TEXT NOT NULL,
     status TEXT NOT NULL,
+    objective TEXT NOT NULL DEFAULT '',
     score REAL,
+    score_se REAL,
+    return_mean REAL,
+    return_se REAL,
+    rotation_mean REAL,
+    rotation_se REAL,
+    pair_values TEXT,
     metrics TEXT,
     episodes TEXT,
     wall_s REAL,
@@ -96,6 +116,16 @@ impl Store {
         conn.busy_timeout(std::time::Duration::from_secs(30))
             .map_err(wrap)?;
         conn.execute_batch(SCHEMA).map_err(wrap)?;
+        // A store written before the per-pair scores existed has no such columns: say so instead of failing later.
+        if conn
+            .prepare("SELECT objective, score_se, pair_values FROM evaluations LIMIT 0")
+            .is_err()
+        {
+            return Err(StoreError::Mismatch {
+                path: p,
+                problem: "this run store was written by an older dexco (no per-pair scores); use a new --out directory".into(),
+            });
+        }
         Ok(Store {
             conn: Mutex::new(conn),
             path: p,
@@ -209,8 +239,8 @@ impl Store {
     pub fn insert_pending(&self, e: &Evaluation) -> Result<(), StoreError> {
         let conn = self.lock();
         conn.execute(
-            "INSERT OR IGNORE INTO evaluations (search, step, stage, design, x, seeds, objects, controller, status)
-             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending')",
+            "INSERT OR IGNORE INTO evaluations (search, step, stage, design, x, seeds, objects, controller, status,
+             objective) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, 'pending', ?9)",
             params![
                 e.search,
                 e.step,
@@ -220,6 +250,7 @@ impl Store {
                 serde_json::to_string(&e.seeds).unwrap_or_default(),
                 serde_json::to_string(&e.objects).unwrap_or_default(),
                 e.controller.to_string(),
+                e.objective,
             ],
         )
         .map_err(|e| self.err(e))?;
@@ -233,7 +264,8 @@ impl Store {
         let n = tx
             .execute(
                 "UPDATE evaluations SET status = ?3, score = ?4, metrics = ?5, episodes = ?6, wall_s = ?7, error = ?8,
-                 finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+                 score_se = ?9, return_mean = ?10, return_se = ?11, rotation_mean = ?12, rotation_se = ?13,
+                 pair_values = ?14, finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
                  WHERE search = ?1 AND step = ?2 AND status = 'pending'",
                 params![
                     e.search,
@@ -244,6 +276,12 @@ impl Store {
                     e.episodes.as_ref().map(|m| m.to_string()),
                     e.wall_s,
                     e.error,
+                    e.score_se,
+                    e.return_mean,
+                    e.return_se,
+                    e.rotation_mean,
+                    e.rotation_se,
+                    e.pair_values.as_ref().map(|m| m.to_string()),
                 ],
             )
             .map_err(|e| self.err(e))?;
@@ -259,7 +297,8 @@ impl Store {
 
 const SELECT: &str =
     "SELECT id, search, step, stage, design, x, seeds, objects, controller, status, score, metrics,
-    episodes, wall_s, error, finished_at FROM evaluations";
+    episodes, wall_s, error, finished_at, objective, score_se, return_mean, return_se, rotation_mean,
+    rotation_se, pair_values FROM evaluations";
 
 fn json<T: serde::de::DeserializeOwned + Default>(s: Option<String>) -> T {
     s.and_then(|s| serde_json::from_str(&s).ok())
@@ -288,6 +327,15 @@ fn row_to_eval(r: &rusqlite::Row) -> rusqlite::Result<Evaluation> {
         wall_s: r.get(13)?,
         error: r.get(14)?,
         finished_at: r.get(15)?,
+        objective: r.get(16)?,
+        score_se: r.get(17)?,
+        return_mean: r.get(18)?,
+        return_se: r.get(19)?,
+        rotation_mean: r.get(20)?,
+        rotation_se: r.get(21)?,
+        pair_values: r
+            .get::<_, Option<String>>(22)?
+            .and_then(|s| serde_json::from_str(&s).ok()),
     })
 }
 
@@ -306,6 +354,7 @@ mod tests {
             objects: vec!["cube".into()],
             controller: serde_json::json!({"name": "mppi"}),
             status: "pending".into(),
+            objective: "rotation".into(),
             ..Evaluation::default()
         }
     }
@@ -319,6 +368,12 @@ mod tests {
         let mut done = pending(0);
         done.status = "ok".into();
         done.score = Some(-3.5);
+        done.score_se = Some(0.5);
+        done.rotation_mean = Some(-3.5);
+        done.pair_values = Some(
+            serde_json::json!([{"object": "cube", "seed": 1, "rotation": -3.0},
+            {"object": "cube", "seed": 2, "rotation": -4.0}]),
+        );
         store.complete(&done).unwrap();
         assert!(
             store.complete(&done).is_err(),
@@ -332,6 +387,12 @@ mod tests {
             (row.status.as_str(), row.score, row.x.clone()),
             ("ok", Some(-3.5), vec![0.5])
         );
+        // The per-pair values and the standard error come back as written, with the objective of the pending row.
+        assert_eq!(
+            (row.score_se, row.objective.as_str()),
+            (Some(0.5), "rotation")
+        );
+        assert_eq!(row.pair_values.unwrap()[1]["rotation"], -4.0);
         assert!(store.pin_config("a = 2").is_err());
         store.pin_config("a = 1").unwrap();
     }

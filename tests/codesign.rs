@@ -30,8 +30,10 @@ dial = { samples = 8, iterations_init = 2 }
 mppi = { samples = 6, horizon = 8, knots = 3 }
 "#;
 
-/// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-2 + 1 stage-2 baseline + 4 grid + 4 stage-3.
-const TINY_ROWS: usize = 2 + 9 + 3 + 1 + 4 + 4;
+/// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
+/// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
+/// quick preset's top 2) + 4 grid + 3 hands × 2 controllers × 1 held-out pair.
+const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 4 + 6;
 
 fn dexco() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dexco"))
@@ -175,6 +177,17 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         summary.contains("Stage 3") && summary.contains("DIAL best"),
         "{summary}"
     );
+    // Stage 3 as a test: per controller, best and the paper's hand against the baseline, with interval,
+    // Wilcoxon p and verdict; the choice of the best by posterior mean and its confirmed mean.
+    for needle in [
+        "| MPPI | best − baseline | rotation (rad) |",
+        "| DIAL | paper − baseline | return |",
+        "Wilcoxon p",
+        "confirmed mean ± SE",
+        "confirmed improvement [95 % CI]",
+    ] {
+        assert!(summary.contains(needle), "{needle} missing from\n{summary}");
+    }
     // The stage-1 results are stored with the run: each parameter's improvement and whether it is active.
     let conn = Connection::open(killed.join("runs.sqlite")).unwrap();
     let stage1: String = conn
@@ -187,6 +200,42 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     let stage1: serde_json::Value = serde_json::from_str(&stage1).unwrap();
     assert_eq!(stage1.as_array().unwrap().len(), 3);
     assert!(stage1[0].get("improvement").is_some() && stage1[0].get("active").is_some());
+    assert!(stage1[0]["confirmed"]["ci_lo"].is_number(), "{stage1}");
+    // Every completed evaluation keeps its per-pair values (both objectives), mean and standard error: a
+    // stage-1 design runs on the quick preset's two search objects, each pair with its return and rotation.
+    let (objective, pairs, score, se, rot): (String, String, f64, Option<f64>, f64) = conn
+        .query_row(
+            "SELECT objective, pair_values, score, score_se, rotation_mean FROM evaluations WHERE search = 'stage1/kp' AND step = 0",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)),
+        )
+        .unwrap();
+    let pairs: serde_json::Value = serde_json::from_str(&pairs).unwrap();
+    let pairs = pairs.as_array().unwrap();
+    assert_eq!(objective, "rotation");
+    assert_eq!(pairs.len(), 2);
+    assert!(
+        pairs
+            .iter()
+            .all(|p| p["return"].is_number() && p["rotation"].is_number())
+    );
+    let mean = pairs
+        .iter()
+        .map(|p| p["rotation"].as_f64().unwrap())
+        .sum::<f64>()
+        / 2.0;
+    assert!((mean - score).abs() < 1e-12 && (rot - score).abs() < 1e-12);
+    assert!(se.is_some_and(|s| s >= 0.0));
+    // The stage-1 and stage-3 rows of the baseline ran on the same pairs as the designs they are compared with.
+    let (a, b): (String, String) = conn
+        .query_row(
+            "SELECT (SELECT objects || seeds FROM evaluations WHERE search = 'stage1/kp' AND step = 0),
+                    (SELECT objects || seeds FROM evaluations WHERE search = 'stage1/baseline')",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!(a, b);
     // The best scene loads in MuJoCo.
     dexco::sim::Model::from_xml(&std::fs::read_to_string(killed.join("best_scene.xml")).unwrap())
         .unwrap();
