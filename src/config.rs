@@ -170,6 +170,7 @@ impl Settings {
             "mppi.interpolation" => {
                 self.mppi.interpolation = v.parse().map_err(|e: String| err(key, e))?
             }
+            "mppi.control_cost" => self.mppi.control_cost = real(key, v, 0.0, 1e6)?,
             "dial.samples" => self.dial.samples = int(key, v, 1, 1_000_000)?,
             "dial.horizon" => self.dial.horizon = int(key, v, 1, 2000)?,
             "dial.nodes" => self.dial.nodes = int(key, v, 1, 2000)?,
@@ -236,5 +237,35 @@ mod tests {
                 .contains("unknown key")
         );
         assert!(s.set("threads").is_err());
+    }
+
+    #[test]
+    fn every_listed_key_is_accepted() {
+        // Each key the help lists parses a plausible value (mppi.control_cost was listed and then rejected).
+        for key in SETTING_KEYS {
+            let value = match *key {
+                "mppi.interpolation" => "cubic",
+                k if k.starts_with("reward.w_") || k == "mppi.control_cost" => "0.5",
+                k if k.contains("sigma")
+                    || k.contains("temperature")
+                    || k.contains("factor")
+                    || k.contains("margin")
+                    || k.contains("cap")
+                    || k.contains("lead")
+                    || k.contains("radius")
+                    || k.contains("omega") =>
+                {
+                    "0.5"
+                }
+                _ => "3",
+            };
+            let mut s = Settings::default();
+            s.set(&format!("{key}={value}"))
+                .unwrap_or_else(|e| panic!("{key}={value}: {e}"));
+        }
+        let mut s = Settings::default();
+        s.set("mppi.control_cost=2.5").unwrap();
+        assert_eq!(s.mppi.control_cost, 2.5);
+        assert!(s.set("mppi.control_cost=-1").is_err());
     }
 }

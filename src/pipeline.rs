@@ -1547,3 +1547,80 @@ pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<
     }
     crate::report::write(store, cfg, dir, &best).map_err(PipelineError::Io)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load(text: &str) -> Result<CodesignConfig, PipelineError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, text).unwrap();
+        CodesignConfig::load("quick", Some(&path))
+    }
+
+    #[test]
+    fn the_paper_evaluator_brings_the_papers_reward() {
+        let cfg = load("evaluator = \"paper\"\n").unwrap();
+        assert_eq!(cfg.reward, TaskConfig::paper());
+        // [reward] keys still override it.
+        let cfg = load("evaluator = \"paper\"\n[reward]\nw_goal = 5.0\n").unwrap();
+        assert_eq!((cfg.reward.w_goal, cfg.reward.w_ang), (5.0, 100.0));
+        assert_eq!(load("").unwrap().reward, TaskConfig::default());
+    }
+
+    #[test]
+    fn the_pinned_config_does_not_depend_on_the_core_count() {
+        let a = load("threads = 1\nparallel_designs = 1\n").unwrap();
+        let b = load("threads = 2\nparallel_designs = 2\n").unwrap();
+        assert_ne!(a.to_toml(), b.to_toml());
+        assert_eq!(a.pinned_toml(), b.pinned_toml());
+        // What the store pins reads back as a config (the report reads it), threads defaulting to the cores.
+        let back: CodesignConfig = toml::from_str(&a.pinned_toml()).unwrap();
+        assert_eq!(back.stage2, a.stage2);
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store.pin_config(&a.pinned_toml()).unwrap();
+        store.pin_config(&b.pinned_toml()).unwrap();
+        assert!(
+            store
+                .pin_config(&load("delta = 0.2\n").unwrap().pinned_toml())
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn held_out_and_confirmation_pairs_must_be_disjoint_from_the_search() {
+        let e = load("[stage3]\nseeds = [0]\n").unwrap_err().to_string();
+        assert!(e.contains("stage3.seeds") && e.contains("disjoint"), "{e}");
+        let e = load("[stage3]\nobjects = [\"set10:0\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stage3.objects"), "{e}");
+        let e = load("[confirm]\nseeds = [0]\n").unwrap_err().to_string();
+        assert!(e.contains("confirm.seeds"), "{e}");
+        for preset in ["quick", "study", "paper"] {
+            CodesignConfig::preset(preset).unwrap().check().unwrap();
+        }
+    }
+
+    #[test]
+    fn the_rotation_score_counts_a_drop_as_no_rotation_unless_negative() {
+        let mut e = EpisodeResult::failed("cube", 0, String::new());
+        e.rotation_z_rad = 1.5;
+        assert_eq!(rotation_score(&e), 1.5);
+        e.dropped = true;
+        assert_eq!(rotation_score(&e), 0.0);
+        e.rotation_z_rad = -0.4;
+        assert_eq!(rotation_score(&e), -0.4);
+    }
+
+    #[test]
+    fn the_papers_hand_is_the_evaluators_hand_with_the_papers_three_values() {
+        let d = paper_best(&Design::baseline());
+        let diff = d.differences();
+        assert_eq!(diff.get("tip_friction"), Some(&0.70));
+        assert_eq!(diff.get("tip_solref_timeconst"), Some(&0.075));
+        assert_eq!(diff.get("tip_length_scale.ff"), Some(&2.1));
+    }
+}

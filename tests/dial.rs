@@ -45,6 +45,24 @@ fn weights_of_known_rewards_equal_the_normalised_softmax() {
     assert_eq!(normalized_weights(&[4.0, 4.0], 0.05), vec![0.5, 0.5]);
 }
 
+#[test]
+fn a_diverged_sample_is_left_out_of_dials_normalisation() {
+    // DIAL passes a diverged rollout's reward as NaN: the others are weighed as if it had not been drawn.
+    let with = normalized_weights(&[1.0, 2.0, 3.0, f64::NAN], 0.5);
+    let without = normalized_weights(&[1.0, 2.0, 3.0], 0.5);
+    assert_eq!(with[3], 0.0);
+    for k in 0..3 {
+        assert!((with[k] - without[k]).abs() < 1e-15, "{with:?}");
+    }
+    // Scored at −1e9 inside the normalisation instead, it would flatten the others' weights to near-uniform.
+    let inflated = normalized_weights(&[1.0, 2.0, 3.0, -1.0e9], 0.5);
+    assert!(
+        (inflated[2] - inflated[0]).abs() < 1e-6 && without[2] > 0.8,
+        "{inflated:?}"
+    );
+    assert_eq!(normalized_weights(&[f64::NAN; 2], 0.5), vec![0.0, 0.0]);
+}
+
 fn cube() -> Scene {
     Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap()
 }

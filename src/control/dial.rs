@@ -67,10 +67,16 @@ impl DialConfig {
 }
 
 /// Weights of rewards: softmax of the rewards normalised by their mean and standard deviation, over `temp`.
+/// Non-finite rewards (diverged rollouts are passed as NaN) are left out of the mean and standard deviation and
+/// get weight 0; if none is finite every weight is 0.
 pub fn normalized_weights(rewards: &[f64], temp: f64) -> Vec<f64> {
-    let n = rewards.len() as f64;
-    let mean = rewards.iter().sum::<f64>() / n;
-    let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let ok: Vec<f64> = rewards.iter().copied().filter(|r| r.is_finite()).collect();
+    if ok.is_empty() {
+        return vec![0.0; rewards.len()];
+    }
+    let n = ok.len() as f64;
+    let mean = ok.iter().sum::<f64>() / n;
+    let std = (ok.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
     let std = if std > 0.0 && std.is_finite() {
         std
     } else {
@@ -177,9 +183,19 @@ impl Dial {
         let rewards: Vec<f64> = self
             .rollouts
             .iter()
-            .map(|r| r.total_reward / steps as f64)
+            .map(|r| {
+                if super::usable(r) {
+                    r.total_reward / steps as f64
+                } else {
+                    f64::NAN
+                }
+            })
             .collect();
         let w = normalized_weights(&rewards, self.config.temperature);
+        if w.iter().all(|x| *x == 0.0) {
+            // Every sample diverged: keep the plan.
+            return w;
+        }
         let mut next = vec![0.0; width];
         for (k, wk) in w.iter().enumerate() {
             for (o, y) in next

@@ -26,7 +26,27 @@ pub fn control_ranges(engine: &RolloutEngine) -> Vec<(f64, f64)> {
     (0..r.len() / 2).map(|a| (r[2 * a], r[2 * a + 1])).collect()
 }
 
-/// Softmax weights of costs: w_k ∝ exp(−(S_k − min S)/λ). Non-finite costs get weight 0.
+/// Whether a rollout's score may enter a controller's normalisation: a diverged rollout (scored
+/// [`DIVERGED_RETURN`](crate::rollout::DIVERGED_RETURN), −10⁹) or a non-finite one would inflate std(S) by orders of
+/// magnitude and turn every other sample's weight uniform, so it is left out and gets weight 0.
+pub fn usable(r: &crate::rollout::Rollout) -> bool {
+    !r.diverged && r.total_reward.is_finite()
+}
+
+/// MPPI's weights of sample costs: λ = temperature·std(S) over the finite costs, then [`softmax_weights`]. Mark
+/// diverged samples with an infinite cost: they are left out of std(S) and of the softmax.
+pub fn mppi_weights(costs: &[f64], temperature: f64) -> Vec<f64> {
+    let spread = std_dev(costs);
+    let lambda = if spread > 0.0 {
+        temperature * spread
+    } else {
+        1.0
+    };
+    softmax_weights(costs, lambda)
+}
+
+/// Softmax weights of costs: w_k ∝ exp(−(S_k − min S)/λ). Non-finite costs get weight 0; if no cost is finite,
+/// every weight is 0 (the plan stays as it is).
 pub fn softmax_weights(costs: &[f64], lambda: f64) -> Vec<f64> {
     let min = costs
         .iter()
@@ -44,6 +64,9 @@ pub fn softmax_weights(costs: &[f64], lambda: f64) -> Vec<f64> {
         })
         .collect();
     let sum: f64 = w.iter().sum();
+    if !min.is_finite() {
+        return vec![0.0; costs.len()];
+    }
     if sum > 0.0 && sum.is_finite() {
         w.iter_mut().for_each(|x| *x /= sum);
     } else {
@@ -77,5 +100,48 @@ mod tests {
         }
         let w = softmax_weights(&[3.0, f64::NAN], 1.0);
         assert_eq!(w, vec![1.0, 0.0]);
+        assert_eq!(softmax_weights(&[f64::INFINITY; 3], 1.0), vec![0.0; 3]);
+    }
+
+    #[test]
+    fn a_diverged_sample_is_left_out_of_mppis_normalisation() {
+        let r = |total_reward: f64, diverged: bool| crate::rollout::Rollout {
+            total_reward,
+            steps: 10,
+            dropped: false,
+            diverged,
+        };
+        let rollouts = [
+            r(-10.0, false),
+            r(-12.0, false),
+            r(-11.0, false),
+            r(crate::rollout::DIVERGED_RETURN, true),
+        ];
+        // The costs MPPI forms (−return, diverged → ∞) weigh the three real samples exactly as if the
+        // diverged one had not been drawn.
+        let costs: Vec<f64> = rollouts
+            .iter()
+            .map(|r| {
+                if usable(r) {
+                    -r.total_reward
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect();
+        let w = mppi_weights(&costs, 0.1);
+        let without = mppi_weights(&costs[..3], 0.1);
+        assert_eq!(w[3], 0.0);
+        for k in 0..3 {
+            assert!((w[k] - without[k]).abs() < 1e-15, "{w:?} vs {without:?}");
+        }
+        // The best sample dominates at temperature 0.1 (λ = 0.1·std ≈ 0.08): what a −10⁹ cost inside std(S)
+        // (λ ≈ 4·10⁷, weights ≈ ¼ each, the diverged plan's included) would have undone.
+        assert!(w[0] > 0.99, "{w:?}");
+        let naive = mppi_weights(
+            &rollouts.iter().map(|r| -r.total_reward).collect::<Vec<_>>(),
+            0.1,
+        );
+        assert!(naive[0] < 0.5, "{naive:?}");
     }
 }

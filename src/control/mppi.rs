@@ -7,7 +7,7 @@
 //! and the plan shifts by one control step (the last step repeats).
 
 use super::spline::{Interpolation, Spline};
-use super::{Controller, control_ranges, softmax_weights, std_dev};
+use super::{Controller, control_ranges, mppi_weights, usable};
 use crate::rollout::{Rollout, RolloutEngine};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -161,6 +161,11 @@ impl Controller for Mppi {
             }
             engine.run(state, u_prev, &self.controls, h, &mut self.rollouts);
             for (k, (c, r)) in costs.iter_mut().zip(&self.rollouts).enumerate() {
+                if !usable(r) {
+                    // Left out of std(S) and of the softmax (weight 0).
+                    *c = f64::INFINITY;
+                    continue;
+                }
                 *c = -r.total_reward;
                 if self.config.control_cost > 0.0 {
                     let eps = &self.noise[k * width..(k + 1) * width];
@@ -175,13 +180,7 @@ impl Controller for Mppi {
                     *c += self.config.control_cost * quad;
                 }
             }
-            let spread = std_dev(&costs);
-            let lambda = if spread > 0.0 {
-                self.config.temperature * spread
-            } else {
-                1.0
-            };
-            let w = softmax_weights(&costs, lambda);
+            let w = mppi_weights(&costs, self.config.temperature);
             for (k, wk) in w.iter().enumerate() {
                 if *wk > 0.0 {
                     for i in 0..width {
@@ -191,9 +190,10 @@ impl Controller for Mppi {
             }
             clip(&mut self.plan, &ranges);
             let best = costs.iter().copied().fold(f64::INFINITY, f64::min);
+            let finite: Vec<f64> = costs.iter().copied().filter(|c| c.is_finite()).collect();
             self.stats = MppiStats {
                 best_cost: best,
-                mean_cost: costs.iter().sum::<f64>() / costs.len() as f64,
+                mean_cost: finite.iter().sum::<f64>() / finite.len().max(1) as f64,
             };
         }
         let mut first = vec![0.0; nu];
