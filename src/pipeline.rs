@@ -78,6 +78,10 @@ pub struct FinalConfig {
     /// Also test the paper's reported best hand (a reference row).
     #[serde(default = "yes")]
     pub paper_reference: bool,
+    /// DIAL-MPC runs on the first this many held-out pairs only (0: all): at its reference scale one episode
+    /// takes minutes, so its check is smaller than MPPI's.
+    #[serde(default)]
+    pub dial_pairs: usize,
 }
 
 fn yes() -> bool {
@@ -219,6 +223,7 @@ impl CodesignConfig {
                     dial: DialConfig::default(),
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
+                    dial_pairs: 0,
                 },
             }),
             "study" => Ok(CodesignConfig {
@@ -241,7 +246,7 @@ impl CodesignConfig {
                     ]
                     .map(String::from)
                     .to_vec(),
-                    (8, 4),
+                    (6, 3),
                     vec![
                         "set10:0".into(),
                         "set10:1".into(),
@@ -254,7 +259,7 @@ impl CodesignConfig {
                 ),
                 stage2: stage(
                     vec![],
-                    (20, 6),
+                    (16, 5),
                     vec![
                         "set10:0".into(),
                         "set10:1".into(),
@@ -281,6 +286,7 @@ impl CodesignConfig {
                     },
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
+                    dial_pairs: 0,
                 },
             }),
             "quick" => Ok(CodesignConfig {
@@ -338,6 +344,7 @@ impl CodesignConfig {
                     },
                     mppi: mppi(10, 20, 4),
                     paper_reference: true,
+                    dial_pairs: 0,
                 },
             }),
             other => Err(PipelineError::Config(format!(
@@ -1252,14 +1259,23 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
             cells.push((label, design, kind));
         }
     }
-    let b3 = bar(cells.len() * f.objects.len() * f.seeds.len(), "stage 3");
+    let pairs: Vec<(&String, &u64)> = f
+        .objects
+        .iter()
+        .flat_map(|o| f.seeds.iter().map(move |s| (o, s)))
+        .collect();
+    let limit = |kind: ControllerKind| match kind {
+        ControllerKind::Dial if f.dial_pairs > 0 => f.dial_pairs.min(pairs.len()),
+        _ => pairs.len(),
+    };
+    let b3 = bar(cells.iter().map(|c| limit(c.2)).sum(), "stage 3");
     for (label, design, kind) in cells {
         let mut settings = settings_for(cfg, &f.mppi, f.steps, cfg.threads);
         settings.dial = f.dial.clone();
         let name = format!("stage3/{label}/{}", kind_name(kind));
-        let mut step = 0;
-        for o in &f.objects {
-            for s in &f.seeds {
+        for (step, (o, s)) in pairs.iter().take(limit(kind)).enumerate() {
+            {
+                let step = step as i64;
                 run_fixed(
                     &store,
                     &name,
@@ -1267,13 +1283,12 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
                     step,
                     design,
                     &base,
-                    std::slice::from_ref(o),
-                    std::slice::from_ref(s),
+                    std::slice::from_ref(*o),
+                    std::slice::from_ref(*s),
                     kind,
                     &settings,
                     objective,
                 )?;
-                step += 1;
                 b3.inc(1);
             }
         }
