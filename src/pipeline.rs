@@ -344,7 +344,7 @@ impl CodesignConfig {
                     },
                     mppi: mppi(10, 20, 4),
                     paper_reference: true,
-                    dial_pairs: 0,
+                    dial_pairs: 2,
                 },
             }),
             other => Err(PipelineError::Config(format!(
