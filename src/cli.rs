@@ -115,7 +115,8 @@ pub enum Command {
         /// A TOML file merged over the preset (see the README for the keys).
         #[arg(long, value_name = "FILE.toml")]
         config: Option<PathBuf>,
-        /// `quick` (every stage, small budgets, minutes) or `paper` (the paper's budgets, hours).
+        /// `quick` (every stage, small budgets, minutes), `study` (a verdict meant to hold: ≤ 60 min on two
+        /// cores without its DIAL-MPC check) or `paper` (the paper's budgets, hours).
         #[arg(long, default_value = "quick")]
         preset: String,
         /// The run directory.

@@ -330,52 +330,75 @@ mod tests {
         ((x[0] - OPTIMUM[0]).powi(2) + (x[1] - OPTIMUM[1]).powi(2)).sqrt()
     }
 
-    /// The noise-aware search against random search at the same budget (30 designs × 3 replicates), over 20
-    /// seeded runs: its pick (the best posterior mean) must be nearer the optimum than random search's pick (the
-    /// best observed mean) in most runs. Random search against itself wins half the runs on average, so with 20
-    /// runs the bound of 14 fails for random search with probability ~6 % (binomial(20, ½) ≥ 14); the search
-    /// this replaced (EI over the best observed value, picking the best observed) was not better than random
-    /// search at picking under this noise.
-    #[test]
-    fn noise_aware_search_picks_nearer_the_optimum_than_random_search() {
-        let (mut wins, mut d_bo, mut d_rs) = (0, Vec::new(), Vec::new());
+    /// Random search's pick over `BUDGET` uniform designs: the best observed mean.
+    fn random_search_pick(rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+        let (mut rx, mut ry) = (Vec::new(), Vec::new());
+        for _ in 0..BUDGET {
+            let x: Vec<f64> = (0..2).map(|_| rng.random_range(0.0..1.0)).collect();
+            ry.push(observe(&x, rng).0);
+            rx.push(x);
+        }
+        let best = (0..BUDGET)
+            .max_by(|&a, &b| ry[a].total_cmp(&ry[b]))
+            .unwrap();
+        rx.swap_remove(best)
+    }
+
+    /// The noise-aware search's pick: the evaluated design with the best posterior mean.
+    fn noise_aware_pick(run: u64, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
+        let (mut xs, mut ys, mut ses) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..BUDGET {
+            let x = suggest(2, &xs, &ys, &ses, 8, run);
+            let (m, se) = observe(&x, rng);
+            xs.push(x);
+            ys.push(m);
+            ses.push(se);
+        }
+        let best = rank_by_posterior_mean(&xs, &ys, &ses)[0];
+        xs.swap_remove(best)
+    }
+
+    /// Over 20 seeded runs, how often `contender`'s pick is nearer the optimum than random search's at the same
+    /// budget, and both median distances.
+    fn duel(
+        contender: &dyn Fn(u64, &mut rand_chacha::ChaCha8Rng) -> Vec<f64>,
+    ) -> (usize, f64, f64) {
+        let (mut wins, mut dc, mut dr) = (0, Vec::new(), Vec::new());
         for run in 0..20u64 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + run);
-            let (mut xs, mut ys, mut ses) = (Vec::new(), Vec::new(), Vec::new());
-            for _ in 0..BUDGET {
-                let x = suggest(2, &xs, &ys, &ses, 8, run);
-                let (m, se) = observe(&x, &mut rng);
-                xs.push(x);
-                ys.push(m);
-                ses.push(se);
-            }
-            let pick = &xs[rank_by_posterior_mean(&xs, &ys, &ses)[0]];
-            let (mut rx, mut ry) = (Vec::new(), Vec::new());
-            for _ in 0..BUDGET {
-                let x: Vec<f64> = (0..2).map(|_| rng.random_range(0.0..1.0)).collect();
-                ry.push(observe(&x, &mut rng).0);
-                rx.push(x);
-            }
-            let best_random = (0..BUDGET)
-                .max_by(|&a, &b| ry[a].total_cmp(&ry[b]))
-                .unwrap();
-            d_bo.push(distance(pick));
-            d_rs.push(distance(&rx[best_random]));
-            if distance(pick) < distance(&rx[best_random]) {
-                wins += 1;
-            }
+            let c = distance(&contender(run, &mut rng));
+            let r = distance(&random_search_pick(&mut rng));
+            wins += usize::from(c < r);
+            dc.push(c);
+            dr.push(r);
         }
         let median = |v: &mut Vec<f64>| {
             v.sort_by(|a, b| a.total_cmp(b));
             (v[9] + v[10]) / 2.0
         };
-        let (mb, mr) = (median(&mut d_bo), median(&mut d_rs));
+        (wins, median(&mut dc), median(&mut dr))
+    }
+
+    /// The noise-aware search against random search at the same budget (30 designs × 3 replicates), over 20
+    /// seeded runs: its pick (the best posterior mean) must be nearer the optimum than random search's pick (the
+    /// best observed mean) in at least 14 runs. Random search against itself wins half the runs on average, so
+    /// the bound fails for random search with probability ~6 % (binomial(20, ½) ≥ 14) — and the same harness with
+    /// random search in the contender's place is checked to fail it.
+    #[test]
+    fn noise_aware_search_picks_nearer_the_optimum_than_random_search() {
+        let (wins, mb, mr) = duel(&noise_aware_pick);
         eprintln!(
             "noise-aware search nearer in {wins}/20 runs; median distance {mb:.3} vs random {mr:.3}"
         );
         assert!(
             wins >= 14,
             "nearer in only {wins}/20 runs (median {mb:.3} vs {mr:.3})"
+        );
+        let (rwins, rm, _) = duel(&|_, rng| random_search_pick(rng));
+        eprintln!("random search in its place: nearer in {rwins}/20 runs; median distance {rm:.3}");
+        assert!(
+            rwins < 14,
+            "the test does not tell random search apart: {rwins}/20"
         );
     }
 
