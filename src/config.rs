@@ -508,6 +508,7 @@ mod tests {
         for key in SETTING_KEYS {
             let value = match *key {
                 "mppi.interpolation" => "cubic",
+                "plan.dt" => "0.01",
                 k if k.starts_with("reward.w_") || k == "mppi.control_cost" => "0.5",
                 k if k.contains("sigma")
                     || k.contains("temperature")
