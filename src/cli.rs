@@ -146,7 +146,8 @@ pub enum Command {
         /// A TOML file merged over the preset (see the README for the keys).
         #[arg(long, value_name = "FILE.toml")]
         config: Option<PathBuf>,
-        /// `quick` (every stage, small budgets, minutes) or `paper` (the paper's budgets, hours).
+        /// `quick` (every stage, small budgets, minutes), `study` (a verdict meant to hold: ≤ 60 min on two
+        /// cores without its DIAL-MPC check) or `paper` (the paper's budgets, hours).
         #[arg(long, default_value = "quick")]
         preset: String,
         /// The run directory.
@@ -273,11 +274,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                     Failure::internal(e)
                 }
             })?;
-            store
+            let text = store
                 .config()
                 .map_err(Failure::internal)?
                 .ok_or_else(|| Failure::input("the run store has no config"))?;
-            crate::report::write(&store, &dir).map_err(Failure::internal)?;
+            let cfg: crate::pipeline::CodesignConfig =
+                toml::from_str(&text).map_err(Failure::internal)?;
+            crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
             if render {
                 crate::report::media::render_for_run(&store, &dir, &mut |line| eprintln!("{line}"));
             }

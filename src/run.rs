@@ -129,6 +129,21 @@ pub fn stage1_results(
     Ok(out)
 }
 
+/// The stage-1 results as the pipeline stored them with the run (meta `stage1_results`, whatever rule made
+/// them active), else recomputed from the rows by the best score and δ.
+pub fn stage1_of_run(
+    store: &Store,
+    params: &[String],
+    delta: f64,
+) -> Result<Vec<ParamResult>, String> {
+    if let Some(v) = store.meta("stage1_results").map_err(|e| e.to_string())?
+        && let Ok(stored) = serde_json::from_value::<Vec<ParamResult>>(v)
+    {
+        return Ok(stored);
+    }
+    stage1_results(store, params, delta).map_err(|e| e.to_string())
+}
+
 /// The best design of the run: `best_design.toml` in the run directory when it is there (the pipeline's
 /// choice), else the best-scoring stage-2 row, else the baseline.
 pub fn best_design(store: &Store, dir: &Path) -> Design {
