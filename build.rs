@@ -15,6 +15,7 @@ const LIBRARY: &str = "libmujoco.so.3.17.0";
 const LIBRARY_SHA256: &str = "23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad";
 
 fn main() {
+    let started = std::time::SystemTime::now();
     println!("cargo::rerun-if-changed=build.rs");
     let manifest =
         PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
@@ -35,6 +36,14 @@ fn main() {
 
     if !library.is_file() || sha256(&library) != LIBRARY_SHA256 {
         fetch(&root, &lib_dir, &library);
+        // The library was written during this run, so cargo would count it as changed since the run and run this
+        // script again — and rebuild dexco — on the next build (a fresh clone's `cargo run` after `cargo test`).
+        // Dated to just before the run, it counts as the input this run saw.
+        let before = started - std::time::Duration::from_secs(2);
+        let _ = std::fs::File::options()
+            .write(true)
+            .open(&library)
+            .and_then(|f| f.set_modified(before));
     }
     let link = lib_dir.join("libmujoco.so");
     if std::fs::read_link(&link).ok().as_deref() != Some(Path::new(LIBRARY)) {
