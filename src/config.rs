@@ -475,7 +475,7 @@ mod tests {
         assert!(s.check().unwrap_err().to_string().contains("reward.w_goal"));
         let s = Settings {
             threads: 0,
-            ..Settings::default()
+            ..Default::default()
         };
         assert!(s.check().unwrap_err().to_string().contains("'threads'"));
         assert!(Settings::default().check().is_ok());
@@ -502,5 +502,36 @@ mod tests {
             s.plan.dt, 0.01,
             "a refused value leaves the setting as it was"
         );
+    }
+
+    #[test]
+    fn every_listed_key_is_accepted() {
+        // Each key the help lists parses a plausible value (mppi.control_cost was listed and then rejected).
+        for key in SETTING_KEYS {
+            let value = match *key {
+                "mppi.interpolation" => "cubic",
+                "plan.dt" => "0.01",
+                k if k.starts_with("reward.w_") || k == "mppi.control_cost" => "0.5",
+                k if k.contains("sigma")
+                    || k.contains("temperature")
+                    || k.contains("factor")
+                    || k.contains("margin")
+                    || k.contains("cap")
+                    || k.contains("lead")
+                    || k.contains("radius")
+                    || k.contains("omega") =>
+                {
+                    "0.5"
+                }
+                _ => "3",
+            };
+            let mut s = Settings::default();
+            s.set(&format!("{key}={value}"))
+                .unwrap_or_else(|e| panic!("{key}={value}: {e}"));
+        }
+        let mut s = Settings::default();
+        s.set("mppi.control_cost=2.5").unwrap();
+        assert_eq!(s.mppi.control_cost, 2.5);
+        assert!(s.set("mppi.control_cost=-1").is_err());
     }
 }
