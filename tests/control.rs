@@ -324,8 +324,8 @@ fn status_of_a_normal_episode_is_ok() {
 #[test]
 fn a_planning_model_with_the_world_options_plans_exactly_as_the_world() {
     let scene = cube_scene();
-    let s = small_settings();
-    assert_eq!(s.plan, PlanConfig::world());
+    let mut s = small_settings();
+    s.plan = PlanConfig::world();
     let via_plan = evaluate::episode_on(&scene, ControllerKind::Mppi, &s, 5, &mut |_| {});
     let task = Task::new(&scene, s.reward.clone());
     let engine = RolloutEngine::new(&scene, &task, 2);
@@ -360,13 +360,9 @@ fn a_coarse_planning_model_halves_the_rollout_steps_and_stays_deterministic() {
         (a.return_, a.rotation_z_rad, a.sim_steps),
         (b.return_, b.rotation_z_rad, b.sim_steps)
     );
-    let world = evaluate::episode_on(
-        &scene,
-        ControllerKind::Mppi,
-        &small_settings(),
-        3,
-        &mut |_| {},
-    );
+    let mut on_world = small_settings();
+    on_world.plan = PlanConfig::world();
+    let world = evaluate::episode_on(&scene, ControllerKind::Mppi, &on_world, 3, &mut |_| {});
     assert_ne!(
         a.return_, world.return_,
         "the planning model's rollouts are not the world's"

@@ -82,7 +82,12 @@ fn planning_model_is_not_worse_than_the_world_model() {
     let (mut world, mut plan) = (Vec::new(), Vec::new());
     for object in ["cube", "cylinder", "prism"] {
         for seed in 40..43 {
-            world.push(episode(object, 500, seed, &["plan.dt=0.005"]).rotation_z_rad);
+            let world_options = [
+                "plan.dt=0.005",
+                "plan.iterations=100",
+                "plan.ls_iterations=50",
+            ];
+            world.push(episode(object, 500, seed, &world_options).rotation_z_rad);
             plan.push(episode(object, 500, seed, &["plan.dt=0.01"]).rotation_z_rad);
         }
     }
