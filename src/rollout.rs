@@ -56,8 +56,13 @@ impl PlanConfig {
 }
 
 impl Default for PlanConfig {
+    /// dt 0.01 (2 physics steps per control step), MuJoCo's solver limits: half the world model's rollout cost,
+    /// and paired on 9 episodes of 10 s not worse within the 95 % interval (docs/rotation-log.md, "Issue 10").
     fn default() -> Self {
-        PlanConfig::world()
+        PlanConfig {
+            dt: 0.01,
+            ..PlanConfig::world()
+        }
     }
 }
 
