@@ -473,8 +473,10 @@ mod tests {
         let mut s = Settings::default();
         s.reward.w_goal = f64::NAN;
         assert!(s.check().unwrap_err().to_string().contains("reward.w_goal"));
-        let mut s = Settings::default();
-        s.threads = 0;
+        let s = Settings {
+            threads: 0,
+            ..Settings::default()
+        };
         assert!(s.check().unwrap_err().to_string().contains("'threads'"));
         assert!(Settings::default().check().is_ok());
         assert!(Preset::Paper.settings().check().is_ok());
