@@ -131,7 +131,7 @@ fn stage1_panels<DB: DrawingBackend>(
         chart
             .configure_mesh()
             .x_desc(unit_label(p))
-            .y_desc("mean return")
+            .y_desc("mean score (objective)")
             .x_labels(5)
             .y_labels(5)
             .label_style(("sans-serif", 11))
@@ -199,7 +199,7 @@ fn convergence<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("evaluation")
-        .y_desc("mean return")
+        .y_desc("mean score (objective)")
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(e)?;
@@ -261,7 +261,7 @@ fn heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Evaluation]
     let mut chart = ChartBuilder::on(&plot)
         .margin(15)
         .caption(
-            "Joint damping × fingertip friction (MPPI mean return)",
+            "Joint damping × fingertip friction (MPPI mean score of the objective)",
             ("sans-serif", 20),
         )
         .x_label_area_size(45)
@@ -328,7 +328,7 @@ fn heatmap<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, rows: &[Evaluation]
         ))
         .map_err(e)?;
     legend
-        .draw(&Text::new("return", (15, 30), ("sans-serif", 13)))
+        .draw(&Text::new("score", (15, 30), ("sans-serif", 13)))
         .map_err(e)
 }
 
