@@ -56,7 +56,7 @@ pub struct EpisodeResult {
     pub mean_contacts: f64,
     /// Control steps that ran.
     pub steps: usize,
-    /// Physics steps of the episode and of every rollout the controller ran.
+    /// Physics steps of the episode and of every rollout the controller ran (rollout steps on the planning model).
     pub sim_steps: u64,
     pub wall_s: f64,
     /// Each reward term summed over the steps that ran.
@@ -105,7 +105,9 @@ pub fn run_episode(
     let started = Instant::now();
     let physics_before = engine.physics_steps();
     let mut sim = scene.sim_at_home();
-    let dt = scene.model.timestep() * engine.substeps() as f64;
+    // The world steps at its own time step whatever model the controller plans on.
+    let world_substeps = crate::rollout::substeps_for(scene.model.timestep());
+    let dt = scene.model.timestep() * world_substeps as f64;
     controller.reset(&scene.home.ctrl, seed);
     task.reset_goal();
     let mut u_prev = scene.home.ctrl.clone();
@@ -113,16 +115,20 @@ pub fn run_episode(
     let (mut terms, mut total, mut worst) = (RewardTerms::default(), 0.0, f64::INFINITY);
     let (mut rotation, mut contacts, mut steps) = (0.0, 0.0, 0);
     let mut status = Status::Ok;
+    let mut error = None;
     let mut dropped_at = None;
     for t in 0..config.steps {
         sim.save_state(&mut state);
         let u = controller.act(engine, &state, &u_prev);
         sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(engine.substeps());
+        sim.step_n(world_substeps);
         steps = t + 1;
         progress(t + 1);
-        if sim.divergence().is_some() {
+        if let Some(kind) = sim.divergence() {
             status = Status::Diverged;
+            error = Some(format!(
+                "the simulation diverged at control step {steps} ({kind:?})"
+            ));
             break;
         }
         let obs = task.observe(&sim);
@@ -158,11 +164,11 @@ pub fn run_episode(
         time_to_drop_s: dropped_at,
         mean_contacts: contacts / steps.max(1) as f64,
         steps,
-        sim_steps: (steps * engine.substeps()) as u64 + engine.physics_steps() - physics_before,
+        sim_steps: (steps * world_substeps) as u64 + engine.physics_steps() - physics_before,
         wall_s: started.elapsed().as_secs_f64(),
         terms,
         drop_fill,
-        error: None,
+        error,
     }
 }
 
