@@ -386,7 +386,7 @@ impl CodesignConfig {
             let evaluator: crate::config::Preset =
                 v.clone().try_into().map_err(|e: toml::de::Error| {
                     PipelineError::Config(format!(
-                        "{}: evaluator: {}",
+                        "{}: 'evaluator': {}",
                         path.display(),
                         e.message().trim()
                     ))
