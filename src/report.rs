@@ -664,7 +664,7 @@ fn stage3_summary(cfg: &CodesignConfig, tests: &[pipeline::Stage3Test]) -> Strin
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict the interval gives.\n",
+        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict: better or worse when the interval excludes zero and p < 0.05, otherwise no difference shown.\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(

@@ -120,7 +120,7 @@ pub fn normal_sf(z: f64) -> f64 {
     }
 }
 
-/// What a paired difference says, from its 95 % interval.
+/// What a paired difference says: from its 95 % interval, confirmed by the Wilcoxon p-value below 0.05.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
@@ -171,9 +171,12 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
         .collect();
     let (mean, se) = mean_se(&diffs);
     let (ci_lo, ci_hi) = bootstrap_ci(&diffs, seed);
-    let verdict = if ci_lo > 0.0 {
+    let p = wilcoxon_signed_rank_p(&diffs);
+    // The percentile bootstrap of 2–5 pairs excludes zero whenever they share a sign; the signed-rank test
+    // cannot reach p < 0.05 below 6 pairs. A verdict needs both: the interval and p < 0.05.
+    let verdict = if ci_lo > 0.0 && p < 0.05 {
         Verdict::Better
-    } else if ci_hi < 0.0 {
+    } else if ci_hi < 0.0 && p < 0.05 {
         Verdict::Worse
     } else {
         Verdict::NoDifferenceShown
@@ -184,7 +187,7 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
         se,
         ci_lo,
         ci_hi,
-        p: wilcoxon_signed_rank_p(&diffs),
+        p,
         wins: diffs.iter().filter(|d| **d > 0.0).count(),
         verdict,
         diffs,
@@ -308,6 +311,10 @@ mod tests {
         let worse = paired_difference(&[0.0; 8], &[1.0, 1.2, 0.9, 1.1, 1.0, 1.3, 0.8, 1.0], 1);
         assert_eq!(worse.verdict, Verdict::Worse);
         assert_eq!(worse.wins, 0);
+        // Two pairs of one sign: the bootstrap interval excludes zero, but no verdict is given on two pairs.
+        let two = paired_difference(&[1.0, 1.1], &[0.0, 0.0], 1);
+        assert!(two.ci_lo > 0.0 && two.p >= 0.05);
+        assert_eq!(two.verdict, Verdict::NoDifferenceShown);
     }
 
     #[test]
