@@ -4,7 +4,7 @@ use dexco::config::{ControllerKind, Preset};
 use dexco::episode::EpisodeResult;
 use dexco::evaluate;
 use dexco::scene::{ObjectSpec, Scene};
-use dexco::stats::paired_difference;
+use dexco::stats::paired_t;
 use dexco::task::Task;
 
 fn episode(object: &str, steps: usize, seed: u64, set: &[&str]) -> EpisodeResult {
@@ -91,7 +91,7 @@ fn planning_model_is_not_worse_than_the_world_model() {
             plan.push(episode(object, 500, seed, &["plan.dt=0.01"]).rotation_z_rad);
         }
     }
-    let d = paired_difference(&plan, &world, 0);
+    let d = paired_t(&world, &plan).unwrap();
     eprintln!("planning − world model: {d:?}");
     assert!(d.not_worse(), "{d:?}");
 }
