@@ -42,6 +42,45 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// A shared (PostgreSQL) run store, for `codesign` and `report`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SharedStore {
+    /// Keep the evaluations in PostgreSQL (`postgresql://user@host:port/db`) instead of DIR/runs.sqlite, so that
+    /// `dexco worker` processes on other machines can evaluate them.
+    #[arg(long, value_name = "URL")]
+    pub store: Option<String>,
+    /// The study's name in the PostgreSQL store (default: the run directory's name).
+    #[arg(long, value_name = "NAME", requires = "store")]
+    pub study: Option<String>,
+    /// The lease of an evaluation in the PostgreSQL store, s.
+    #[arg(long, value_name = "S", requires = "store")]
+    pub lease: Option<f64>,
+}
+
+impl SharedStore {
+    fn options(&self, evaluators: Option<usize>) -> Result<crate::pipeline::RunOptions, Failure> {
+        if let Some(url) = &self.store
+            && !(url.starts_with("postgresql://") || url.starts_with("postgres://"))
+        {
+            return Err(Failure::input(format!(
+                "--store {url}: not a PostgreSQL URL (postgresql://user@host:port/db)"
+            )));
+        }
+        if self.lease.is_some_and(|l| !(l.is_finite() && l >= 1.0)) {
+            return Err(Failure::input("--lease: must be a number of seconds ≥ 1"));
+        }
+        if evaluators == Some(0) {
+            return Err(Failure::input("--evaluators: must be at least 1"));
+        }
+        Ok(crate::pipeline::RunOptions {
+            store_url: self.store.clone(),
+            study: self.study.clone(),
+            evaluators,
+            lease_s: self.lease,
+        })
+    }
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -121,11 +160,38 @@ pub enum Command {
         /// The run directory.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        #[command(flatten)]
+        shared: SharedStore,
+        /// In a PostgreSQL store: evaluations this process runs at once (default: `parallel_designs`); the
+        /// others wait for workers.
+        #[arg(long, value_name = "N")]
+        evaluators: Option<usize>,
+    },
+    /// Join a running study in a PostgreSQL store: claim one pending evaluation at a time under a lease, keep
+    /// the lease alive with a heartbeat, store the result while the lease holds; exit when the study is done.
+    Worker {
+        /// The PostgreSQL store, `postgresql://user@host:port/db`.
+        #[arg(long, value_name = "URL")]
+        store: String,
+        /// Work only for this study (default: for any unfinished study in the store).
+        #[arg(long, value_name = "NAME")]
+        study: Option<String>,
+        /// Rollout threads per evaluation.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// The lease's length, s: a worker that stops heart-beating loses its evaluation after this long.
+        #[arg(long, default_value_t = 60.0)]
+        lease: f64,
+        /// Stop after this many evaluations.
+        #[arg(long, value_name = "N")]
+        max_evaluations: Option<usize>,
     },
     /// Write the figures and summary of a codesign run directory (also done at the end of `codesign`).
     Report {
         /// The run directory.
         dir: PathBuf,
+        #[command(flatten)]
+        shared: SharedStore,
     },
     /// Measure physics throughput: steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene
     /// and controls, with 1 thread and with all cores, and the wall time per control step.
@@ -201,10 +267,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             config,
             preset,
             out,
+            shared,
+            evaluators,
         } => {
+            let opts = shared.options(evaluators)?;
             let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
-            crate::pipeline::run(&cfg, &out).map_err(|e| match e {
+            crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match e {
                 crate::pipeline::PipelineError::Config(_) => Failure::input(e),
                 crate::pipeline::PipelineError::Store(crate::store::StoreError::Mismatch {
                     ..
@@ -212,15 +281,53 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 other => Failure::internal(other),
             })
         }
-        Command::Report { dir } => {
+        Command::Worker {
+            store,
+            study,
+            threads,
+            lease,
+            max_evaluations,
+        } => {
+            let shared = SharedStore {
+                store: Some(store.clone()),
+                study: None,
+                lease: Some(lease),
+            };
+            shared.options(None)?;
+            if threads == 0 {
+                return Err(Failure::input("--threads: must be at least 1"));
+            }
+            let s = crate::store::Store::connect(
+                &store,
+                study.as_deref().unwrap_or(""),
+                std::time::Duration::from_secs(120),
+            )
+            .map_err(Failure::internal)?;
+            let opts = crate::worker::WorkerOptions {
+                threads,
+                lease_s: lease,
+                max_evaluations,
+                ..Default::default()
+            };
+            let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;
+            println!(
+                "worker {}: {} evaluations stored, {} refused (lease lost)",
+                crate::store::worker_name(),
+                r.completed,
+                r.refused
+            );
+            Ok(())
+        }
+        Command::Report { dir, shared } => {
+            let opts = shared.options(None)?;
             let store_path = dir.join("runs.sqlite");
-            if !store_path.is_file() {
+            if opts.store_url.is_none() && !store_path.is_file() {
                 return Err(Failure::input(format!(
                     "{} is not a codesign run directory (no runs.sqlite)",
                     dir.display()
                 )));
             }
-            let store = crate::store::Store::open(&dir).map_err(Failure::internal)?;
+            let store = crate::pipeline::open_store(&dir, &opts).map_err(Failure::internal)?;
             let text = store
                 .config()
                 .map_err(Failure::internal)?

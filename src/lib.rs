@@ -17,3 +17,4 @@ pub mod sim;
 pub mod stats;
 pub mod store;
 pub mod task;
+pub mod worker;

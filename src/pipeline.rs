@@ -14,7 +14,7 @@ use crate::design::{Design, Param};
 use crate::episode::{EpisodeResult, Status, Summary};
 use crate::scene::{ObjectSpec, Scene};
 use crate::search::{self, Dimension};
-use crate::store::{Evaluation, Store};
+use crate::store::{EvalStatus, Evaluation, Store};
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
@@ -616,7 +616,7 @@ pub fn evaluate_design(
                     "seed": e.seed,
                     "return": finite(e.return_),
                     "rotation": finite(rotation_score(e)),
-                    "status": status_text(e.status),
+                    "status": EvalStatus::from(e.status).as_str(),
                 })
             })
             .collect(),
@@ -647,67 +647,9 @@ struct SearchSpec<'a> {
     objective: Objective,
 }
 
-fn status_text(s: Status) -> &'static str {
-    match s {
-        Status::Ok => "ok",
-        Status::Failed => "failed",
-        Status::Diverged => "diverged",
-    }
-}
-
-/// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
-/// has no row for the step yet). The row is written pending first and completed, with its per-pair values, mean
-/// and standard error, in one transaction. Returns the stored row.
-fn run_step(
-    store: &Store,
-    spec: &SearchSpec,
-    base: &Design,
-    step: i64,
-    choose: &mut dyn FnMut() -> Vec<f64>,
-) -> Result<Evaluation, PipelineError> {
-    if let Some(row) = store.get(&spec.name, step)? {
-        if row.status != "pending" {
-            return Ok(row);
-        }
-    } else {
-        let x = choose();
-        let design = search::design_at(base, &spec.dims, &x)
-            .map_err(|e| PipelineError::Config(e.to_string()))?;
-        let controller = match spec.kind {
-            ControllerKind::Mppi => {
-                serde_json::json!({"name": "mppi", "settings": spec.settings.mppi, "steps": spec.settings.episode.steps})
-            }
-            ControllerKind::Dial => {
-                serde_json::json!({"name": "dial", "settings": spec.settings.dial, "steps": spec.settings.episode.steps})
-            }
-        };
-        store.insert_pending(&Evaluation {
-            search: spec.name.clone(),
-            step,
-            stage: spec.stage,
-            design: serde_json::to_value(design.to_map()).unwrap_or_default(),
-            x,
-            seeds: spec.seeds.to_vec(),
-            objects: spec.objects.to_vec(),
-            controller,
-            status: "pending".into(),
-            objective: spec.objective.name().into(),
-            ..Evaluation::default()
-        })?;
-    }
-    let mut row = store
-        .get(&spec.name, step)?
-        .ok_or_else(|| PipelineError::Io("pending row vanished".into()))?;
-    let design = try_design_from_row(&row).map_err(|e| PipelineError::Config(e.to_string()))?;
-    let out = evaluate_design(
-        &design,
-        spec.objects,
-        spec.seeds,
-        spec.kind,
-        &spec.settings,
-        spec.objective,
-    );
-    row.status = status_text(out.status).into();
+/// Copies an outcome into a row's result fields.
+pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
+    row.status = out.status.into();
     row.score = out.score;
     row.score_se = out.score_se;
     (row.return_mean, row.return_se) = out.return_;
@@ -717,8 +659,67 @@ fn run_step(
     row.episodes = serde_json::to_value(&out.episodes).ok();
     row.wall_s = Some(out.wall_s);
     row.error = out.error;
-    store.complete(&row)?;
-    Ok(store.get(&spec.name, step)?.unwrap_or(row))
+}
+
+/// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
+/// has no row for the step yet, under the study's proposal lock). The row is written pending first; then this
+/// process evaluates it when it has a free evaluation slot and nobody else holds the row, or waits for the worker
+/// that does (see [`await_row`]). Returns the stored row.
+fn run_step(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> Vec<f64>,
+) -> Result<Evaluation, PipelineError> {
+    match store.get(&spec.name, step)? {
+        Some(row) if row.status.is_done() => return Ok(row),
+        Some(_) => {}
+        None => {
+            let x = store.with_proposal_lock(choose)?;
+            let design = search::design_at(base, &spec.dims, &x)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            store.insert_pending(&Evaluation {
+                search: spec.name.clone(),
+                step,
+                stage: spec.stage,
+                design: serde_json::to_value(design.to_map()).unwrap_or_default(),
+                x,
+                seeds: spec.seeds.to_vec(),
+                objects: spec.objects.to_vec(),
+                controller: crate::worker::controller_json(spec.kind, &spec.settings),
+                objective: spec.objective.name().into(),
+                ..Evaluation::default()
+            })?;
+        }
+    }
+    await_row(store, &spec.name, step, spec.settings.threads)
+}
+
+/// Waits until evaluation (`search`, `step`) is done, evaluating it here (with `threads` rollout threads)
+/// whenever this process has a free evaluation slot and the row is free to claim: pending, or running on an
+/// expired lease (a killed worker's, or this coordinator's before it was restarted).
+fn await_row(
+    store: &Store,
+    search: &str,
+    step: i64,
+    threads: usize,
+) -> Result<Evaluation, PipelineError> {
+    loop {
+        let row = store
+            .get(search, step)?
+            .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
+        if row.status.is_done() {
+            return Ok(row);
+        }
+        if let Some(_slot) = store.local_slot() {
+            if let Some(lease) = store.claim(row.id, store.lease_seconds())? {
+                crate::worker::run_leased(store, &lease, &row, threads)?;
+                continue;
+            }
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
 }
 
 /// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store.
@@ -884,12 +885,55 @@ pub fn paper_best(base: &Design) -> Design {
     d
 }
 
+/// Where a run keeps its evaluations and how this process takes part in evaluating them.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// A PostgreSQL store (`postgresql://user@host:port/db`) instead of `runs.sqlite` in the run directory.
+    pub store_url: Option<String>,
+    /// The study's name in a shared store (default: the run directory's name).
+    pub study: Option<String>,
+    /// Evaluations this process runs at once in a shared store (default: `parallel_designs`); workers take the
+    /// rest.
+    pub evaluators: Option<usize>,
+    /// The lease of an evaluation in a shared store, s (default 60).
+    pub lease_s: Option<f64>,
+}
+
+/// The study name a run directory gives: its last component.
+pub fn default_study(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "study".into())
+}
+
+/// Opens the store a run uses: PostgreSQL when `opts.store_url` is set, else `runs.sqlite` in `dir`.
+pub fn open_store(dir: &Path, opts: &RunOptions) -> Result<Store, PipelineError> {
+    Ok(match &opts.store_url {
+        Some(url) => Store::connect(
+            url,
+            &opts.study.clone().unwrap_or_else(|| default_study(dir)),
+            std::time::Duration::from_secs(120),
+        )?,
+        None => Store::open(dir)?,
+    })
+}
+
 /// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
 pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+    run_with(cfg, dir, &RunOptions::default())
+}
+
+/// [`run`] on the store and with the evaluation share `opts` give.
+pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| PipelineError::Io(format!("cannot create {}: {e}", dir.display())))?;
-    let store = Store::open(dir)?;
+    let mut store = open_store(dir, opts)?;
+    store.set_local(
+        opts.evaluators.unwrap_or(cfg.parallel_designs),
+        opts.lease_s.unwrap_or(60.0),
+    );
     store.pin_config(&cfg.pinned_toml())?;
+    store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())
         .map_err(|e| PipelineError::Io(e.to_string()))?;
     let began = Instant::now();
@@ -1281,6 +1325,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     b3.finish_and_clear();
 
     write_outputs(&store, cfg, dir)?;
+    store.set_finished(true)?;
     for t in stage3_tests(&store)? {
         println!(
             "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",

@@ -1,0 +1,187 @@
+//! Evaluating stored rows under a lease: what the coordinator does for its own rows and what `dexco worker` does
+//! for anyone's.
+//!
+//! A stored row carries everything needed to evaluate it (design, objects, seeds, controller with its full
+//! settings, objective), so a worker needs nothing but the store. While an evaluation runs, a heartbeat thread
+//! extends its lease every third of the lease's length; the result is written only while the lease holds.
+
+use crate::config::{ControllerKind, Settings};
+use crate::pipeline::{self, Objective, PipelineError};
+use crate::store::{EvalStatus, Evaluation, Lease, Store};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// What a worker does.
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// Rollout threads per evaluation.
+    pub threads: usize,
+    /// The lease's length, s: a worker that stops heart-beating loses its evaluation after this long.
+    pub lease_s: f64,
+    /// How often to look for work when there is none, s.
+    pub poll_s: f64,
+    /// Stop after this many evaluations (for tests and benchmarks; `None`: until the study is done).
+    pub max_evaluations: Option<usize>,
+}
+
+impl Default for WorkerOptions {
+    fn default() -> Self {
+        WorkerOptions {
+            threads: 1,
+            lease_s: 60.0,
+            poll_s: 0.5,
+            max_evaluations: None,
+        }
+    }
+}
+
+/// What a worker did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WorkerReport {
+    /// Evaluations whose results were stored.
+    pub completed: usize,
+    /// Evaluations whose results were refused (the lease was lost).
+    pub refused: usize,
+}
+
+/// The controller description stored with a row: its name and the full settings (threads excluded: they do not
+/// change results, SPEC §10).
+pub fn controller_json(kind: ControllerKind, settings: &Settings) -> serde_json::Value {
+    let mut full = serde_json::to_value(settings).unwrap_or_default();
+    if let Some(m) = full.as_object_mut() {
+        m.remove("threads");
+    }
+    let name = match kind {
+        ControllerKind::Mppi => "mppi",
+        ControllerKind::Dial => "dial",
+    };
+    let own = match kind {
+        ControllerKind::Mppi => serde_json::to_value(&settings.mppi),
+        ControllerKind::Dial => serde_json::to_value(&settings.dial),
+    }
+    .unwrap_or_default();
+    serde_json::json!({"name": name, "settings": own, "steps": settings.episode.steps, "full": full})
+}
+
+/// The controller, settings (with `threads`) and objective a stored row is evaluated with.
+pub fn job_of(
+    row: &Evaluation,
+    threads: usize,
+) -> Result<(ControllerKind, Settings, Objective), String> {
+    let kind = match row.controller["name"].as_str() {
+        Some("mppi") => ControllerKind::Mppi,
+        Some("dial") => ControllerKind::Dial,
+        other => return Err(format!("unknown controller {other:?}")),
+    };
+    let mut full = row.controller["full"].clone();
+    if let Some(m) = full.as_object_mut() {
+        m.insert("threads".into(), threads.max(1).into());
+    }
+    let settings: Settings =
+        serde_json::from_value(full).map_err(|e| format!("stored settings: {e}"))?;
+    let objective = match row.objective.as_str() {
+        "return" => Objective::Return,
+        "rotation" => Objective::Rotation,
+        other => return Err(format!("unknown objective '{other}'")),
+    };
+    Ok((kind, settings, objective))
+}
+
+/// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, and stores the
+/// result if the lease still holds. Returns whether it was stored.
+pub fn run_leased(
+    store: &Store,
+    lease: &Lease,
+    row: &Evaluation,
+    threads: usize,
+) -> Result<bool, PipelineError> {
+    let mut done = row.clone();
+    match (pipeline::try_design_from_row(row), job_of(row, threads)) {
+        (Ok(design), Ok((kind, settings, objective))) => {
+            let stop = AtomicBool::new(false);
+            let out = std::thread::scope(|s| {
+                s.spawn(|| heartbeat(store, lease, &stop));
+                let out = pipeline::evaluate_design(
+                    &design,
+                    &row.objects,
+                    &row.seeds,
+                    kind,
+                    &settings,
+                    objective,
+                );
+                stop.store(true, Ordering::Relaxed);
+                out
+            });
+            pipeline::apply_outcome(&mut done, out);
+        }
+        // A row that cannot be evaluated is recorded as failed, with the reason, rather than retried forever.
+        (Err(e), _) => fail(&mut done, format!("stored design: {e}")),
+        (_, Err(e)) => fail(&mut done, e),
+    }
+    Ok(store.complete_leased(lease, &done)?)
+}
+
+fn fail(row: &mut Evaluation, error: String) {
+    row.status = EvalStatus::Failed;
+    row.error = Some(error);
+}
+
+/// Extends `lease` every third of its length until `stop`; gives up once the lease is lost.
+fn heartbeat(store: &Store, lease: &Lease, stop: &AtomicBool) {
+    let every = Duration::from_secs_f64((lease.seconds / 3.0).max(0.05));
+    let mut last = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+        if last.elapsed() < every {
+            continue;
+        }
+        last = Instant::now();
+        match store.heartbeat(lease) {
+            Ok(true) => {}
+            Ok(false) => {
+                tracing::warn!("lease of evaluation {} lost", lease.id);
+                return;
+            }
+            // The store could not be reached for its whole patience: the lease will expire; nothing to do.
+            Err(e) => tracing::warn!("heartbeat: {e}"),
+        }
+    }
+}
+
+/// Claims and evaluates pending rows one at a time until the study is done (or `max_evaluations`).
+pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, PipelineError> {
+    let mut report = WorkerReport::default();
+    loop {
+        if opts
+            .max_evaluations
+            .is_some_and(|m| report.completed + report.refused >= m)
+        {
+            return Ok(report);
+        }
+        match store.claim_next(opts.lease_s)? {
+            Some((row, lease)) => {
+                tracing::info!(
+                    "evaluating {}#{} (attempt {})",
+                    row.search,
+                    row.step,
+                    row.attempts
+                );
+                if run_leased(store, &lease, &row, opts.threads)? {
+                    report.completed += 1;
+                } else {
+                    eprintln!(
+                        "evaluation {}#{}: lease lost, result refused",
+                        row.search, row.step
+                    );
+                    report.refused += 1;
+                }
+            }
+            None => {
+                if store.finished()? {
+                    return Ok(report);
+                }
+                std::thread::sleep(Duration::from_secs_f64(opts.poll_s.max(0.01)));
+            }
+        }
+    }
+}

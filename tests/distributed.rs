@@ -1,0 +1,392 @@
+//! The run store on a real PostgreSQL server, with `dexco worker` processes under faults: a worker killed with
+//! SIGKILL, a worker stopped past its lease, four concurrent claimers, a server crash and restart mid-run, and
+//! the coordinator killed and restarted. Each test starts its own server (tests/common/postgres.rs).
+
+#[path = "common/postgres.rs"]
+mod postgres;
+
+use dexco::config::{ControllerKind, Settings};
+use dexco::store::{EvalStatus, Evaluation, Store};
+use postgres::PgServer;
+use std::collections::HashSet;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn dexco() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dexco"))
+}
+
+fn connect(url: &str, study: &str) -> Store {
+    Store::connect(url, study, Duration::from_secs(60)).unwrap()
+}
+
+/// `n` pending evaluations of the baseline hand, one MPPI episode of `steps` control steps each (seed = step),
+/// in study `study`.
+fn seed_study(store: &Store, n: i64, steps: usize) {
+    store.pin_config("test study").unwrap();
+    let mut settings = Settings::default();
+    settings.mppi.samples = 16;
+    settings.mppi.horizon = 12;
+    settings.episode.steps = steps;
+    let design = dexco::design::Design::baseline();
+    for step in 0..n {
+        store
+            .insert_pending(&Evaluation {
+                search: "work".into(),
+                step,
+                stage: 1,
+                design: serde_json::to_value(design.to_map()).unwrap(),
+                seeds: vec![step as u64],
+                objects: vec!["cube".into()],
+                controller: dexco::worker::controller_json(ControllerKind::Mppi, &settings),
+                objective: "rotation".into(),
+                ..Evaluation::default()
+            })
+            .unwrap();
+    }
+}
+
+fn worker(url: &str, study: &str, lease: f64) -> Child {
+    dexco()
+        .args(["worker", "--store", url, "--study", study, "--lease"])
+        .arg(lease.to_string())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn host_pid(child: &Child) -> String {
+    format!(
+        "{}:{}",
+        dexco::store::worker_name().rsplit_once(':').unwrap().0,
+        child.id()
+    )
+}
+
+/// Polls `cond` every 50 ms for up to `secs`.
+fn wait_for(secs: u64, what: &str, mut cond: impl FnMut() -> bool) {
+    let began = Instant::now();
+    while !cond() {
+        assert!(
+            began.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn all_done(store: &Store) -> bool {
+    store.all().unwrap().iter().all(|r| r.status.is_done())
+}
+
+/// Waits for a child to exit by itself and returns its stdout.
+fn finish(mut child: Child, secs: u64) -> String {
+    let began = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                status.success(),
+                "worker failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            return String::from_utf8_lossy(&out.stdout).into();
+        }
+        if began.elapsed() > Duration::from_secs(secs) {
+            let _ = child.kill();
+            panic!("worker did not exit after the study finished");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    assert!(
+        Command::new("kill")
+            .args([sig, &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+}
+
+#[test]
+fn a_killed_workers_evaluation_is_rerun_once_by_another() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "kill");
+    seed_study(&store, 3, 120);
+    let mut a = worker(&url, "kill", 2.0);
+    let a_name = host_pid(&a);
+    let mut victim = None;
+    wait_for(60, "worker A to claim", || {
+        victim = store
+            .all()
+            .unwrap()
+            .into_iter()
+            .find(|r| r.status == EvalStatus::Running && r.worker.as_deref() == Some(&a_name));
+        victim.is_some()
+    });
+    a.kill().unwrap(); // SIGKILL, mid-evaluation
+    a.wait().unwrap();
+    let victim = victim.unwrap();
+    let b = worker(&url, "kill", 2.0);
+    wait_for(120, "every evaluation to finish", || all_done(&store));
+    store.set_finished(true).unwrap();
+    finish(b, 30);
+    for r in store.all().unwrap() {
+        assert_eq!(
+            r.status,
+            EvalStatus::Ok,
+            "{}#{}: {:?}",
+            r.search,
+            r.step,
+            r.error
+        );
+        let expected = if r.id == victim.id { 2 } else { 1 };
+        assert_eq!(
+            r.attempts, expected,
+            "{}#{} claimed {} times",
+            r.search, r.step, r.attempts
+        );
+    }
+}
+
+#[test]
+fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "stop");
+    seed_study(&store, 1, 120);
+    let a = worker(&url, "stop", 1.0);
+    let a_name = host_pid(&a);
+    wait_for(60, "worker A to claim", || {
+        store.get("work", 0).unwrap().unwrap().worker.as_deref() == Some(&a_name)
+    });
+    signal(&a, "-STOP");
+    std::thread::sleep(Duration::from_millis(2500)); // well past the 1 s lease
+    let b = worker(&url, "stop", 10.0);
+    let b_name = host_pid(&b);
+    wait_for(120, "worker B to finish the evaluation", || {
+        all_done(&store)
+    });
+    signal(&a, "-CONT");
+    store.set_finished(true).unwrap();
+    let a_out = finish(a, 60);
+    let b_out = finish(b, 30);
+    let row = store.get("work", 0).unwrap().unwrap();
+    assert_eq!((row.status, row.attempts), (EvalStatus::Ok, 2));
+    assert_eq!(
+        row.worker.as_deref(),
+        Some(b_name.as_str()),
+        "B's result stands"
+    );
+    assert!(
+        a_out.contains("0 evaluations stored, 1 refused"),
+        "A: {a_out}"
+    );
+    assert!(
+        b_out.contains("1 evaluations stored, 0 refused"),
+        "B: {b_out}"
+    );
+}
+
+#[test]
+fn four_concurrent_claimers_never_share_an_evaluation() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "claims");
+    store.pin_config("claims").unwrap();
+    for step in 0..400 {
+        store
+            .insert_pending(&Evaluation {
+                search: "work".into(),
+                step,
+                ..Evaluation::default()
+            })
+            .unwrap();
+    }
+    let claimed: Vec<Vec<i64>> = std::thread::scope(|s| {
+        let hands: Vec<_> = (0..4)
+            .map(|_| {
+                s.spawn(|| {
+                    let mine = connect(&url, "claims");
+                    let mut ids = Vec::new();
+                    while let Some((row, lease)) = mine.claim_next(60.0).unwrap() {
+                        let done = Evaluation {
+                            status: EvalStatus::Ok,
+                            score: Some(row.step as f64),
+                            ..row.clone()
+                        };
+                        assert!(mine.complete_leased(&lease, &done).unwrap());
+                        ids.push(row.id);
+                    }
+                    ids
+                })
+            })
+            .collect();
+        hands.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let all: Vec<i64> = claimed.iter().flatten().copied().collect();
+    let unique: HashSet<i64> = all.iter().copied().collect();
+    assert_eq!(
+        (all.len(), unique.len()),
+        (400, 400),
+        "no evaluation claimed twice, none left"
+    );
+    assert!(
+        claimed.iter().all(|c| !c.is_empty()),
+        "every claimer got work: {:?}",
+        claimed.iter().map(Vec::len).collect::<Vec<_>>()
+    );
+    assert!(
+        store
+            .all()
+            .unwrap()
+            .iter()
+            .all(|r| r.attempts == 1 && r.status == EvalStatus::Ok)
+    );
+}
+
+#[test]
+fn workers_ride_out_a_server_crash_and_restart() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "crash");
+    seed_study(&store, 6, 60);
+    let a = worker(&url, "crash", 10.0);
+    let b = worker(&url, "crash", 10.0);
+    wait_for(120, "a first result", || {
+        store.all().unwrap().iter().any(|r| r.status.is_done())
+    });
+    pg.crash_restart();
+    wait_for(180, "every evaluation to finish", || all_done(&store));
+    store.set_finished(true).unwrap();
+    let outs = [finish(a, 60), finish(b, 60)];
+    let rows = store.all().unwrap();
+    assert_eq!(rows.len(), 6, "nothing lost");
+    for r in &rows {
+        assert_eq!(r.status, EvalStatus::Ok, "{}#{}", r.search, r.step);
+        assert!(
+            r.attempts <= 2,
+            "{}#{} claimed {} times",
+            r.search,
+            r.step,
+            r.attempts
+        );
+    }
+    assert!(
+        outs.iter().all(|o| o.contains(" 0 refused")),
+        "no worker lost a lease over a 1-s outage: {outs:?}"
+    );
+}
+
+const TINY: &str = r#"
+threads = 1
+parallel_designs = 2
+friction_objects = ["set10:0"]
+[stage1]
+params = ["kp", "tip_friction"]
+samples = 3
+random_starts = 2
+steps = 20
+mppi = { samples = 6, horizon = 8, knots = 3 }
+[stage2]
+samples = 3
+random_starts = 2
+steps = 20
+mppi = { samples = 6, horizon = 8, knots = 3 }
+[grid]
+points = 2
+[stage3]
+objects = ["heldout10:0"]
+seeds = [1000]
+steps = 5
+dial = { samples = 8, iterations_init = 2 }
+mppi = { samples = 6, horizon = 8, knots = 3 }
+"#;
+
+/// (search, step, status, score, design) of every row, in (search, step) order: what a run computed.
+fn results(store: &Store) -> Vec<(String, i64, String, Option<f64>, String)> {
+    let mut v: Vec<_> = store
+        .all()
+        .unwrap()
+        .into_iter()
+        .map(|r| {
+            (
+                r.search,
+                r.step,
+                r.status.to_string(),
+                r.score,
+                r.design.to_string(),
+            )
+        })
+        .collect();
+    v.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    v
+}
+
+#[test]
+fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("tiny.toml");
+    std::fs::write(&config, TINY).unwrap();
+    let coordinator = || {
+        dexco()
+            .args(["codesign", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(tmp.path().join("pg"))
+            .args([
+                "--store",
+                &url,
+                "--study",
+                "tiny",
+                "--lease",
+                "3",
+                "--evaluators",
+                "1",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let store = connect(&url, "tiny");
+    let mut c = coordinator();
+    let w = worker(&url, "tiny", 3.0);
+    let w_name = host_pid(&w);
+    wait_for(300, "four results", || {
+        store
+            .all()
+            .map(|r| r.iter().filter(|r| r.status.is_done()).count() >= 4)
+            .unwrap_or(false)
+    });
+    c.kill().unwrap();
+    c.wait().unwrap();
+    let o = coordinator().wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    finish(w, 30);
+    // The same study on SQLite in one process: the distributed run computed exactly the same.
+    let o = dexco()
+        .args(["codesign", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(tmp.path().join("lite"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lite = Store::open(&tmp.path().join("lite")).unwrap();
+    let rows = store.all().unwrap();
+    assert!(rows.iter().all(|r| r.status.is_done() && r.attempts <= 2));
+    assert!(
+        rows.iter()
+            .any(|r| r.worker.as_deref() == Some(w_name.as_str())),
+        "the worker evaluated some rows"
+    );
+    assert_eq!(results(&store), results(&lite));
+    assert!(tmp.path().join("pg/report/summary.md").is_file());
+}
