@@ -77,6 +77,7 @@ impl SharedStore {
             study: self.study.clone(),
             evaluators,
             lease_s: self.lease,
+            in_flight: None,
         })
     }
 }
@@ -166,6 +167,10 @@ pub enum Command {
         /// others wait for workers.
         #[arg(long, value_name = "N")]
         evaluators: Option<usize>,
+        /// Evaluations of one search proposed ahead while others run (pending points enter the search as kriging
+        /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
+        #[arg(long, value_name = "Q")]
+        in_flight: Option<usize>,
     },
     /// Join a running study in a PostgreSQL store: claim one pending evaluation at a time under a lease, keep
     /// the lease alive with a heartbeat, store the result while the lease holds; exit when the study is done.
@@ -205,6 +210,10 @@ pub enum Command {
         /// Also time DIAL-MPC control steps at the `dial.*` settings (≈ 3 s each at the defaults).
         #[arg(long)]
         dial: bool,
+        /// Instead of physics: time claim-and-complete round trips on this PostgreSQL store (in a study of their
+        /// own, `bench-<host>-<pid>`).
+        #[arg(long, value_name = "URL")]
+        store: Option<String>,
     },
 }
 
@@ -269,8 +278,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             out,
             shared,
             evaluators,
+            in_flight,
         } => {
-            let opts = shared.options(evaluators)?;
+            if in_flight == Some(0) {
+                return Err(Failure::input("--in-flight: must be at least 1"));
+            }
+            let mut opts = shared.options(evaluators)?;
+            opts.in_flight = in_flight;
             let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
             crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match e {
@@ -338,7 +352,36 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             println!("wrote {}", dir.join("report").display());
             Ok(())
         }
-        Command::Bench { repeats, set, dial } => {
+        Command::Bench {
+            store: Some(url),
+            repeats,
+            ..
+        } => {
+            SharedStore {
+                store: Some(url.clone()),
+                study: None,
+                lease: None,
+            }
+            .options(None)?;
+            let study = format!("bench-{}", crate::store::worker_name().replace(':', "-"));
+            let s = crate::store::Store::connect(&url, &study, std::time::Duration::from_secs(10))
+                .map_err(Failure::internal)?;
+            let n = 100 * repeats.max(1);
+            let mut t = crate::worker::bench_round_trip(&s, n).map_err(Failure::internal)?;
+            t.sort_by(f64::total_cmp);
+            let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize] * 1e3;
+            println!(
+                "claim-and-complete round trip on {url} (study {study}), {} trips: median {:.2} ms, p90 {:.2} ms, max {:.2} ms",
+                t.len(),
+                at(0.5),
+                at(0.9),
+                at(1.0)
+            );
+            Ok(())
+        }
+        Command::Bench {
+            repeats, set, dial, ..
+        } => {
             let settings = load_settings(Preset::Default, &set)?;
             crate::bench::run(&settings, repeats.max(1), dial).map_err(Failure::internal)
         }

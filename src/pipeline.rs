@@ -679,11 +679,27 @@ fn run_step(
     step: i64,
     choose: &mut dyn FnMut() -> Vec<f64>,
 ) -> Result<Evaluation, PipelineError> {
+    match ensure_row(store, spec, base, step, &mut || (choose(), None))? {
+        Some(done) => Ok(done),
+        None => await_row(store, &spec.name, step, spec.settings.threads),
+    }
+}
+
+/// Writes step `step` of a search as pending at the coordinates (and with the proposal record) `choose`
+/// returns, under the study's proposal lock, unless the store has the row already. Returns the row if it is
+/// done.
+fn ensure_row(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
+) -> Result<Option<Evaluation>, PipelineError> {
     match store.get(&spec.name, step)? {
-        Some(row) if row.status.is_done() => return Ok(row),
+        Some(row) if row.status.is_done() => return Ok(Some(row)),
         Some(_) => {}
         None => {
-            let x = store.with_proposal_lock(choose)?;
+            let (x, proposal) = store.with_proposal_lock(choose)?;
             let design = search::design_at(base, &spec.dims, &x)
                 .map_err(|e| PipelineError::Config(e.to_string()))?;
             store.insert_pending(&Evaluation {
@@ -696,11 +712,12 @@ fn run_step(
                 objects: spec.objects.to_vec(),
                 controller: crate::worker::controller_json(spec.kind, &spec.settings),
                 objective: spec.objective.name().into(),
+                proposal,
                 ..Evaluation::default()
             })?;
         }
     }
-    await_row(store, &spec.name, step, spec.settings.threads)
+    Ok(None)
 }
 
 /// Waits until evaluation (`search`, `step`) is done, evaluating it here (with `threads` rollout threads)
@@ -729,7 +746,11 @@ fn await_row(
     }
 }
 
-/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store.
+/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
+/// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
+/// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
+/// others run, the running ones entering the data as pending points ([`search::with_pending`]); each such
+/// proposal stores what it was based on (the steps done and in flight, and how the pending ones entered).
 fn run_search(
     store: &Store,
     spec: &SearchSpec,
@@ -739,17 +760,78 @@ fn run_search(
     seed: u64,
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
-    let mut rows: Vec<Evaluation> = Vec::new();
-    for step in 0..samples as i64 {
-        let dim = spec.dims.len();
-        let row = run_step(store, spec, base, step, &mut || {
-            let (xs, scores, ses) = training_data(&rows);
-            search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
-        })?;
-        tick(&row);
-        rows.push(row);
+    let dim = spec.dims.len();
+    let q = store.in_flight();
+    if q <= 1 {
+        let mut rows: Vec<Evaluation> = Vec::new();
+        for step in 0..samples as i64 {
+            let row = run_step(store, spec, base, step, &mut || {
+                let (xs, scores, ses) = training_data(&rows);
+                search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+            })?;
+            tick(&row);
+            rows.push(row);
+        }
+        return Ok(rows);
     }
-    Ok(rows)
+    // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
+    // lock is held, is either done (data) or in flight (pending).
+    let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
+        let stored: Vec<Evaluation> = store
+            .search(&spec.name)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|r| r.step < step)
+            .collect();
+        let (done, flying): (Vec<Evaluation>, Vec<Evaluation>) =
+            stored.into_iter().partition(|r| r.status.is_done());
+        let (xs, scores, ses) = training_data(&done);
+        let pending: Vec<Vec<f64>> = flying.iter().map(|r| r.x.clone()).collect();
+        let (xs, scores, ses, how) = search::with_pending(&xs, &scores, &ses, &pending);
+        let x = search::suggest(dim, &xs, &scores, &ses, random_starts, seed);
+        let record = serde_json::json!({
+            "done": done.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "in_flight": flying.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "pending_strategy": how,
+        });
+        (x, Some(record))
+    };
+    let (tx, rx) = std::sync::mpsc::channel::<(i64, Result<Evaluation, PipelineError>)>();
+    let mut finished: BTreeMap<i64, Evaluation> = BTreeMap::new();
+    std::thread::scope(|s| -> Result<(), PipelineError> {
+        let (mut next, mut flying) = (0i64, 0usize);
+        loop {
+            while flying < q && next < samples as i64 {
+                let step = next;
+                next += 1;
+                match ensure_row(store, spec, base, step, &mut || propose(step))? {
+                    Some(row) => {
+                        tick(&row);
+                        finished.insert(step, row);
+                    }
+                    None => {
+                        let tx = tx.clone();
+                        s.spawn(move || {
+                            let r = await_row(store, &spec.name, step, spec.settings.threads);
+                            let _ = tx.send((step, r));
+                        });
+                        flying += 1;
+                    }
+                }
+            }
+            if flying == 0 {
+                return Ok(());
+            }
+            let (step, row) = rx.recv().map_err(|_| {
+                PipelineError::Io("an evaluation thread ended without a result".into())
+            })?;
+            flying -= 1;
+            let row = row?;
+            tick(&row);
+            finished.insert(step, row);
+        }
+    })?;
+    Ok(finished.into_values().collect())
 }
 
 /// The optimiser's data: coordinates, scores (failed designs at the penalty) and standard errors (NaN where
@@ -904,6 +986,8 @@ pub struct RunOptions {
     pub evaluators: Option<usize>,
     /// The lease of an evaluation in a shared store, s (default 60).
     pub lease_s: Option<f64>,
+    /// Evaluations of one search in flight at once (default 1: each step proposed after the previous is done).
+    pub in_flight: Option<usize>,
 }
 
 /// The study name a run directory gives: its last component.
@@ -938,6 +1022,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     store.set_local(
         opts.evaluators.unwrap_or(cfg.parallel_designs),
         opts.lease_s.unwrap_or(60.0),
+        opts.in_flight.unwrap_or(1),
     );
     store.pin_config(&cfg.pinned_toml())?;
     store.set_finished(false)?;

@@ -403,3 +403,83 @@ mod tests {
         assert_eq!(penalty(&[]), -1.0e4);
     }
 }
+
+/// How evaluations still in flight entered a proposal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PendingStrategy {
+    /// Nothing was in flight.
+    None,
+    /// Each pending point stands in the data at the GP's posterior mean there (the kriging believer of
+    /// Ginsbourger, Le Riche & Carraro, "Kriging is well-suited to parallelize optimization", 2010): EI near it
+    /// drops to what one more sample there would add, so the next proposal goes elsewhere.
+    KrigingBeliever,
+    /// No GP could be fitted yet: each pending point stands at the lowest score seen (constant liar, minimum).
+    ConstantLiarMinimum,
+}
+
+/// The data `(xs, scores, ses)` with the `pending` points (evaluations in flight) appended as believed
+/// observations, so that [`suggest`] proposes a point other than those being evaluated. The appended standard
+/// errors are NaN (a belief carries no replicate spread).
+pub fn with_pending(
+    xs: &[Vec<f64>],
+    scores: &[f64],
+    ses: &[f64],
+    pending: &[Vec<f64>],
+) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>, PendingStrategy) {
+    let (mut x, mut y, mut s) = (xs.to_vec(), scores.to_vec(), ses.to_vec());
+    if pending.is_empty() {
+        return (x, y, s, PendingStrategy::None);
+    }
+    let (beliefs, strategy) = match Surrogate::fit(xs, scores, ses).and_then(|m| m.predict(pending))
+    {
+        Some((mu, _)) => (mu, PendingStrategy::KrigingBeliever),
+        None => {
+            let lie = scores
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::INFINITY, f64::min);
+            let lie = if lie.is_finite() { lie } else { penalty(&[]) };
+            (
+                vec![lie; pending.len()],
+                PendingStrategy::ConstantLiarMinimum,
+            )
+        }
+    };
+    x.extend(pending.iter().cloned());
+    y.extend(beliefs);
+    s.extend(std::iter::repeat_n(f64::NAN, pending.len()));
+    (x, y, s, strategy)
+}
+
+#[cfg(test)]
+mod pending_tests {
+    use super::*;
+
+    #[test]
+    fn a_point_in_flight_steers_the_next_proposal_away() {
+        // A 1-D bump at 0.7, sampled at six points; the point EI proposes first is then put in flight.
+        let xs: Vec<Vec<f64>> = [0.05, 0.25, 0.45, 0.6, 0.85, 0.95]
+            .iter()
+            .map(|&x| vec![x])
+            .collect();
+        let ys: Vec<f64> = xs.iter().map(|x| -(x[0] - 0.7f64).powi(2) * 10.0).collect();
+        let ses = vec![0.01; xs.len()];
+        let first = suggest(1, &xs, &ys, &ses, 2, 7);
+        let (x2, y2, s2, how) = with_pending(&xs, &ys, &ses, std::slice::from_ref(&first));
+        assert_eq!(
+            (how, x2.len(), y2.len(), s2.len()),
+            (PendingStrategy::KrigingBeliever, 7, 7, 7)
+        );
+        assert!(s2[6].is_nan());
+        let second = suggest(1, &x2, &y2, &s2, 2, 7);
+        assert!(
+            (second[0] - first[0]).abs() > 1e-3,
+            "the same point proposed twice: {first:?} then {second:?}"
+        );
+        // Without data to fit, the pending point stands at the lowest score.
+        let (_, y, _, how) = with_pending(&xs[..1], &ys[..1], &ses[..1], &[vec![0.5]]);
+        assert_eq!((how, y[1]), (PendingStrategy::ConstantLiarMinimum, ys[0]));
+    }
+}

@@ -178,6 +178,7 @@ pub struct Store {
 struct Local {
     free: Mutex<usize>,
     lease_s: f64,
+    in_flight: usize,
 }
 
 impl Default for Local {
@@ -185,6 +186,7 @@ impl Default for Local {
         Local {
             free: Mutex::new(usize::MAX),
             lease_s: 60.0,
+            in_flight: 1,
         }
     }
 }
@@ -506,13 +508,19 @@ impl Store {
         })
     }
 
-    /// Sets how many evaluations this process runs at once (its other threads wait for workers meanwhile) and
-    /// the length of its leases.
-    pub fn set_local(&mut self, evaluators: usize, lease_s: f64) {
+    /// Sets how many evaluations this process runs at once (its other threads wait for workers meanwhile), the
+    /// length of its leases, and how many evaluations of one search may be in flight at once.
+    pub fn set_local(&mut self, evaluators: usize, lease_s: f64, in_flight: usize) {
         self.local = Local {
             free: Mutex::new(evaluators.max(1)),
             lease_s: lease_s.max(0.1),
+            in_flight: in_flight.max(1),
         };
+    }
+
+    /// How many evaluations of one search may be in flight at once (1: sequential proposals).
+    pub fn in_flight(&self) -> usize {
+        self.local.in_flight
     }
 
     /// A free evaluation slot of this process, if any.

@@ -185,3 +185,37 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, Pipeline
         }
     }
 }
+
+/// Times `n` claim-and-complete round trips on `store` (its study should be one of its own): `n` trivial rows
+/// are written pending, then each is claimed with [`Store::claim_next`] and completed with
+/// [`Store::complete_leased`], the two statements a worker adds to an evaluation. Returns each round trip's
+/// seconds; the study is marked finished afterwards.
+pub fn bench_round_trip(store: &Store, n: usize) -> Result<Vec<f64>, PipelineError> {
+    store.pin_config("store round-trip benchmark")?;
+    for step in 0..n as i64 {
+        store.insert_pending(&Evaluation {
+            search: "bench".into(),
+            step,
+            ..Evaluation::default()
+        })?;
+    }
+    let mut times = Vec::with_capacity(n);
+    loop {
+        let began = Instant::now();
+        let Some((row, lease)) = store.claim_next(60.0)? else {
+            break;
+        };
+        let done = Evaluation {
+            status: EvalStatus::Ok,
+            score: Some(0.0),
+            wall_s: Some(0.0),
+            ..row
+        };
+        if !store.complete_leased(&lease, &done)? {
+            return Err(PipelineError::Io("benchmark row refused".into()));
+        }
+        times.push(began.elapsed().as_secs_f64());
+    }
+    store.set_finished(true)?;
+    Ok(times)
+}
