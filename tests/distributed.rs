@@ -390,3 +390,96 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     assert_eq!(results(&store), results(&lite));
     assert!(tmp.path().join("pg/report/summary.md").is_file());
 }
+
+const STAGE1: &str = r#"
+threads = 1
+friction_objects = ["set10:0"]
+[stage1]
+params = ["kp", "tip_friction", "joint_damping", "armature"]
+samples = 4
+random_starts = 2
+steps = 40
+mppi = { samples = 12, horizon = 10, knots = 3 }
+"#;
+
+/// Seconds from start until `cmd` prints its stage-1 summary line (then it is killed).
+fn time_to_stage1(mut cmd: Command) -> f64 {
+    use std::io::BufRead;
+    let began = Instant::now();
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut at = None;
+    for line in out.lines() {
+        if line.unwrap().starts_with("stage 1:") {
+            at = Some(began.elapsed().as_secs_f64());
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    at.expect("no stage-1 line")
+}
+
+/// The budget of issue 13: two worker processes (the coordinator evaluating one design at a time, one
+/// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (24
+/// evaluations), alternating, two runs each. Prints the times and the ratio of medians; asserts nothing about
+/// time (the machine is shared).
+/// `cargo test --release --test distributed -- --ignored --nocapture stage1`
+#[test]
+#[ignore]
+fn bench_stage1_two_processes_against_one() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let tmp = tempfile::tempdir().unwrap();
+    let one = tmp.path().join("one.toml");
+    std::fs::write(&one, format!("parallel_designs = 1\n{STAGE1}")).unwrap();
+    let two = tmp.path().join("two.toml");
+    std::fs::write(&two, format!("parallel_designs = 2\n{STAGE1}")).unwrap();
+    let (mut t1, mut t2) = (vec![], vec![]);
+    for rep in 0..2 {
+        let mut c = dexco();
+        c.args(["codesign", "--config"])
+            .arg(&one)
+            .arg("--out")
+            .arg(tmp.path().join(format!("one{rep}")));
+        t1.push(time_to_stage1(c));
+        let study = format!("two{rep}");
+        let mut c = dexco();
+        c.args(["codesign", "--config"])
+            .arg(&two)
+            .arg("--out")
+            .arg(tmp.path().join(&study))
+            .args(["--store", &url, "--evaluators", "1"]);
+        let w = dexco()
+            .args([
+                "worker",
+                "--store",
+                &url,
+                "--study",
+                &study,
+                "--threads",
+                "1",
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        t2.push(time_to_stage1(c));
+        let mut w = w;
+        let _ = w.kill();
+        let _ = w.wait();
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        (v[0] + v[v.len() - 1]) / 2.0
+    };
+    let (m1, m2) = (median(&mut t1.clone()), median(&mut t2.clone()));
+    println!(
+        "stage 1 (24 evaluations): one process {t1:.1?} s, two processes {t2:.1?} s; ratio of medians {:.2}",
+        m2 / m1
+    );
+}
