@@ -254,10 +254,24 @@ fn edit_distance(a: &str, b: &str) -> usize {
     prev[b.len()]
 }
 
+/// User text as an error message shows it: control characters (a newline in a quoted TOML key, say) escaped,
+/// so that every message stays one line.
+pub fn printable(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 /// Errors in a design or a design file.
 #[derive(Debug, thiserror::Error)]
 pub enum DesignError {
-    #[error("unknown design parameter '{name}'{}; `dexco params` lists them", hint.as_ref().map(|h| format!(" (did you mean '{h}'?)")).unwrap_or_default())]
+    #[error("unknown design parameter '{}'{}; `dexco params` lists them", printable(.name), hint.as_ref().map(|h| format!(" (did you mean '{h}'?)")).unwrap_or_default())]
     UnknownParameter { name: String, hint: Option<String> },
     #[error("design parameter '{name}' = {value} is out of range [{lo}, {hi}]")]
     OutOfRange {
@@ -266,9 +280,9 @@ pub enum DesignError {
         lo: f64,
         hi: f64,
     },
-    #[error("design parameter '{name}': {problem}")]
+    #[error("design parameter '{}': {}", printable(.name), printable(.problem))]
     BadValue { name: String, problem: String },
-    #[error("design file {path}: {problem}")]
+    #[error("design file {}: {}", printable(.path), printable(.problem))]
     File { path: String, problem: String },
 }
 
@@ -460,6 +474,8 @@ impl Design {
                     .join("; ");
                 file_err(format!("not valid TOML{at}: {what}"))
             })?;
+            // JSON has no NaN or infinity (they would arrive as null): check them here, by name, first.
+            nonfinite_toml("", &toml::Value::Table(t.clone()))?;
             serde_json::to_value(t).map_err(|e| file_err(e.to_string()))?
         };
         let mut flat = BTreeMap::new();
@@ -510,6 +526,25 @@ impl Design {
         let e = self.range_expand[joint];
         let pi = std::f64::consts::PI;
         (lo + e * (-pi - lo), hi + e * (pi - hi))
+    }
+}
+
+/// Rejects a NaN or infinite value in a TOML design with the range error of its parameter.
+fn nonfinite_toml(prefix: &str, v: &toml::Value) -> Result<(), DesignError> {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, child) in t {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                nonfinite_toml(&key, child)?;
+            }
+            Ok(())
+        }
+        toml::Value::Float(x) if !x.is_finite() => Param::parse(prefix)?.check(*x).map(|_| ()),
+        _ => Ok(()),
     }
 }
 

@@ -60,7 +60,8 @@ pub fn controller_json(kind: ControllerKind, settings: &Settings) -> serde_json:
         ControllerKind::Dial => serde_json::to_value(&settings.dial),
     }
     .unwrap_or_default();
-    serde_json::json!({"name": name, "settings": own, "steps": settings.episode.steps, "full": full})
+    serde_json::json!({"name": name, "settings": own, "steps": settings.episode.steps, "plan": settings.plan,
+        "full": full})
 }
 
 /// The controller, settings (with `threads`) and objective a stored row is evaluated with.
