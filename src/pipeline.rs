@@ -386,7 +386,7 @@ impl CodesignConfig {
             let evaluator: crate::config::Preset =
                 v.clone().try_into().map_err(|e: toml::de::Error| {
                     PipelineError::Config(format!(
-                        "{}: evaluator: {}",
+                        "{}: 'evaluator': {}",
                         path.display(),
                         e.message().trim()
                     ))
@@ -458,10 +458,6 @@ impl CodesignConfig {
             crate::config::check_mppi(&s.mppi, &format!("{name}.mppi"))
                 .map_err(|e| e.to_string())?;
         }
-        if self.confirm.objects.is_empty() || self.confirm.seeds.is_empty() || self.confirm.top == 0
-        {
-            return Err("confirm: objects, seeds and top must not be empty or zero".into());
-        }
         nonempty("friction_objects", self.friction_objects.len())?;
         nonempty("stage3.objects", self.stage3.objects.len())?;
         nonempty("stage3.seeds", self.stage3.seeds.len())?;
@@ -472,6 +468,9 @@ impl CodesignConfig {
         crate::config::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
         crate::config::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
         crate::config::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
+        nonempty("confirm.objects", self.confirm.objects.len())?;
+        nonempty("confirm.seeds", self.confirm.seeds.len())?;
+        count("confirm.top", self.confirm.top, 1, 1000)?;
         let search_seeds: Vec<u64> = self
             .stage1
             .seeds
