@@ -73,6 +73,11 @@ fn rows(dir: &Path) -> Vec<Row> {
     .unwrap_or_default()
 }
 
+/// A row with its result (not `pending`, nor `running`: claimed and under evaluation when the run was killed).
+fn finished(status: &str) -> bool {
+    status != "pending" && status != "running"
+}
+
 fn run_to_end(config: &Path, out: &Path) {
     let o = dexco()
         .args(["codesign", "--config"])
@@ -106,7 +111,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .unwrap();
     let began = Instant::now();
     loop {
-        let done = rows(&killed).iter().filter(|r| r.3 != "pending").count();
+        let done = rows(&killed).iter().filter(|r| finished(&r.3)).count();
         if done >= 4 {
             break;
         }
@@ -123,7 +128,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     child.wait().unwrap();
     let before: Vec<Row> = rows(&killed)
         .into_iter()
-        .filter(|r| r.3 != "pending")
+        .filter(|r| finished(&r.3))
         .collect();
     assert!(
         before.len() >= 4 && before.len() < TINY_ROWS,
@@ -134,7 +139,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     run_to_end(&config, &killed);
     let after = rows(&killed);
     assert_eq!(after.len(), TINY_ROWS, "every evaluation once");
-    assert!(after.iter().all(|r| r.3 != "pending"));
+    assert!(after.iter().all(|r| finished(&r.3)));
     for r in &before {
         assert!(
             after.contains(r),
