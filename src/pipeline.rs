@@ -780,11 +780,11 @@ fn await_row(
         if row.status.is_done() {
             return Ok(row);
         }
-        if let Some(_slot) = store.local_slot() {
-            if let Some(lease) = store.claim(row.id, store.lease_seconds())? {
-                crate::worker::run_leased(store, &lease, &row, threads)?;
-                continue;
-            }
+        if let Some(_slot) = store.local_slot()
+            && let Some(lease) = store.claim(row.id, store.lease_seconds())?
+        {
+            crate::worker::run_leased(store, &lease, &row, threads)?;
+            continue;
         }
         std::thread::sleep(std::time::Duration::from_millis(100));
     }

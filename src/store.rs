@@ -271,7 +271,8 @@ impl Drop for Slot<'_> {
 
 enum Backend {
     Sqlite(Mutex<Connection>),
-    Postgres(Pg),
+    // Boxed: the client is large and there is one per store.
+    Postgres(Box<Pg>),
 }
 
 /// A PostgreSQL connection that reconnects, with back-off, when the server goes away (a restart, a crash).
@@ -601,7 +602,7 @@ impl Store {
             tx.commit()
         })?;
         Ok(Store {
-            backend: Backend::Postgres(pg),
+            backend: Backend::Postgres(Box::new(pg)),
             study: study.into(),
             path,
             local: Local::default(),
