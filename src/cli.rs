@@ -42,6 +42,46 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// A shared (PostgreSQL) run store, for `codesign` and `report`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SharedStore {
+    /// Keep the evaluations in PostgreSQL (`postgresql://user@host:port/db`) instead of DIR/runs.sqlite, so that
+    /// `dexco worker` processes on other machines can evaluate them.
+    #[arg(long, value_name = "URL")]
+    pub store: Option<String>,
+    /// The study's name in the PostgreSQL store (default: the run directory's name).
+    #[arg(long, value_name = "NAME", requires = "store")]
+    pub study: Option<String>,
+    /// The lease of an evaluation in the PostgreSQL store, s.
+    #[arg(long, value_name = "S", requires = "store")]
+    pub lease: Option<f64>,
+}
+
+impl SharedStore {
+    fn options(&self, evaluators: Option<usize>) -> Result<crate::pipeline::RunOptions, Failure> {
+        if let Some(url) = &self.store
+            && !(url.starts_with("postgresql://") || url.starts_with("postgres://"))
+        {
+            return Err(Failure::input(format!(
+                "--store {url}: not a PostgreSQL URL (postgresql://user@host:port/db)"
+            )));
+        }
+        if self.lease.is_some_and(|l| !(l.is_finite() && l >= 1.0)) {
+            return Err(Failure::input("--lease: must be a number of seconds ≥ 1"));
+        }
+        if evaluators == Some(0) {
+            return Err(Failure::input("--evaluators: must be at least 1"));
+        }
+        Ok(crate::pipeline::RunOptions {
+            store_url: self.store.clone(),
+            study: self.study.clone(),
+            evaluators,
+            lease_s: self.lease,
+            in_flight: None,
+        })
+    }
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -122,11 +162,42 @@ pub enum Command {
         /// The run directory.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        #[command(flatten)]
+        shared: SharedStore,
+        /// In a PostgreSQL store: evaluations this process runs at once (default: `parallel_designs`); the
+        /// others wait for workers.
+        #[arg(long, value_name = "N")]
+        evaluators: Option<usize>,
+        /// Evaluations of one search proposed ahead while others run (pending points enter the search as kriging
+        /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
+        #[arg(long, value_name = "Q")]
+        in_flight: Option<usize>,
+    },
+    /// Join a running study in a PostgreSQL store: claim one pending evaluation at a time under a lease, keep
+    /// the lease alive with a heartbeat, store the result while the lease holds; exit when the study is done.
+    Worker {
+        /// The PostgreSQL store, `postgresql://user@host:port/db`.
+        #[arg(long, value_name = "URL")]
+        store: String,
+        /// Work only for this study (default: for any unfinished study in the store).
+        #[arg(long, value_name = "NAME")]
+        study: Option<String>,
+        /// Rollout threads per evaluation.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// The lease's length, s: a worker that stops heart-beating loses its evaluation after this long.
+        #[arg(long, default_value_t = 60.0)]
+        lease: f64,
+        /// Stop after this many evaluations.
+        #[arg(long, value_name = "N")]
+        max_evaluations: Option<usize>,
     },
     /// Write the figures and summary of a codesign run directory (also done at the end of `codesign`).
     Report {
         /// The run directory.
         dir: PathBuf,
+        #[command(flatten)]
+        shared: SharedStore,
     },
     /// Measure physics throughput: steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene
     /// and controls, with 1 thread and with all cores, and the wall time per control step.
@@ -140,6 +211,10 @@ pub enum Command {
         /// Also time DIAL-MPC control steps at the `dial.*` settings (≈ 3 s each at the defaults).
         #[arg(long)]
         dial: bool,
+        /// Instead of physics: time claim-and-complete round trips on this PostgreSQL store (in a study of their
+        /// own, `bench-<host>-<pid>`).
+        #[arg(long, value_name = "URL")]
+        store: Option<String>,
     },
 }
 
@@ -214,30 +289,73 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             config,
             preset,
             out,
+            shared,
+            evaluators,
+            in_flight,
         } => {
+            if in_flight == Some(0) {
+                return Err(Failure::input("--in-flight: must be at least 1"));
+            }
+            let mut opts = shared.options(evaluators)?;
+            opts.in_flight = in_flight;
             let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
-            crate::pipeline::run(&cfg, &out).map_err(|e| match &e {
+            crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
                 crate::pipeline::PipelineError::Config(_)
                 | crate::pipeline::PipelineError::OutDir(_) => Failure::input(e),
                 crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
                 _ => Failure::internal(e),
             })
         }
-        Command::Report { dir } => {
+        Command::Worker {
+            store,
+            study,
+            threads,
+            lease,
+            max_evaluations,
+        } => {
+            let shared = SharedStore {
+                store: Some(store.clone()),
+                study: None,
+                lease: Some(lease),
+            };
+            shared.options(None)?;
+            if threads == 0 {
+                return Err(Failure::input("--threads: must be at least 1"));
+            }
+            let s = crate::store::Store::connect(
+                &store,
+                study.as_deref().unwrap_or(""),
+                std::time::Duration::from_secs(120),
+            )
+            .map_err(Failure::internal)?;
+            let opts = crate::worker::WorkerOptions {
+                threads,
+                lease_s: lease,
+                max_evaluations,
+                ..Default::default()
+            };
+            let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;
+            println!(
+                "worker {}: {} evaluations stored, {} refused (lease lost)",
+                crate::store::worker_name(),
+                r.completed,
+                r.refused
+            );
+            Ok(())
+        }
+        Command::Report { dir, shared } => {
+            let opts = shared.options(None)?;
             let store_path = dir.join("runs.sqlite");
-            if !store_path.is_file() {
+            if opts.store_url.is_none() && !store_path.is_file() {
                 return Err(Failure::input(format!(
                     "{} is not a codesign run directory (no runs.sqlite)",
                     dir.display()
                 )));
             }
-            let store = crate::store::Store::open(&dir).map_err(|e| {
-                if e.is_input() {
-                    Failure::input(e)
-                } else {
-                    Failure::internal(e)
-                }
+            let store = crate::pipeline::open_store(&dir, &opts).map_err(|e| match &e {
+                crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+                _ => Failure::internal(e),
             })?;
             let text = store
                 .config()
@@ -249,7 +367,41 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             println!("wrote {}", dir.join("report").display());
             Ok(())
         }
-        Command::Bench { repeats, set, dial } => {
+        Command::Bench {
+            store: Some(url),
+            repeats,
+            ..
+        } => {
+            if !(1..=1000).contains(&repeats) {
+                return Err(Failure::input(format!(
+                    "--repeats {repeats} is out of range [1, 1000]"
+                )));
+            }
+            SharedStore {
+                store: Some(url.clone()),
+                study: None,
+                lease: None,
+            }
+            .options(None)?;
+            let study = format!("bench-{}", crate::store::worker_name().replace(':', "-"));
+            let s = crate::store::Store::connect(&url, &study, std::time::Duration::from_secs(10))
+                .map_err(Failure::internal)?;
+            let n = 100 * repeats;
+            let mut t = crate::worker::bench_round_trip(&s, n).map_err(Failure::internal)?;
+            t.sort_by(f64::total_cmp);
+            let at = |q: f64| t[((t.len() - 1) as f64 * q).round() as usize] * 1e3;
+            println!(
+                "claim-and-complete round trip on {url} (study {study}), {} trips: median {:.2} ms, p90 {:.2} ms, max {:.2} ms",
+                t.len(),
+                at(0.5),
+                at(0.9),
+                at(1.0)
+            );
+            Ok(())
+        }
+        Command::Bench {
+            repeats, set, dial, ..
+        } => {
             if !(1..=1000).contains(&repeats) {
                 return Err(Failure::input(format!(
                     "--repeats {repeats} is out of range [1, 1000]"
