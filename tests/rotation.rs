@@ -4,7 +4,7 @@ use dexco::config::{ControllerKind, Preset};
 use dexco::episode::EpisodeResult;
 use dexco::evaluate;
 use dexco::scene::{ObjectSpec, Scene};
-use dexco::stats::paired_difference;
+use dexco::stats::paired_t;
 use dexco::task::Task;
 
 fn episode(object: &str, steps: usize, seed: u64, set: &[&str]) -> EpisodeResult {
