@@ -14,7 +14,7 @@ use crate::design::{Design, Param};
 use crate::episode::{EpisodeResult, Status, Summary};
 use crate::scene::{ObjectSpec, Scene};
 use crate::search::{self, Dimension};
-use crate::store::{Evaluation, Store};
+use crate::store::{EvalStatus, Evaluation, Store};
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
@@ -667,7 +667,7 @@ pub fn evaluate_design(
                     "seed": e.seed,
                     "return": finite(e.return_),
                     "rotation": finite(rotation_score(e)),
-                    "status": status_text(e.status),
+                    "status": EvalStatus::from(e.status).as_str(),
                 })
             })
             .collect(),
@@ -698,67 +698,9 @@ struct SearchSpec<'a> {
     objective: Objective,
 }
 
-fn status_text(s: Status) -> &'static str {
-    match s {
-        Status::Ok => "ok",
-        Status::Failed => "failed",
-        Status::Diverged => "diverged",
-    }
-}
-
-/// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
-/// has no row for the step yet). The row is written pending first and completed, with its per-pair values, mean
-/// and standard error, in one transaction. Returns the stored row.
-fn run_step(
-    store: &Store,
-    spec: &SearchSpec,
-    base: &Design,
-    step: i64,
-    choose: &mut dyn FnMut() -> Vec<f64>,
-) -> Result<Evaluation, PipelineError> {
-    if let Some(row) = store.get(&spec.name, step)? {
-        if row.status != "pending" {
-            return Ok(row);
-        }
-    } else {
-        let x = choose();
-        let design = search::design_at(base, &spec.dims, &x)
-            .map_err(|e| PipelineError::Config(e.to_string()))?;
-        let controller = match spec.kind {
-            ControllerKind::Mppi => {
-                serde_json::json!({"name": "mppi", "settings": spec.settings.mppi, "steps": spec.settings.episode.steps, "plan": spec.settings.plan})
-            }
-            ControllerKind::Dial => {
-                serde_json::json!({"name": "dial", "settings": spec.settings.dial, "steps": spec.settings.episode.steps, "plan": spec.settings.plan})
-            }
-        };
-        store.insert_pending(&Evaluation {
-            search: spec.name.clone(),
-            step,
-            stage: spec.stage,
-            design: serde_json::to_value(design.to_map()).unwrap_or_default(),
-            x,
-            seeds: spec.seeds.to_vec(),
-            objects: spec.objects.to_vec(),
-            controller,
-            status: "pending".into(),
-            objective: spec.objective.name().into(),
-            ..Evaluation::default()
-        })?;
-    }
-    let mut row = store
-        .get(&spec.name, step)?
-        .ok_or_else(|| PipelineError::Io("pending row vanished".into()))?;
-    let design = try_design_from_row(&row).map_err(|e| PipelineError::Config(e.to_string()))?;
-    let out = evaluate_design(
-        &design,
-        spec.objects,
-        spec.seeds,
-        spec.kind,
-        &spec.settings,
-        spec.objective,
-    );
-    row.status = status_text(out.status).into();
+/// Copies an outcome into a row's result fields.
+pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
+    row.status = out.status.into();
     row.score = out.score;
     row.score_se = out.score_se;
     (row.return_mean, row.return_se) = out.return_;
@@ -768,11 +710,91 @@ fn run_step(
     row.episodes = serde_json::to_value(&out.episodes).ok();
     row.wall_s = Some(out.wall_s);
     row.error = out.error;
-    store.complete(&row)?;
-    Ok(store.get(&spec.name, step)?.unwrap_or(row))
 }
 
-/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store.
+/// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
+/// has no row for the step yet, under the study's proposal lock). The row is written pending first; then this
+/// process evaluates it when it has a free evaluation slot and nobody else holds the row, or waits for the worker
+/// that does (see [`await_row`]). Returns the stored row.
+fn run_step(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> Vec<f64>,
+) -> Result<Evaluation, PipelineError> {
+    match ensure_row(store, spec, base, step, &mut || (choose(), None))? {
+        Some(done) => Ok(done),
+        None => await_row(store, &spec.name, step, spec.settings.threads),
+    }
+}
+
+/// Writes step `step` of a search as pending at the coordinates (and with the proposal record) `choose`
+/// returns, under the study's proposal lock, unless the store has the row already. Returns the row if it is
+/// done.
+fn ensure_row(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
+) -> Result<Option<Evaluation>, PipelineError> {
+    match store.get(&spec.name, step)? {
+        Some(row) if row.status.is_done() => return Ok(Some(row)),
+        Some(_) => {}
+        None => {
+            let (x, proposal) = store.with_proposal_lock(choose)?;
+            let design = search::design_at(base, &spec.dims, &x)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            store.insert_pending(&Evaluation {
+                search: spec.name.clone(),
+                step,
+                stage: spec.stage,
+                design: serde_json::to_value(design.to_map()).unwrap_or_default(),
+                x,
+                seeds: spec.seeds.to_vec(),
+                objects: spec.objects.to_vec(),
+                controller: crate::worker::controller_json(spec.kind, &spec.settings),
+                objective: spec.objective.name().into(),
+                proposal,
+                ..Evaluation::default()
+            })?;
+        }
+    }
+    Ok(None)
+}
+
+/// Waits until evaluation (`search`, `step`) is done, evaluating it here (with `threads` rollout threads)
+/// whenever this process has a free evaluation slot and the row is free to claim: pending, or running on an
+/// expired lease (a killed worker's, or this coordinator's before it was restarted).
+fn await_row(
+    store: &Store,
+    search: &str,
+    step: i64,
+    threads: usize,
+) -> Result<Evaluation, PipelineError> {
+    loop {
+        let row = store
+            .get(search, step)?
+            .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
+        if row.status.is_done() {
+            return Ok(row);
+        }
+        if let Some(_slot) = store.local_slot()
+            && let Some(lease) = store.claim(row.id, store.lease_seconds())?
+        {
+            crate::worker::run_leased(store, &lease, &row, threads)?;
+            continue;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
+/// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
+/// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
+/// others run, the running ones entering the data as pending points ([`search::with_pending`]); each such
+/// proposal stores what it was based on (the steps done and in flight, and how the pending ones entered).
 fn run_search(
     store: &Store,
     spec: &SearchSpec,
@@ -782,17 +804,78 @@ fn run_search(
     seed: u64,
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
-    let mut rows: Vec<Evaluation> = Vec::new();
-    for step in 0..samples as i64 {
-        let dim = spec.dims.len();
-        let row = run_step(store, spec, base, step, &mut || {
-            let (xs, scores, ses) = training_data(&rows);
-            search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
-        })?;
-        tick(&row);
-        rows.push(row);
+    let dim = spec.dims.len();
+    let q = store.in_flight();
+    if q <= 1 {
+        let mut rows: Vec<Evaluation> = Vec::new();
+        for step in 0..samples as i64 {
+            let row = run_step(store, spec, base, step, &mut || {
+                let (xs, scores, ses) = training_data(&rows);
+                search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+            })?;
+            tick(&row);
+            rows.push(row);
+        }
+        return Ok(rows);
     }
-    Ok(rows)
+    // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
+    // lock is held, is either done (data) or in flight (pending).
+    let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
+        let stored: Vec<Evaluation> = store
+            .search(&spec.name)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|r| r.step < step)
+            .collect();
+        let (done, flying): (Vec<Evaluation>, Vec<Evaluation>) =
+            stored.into_iter().partition(|r| r.status.is_done());
+        let (xs, scores, ses) = training_data(&done);
+        let pending: Vec<Vec<f64>> = flying.iter().map(|r| r.x.clone()).collect();
+        let (xs, scores, ses, how) = search::with_pending(&xs, &scores, &ses, &pending);
+        let x = search::suggest(dim, &xs, &scores, &ses, random_starts, seed);
+        let record = serde_json::json!({
+            "done": done.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "in_flight": flying.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "pending_strategy": how,
+        });
+        (x, Some(record))
+    };
+    let (tx, rx) = std::sync::mpsc::channel::<(i64, Result<Evaluation, PipelineError>)>();
+    let mut finished: BTreeMap<i64, Evaluation> = BTreeMap::new();
+    std::thread::scope(|s| -> Result<(), PipelineError> {
+        let (mut next, mut flying) = (0i64, 0usize);
+        loop {
+            while flying < q && next < samples as i64 {
+                let step = next;
+                next += 1;
+                match ensure_row(store, spec, base, step, &mut || propose(step))? {
+                    Some(row) => {
+                        tick(&row);
+                        finished.insert(step, row);
+                    }
+                    None => {
+                        let tx = tx.clone();
+                        s.spawn(move || {
+                            let r = await_row(store, &spec.name, step, spec.settings.threads);
+                            let _ = tx.send((step, r));
+                        });
+                        flying += 1;
+                    }
+                }
+            }
+            if flying == 0 {
+                return Ok(());
+            }
+            let (step, row) = rx.recv().map_err(|_| {
+                PipelineError::Io("an evaluation thread ended without a result".into())
+            })?;
+            flying -= 1;
+            let row = row?;
+            tick(&row);
+            finished.insert(step, row);
+        }
+    })?;
+    Ok(finished.into_values().collect())
 }
 
 /// The optimiser's data: coordinates, scores (failed designs at the penalty) and standard errors (NaN where
@@ -927,13 +1010,59 @@ pub fn paper_best(base: &Design) -> Design {
     d
 }
 
+/// Where a run keeps its evaluations and how this process takes part in evaluating them.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// A PostgreSQL store (`postgresql://user@host:port/db`) instead of `runs.sqlite` in the run directory.
+    pub store_url: Option<String>,
+    /// The study's name in a shared store (default: the run directory's name).
+    pub study: Option<String>,
+    /// Evaluations this process runs at once in a shared store (default: `parallel_designs`); workers take the
+    /// rest.
+    pub evaluators: Option<usize>,
+    /// The lease of an evaluation in a shared store, s (default 60).
+    pub lease_s: Option<f64>,
+    /// Evaluations of one search in flight at once (default 1: each step proposed after the previous is done).
+    pub in_flight: Option<usize>,
+}
+
+/// The study name a run directory gives: its last component.
+pub fn default_study(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "study".into())
+}
+
+/// Opens the store a run uses: PostgreSQL when `opts.store_url` is set, else `runs.sqlite` in `dir`.
+pub fn open_store(dir: &Path, opts: &RunOptions) -> Result<Store, PipelineError> {
+    Ok(match &opts.store_url {
+        Some(url) => Store::connect(
+            url,
+            &opts.study.clone().unwrap_or_else(|| default_study(dir)),
+            std::time::Duration::from_secs(120),
+        )?,
+        None => Store::open(dir)?,
+    })
+}
+
 /// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
 pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+    run_with(cfg, dir, &RunOptions::default())
+}
+
+/// [`run`] on the store and with the evaluation share `opts` give.
+pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| PipelineError::OutDir(format!("cannot create {}: {e}", dir.display())))?;
     let _lock = crate::store::DirLock::take(dir)?;
-    let store = Store::open(dir)?;
+    let mut store = open_store(dir, opts)?;
+    store.set_local(
+        opts.evaluators.unwrap_or(cfg.parallel_designs),
+        opts.lease_s.unwrap_or(60.0),
+        opts.in_flight.unwrap_or(1),
+    );
     store.pin_config(&cfg.pinned_toml())?;
+    store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())
         .map_err(|e| PipelineError::Io(e.to_string()))?;
     let began = Instant::now();
@@ -1333,6 +1462,7 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     b3.finish_and_clear();
 
     write_outputs(&store, cfg, dir)?;
+    store.set_finished(true)?;
     crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
     for t in stage3_tests(&store)? {
         println!(

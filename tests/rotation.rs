@@ -4,7 +4,7 @@ use dexco::config::{ControllerKind, Preset};
 use dexco::episode::EpisodeResult;
 use dexco::evaluate;
 use dexco::scene::{ObjectSpec, Scene};
-use dexco::stats::paired_difference;
+use dexco::stats::paired_t;
 use dexco::task::Task;
 
 fn episode(object: &str, steps: usize, seed: u64, set: &[&str]) -> EpisodeResult {
@@ -82,11 +82,16 @@ fn planning_model_is_not_worse_than_the_world_model() {
     let (mut world, mut plan) = (Vec::new(), Vec::new());
     for object in ["cube", "cylinder", "prism"] {
         for seed in 40..43 {
-            world.push(episode(object, 500, seed, &["plan.dt=0.005"]).rotation_z_rad);
+            let world_options = [
+                "plan.dt=0.005",
+                "plan.iterations=100",
+                "plan.ls_iterations=50",
+            ];
+            world.push(episode(object, 500, seed, &world_options).rotation_z_rad);
             plan.push(episode(object, 500, seed, &["plan.dt=0.01"]).rotation_z_rad);
         }
     }
-    let d = paired_difference(&plan, &world, 0);
+    let d = paired_t(&world, &plan).unwrap();
     eprintln!("planning − world model: {d:?}");
     assert!(d.not_worse(), "{d:?}");
 }

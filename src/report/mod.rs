@@ -135,7 +135,7 @@ fn stage1_panels<DB: DrawingBackend>(
         chart
             .configure_mesh()
             .x_desc(unit_label(p))
-            .y_desc("mean return")
+            .y_desc("mean score (objective)")
             .x_labels(5)
             .y_labels(5)
             .label_style(("sans-serif", 11))
@@ -203,7 +203,7 @@ fn convergence<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("evaluation")
-        .y_desc("mean return")
+        .y_desc("mean score (objective)")
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(e)?;
@@ -585,7 +585,7 @@ fn stage3_summary(cfg: &CodesignConfig, tests: &[pipeline::Stage3Test]) -> Strin
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict the interval gives.\n",
+        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict: better or worse when the interval excludes zero and p < 0.05, otherwise no difference shown.\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(
