@@ -379,7 +379,11 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             );
             Ok(())
         }
-        Command::Report { dir, shared, render } => {
+        Command::Report {
+            dir,
+            shared,
+            render,
+        } => {
             let opts = shared.options(None)?;
             let store_path = dir.join("runs.sqlite");
             if opts.store_url.is_none() && !store_path.is_file() {
