@@ -21,6 +21,8 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use std::sync::Mutex;
 use std::time::Instant;
+// One definition of a run's row helpers, in run.rs (the report reads runs without the pipeline).
+pub use crate::run::{design_from_row, is_friction, try_design_from_row};
 
 /// One search stage's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -922,11 +924,6 @@ fn settings_for(cfg: &CodesignConfig, mppi: &MppiConfig, steps: usize, threads: 
     s
 }
 
-/// Whether a parameter is studied over the friction objects.
-pub fn is_friction(p: Param) -> bool {
-    matches!(p, Param::TipFriction | Param::LinkFriction)
-}
-
 /// One stage-1 parameter's result.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ParamResult {
@@ -1553,20 +1550,6 @@ fn fixed_dims(design: &Design, base: &Design) -> Vec<Dimension> {
         .filter_map(|k| Param::parse(k).ok())
         .map(Dimension::full)
         .collect()
-}
-
-/// The design a stored row holds.
-pub fn design_from_row(row: &Evaluation) -> Design {
-    try_design_from_row(row).unwrap_or_else(|_| Design::baseline())
-}
-
-/// The design a stored row holds, or why its stored values are not a valid design.
-pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::DesignError> {
-    let values: BTreeMap<String, f64> =
-        serde_json::from_value(row.design.clone()).unwrap_or_default();
-    let mut d = Design::baseline();
-    d.apply_assignments(&values)?;
-    Ok(d)
 }
 
 /// The per-pair values of `key` (`"rotation"` or `"return"`) of the rows of a search, keyed by (object, seed).
