@@ -285,13 +285,11 @@ impl CodesignConfig {
                     objects: names("heldout10", 0..10),
                     seeds: vec![1000, 1001],
                     steps: 200,
-                    dial: DialConfig {
-                        samples: 256,
-                        ..DialConfig::default()
-                    },
+                    // DIAL-MPC at the reference's scale (2048 samples) on the first 6 pairs.
+                    dial: DialConfig::default(),
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
-                    dial_pairs: 0,
+                    dial_pairs: 6,
                 },
             }),
             "quick" => Ok(CodesignConfig {
