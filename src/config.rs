@@ -130,6 +130,7 @@ pub const SETTING_KEYS: &[&str] = &[
     "mppi.knots",
     "mppi.interpolation",
     "mppi.control_cost",
+    "mppi.home_tail",
     "dial.samples",
     "dial.horizon",
     "dial.nodes",
@@ -178,6 +179,7 @@ impl Settings {
                 self.mppi.interpolation = v.parse().map_err(|e: String| err(key, e))?
             }
             "mppi.control_cost" => self.mppi.control_cost = real(key, v, 0.0, 1e6)?,
+            "mppi.home_tail" => self.mppi.home_tail = real(key, v, 0.0, 1.0)?,
             "dial.samples" => self.dial.samples = int(key, v, 1, 1_000_000)?,
             "dial.horizon" => self.dial.horizon = int(key, v, 1, 2000)?,
             "dial.nodes" => self.dial.nodes = int(key, v, 1, 2000)?,
@@ -233,6 +235,7 @@ pub const LIMITS: &[(&str, f64, f64)] = &[
     ("mppi.temperature", 1e-6, 1e6),
     ("mppi.knots", 0.0, 2000.0),
     ("mppi.control_cost", 0.0, 1e6),
+    ("mppi.home_tail", 0.0, 1.0),
     ("dial.samples", 1.0, 1_000_000.0),
     ("dial.horizon", 1.0, 2000.0),
     ("dial.nodes", 1.0, 2000.0),
@@ -316,6 +319,7 @@ pub fn check_mppi(m: &MppiConfig, at: &str) -> Result<(), SettingError> {
             ("temperature", m.temperature),
             ("knots", m.knots as f64),
             ("control_cost", m.control_cost),
+            ("home_tail", m.home_tail),
         ],
     )
 }
@@ -518,6 +522,7 @@ mod tests {
                     || k.contains("margin")
                     || k.contains("cap")
                     || k.contains("lead")
+                    || k.contains("tail")
                     || k.contains("radius")
                     || k.contains("omega") =>
                 {

@@ -487,3 +487,50 @@ fn evaluate_writes_the_planning_model_and_refuses_a_bad_time_step() {
         "{err}"
     );
 }
+
+/// `mppi.home_tail = 1`: after every control step the plan ends at the home controls, wherever the samples took
+/// it (so a plan that no sample improves drifts back to the home grasp); at the default 0 the end holds where
+/// the samples left it.
+#[test]
+fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
+    let scene = cube_scene();
+    let task = Task::new(&scene, TaskConfig::default());
+    let engine = RolloutEngine::new(&scene, &task, 2);
+    let home = &scene.home.ctrl;
+    assert_eq!(MppiConfig::default().home_tail, 0.0);
+    let end_gap = |home_tail: f64| {
+        let mut mppi = Mppi::new(
+            MppiConfig {
+                samples: 8,
+                horizon: 10,
+                sigma: 0.3,
+                home_tail,
+                ..MppiConfig::default()
+            },
+            16,
+        );
+        mppi.reset(home, 3);
+        let mut sim = scene.sim_at_home();
+        let mut state = Vec::new();
+        let mut u_prev = home.clone();
+        for _ in 0..3 {
+            sim.save_state(&mut state);
+            let u = mppi.act(&engine, &state, &u_prev);
+            sim.ctrl_mut().copy_from_slice(&u);
+            sim.step_n(4);
+            u_prev = u;
+        }
+        let plan = mppi.nominal_controls();
+        plan[plan.len() - 16..]
+            .iter()
+            .zip(home)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let (pulled, held) = (end_gap(1.0), end_gap(0.0));
+    assert!(pulled < 1e-12, "the plan ends {pulled} from home");
+    assert!(
+        held > 1e-3,
+        "without the pull the plan's end moved only {held}"
+    );
+}

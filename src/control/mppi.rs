@@ -4,7 +4,8 @@
 //! cost S_k = −Σ_t r_t of u + ε_k from the current state, w_k = softmax(−(S_k − min S)/λ), u ← u + Σ_k w_k ε_k.
 //! λ is `temperature × std(S)`, so one temperature works whatever the reward's scale. Sample 0 is the nominal
 //! itself (ε = 0), so an update never loses a plan that was already the best. After N iterations u[0] is applied
-//! and the plan shifts by one control step (the last step repeats).
+//! and the plan shifts by one control step (the last step repeats, or with `home_tail` moves toward the home
+//! controls).
 
 use super::spline::{Interpolation, Spline};
 use super::{Controller, control_ranges, mppi_weights, usable};
@@ -35,6 +36,11 @@ pub struct MppiConfig {
     /// R: weight of the control cost R·Σ (ε/σ_j)² added to each sample's cost (knot noise in units of its own
     /// standard deviation); 0 leaves smoothness to the reward's own term.
     pub control_cost: f64,
+    /// Home return (0–1): after each control step's shift, the plan's last knot moves this fraction of the way to
+    /// the home controls instead of holding (0, the default: it holds). When no sample beats another (the object
+    /// turned out of the fingers' reach) the update averages to ~0 and the plan drifts back to the home grasp,
+    /// re-placing the fingers on the object; while turning pays, the samples hold the fingers where they push.
+    pub home_tail: f64,
 }
 
 impl Default for MppiConfig {
@@ -48,6 +54,7 @@ impl Default for MppiConfig {
             knots: 6,
             interpolation: Interpolation::Cubic,
             control_cost: 0.0,
+            home_tail: 0.0,
         }
     }
 }
@@ -69,6 +76,8 @@ pub struct Mppi {
     noise: Vec<f64>,
     /// Control ranges, learnt at the first `act`.
     ranges: Vec<(f64, f64)>,
+    /// The home controls of the episode (from `reset`), which `home_tail` pulls the plan's end toward.
+    home: Vec<f64>,
     controls: Vec<f64>,
     rollouts: Vec<Rollout>,
     pub stats: MppiStats,
@@ -90,6 +99,7 @@ impl Mppi {
             rng: ChaCha8Rng::seed_from_u64(0),
             noise: Vec::new(),
             ranges: Vec::new(),
+            home: Vec::new(),
             controls: Vec::new(),
             rollouts: Vec::new(),
             stats: MppiStats::default(),
@@ -123,6 +133,7 @@ impl Controller for Mppi {
 
     fn reset(&mut self, home_ctrl: &[f64], seed: u64) {
         self.plan = home_ctrl.repeat(self.spline.knots);
+        self.home = home_ctrl.to_vec();
         self.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
@@ -202,6 +213,13 @@ impl Controller for Mppi {
         first.copy_from_slice(&full[..nu]);
         clip(&mut first, &ranges);
         self.plan = self.spline.shifted(&self.plan, nu, 1.0);
+        let pull = self.config.home_tail;
+        if pull > 0.0 && self.home.len() == nu {
+            let last = &mut self.plan[(nk - 1) * nu..];
+            for (p, h) in last.iter_mut().zip(&self.home) {
+                *p += pull * (h - *p);
+            }
+        }
         first
     }
 }
