@@ -16,6 +16,7 @@ pub mod rollout;
 pub mod run;
 pub mod scene;
 pub mod search;
+pub mod sensitivity;
 pub mod sim;
 pub mod stats;
 pub mod store;

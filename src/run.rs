@@ -164,3 +164,45 @@ pub fn best_design(store: &Store, dir: &Path) -> Design {
         .map(design_from_row)
         .unwrap_or_else(Design::baseline)
 }
+
+/// The data a search's surrogate is fitted to, from its rows: coordinates, scores (a failed or diverged
+/// design at [`crate::search::penalty`] of the scored ones) and standard errors (NaN where unknown). Pending
+/// rows are the caller's to leave out.
+pub fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+    let ok: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
+    let pen = crate::search::penalty(&ok);
+    (
+        rows.iter().map(|r| r.x.clone()).collect(),
+        rows.iter().map(|r| r.score.unwrap_or(pen)).collect(),
+        rows.iter()
+            .map(|r| r.score.and(r.score_se).unwrap_or(f64::NAN))
+            .collect(),
+    )
+}
+
+/// The parameter behind each coordinate of a search's rows: the one whose value, normalised over its whole
+/// range, equals that coordinate in every row (`tip_length_scale` only when all four fingers agree). The store
+/// keeps designs and coordinates, not the search's dimensions, so they are read back from the two. `None` for
+/// a coordinate no parameter explains.
+pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
+    let Some(dim) = rows.first().map(|r| r.x.len()) else {
+        return vec![];
+    };
+    let designs: Vec<Design> = rows.iter().map(design_from_row).collect();
+    (0..dim)
+        .map(|j| {
+            Param::all().into_iter().find(|&p| {
+                let i = p.info();
+                rows.iter().zip(&designs).all(|(r, d)| {
+                    let same_fingers = p != Param::TipLengthScaleAll
+                        || d.tip_length_scale
+                            .iter()
+                            .all(|v| *v == d.tip_length_scale[0]);
+                    r.x.len() == dim
+                        && same_fingers
+                        && ((d.get(p) - i.lo) / (i.hi - i.lo) - r.x[j]).abs() < 1e-9
+                })
+            })
+        })
+        .collect()
+}

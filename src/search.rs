@@ -81,6 +81,9 @@ pub struct Surrogate {
     dim: usize,
     /// The nugget the GP was fitted with (noise variance relative to the process variance).
     pub nugget: f64,
+    /// The training coordinates' standard deviation per dimension, as egobox-gp standardises them (ddof 1, 1
+    /// where constant): its kernel lengths are in these units.
+    x_std: Vec<f64>,
 }
 
 /// Nuggets tried when the noise is estimated by maximum likelihood (no replicate standard errors).
@@ -164,7 +167,32 @@ impl Surrogate {
                 .filter(|(gp, _)| gp.likelihood().is_finite())
                 .max_by(|a, b| a.0.likelihood().total_cmp(&b.0.likelihood()))?,
         };
-        Some(Surrogate { gp, dim, nugget })
+        let x_std = (0..dim)
+            .map(|j| {
+                let m = xs.iter().map(|x| x[j]).sum::<f64>() / n as f64;
+                let v = xs.iter().map(|x| (x[j] - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+                if v > 0.0 { v.sqrt() } else { 1.0 }
+            })
+            .collect();
+        Some(Surrogate {
+            gp,
+            dim,
+            nugget,
+            x_std,
+        })
+    }
+
+    /// The kernel's length-scale per dimension (ARD) in the normalised coordinates the GP was fitted on: the
+    /// correlation of two points is exp(−½ Σ (Δx_j / ℓ_j)²). egobox-gp fits θ_j on standardised inputs,
+    /// exp(−½ Σ (θ_j Δx_j / s_j)²), so ℓ_j = s_j / θ_j. A long length-scale (≫ 1, the searched range) means the
+    /// score hardly changes along that parameter.
+    pub fn length_scales(&self) -> Vec<f64> {
+        self.gp
+            .theta()
+            .iter()
+            .zip(&self.x_std)
+            .map(|(t, s)| s / t.max(1e-300))
+            .collect()
     }
 
     /// Posterior mean and variance of the latent score (without the observation noise) at `points`.

@@ -189,6 +189,22 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         assert!(html.contains(part), "index.html lacks {part}");
     }
     assert_eq!(missing_links(&page), Vec::<String>::new());
+    // Importance comes from the stage-2 surrogate, its method named, one row per searched parameter.
+    let summary = std::fs::read_to_string(run.join("report").join("summary.md")).unwrap();
+    let importance = summary
+        .split("## Parameter importance (stage 2's surrogate)")
+        .nth(1)
+        .expect("summary.md has the importance section");
+    assert!(
+        importance.contains("Method: Sobol' indices of the stage-2 GP's posterior mean"),
+        "{importance}"
+    );
+    let rows = importance
+        .lines()
+        .take_while(|l| !l.starts_with("## "))
+        .filter(|l| l.starts_with("| tip_"))
+        .count();
+    assert!(rows >= 1, "{importance}");
     assert!(
         !html.contains("http://") && !html.contains("https://"),
         "the page must not need the network"

@@ -6,6 +6,7 @@ use super::{Paired, R, e, mean_ci, ramp};
 use crate::design::{Finger, Param};
 use crate::run::{self, ParamResult};
 use crate::scene::{ObjectSpec, Shape};
+use crate::sensitivity::{HALF_SAMPLE_REFITS, SurrogateImportance, surrogate_importance};
 use crate::store::{Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -398,164 +399,270 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
     Ok(())
 }
 
-/// Standardised least-squares coefficients of score on the parameters (each scaled to [0, 1] over its
-/// range) with their standard errors; None when there are not more points than coefficients.
-fn regression(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<(f64, f64)>> {
-    let (n, k) = (y.len(), x.first()?.len() + 1);
-    if n <= k {
-        return None;
-    }
-    // Normal equations with an intercept: (XᵀX) β = Xᵀy, solved by Gauss–Jordan with partial pivoting.
-    let row = |i: usize| {
-        std::iter::once(1.0)
-            .chain(x[i].iter().copied())
-            .collect::<Vec<f64>>()
-    };
-    let mut a = vec![vec![0.0; 2 * k]; k];
-    let mut b = vec![0.0; k];
-    for (i, &yi) in y.iter().enumerate() {
-        let r = row(i);
-        for p in 0..k {
-            b[p] += r[p] * yi;
-            for q in 0..k {
-                a[p][q] += r[p] * r[q];
-            }
-        }
-    }
-    for (p, a_row) in a.iter_mut().enumerate() {
-        a_row[k + p] = 1.0;
-    }
-    for c in 0..k {
-        let piv = (c..k).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[piv][c].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(c, piv);
-        let d = a[c][c];
-        a[c].iter_mut().for_each(|v| *v /= d);
-        for r in 0..k {
-            if r != c {
-                let f = a[r][c];
-                let src = a[c].clone();
-                a[r].iter_mut().zip(&src).for_each(|(v, s)| *v -= f * s);
-            }
-        }
-    }
-    let inv: Vec<Vec<f64>> = a.iter().map(|r| r[k..].to_vec()).collect();
-    let beta: Vec<f64> = (0..k)
-        .map(|p| (0..k).map(|q| inv[p][q] * b[q]).sum())
-        .collect();
-    let rss: f64 = (0..n)
-        .map(|i| {
-            let r = row(i);
-            let fit: f64 = (0..k).map(|p| r[p] * beta[p]).sum();
-            (y[i] - fit).powi(2)
-        })
-        .sum();
-    let s2 = rss / (n - k) as f64;
-    Some((1..k).map(|p| (beta[p], (s2 * inv[p][p]).sqrt())).collect())
+/// The stage-2 surrogate's reading of each searched parameter's importance, for the figure and `summary.md`.
+pub struct Stage2Importance {
+    /// The searched parameters, in the search's coordinate order.
+    pub params: Vec<String>,
+    /// None when no GP could be fitted (fewer than two evaluations, or degenerate data).
+    pub result: Option<SurrogateImportance>,
 }
 
-/// Parameter importance: stage 1's relative improvement per parameter (one design's mean over the stage's
-/// episodes, no interval), and stage 2's least-squares effect of each active parameter across its range with
-/// a 95 % t-interval (the method named on the figure).
-pub fn importance<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
-    store: &Store,
-    results: &[ParamResult],
-) -> R {
-    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-    // Stage 1.
-    let vals: Vec<(String, f64)> = results
-        .iter()
-        .map(|r| (r.param.clone(), 100.0 * r.improvement.unwrap_or(f64::NAN)))
-        .collect();
-    hbars(
-        &left,
-        "Stage 1: best improvement over the baseline (%), one parameter at a time",
-        &vals
-            .iter()
-            .map(|(n, v)| (n.clone(), *v, f64::NAN))
-            .collect::<Vec<_>>(),
-        "improvement of mean return (%)",
-    )?;
-    // Stage 2: regression of score on the searched parameters, scaled to [0, 1].
+/// How [`Stage2Importance`] was computed, in one sentence (on the figure and in `summary.md`).
+pub fn importance_method(imp: &SurrogateImportance) -> String {
+    format!(
+        "Sobol' indices of the stage-2 GP's posterior mean over the searched box (the search's noise-aware GP \
+         refitted to the {} stored evaluations; Saltelli 2010 first-order and Jansen total estimators, N = {} \
+         base points), and the GP's ARD length-scales; intervals: 95 % delete-half jackknife over the evaluations \
+         (percentiles of {} of {} GP refits, each to a random half of them)",
+        imp.n, imp.sobol_points, imp.refits.0, imp.refits.1
+    )
+}
+
+/// Fits the search's GP to the stored stage-2 evaluations and reads each parameter's importance from it.
+pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, String> {
     let rows: Vec<Evaluation> = store
         .search("stage2")
         .map_err(e)?
         .into_iter()
-        .filter(|r| r.search == "stage2" && r.score.is_some())
+        .filter(|r| r.search == "stage2" && r.status.is_done())
         .collect();
-    // The parameters stage 2 searched: the active ones, else the two most improved (as the pipeline does).
-    let mut ranked: Vec<&ParamResult> = results.iter().collect();
-    ranked.sort_by(|a, b| {
-        b.improvement
-            .unwrap_or(f64::NEG_INFINITY)
-            .total_cmp(&a.improvement.unwrap_or(f64::NEG_INFINITY))
-    });
-    let active: Vec<&ParamResult> = results.iter().filter(|r| r.active).collect();
-    let searched = if active.is_empty() {
-        ranked.into_iter().take(2).collect()
-    } else {
-        active
-    };
-    let params: Vec<Param> = searched
-        .iter()
-        .filter_map(|r| Param::parse(&r.param).ok())
+    let params = run::searched_params(&rows)
+        .into_iter()
+        .enumerate()
+        .map(|(j, p)| p.map(|p| p.name()).unwrap_or_else(|| format!("x{j}")))
         .collect();
-    let x: Vec<Vec<f64>> = rows
+    let (xs, scores, ses) = run::training_data(&rows);
+    let result = surrogate_importance(&xs, &scores, &ses, HALF_SAMPLE_REFITS, 0);
+    Ok(Stage2Importance { params, result })
+}
+
+/// Parameter importance: the Sobol' indices of the stage-2 surrogate's posterior mean (first order and total)
+/// and its ARD length-scales, both with delete-half jackknife intervals, and stage 1's confirmed improvement per parameter
+/// (no interval on the figure; the stage-1 table has it). The method is written on the figure.
+pub fn importance<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    imp: &Stage2Importance,
+    results: &[ParamResult],
+) -> R {
+    let (title, rest) = root.split_vertically(36);
+    let (body, foot) = rest.split_vertically(rest.dim_in_pixel().1.saturating_sub(80));
+    title
+        .draw(&Text::new(
+            "Parameter importance: stage 2's surrogate (left, middle) and stage 1 alone (right)",
+            (10, 8),
+            ("sans-serif", 19),
+        ))
+        .map_err(e)?;
+    let w = body.dim_in_pixel().0;
+    let (left, rest) = body.split_horizontally(w * 2 / 5);
+    let (middle, right) = rest.split_horizontally(w * 3 / 10);
+    let vals: Vec<(String, f64, f64)> = results
         .iter()
         .map(|r| {
-            let d = run::design_from_row(r);
-            params
-                .iter()
-                .map(|p| {
-                    let i = p.info();
-                    (d.get(*p) - i.lo) / (i.hi - i.lo)
-                })
-                .collect()
+            (
+                r.param.clone(),
+                100.0 * r.improvement.unwrap_or(f64::NAN),
+                f64::NAN,
+            )
         })
         .collect();
-    let y: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
-    match regression(&x, &y) {
-        Some(coef) => {
-            let df = y.len() - params.len() - 1;
-            let t = super::t975(df);
-            let bars: Vec<(String, f64, f64)> = params
-                .iter()
-                .zip(&coef)
-                .map(|(p, (b, se))| (p.name(), *b, t * se))
-                .collect();
-            hbars(
-                &right,
-                &format!(
-                    "Stage 2: least-squares effect over each range, 95 % interval ({} designs)",
-                    y.len()
-                ),
-                &bars,
-                "Δ mean return from range low to high",
-            )
-        }
-        None => {
-            right
-                .draw(&Text::new(
-                    "Stage 2: least-squares effects",
-                    (15, 15),
-                    ("sans-serif", 16),
-                ))
-                .map_err(e)?;
-            note(
-                &right,
-                &format!(
-                    "{} scored designs for {} parameters: too few for a regression (needs more than {}).",
-                    y.len(),
-                    params.len(),
-                    params.len() + 1
-                ),
-                60,
-            )
-        }
+    hbars(
+        &right,
+        "Stage 1: confirmed improvement (%)",
+        &vals,
+        "improvement over the baseline (%)",
+    )?;
+    let Some(s) = &imp.result else {
+        left.draw(&Text::new(
+            "Stage 2: Sobol' indices of the GP's posterior mean",
+            (15, 15),
+            ("sans-serif", 15),
+        ))
+        .map_err(e)?;
+        return note(
+            &foot,
+            "No stage-2 surrogate: fewer than two stage-2 evaluations, or none the GP could be fitted to.",
+            8,
+        );
+    };
+    sobol_bars(&left, &imp.params, s)?;
+    length_scales(&middle, &imp.params, s)?;
+    let d = imp.params.len();
+    let mut text = importance_method(s);
+    text.push('.');
+    // About 7.5 px per character at the note's size.
+    let per_line = (foot.dim_in_pixel().0 as usize / 8).max(40);
+    let lines = wrap(&text, per_line);
+    for (k, line) in lines.iter().enumerate() {
+        note(&foot, line, 2 + 20 * k as i32)?;
     }
+    let below = 2 + 20 * lines.len() as i32;
+    // A GP over d parameters wants about 10·d points (Loeppky, Sacks & Welch 2009): say when it has fewer.
+    let warn = if s.n < 10 * d {
+        format!(
+            "Only {} evaluations for {d} parameters (fewer than 10·d = {}): the surrogate and its indices rest on few points.",
+            s.n,
+            10 * d
+        )
+    } else {
+        format!(
+            "{} evaluations for {d} parameters; GP nugget {:.3}.",
+            s.n, s.nugget
+        )
+    };
+    note(&foot, &warn, below)
+}
+
+/// Splits `text` into lines of at most `width` characters at spaces.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// Sobol' first-order (light) and total (dark) indices per parameter with their intervals.
+fn sobol_bars<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    params: &[String],
+    s: &SurrogateImportance,
+) -> R {
+    let n = params.len().max(1);
+    let ends = s
+        .first
+        .iter()
+        .chain(&s.total)
+        .flat_map(|x| [x.value, x.lo, x.hi])
+        .filter(|v| v.is_finite());
+    let (lo, hi) = ends.fold((0.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .caption(
+            "Stage 2: Sobol' indices of the GP posterior mean",
+            ("sans-serif", 15),
+        )
+        .x_label_area_size(40)
+        .y_label_area_size(150)
+        .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(n * 2 + 1)
+        .y_label_formatter(&|y| {
+            if (y - y.round()).abs() < 1e-6 {
+                params.get(y.round() as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("share of the posterior mean's variance")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    let light = RGBColor(158, 202, 225);
+    let dark = RGBColor(31, 119, 180);
+    for (estimates, offset, colour, label) in [
+        (&s.first, 0.17, light, "first order S_i"),
+        (&s.total, -0.17, dark, "total S_Ti"),
+    ] {
+        chart
+            .draw_series(estimates.iter().enumerate().map(|(i, x)| {
+                let y = i as f64 + offset;
+                Rectangle::new([(0.0, y - 0.14), (x.value, y + 0.14)], colour.filled())
+            }))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| {
+                Rectangle::new([(x - 8, y - 5), (x + 8, y + 5)], colour.filled())
+            });
+        chart
+            .draw_series(
+                estimates
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, x)| x.lo.is_finite())
+                    .map(|(i, x)| {
+                        let y = i as f64 + offset;
+                        PathElement::new([(x.lo, y), (x.hi, y)], BLACK.stroke_width(2))
+                    }),
+            )
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(e)
+}
+
+/// The GP's ARD length-scale per parameter (log axis; 1 = the whole searched range) with its interval.
+fn length_scales<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    params: &[String],
+    s: &SurrogateImportance,
+) -> R {
+    let n = params.len().max(1);
+    let clamp = |v: f64| v.clamp(0.01, 100.0);
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .caption("Stage 2: GP length-scales", ("sans-serif", 15))
+        .x_label_area_size(40)
+        .y_label_area_size(20)
+        .build_cartesian_2d((0.01f64..100.0).log_scale(), -0.5..(n as f64 - 0.5))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(0)
+        .x_desc("length-scale (× searched range; short = steep)")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(LineSeries::new(
+            [(1.0, -0.5), (1.0, n as f64 - 0.5)],
+            super::GREY_LINE.stroke_width(2),
+        ))
+        .map_err(e)?;
+    chart
+        .draw_series(
+            s.length_scale
+                .iter()
+                .enumerate()
+                .filter(|(_, x)| x.lo.is_finite())
+                .map(|(i, x)| {
+                    PathElement::new(
+                        [(clamp(x.lo), i as f64), (clamp(x.hi), i as f64)],
+                        BLACK.stroke_width(2),
+                    )
+                }),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(s.length_scale.iter().enumerate().map(|(i, x)| {
+            Circle::new(
+                (clamp(x.value), i as f64),
+                5,
+                RGBColor(31, 119, 180).filled(),
+            )
+        }))
+        .map_err(e)?;
+    Ok(())
 }
 
 /// Horizontal bars with optional ± half-widths.
@@ -590,6 +697,7 @@ fn hbars<DB: DrawingBackend>(
             }
         })
         .x_desc(xlabel)
+        .x_labels(6)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;

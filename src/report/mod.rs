@@ -405,8 +405,9 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
     figure!(&out, "fingertips", (1400, 420), |a| figures::fingertips(
         a, store
     ))?;
-    figure!(&out, "importance", (1400, 520), |a| figures::importance(
-        a, store, &view
+    let imp = figures::stage2_importance(store)?;
+    figure!(&out, "importance", (1500, 560), |a| figures::importance(
+        a, &imp, &view
     ))?;
     figure!(&out, "friction_objects", (1000, 680), |a| {
         figures::friction_objects(a, store)
@@ -423,6 +424,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         a, &cells
     ))?;
     let mut text = summary(store, cfg, &results, best, &cells)?;
+    text.push_str(&importance_summary(&imp));
     text.push_str(&stage3_summary(cfg, &tests));
     std::fs::write(out.join("summary.md"), text).map_err(e)?;
     html::write(store, dir)
@@ -481,7 +483,7 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `stage3.png` (paired differences), `stage3_hands.png` (and SVG). The best hand: `../best_design.toml`, `../best_scene.xml`."
+        "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `tip_damping.png`, `fingertips.png`, `importance.png`, `friction_objects.png`, `stage3.png` (paired differences), `stage3_hands.png` (and SVG); all of them on `index.html`. The best hand: `../best_design.toml`, `../best_scene.xml`."
     );
     Ok(s)
 }
@@ -578,6 +580,44 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
         );
     }
     Ok(s)
+}
+
+/// The stage-2 parameters' importance as the surrogate gives it, with the method named.
+fn importance_summary(imp: &figures::Stage2Importance) -> String {
+    let mut s = String::from("\n## Parameter importance (stage 2's surrogate)\n\n");
+    let Some(r) = &imp.result else {
+        s.push_str("No stage-2 surrogate (fewer than two stage-2 evaluations, or none a GP could be fitted to).\n");
+        return s;
+    };
+    let _ = writeln!(
+        s,
+        "Method: {}. `importance.png` draws the same numbers.\n",
+        figures::importance_method(r)
+    );
+    let _ = writeln!(
+        s,
+        "| parameter | first-order S_i [95 % CI] | total S_Ti [95 % CI] | length-scale (× searched range) [95 % CI] |\n|---|---|---|---|"
+    );
+    let show = |x: &crate::sensitivity::Estimate, digits: usize| {
+        if x.lo.is_finite() {
+            format!(
+                "{:.digits$} [{:.digits$}, {:.digits$}]",
+                x.value, x.lo, x.hi
+            )
+        } else {
+            format!("{:.digits$} (no interval)", x.value)
+        }
+    };
+    for (i, p) in imp.params.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "| {p} | {} | {} | {} |",
+            show(&r.first[i], 2),
+            show(&r.total[i], 2),
+            show(&r.length_scale[i], 3)
+        );
+    }
+    s
 }
 
 /// Stage 3's verdict table: paired differences against the baseline on the held-out pairs.
