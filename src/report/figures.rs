@@ -13,6 +13,33 @@ use plotters::prelude::*;
 
 const FAILED: RGBColor = RGBColor(190, 190, 190);
 
+/// What the rows' scores are (the run's objective), for titles and legends.
+pub fn score_name(rows: &[Evaluation]) -> &'static str {
+    objective_name(
+        rows.iter()
+            .map(|r| r.objective.as_str())
+            .find(|o| !o.is_empty()),
+    )
+}
+
+fn objective_name(objective: Option<&str>) -> &'static str {
+    match objective {
+        Some("rotation") => "mean rotation score (rad)",
+        _ => "mean return",
+    }
+}
+
+/// A score with as many decimals as a spread of `span` needs to tell values apart (a return of 1000s: none;
+/// a rotation of a fraction of a radian: two or three).
+pub fn score_text(v: f64, span: f64) -> String {
+    let digits = if span > 0.0 && span.is_finite() {
+        (2.0 - span.log10().floor()).clamp(0.0, 4.0) as usize
+    } else {
+        2
+    };
+    format!("{v:.digits$}")
+}
+
 /// A note in red-brown at the top of an area, for figures drawn from too few points.
 fn note<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str, y: i32) -> R {
     area.draw(&Text::new(
@@ -35,8 +62,8 @@ pub struct GridCell {
 pub fn grid_heatmap<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
-    xlabel: &str,
-    ylabel: &str,
+    (xlabel, ylabel): (&str, &str),
+    score: &str,
     cells: &[GridCell],
 ) -> R {
     let mut xs: Vec<f64> = cells.iter().map(|c| c.x).collect();
@@ -116,7 +143,7 @@ pub fn grid_heatmap<DB: DrawingBackend>(
             )))
             .map_err(e)?;
         let (label, colour) = match (c.score, t) {
-            (Some(s), Some(t)) => (format!("{s:.0}"), if t < 0.6 { WHITE } else { BLACK }),
+            (Some(s), Some(t)) => (score_text(s, hi - lo), if t < 0.6 { WHITE } else { BLACK }),
             _ => ("× failed".to_string(), BLACK),
         };
         chart
@@ -148,14 +175,18 @@ pub fn grid_heatmap<DB: DrawingBackend>(
     let small = ("sans-serif", 13);
     if !scores.is_empty() {
         legend
-            .draw(&Text::new(format!("{hi:.0}"), (50, top - 6), small))
+            .draw(&Text::new(score_text(hi, hi - lo), (50, top - 6), small))
             .map_err(e)?;
         legend
-            .draw(&Text::new(format!("{lo:.0}"), (50, bottom - 6), small))
+            .draw(&Text::new(score_text(lo, hi - lo), (50, bottom - 6), small))
             .map_err(e)?;
     }
     legend
-        .draw(&Text::new("mean return", (5, 30), small))
+        .draw(&Text::new(
+            score.trim_start_matches("mean ").to_string(),
+            (5, 30),
+            small,
+        ))
         .map_err(e)?;
     let failed = cells.iter().filter(|c| c.score.is_none()).count();
     if failed > 0 {
@@ -193,11 +224,12 @@ pub fn damping_friction<DB: DrawingBackend>(
             }
         })
         .collect();
+    let score = score_name(rows);
     grid_heatmap(
         root,
-        "Fig. 1: joint damping × fingertip friction (MPPI mean return)",
-        "joint_damping (N·m·s/rad)",
-        "tip_friction",
+        &format!("Fig. 1: joint damping × fingertip friction (MPPI {score})"),
+        ("joint_damping (N·m·s/rad)", "tip_friction"),
+        score,
         &cells,
     )
 }
@@ -207,6 +239,7 @@ fn scatter_by_score<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     (px, py): (Param, Param),
+    score: &str,
     points: &[(f64, f64, Option<f64>)],
 ) -> R {
     let (xi, yi) = (px.info(), py.info());
@@ -245,7 +278,7 @@ fn scatter_by_score<DB: DrawingBackend>(
         .draw_series(points.iter().filter_map(|&(x, y, s)| {
             s.map(|s| {
                 Text::new(
-                    format!("{s:.0}"),
+                    score_text(s, hi - lo),
                     (x, y),
                     ("sans-serif", 12).into_font().color(&BLACK),
                 )
@@ -254,7 +287,11 @@ fn scatter_by_score<DB: DrawingBackend>(
         .map_err(e)?;
     if !scores.is_empty() {
         area.draw(&Text::new(
-            format!("colour: mean return {lo:.0} (dark) … {hi:.0} (yellow); × failed"),
+            format!(
+                "colour: {score} {} (dark) … {} (yellow); × failed",
+                score_text(lo, hi - lo),
+                score_text(hi, hi - lo)
+            ),
             (80, area.dim_in_pixel().1 as i32 - 18),
             ("sans-serif", 13),
         ))
@@ -268,6 +305,7 @@ fn scatter_by_score<DB: DrawingBackend>(
 pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let mut points = Vec::new();
+    let mut objective = None;
     let mut n2 = 0;
     for search in [
         "stage2",
@@ -281,6 +319,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
             if search == "stage2" {
                 n2 += 1;
             }
+            objective.get_or_insert_with(|| r.objective.clone());
             let d = run::design_from_row(&r);
             points.push((d.get(px), d.get(py), r.score));
         }
@@ -290,6 +329,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
         &body,
         "Fig. 2: fingertip length scale × fingertip contact time constant",
         (px, py),
+        objective_name(objective.as_deref()),
         &points,
     )?;
     let varied_x = points.iter().any(|p| (p.0 - 1.0).abs() > 1e-9);
@@ -315,48 +355,69 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
     note(&foot, &text, 10)
 }
 
-/// Fig. 4: one panel per finger, stage-1 score against `tip_length_scale.<finger>`.
+/// The search a finger's own length sweep is stored under (`fingertips.values` of the codesign config).
+pub fn fingertip_search(finger: Finger) -> String {
+    format!("fingertips/{}", Param::TipLengthScale(finger).name())
+}
+
+/// Fig. 4: one panel per finger, the score against `tip_length_scale.<finger>` (the other fingers and every
+/// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
+/// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
 pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let base = store
-        .get("stage1/baseline", 0)
-        .map_err(e)?
-        .and_then(|r| r.score);
-    let fingers = [
-        ("ff", Param::TipLengthScale(Finger::Ff)),
-        ("mf", Param::TipLengthScale(Finger::Mf)),
-        ("rf", Param::TipLengthScale(Finger::Rf)),
-        ("th", Param::TipLengthScale(Finger::Th)),
-    ];
+    let base_row = store.get("stage1/baseline", 0).map_err(e)?;
+    let base = base_row.as_ref().and_then(|r| r.score);
     let (title, body) = root.split_vertically(40);
+    let swept: Vec<Vec<Evaluation>> = Finger::ALL
+        .iter()
+        .map(|&f| -> Result<Vec<Evaluation>, String> {
+            let p = Param::TipLengthScale(f);
+            let mut rows = store.search(&fingertip_search(f)).map_err(e)?;
+            rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
+            rows.retain(|r| r.status.is_done() && r.search != "stage1/baseline");
+            Ok(rows)
+        })
+        .collect::<Result<_, _>>()?;
+    let score = score_name(
+        &swept
+            .iter()
+            .flatten()
+            .cloned()
+            .chain(base_row.clone())
+            .collect::<Vec<_>>(),
+    );
     title
         .draw(&Text::new(
-            "Fig. 4: each fingertip's length alone (stage 1, MPPI mean return; grey: baseline)",
+            format!(
+                "Fig. 4: each fingertip's length alone (MPPI {score}, stage 1's pairs; grey: baseline)"
+            ),
             (10, 10),
             ("sans-serif", 19),
         ))
         .map_err(e)?;
-    let swept: Vec<Vec<Evaluation>> = fingers
-        .iter()
-        .map(|(f, _)| store.search(&format!("stage1/tip_length_scale.{f}")))
-        .collect::<Result<_, _>>()
-        .map_err(e)?;
-    let all_scores = swept.iter().flatten().filter_map(|r| r.score).chain(base);
-    let (ylo, yhi) = super::range_of(all_scores);
-    for (area, ((f, p), rows)) in body
+    let (ylo, yhi) = super::range_of(swept.iter().flatten().filter_map(|r| r.score).chain(base));
+    let blue = RGBColor(31, 119, 180);
+    for (area, (&f, rows)) in body
         .split_evenly((1, 4))
         .into_iter()
-        .zip(fingers.iter().zip(&swept))
+        .zip(Finger::ALL.iter().zip(&swept))
     {
+        let p = Param::TipLengthScale(f);
+        let info = p.info();
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter_map(|r| r.score.map(|s| (run::design_from_row(r).get(*p), s)))
+            .filter_map(|r| r.score.map(|s| (run::design_from_row(r).get(p), s)))
+            .collect();
+        let failed: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.score.is_none())
+            .map(|r| run::design_from_row(r).get(p))
             .collect();
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
-            .caption(format!("tip_length_scale.{f}"), ("sans-serif", 16))
+            .caption(p.name(), ("sans-serif", 16))
             .x_label_area_size(35)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.5f64..2.5, ylo..yhi)
+            .build_cartesian_2d(info.lo..info.hi, ylo..yhi)
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -364,30 +425,46 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
             .label_style(("sans-serif", 12))
             .draw()
             .map_err(e)?;
+        let mut line = pts.clone();
         if let Some(b) = base {
             chart
-                .draw_series(LineSeries::new([(0.5, b), (2.5, b)], super::GREY_LINE))
+                .draw_series(LineSeries::new(
+                    [(info.lo, b), (info.hi, b)],
+                    super::GREY_LINE,
+                ))
                 .map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    {
+                        let (dx, dy) = (0.04, (yhi - ylo) * 0.025);
+                        vec![(1.0 - dx, b), (1.0, b + dy), (1.0 + dx, b), (1.0, b - dy)]
+                    },
+                    super::GREY_LINE.filled(),
+                )))
+                .map_err(e)?;
+            line.push((1.0, b));
         }
-        let mut sorted = pts.clone();
-        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        line.sort_by(|a, b| a.0.total_cmp(&b.0));
+        chart.draw_series(LineSeries::new(line, blue)).map_err(e)?;
         chart
-            .draw_series(LineSeries::new(sorted, RGBColor(31, 119, 180)))
+            .draw_series(pts.iter().map(|&q| Circle::new(q, 4, blue.filled())))
             .map_err(e)?;
         chart
             .draw_series(
-                pts.iter()
-                    .map(|&q| Circle::new(q, 4, RGBColor(31, 119, 180).filled())),
+                failed
+                    .iter()
+                    .map(|&x| Cross::new((x, ylo), 5, RED.stroke_width(2))),
             )
             .map_err(e)?;
-        if pts.len() < 3 {
+        // With the baseline, two swept values give three points: the fewest that show a trend's shape.
+        if pts.len() < 2 {
             note(
                 &area,
                 &format!(
                     "{} points: {}",
                     pts.len(),
                     if pts.is_empty() {
-                        format!("no sweep (add tip_length_scale.{f} to stage1.params)")
+                        "no sweep (set fingertips.values)".to_string()
                     } else {
                         "too few for a trend".into()
                     }
