@@ -881,7 +881,7 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
     let mut chart = ChartBuilder::on(&body)
         .margin(15)
         .caption(
-            "Fingertip friction per object (stage 1, one episode per object and design)",
+            "Fingertip friction per object (stage 1, one episode per object and design; lines: least squares)",
             ("sans-serif", 18),
         )
         .x_label_area_size(45)
@@ -908,11 +908,27 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
         if k > 0.0 {
             up += 1;
         }
+        // The least-squares line over the sweep's range, not a polyline: the search repeats nearby values,
+        // and joining noisy repeats draws vertical zigzags that read as structure.
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / pts.len().max(1) as f64,
+            pts.iter().map(|p| p.1).sum::<f64>() / pts.len().max(1) as f64,
+        );
+        let (x0, x1) = pts
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                (a.min(p.0), b.max(p.0))
+            });
+        let fit = if k.is_finite() {
+            vec![(x0, my + k * (x0 - mx)), (x1, my + k * (x1 - mx))]
+        } else {
+            vec![]
+        };
         chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .draw_series(LineSeries::new(fit, c.stroke_width(2)))
             .map_err(e)?
             .label(format!(
-                "{name} ({shape}, μ {mu:.2}): slope {k:+.0} per unit friction"
+                "{name} ({shape}, μ {mu:.2}): least-squares slope {k:+.0} per unit friction"
             ))
             .legend(move |(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], c.stroke_width(2)));
         chart
