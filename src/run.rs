@@ -206,3 +206,9 @@ pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
         })
         .collect()
 }
+
+/// The search a finger's own length sweep is stored under (`fingertips.values` of the codesign config; the
+/// paper's Fig. 4).
+pub fn fingertip_search(finger: crate::design::Finger) -> String {
+    format!("fingertips/{}", Param::TipLengthScale(finger).name())
+}

@@ -355,11 +355,6 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
     note(&foot, &text, 10)
 }
 
-/// The search a finger's own length sweep is stored under (`fingertips.values` of the codesign config).
-pub fn fingertip_search(finger: Finger) -> String {
-    format!("fingertips/{}", Param::TipLengthScale(finger).name())
-}
-
 /// Fig. 4: one panel per finger, the score against `tip_length_scale.<finger>` (the other fingers and every
 /// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
 /// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
@@ -371,7 +366,7 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
         .iter()
         .map(|&f| -> Result<Vec<Evaluation>, String> {
             let p = Param::TipLengthScale(f);
-            let mut rows = store.search(&fingertip_search(f)).map_err(e)?;
+            let mut rows = store.search(&run::fingertip_search(f)).map_err(e)?;
             rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
             rows.retain(|r| r.status.is_done() && r.search != "stage1/baseline");
             Ok(rows)
