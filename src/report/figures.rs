@@ -826,6 +826,25 @@ fn slope(pts: &[(f64, f64)]) -> f64 {
     if sxx > 0.0 { sxy / sxx } else { f64::NAN }
 }
 
+/// The least-squares line of y on x over the points' x range (empty when it is undefined).
+fn fit_line(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let k = slope(pts);
+    if !k.is_finite() {
+        return vec![];
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let (x0, x1) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    vec![(x0, my + k * (x0 - mx)), (x1, my + k * (x1 - mx))]
+}
+
 /// Per-object results of the fingertip friction sweep: (object, shape, object friction, [(tip friction, return)]).
 pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 
@@ -871,7 +890,13 @@ pub fn friction_series(store: &Store) -> Result<Vec<FrictionSeries>, String> {
 pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
     let series = friction_series(store)?;
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(70));
-    let (ylo, yhi) = super::range_of(series.iter().flat_map(|s| s.3.iter().map(|p| p.1)));
+    let fits: Vec<Vec<(f64, f64)>> = series.iter().map(|s| fit_line(&s.3)).collect();
+    let (ylo, yhi) = super::range_of(
+        series
+            .iter()
+            .flat_map(|s| s.3.iter().map(|p| p.1))
+            .chain(fits.iter().flatten().map(|p| p.1)),
+    );
     let info = Param::TipFriction.info();
     let mut chart = ChartBuilder::on(&body)
         .margin(15)
@@ -897,7 +922,7 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
         _ => RGBColor(100, 100, 100),
     };
     let mut up = 0;
-    for (name, shape, mu, pts) in &series {
+    for (i, (name, shape, mu, pts)) in series.iter().enumerate() {
         let c = colour(shape);
         let k = slope(pts);
         if k > 0.0 {
@@ -905,20 +930,7 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
         }
         // The least-squares line over the sweep's range, not a polyline: the search repeats nearby values,
         // and joining noisy repeats draws vertical zigzags that read as structure.
-        let (mx, my) = (
-            pts.iter().map(|p| p.0).sum::<f64>() / pts.len().max(1) as f64,
-            pts.iter().map(|p| p.1).sum::<f64>() / pts.len().max(1) as f64,
-        );
-        let (x0, x1) = pts
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                (a.min(p.0), b.max(p.0))
-            });
-        let fit = if k.is_finite() {
-            vec![(x0, my + k * (x0 - mx)), (x1, my + k * (x1 - mx))]
-        } else {
-            vec![]
-        };
+        let fit = fits[i].clone();
         chart
             .draw_series(LineSeries::new(fit, c.stroke_width(2)))
             .map_err(e)?
