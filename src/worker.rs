@@ -6,7 +6,8 @@
 //! extends its lease every third of the lease's length; the result is written only while the lease holds.
 
 use crate::config::{ControllerKind, Settings};
-use crate::pipeline::{self, Objective, PipelineError};
+use crate::pipeline::{self, PipelineError};
+use crate::run::Objective;
 use crate::store::{EvalStatus, Evaluation, Lease, Store};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -97,7 +98,7 @@ pub fn run_leased(
     threads: usize,
 ) -> Result<bool, PipelineError> {
     let mut done = row.clone();
-    match (pipeline::try_design_from_row(row), job_of(row, threads)) {
+    match (crate::run::try_design_from_row(row), job_of(row, threads)) {
         (Ok(design), Ok((kind, settings, objective))) => {
             let stop = AtomicBool::new(false);
             let out = std::thread::scope(|s| {

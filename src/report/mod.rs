@@ -5,7 +5,7 @@ pub mod html;
 pub mod media;
 
 use crate::design::{Design, Param};
-use crate::pipeline::{self, CodesignConfig, ParamResult};
+use crate::run::{self, CodesignConfig, ParamResult};
 use crate::store::{Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -112,12 +112,12 @@ fn stage1_panels<DB: DrawingBackend>(
         let evals = store.search(&format!("stage1/{}", r.param)).map_err(e)?;
         let pts: Vec<(f64, f64)> = evals
             .iter()
-            .filter_map(|ev| ev.score.map(|s| (pipeline::design_from_row(ev).get(p), s)))
+            .filter_map(|ev| ev.score.map(|s| (run::design_from_row(ev).get(p), s)))
             .collect();
         let failed: Vec<f64> = evals
             .iter()
             .filter(|ev| ev.score.is_none() && ev.status != "pending")
-            .map(|ev| pipeline::design_from_row(ev).get(p))
+            .map(|ev| run::design_from_row(ev).get(p))
             .collect();
         let threshold = r.baseline_score + delta * r.baseline_score.abs();
         let (ylo, yhi) = range_of(pts.iter().map(|p| p.1).chain([r.baseline_score, threshold]));
@@ -368,7 +368,8 @@ fn stage3_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, cells: &[Cell
 pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> Result<(), String> {
     let out = dir.join("report");
     std::fs::create_dir_all(&out).map_err(e)?;
-    let results = pipeline::stage1_results(store, cfg).map_err(|x| x.to_string())?;
+    let results = run::stage1_results(store, &cfg.stage1.params, cfg.delta, cfg.objective)
+        .map_err(|x| x.to_string())?;
     let cols = (results.len().max(1) as f64).sqrt().ceil() as u32;
     let rows_n = (results.len().max(1) as u32).div_ceil(cols);
     figure!(&out, "stage1", (330 * cols, 40 + 260 * rows_n), |a| {
@@ -398,7 +399,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
             figures::damping_friction(a, &grid)
         })?;
     }
-    let view = crate::run::stage1_of_run(store, &cfg.stage1.params, cfg.delta)?;
+    let view = run::stage1_of_run(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
     figure!(&out, "tip_damping", (900, 720), |a| figures::tip_damping(
         a, store
     ))?;
@@ -412,7 +413,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         figures::friction_objects(a, store)
     })?;
     let cells = stage3_cells(store)?;
-    let tests = pipeline::stage3_tests(store).map_err(|x| x.to_string())?;
+    let tests = run::stage3_tests(store).map_err(|x| x.to_string())?;
     figure!(
         &out,
         "stage3",
@@ -544,7 +545,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
     let Some(v) = store.meta("choice").map_err(e)? else {
         return Ok(s);
     };
-    let choice: pipeline::Choice = serde_json::from_value(v).map_err(e)?;
+    let choice: run::Choice = serde_json::from_value(v).map_err(e)?;
     let _ = writeln!(
         s,
         "\n## Stage 2: choosing the best\n\nThe top {} stage-2 designs by posterior mean, re-evaluated on fresh pairs ({:?} × seeds {:?}); the best confirmed mean wins. Baseline on those pairs: {} ± {} (SE).\n",
@@ -581,7 +582,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
 }
 
 /// Stage 3's verdict table: paired differences against the baseline on the held-out pairs.
-fn stage3_summary(cfg: &CodesignConfig, tests: &[pipeline::Stage3Test]) -> String {
+fn stage3_summary(cfg: &CodesignConfig, tests: &[run::Stage3Test]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -622,7 +623,7 @@ fn stage3_summary(cfg: &CodesignConfig, tests: &[pipeline::Stage3Test]) -> Strin
 /// (diamond) and its 95 % bootstrap interval (bar), rotation on the left and return on the right.
 fn stage3_differences<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
-    tests: &[pipeline::Stage3Test],
+    tests: &[run::Stage3Test],
 ) -> R {
     let (title, body) = root.split_vertically(40);
     title
@@ -637,8 +638,7 @@ fn stage3_differences<DB: DrawingBackend>(
         (left, "rotation", "rotation difference (rad)"),
         (right, "return", "return difference"),
     ] {
-        let rows: Vec<&pipeline::Stage3Test> =
-            tests.iter().filter(|t| t.metric == metric).collect();
+        let rows: Vec<&run::Stage3Test> = tests.iter().filter(|t| t.metric == metric).collect();
         let names: Vec<String> = rows
             .iter()
             .map(|t| format!("{} {}", t.controller.to_uppercase(), t.comparison))

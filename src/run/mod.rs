@@ -1,11 +1,22 @@
 //! A codesign run as its directory holds it: the resolved config, the stored evaluations and what they add up to.
 //!
 //! The report is rebuilt from this alone (`dexco report DIR`), so it does not depend on the pipeline that
-//! wrote the run: [`RunView`] reads the keys of `config.toml` that the report shows and ignores the rest (a
-//! run written by a newer pipeline with more settings still reports), and the queries below read the store.
+//! wrote the run (the pipeline calls the report, never the other way round): [`config`] is the run's config
+//! type, [`results`] what its stored rows add up to (the rules the pipeline decides by and the report shows),
+//! and [`RunView`] reads the keys of `config.toml` that the HTML page shows and ignores the rest (a run written
+//! by a newer pipeline with more settings still reports).
+
+pub mod config;
+pub mod results;
+
+pub use config::{CodesignConfig, Objective};
+pub use results::{
+    Candidate, Choice, ParamResult, Stage3Test, paired, ranked_by_posterior, stage1_results,
+    stage3_tests, training_data,
+};
 
 use crate::design::{Design, Param};
-use crate::store::{Evaluation, Store, StoreError};
+use crate::store::{Evaluation, Store};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -34,6 +45,8 @@ pub struct GridView {
 pub struct RunView {
     pub preset: String,
     pub delta: f64,
+    /// What the searches maximised (older runs: rotation).
+    pub objective: Objective,
     pub friction_objects: Vec<String>,
     pub stage1: StageView,
     pub stage2: StageView,
@@ -58,18 +71,6 @@ impl RunView {
     }
 }
 
-/// One stage-1 parameter's result.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct ParamResult {
-    pub param: String,
-    pub baseline_score: f64,
-    pub best_score: Option<f64>,
-    pub best_value: Option<f64>,
-    /// (best − baseline) / |baseline|.
-    pub improvement: Option<f64>,
-    pub active: bool,
-}
-
 /// Whether a parameter is studied over the friction objects.
 pub fn is_friction(p: Param) -> bool {
     matches!(p, Param::TipFriction | Param::LinkFriction)
@@ -89,59 +90,20 @@ pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::De
     Ok(d)
 }
 
-/// Each stage-1 parameter of `params` against its baseline; active when it improves by δ·|baseline|.
-pub fn stage1_results(
-    store: &Store,
-    params: &[String],
-    delta: f64,
-) -> Result<Vec<ParamResult>, StoreError> {
-    let score = |name: &str| -> Result<f64, StoreError> {
-        Ok(store
-            .get(name, 0)?
-            .and_then(|r| r.score)
-            .unwrap_or(f64::NAN))
-    };
-    let (base, base_f) = (
-        score("stage1/baseline")?,
-        score("stage1/baseline-friction")?,
-    );
-    let mut out = Vec::new();
-    for name in params {
-        let Ok(p) = Param::parse(name) else { continue };
-        let rows = store.search(&format!("stage1/{name}"))?;
-        let b = if is_friction(p) { base_f } else { base };
-        let best = rows.iter().filter(|r| r.score.is_some()).max_by(|a, c| {
-            a.score
-                .partial_cmp(&c.score)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        let best_score = best.and_then(|r| r.score);
-        let improvement = best_score.map(|s| (s - b) / b.abs().max(1e-9));
-        out.push(ParamResult {
-            param: name.clone(),
-            baseline_score: b,
-            best_score,
-            best_value: best.map(|r| design_from_row(r).get(p)),
-            improvement,
-            active: improvement.is_some_and(|i| i >= delta),
-        });
-    }
-    Ok(out)
-}
-
 /// The stage-1 results as the pipeline stored them with the run (meta `stage1_results`, whatever rule made
-/// them active), else recomputed from the rows by the best score and δ.
+/// them active when it ran), else recomputed from the rows by [`stage1_results`].
 pub fn stage1_of_run(
     store: &Store,
     params: &[String],
     delta: f64,
+    objective: Objective,
 ) -> Result<Vec<ParamResult>, String> {
     if let Some(v) = store.meta("stage1_results").map_err(|e| e.to_string())?
         && let Ok(stored) = serde_json::from_value::<Vec<ParamResult>>(v)
     {
         return Ok(stored);
     }
-    stage1_results(store, params, delta).map_err(|e| e.to_string())
+    stage1_results(store, params, delta, objective).map_err(|e| e.to_string())
 }
 
 /// The best design of the run: `best_design.toml` in the run directory when it is there (the pipeline's

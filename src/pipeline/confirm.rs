@@ -1,0 +1,137 @@
+//! Confirmation: designs a search picked, re-evaluated with the baseline on fresh (object, seed) pairs that no
+//! search used, so that a pick is judged on pairs it was not chosen on.
+
+use super::search::run_fixed;
+use super::{Ctx, PipelineError};
+use crate::config::{ControllerKind, Settings};
+use crate::design::{Design, Param};
+use crate::run::{Candidate, Choice, design_from_row, is_friction, ranked_by_posterior};
+use crate::store::Evaluation;
+
+/// A stage-1 search's pick (its best posterior mean) on the confirmation pairs (the friction parameters' on the
+/// friction objects), as `confirm1/<param>`.
+pub(super) fn stage1_pick(
+    ctx: &Ctx,
+    p: Param,
+    rows: &[Evaluation],
+    settings: &Settings,
+) -> Result<(), PipelineError> {
+    let Some(&(i, _)) = ranked_by_posterior(rows).first() else {
+        return Ok(());
+    };
+    let chosen = design_from_row(&rows[i]);
+    let cfg = ctx.cfg;
+    let objects: &[String] = if is_friction(p) {
+        &cfg.friction_objects
+    } else {
+        &cfg.confirm.objects
+    };
+    run_fixed(
+        ctx.store,
+        &format!("confirm1/{}", p.name()),
+        5,
+        0,
+        &chosen,
+        &ctx.base,
+        objects,
+        &cfg.confirm.seeds,
+        ControllerKind::Mppi,
+        settings,
+        cfg.objective,
+    )
+    .map(|_| ())
+}
+
+/// The baseline on both sets of stage-1 confirmation pairs (with all rollout threads).
+pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), PipelineError> {
+    let cfg = ctx.cfg;
+    for (name, objects) in [
+        ("confirm1/baseline", &cfg.confirm.objects),
+        ("confirm1/baseline-friction", &cfg.friction_objects),
+    ] {
+        run_fixed(
+            ctx.store,
+            name,
+            5,
+            0,
+            &ctx.base,
+            &ctx.base,
+            objects,
+            &cfg.confirm.seeds,
+            ControllerKind::Mppi,
+            settings,
+            cfg.objective,
+        )?;
+    }
+    Ok(())
+}
+
+/// Chooses the best design of stage 2: the top `confirm.top` designs by posterior mean, each re-evaluated with
+/// the baseline on the confirmation pairs; the best confirmed mean wins (the baseline when none ran). The
+/// choice is kept with the run as meta `choice`.
+pub(super) fn choose(
+    ctx: &Ctx,
+    rows2: &[Evaluation],
+    settings: &Settings,
+) -> Result<(Choice, Design), PipelineError> {
+    let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
+    let fixed = |name: &str, step: i64, design: &Design| {
+        run_fixed(
+            store,
+            name,
+            5,
+            step,
+            design,
+            base,
+            &cfg.confirm.objects,
+            &cfg.confirm.seeds,
+            ControllerKind::Mppi,
+            settings,
+            cfg.objective,
+        )
+    };
+    let ranked = ranked_by_posterior(rows2);
+    let mut candidates = Vec::new();
+    let confirm_base = fixed("confirm2/baseline", 0, base)?;
+    for (k, &(i, posterior)) in ranked.iter().take(cfg.confirm.top).enumerate() {
+        let design = design_from_row(&rows2[i]);
+        let row = fixed("confirm2/candidate", k as i64, &design)?;
+        candidates.push(Candidate {
+            search_step: rows2[i].step,
+            design: design.differences(),
+            posterior_mean: posterior,
+            search_score: rows2[i].score,
+            confirmed_mean: row.score,
+            confirmed_se: row.score_se,
+        });
+    }
+    let chosen = candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| c.confirmed_mean.is_some())
+        .max_by(|a, b| {
+            a.1.confirmed_mean
+                .partial_cmp(&b.1.confirmed_mean)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .map(|(k, _)| k);
+    let best = match chosen {
+        Some(k) => {
+            // `design` holds the differences from dexco's baseline (Design::differences).
+            let mut d = Design::baseline();
+            d.apply_assignments(&candidates[k].design)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            d
+        }
+        None => base.clone(),
+    };
+    let choice = Choice {
+        candidates,
+        chosen,
+        baseline_confirmed_mean: confirm_base.score,
+        baseline_confirmed_se: confirm_base.score_se,
+        best: best.differences(),
+    };
+    store.set_meta("choice", &serde_json::to_value(&choice).unwrap_or_default())?;
+    Ok((choice, best))
+}

@@ -1,0 +1,34 @@
+//! A run's outputs beside its store: the chosen hand (`best_design.toml`, `best_scene.xml`) and the report.
+
+use super::PipelineError;
+use crate::design::Design;
+use crate::run::{Choice, CodesignConfig};
+use crate::scene::{ObjectSpec, Scene};
+use crate::store::Store;
+use std::path::Path;
+
+/// The chosen best design of a run (the baseline until stage 2's choice is stored).
+pub fn chosen_design(store: &Store, cfg: &CodesignConfig) -> Result<Design, PipelineError> {
+    let Some(v) = store.meta("choice")? else {
+        return Ok(cfg.evaluator.hand());
+    };
+    let mut d = Design::baseline();
+    {
+        let choice: Choice = serde_json::from_value(v).unwrap_or_default();
+        d.apply_assignments(&choice.best)
+            .map_err(|e| PipelineError::Config(e.to_string()))?;
+    }
+    Ok(d)
+}
+
+/// `best_design.toml`, `best_scene.xml`, `report/` (figures, `summary.md`).
+pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+    let best = chosen_design(store, cfg)?;
+    let io = |e: std::io::Error| PipelineError::Io(e.to_string());
+    std::fs::write(dir.join("best_design.toml"), best.to_toml()).map_err(io)?;
+    match Scene::build(&best, &ObjectSpec::cube()) {
+        Ok(scene) => std::fs::write(dir.join("best_scene.xml"), scene.to_xml()).map_err(io)?,
+        Err(e) => eprintln!("dexco: the best design's scene could not be built: {e}"),
+    }
+    crate::report::write(store, cfg, dir, &best).map_err(PipelineError::Io)
+}

@@ -1,0 +1,286 @@
+//! Searches as the store sees them: each evaluation is a row written pending, then evaluated here or by a
+//! worker, and read back. A search resumes from whatever rows the store already holds.
+
+use super::PipelineError;
+use crate::config::{ControllerKind, Settings};
+use crate::control::mppi::MppiConfig;
+use crate::design::{Design, Param};
+use crate::run::config::{CodesignConfig, Objective};
+use crate::run::training_data;
+use crate::search::{self, Dimension};
+use crate::store::{Evaluation, Store};
+use std::collections::BTreeMap;
+
+/// A search (stage-1 parameter, stage 2, the grid, a confirmation, a stage-3 cell) as the store sees it.
+pub(super) struct SearchSpec<'a> {
+    pub name: String,
+    pub stage: i64,
+    pub dims: Vec<Dimension>,
+    pub objects: &'a [String],
+    pub seeds: &'a [u64],
+    pub kind: ControllerKind,
+    pub settings: Settings,
+    pub objective: Objective,
+}
+
+/// Runs (or resumes) evaluation `step` of a search at coordinates chosen by `choose` (called only when the store
+/// has no row for the step yet, under the study's proposal lock). The row is written pending first; then this
+/// process evaluates it when it has a free evaluation slot and nobody else holds the row, or waits for the worker
+/// that does (see [`await_row`]). Returns the stored row.
+pub(super) fn run_step(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> Vec<f64>,
+) -> Result<Evaluation, PipelineError> {
+    match ensure_row(store, spec, base, step, &mut || (choose(), None))? {
+        Some(done) => Ok(done),
+        None => await_row(store, &spec.name, step, spec.settings.threads),
+    }
+}
+
+/// Writes step `step` of a search as pending at the coordinates (and with the proposal record) `choose`
+/// returns, under the study's proposal lock, unless the store has the row already. Returns the row if it is
+/// done.
+pub(super) fn ensure_row(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
+) -> Result<Option<Evaluation>, PipelineError> {
+    match store.get(&spec.name, step)? {
+        Some(row) if row.status.is_done() => return Ok(Some(row)),
+        Some(_) => {}
+        None => {
+            let (x, proposal) = store.with_proposal_lock(choose)?;
+            let design = search::design_at(base, &spec.dims, &x)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            store.insert_pending(&Evaluation {
+                search: spec.name.clone(),
+                step,
+                stage: spec.stage,
+                design: serde_json::to_value(design.to_map()).unwrap_or_default(),
+                x,
+                seeds: spec.seeds.to_vec(),
+                objects: spec.objects.to_vec(),
+                controller: crate::worker::controller_json(spec.kind, &spec.settings),
+                objective: spec.objective.name().into(),
+                proposal,
+                ..Evaluation::default()
+            })?;
+        }
+    }
+    Ok(None)
+}
+
+/// Waits until evaluation (`search`, `step`) is done, evaluating it here (with `threads` rollout threads)
+/// whenever this process has a free evaluation slot and the row is free to claim: pending, or running on an
+/// expired lease (a killed worker's, or this coordinator's before it was restarted).
+pub(super) fn await_row(
+    store: &Store,
+    search: &str,
+    step: i64,
+    threads: usize,
+) -> Result<Evaluation, PipelineError> {
+    loop {
+        let row = store
+            .get(search, step)?
+            .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
+        if row.status.is_done() {
+            return Ok(row);
+        }
+        if let Some(_slot) = store.local_slot()
+            && let Some(lease) = store.claim(row.id, store.lease_seconds())?
+        {
+            crate::worker::run_leased(store, &lease, &row, threads)?;
+            continue;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
+
+/// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
+/// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
+/// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
+/// others run, the running ones entering the data as pending points ([`search::with_pending`]); each such
+/// proposal stores what it was based on (the steps done and in flight, and how the pending ones entered).
+pub(super) fn run_search(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    samples: usize,
+    random_starts: usize,
+    seed: u64,
+    tick: &dyn Fn(&Evaluation),
+) -> Result<Vec<Evaluation>, PipelineError> {
+    let dim = spec.dims.len();
+    let q = store.in_flight();
+    if q <= 1 {
+        let mut rows: Vec<Evaluation> = Vec::new();
+        for step in 0..samples as i64 {
+            let row = run_step(store, spec, base, step, &mut || {
+                let (xs, scores, ses) = training_data(&rows);
+                search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+            })?;
+            tick(&row);
+            rows.push(row);
+        }
+        return Ok(rows);
+    }
+    // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
+    // lock is held, is either done (data) or in flight (pending).
+    let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
+        let stored: Vec<Evaluation> = store
+            .search(&spec.name)
+            .unwrap_or_default()
+            .into_iter()
+            .filter(|r| r.step < step)
+            .collect();
+        let (done, flying): (Vec<Evaluation>, Vec<Evaluation>) =
+            stored.into_iter().partition(|r| r.status.is_done());
+        let (xs, scores, ses) = training_data(&done);
+        let pending: Vec<Vec<f64>> = flying.iter().map(|r| r.x.clone()).collect();
+        let (xs, scores, ses, how) = search::with_pending(&xs, &scores, &ses, &pending);
+        let x = search::suggest(dim, &xs, &scores, &ses, random_starts, seed);
+        let record = serde_json::json!({
+            "done": done.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "in_flight": flying.iter().map(|r| r.step).collect::<Vec<_>>(),
+            "pending_strategy": how,
+        });
+        (x, Some(record))
+    };
+    let (tx, rx) = std::sync::mpsc::channel::<(i64, Result<Evaluation, PipelineError>)>();
+    let mut finished: BTreeMap<i64, Evaluation> = BTreeMap::new();
+    std::thread::scope(|s| -> Result<(), PipelineError> {
+        let (mut next, mut flying) = (0i64, 0usize);
+        loop {
+            while flying < q && next < samples as i64 {
+                let step = next;
+                next += 1;
+                match ensure_row(store, spec, base, step, &mut || propose(step))? {
+                    Some(row) => {
+                        tick(&row);
+                        finished.insert(step, row);
+                    }
+                    None => {
+                        let tx = tx.clone();
+                        s.spawn(move || {
+                            let r = await_row(store, &spec.name, step, spec.settings.threads);
+                            let _ = tx.send((step, r));
+                        });
+                        flying += 1;
+                    }
+                }
+            }
+            if flying == 0 {
+                return Ok(());
+            }
+            let (step, row) = rx.recv().map_err(|_| {
+                PipelineError::Io("an evaluation thread ended without a result".into())
+            })?;
+            flying -= 1;
+            let row = row?;
+            tick(&row);
+            finished.insert(step, row);
+        }
+    })?;
+    Ok(finished.into_values().collect())
+}
+
+pub(super) fn settings_for(
+    cfg: &CodesignConfig,
+    mppi: &MppiConfig,
+    steps: usize,
+    threads: usize,
+) -> Settings {
+    let mut s = Settings {
+        mppi: mppi.clone(),
+        ..Settings::default()
+    };
+    s.episode.steps = steps;
+    s.reward = cfg.reward.clone();
+    s.threads = threads.max(1);
+    s
+}
+
+/// The x of `design` over `dims` (normalised), for rows that pin a fixed design.
+pub(super) fn coords_of(design: &Design, dims: &[Dimension]) -> Vec<f64> {
+    dims.iter()
+        .map(|d| {
+            if d.hi > d.lo {
+                (design.get(d.param) - d.lo) / (d.hi - d.lo)
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Evaluates a fixed design as step `step` of search `name` (a confirmation or a stage-3 cell).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn run_fixed(
+    store: &Store,
+    name: &str,
+    stage: i64,
+    step: i64,
+    design: &Design,
+    base: &Design,
+    objects: &[String],
+    seeds: &[u64],
+    kind: ControllerKind,
+    settings: &Settings,
+    objective: Objective,
+) -> Result<Evaluation, PipelineError> {
+    let dims = fixed_dims(design, base);
+    let x = coords_of(design, &dims);
+    let spec = SearchSpec {
+        name: name.into(),
+        stage,
+        dims,
+        objects,
+        seeds,
+        kind,
+        settings: settings.clone(),
+        objective,
+    };
+    run_step(store, &spec, base, step, &mut || x.clone())
+}
+
+/// The baseline design's evaluation at the stage-1 settings, on `objects`.
+pub(super) fn baseline_spec<'a>(
+    cfg: &'a CodesignConfig,
+    name: &str,
+    objects: &'a [String],
+) -> SearchSpec<'a> {
+    SearchSpec {
+        name: name.into(),
+        stage: 1,
+        dims: vec![],
+        objects,
+        seeds: &cfg.stage1.seeds,
+        kind: ControllerKind::Mppi,
+        settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+        objective: cfg.objective,
+    }
+}
+
+/// Dimensions that pin every parameter in which a design differs from the run's baseline or from dexco's
+/// baseline (so a stored row reproduces the design exactly).
+pub(super) fn fixed_dims(design: &Design, base: &Design) -> Vec<Dimension> {
+    let mut names: Vec<String> = design.differences().keys().cloned().collect();
+    for p in Param::all() {
+        if !matches!(p, Param::TipLengthScaleAll)
+            && (design.get(p) - base.get(p)).abs() > 0.0
+            && !names.contains(&p.name())
+        {
+            names.push(p.name());
+        }
+    }
+    names
+        .iter()
+        .filter_map(|k| Param::parse(k).ok())
+        .map(Dimension::full)
+        .collect()
+}

@@ -1,0 +1,116 @@
+//! Stage 1: each design parameter searched alone (the others at the baseline), the friction parameters over the
+//! friction-study objects; each search's pick is confirmed on fresh pairs as soon as its search ends.
+
+use super::search::{SearchSpec, baseline_spec, run_search, run_step, settings_for};
+use super::{Ctx, PipelineError, confirm};
+use crate::config::ControllerKind;
+use crate::design::Param;
+use crate::run::results::fxhash;
+use crate::run::{ParamResult, is_friction, stage1_results};
+use crate::search::Dimension;
+use crate::store::Evaluation;
+use std::collections::VecDeque;
+use std::sync::Mutex;
+
+/// The evaluations stage 1's searches make: one per sample of each parameter, and the two baselines.
+pub(super) fn evaluations(params: &[Param], samples: usize) -> usize {
+    params.len() * samples + 2
+}
+
+/// The stage-1 parameters of the config.
+pub(super) fn params(ctx: &Ctx) -> Result<Vec<Param>, PipelineError> {
+    ctx.cfg
+        .stage1
+        .params
+        .iter()
+        .map(|p| Param::parse(p))
+        .collect::<Result<_, _>>()
+        .map_err(|e| PipelineError::Config(e.to_string()))
+}
+
+/// The baselines on the search pairs, then every parameter's search and the confirmation of its pick, up to
+/// `parallel_designs` parameters at once. `tick` sees each search row (not the confirmations).
+pub(super) fn search(
+    ctx: &Ctx,
+    params: &[Param],
+    tick: &(dyn Fn(&Evaluation) + Sync),
+) -> Result<(), PipelineError> {
+    let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
+    let per_worker = (cfg.threads / cfg.parallel_designs).max(1);
+    let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
+    let objects1: &[String] = &cfg.stage1.objects;
+    let objects_f: &[String] = &cfg.friction_objects;
+    for (name, objects) in [
+        ("stage1/baseline", objects1),
+        ("stage1/baseline-friction", objects_f),
+    ] {
+        let row = run_step(
+            store,
+            &baseline_spec(cfg, name, objects),
+            base,
+            0,
+            &mut Vec::new,
+        )?;
+        tick(&row);
+    }
+    let queue = Mutex::new(params.iter().copied().collect::<VecDeque<_>>());
+    let failure: Mutex<Option<PipelineError>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..cfg.parallel_designs.min(params.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let Some(p) = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front()
+                    else {
+                        break;
+                    };
+                    let spec = SearchSpec {
+                        name: format!("stage1/{}", p.name()),
+                        stage: 1,
+                        dims: vec![Dimension::full(p)],
+                        objects: if is_friction(p) { objects_f } else { objects1 },
+                        seeds: &cfg.stage1.seeds,
+                        kind: ControllerKind::Mppi,
+                        settings: s1.clone(),
+                        objective: cfg.objective,
+                    };
+                    let seed = cfg.seed ^ fxhash(&spec.name);
+                    let run = run_search(
+                        store,
+                        &spec,
+                        base,
+                        cfg.stage1.samples,
+                        cfg.stage1.random_starts,
+                        seed,
+                        tick,
+                    )
+                    .and_then(|rows| confirm::stage1_pick(ctx, p, &rows, &s1));
+                    if let Err(e) = run {
+                        *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                        break;
+                    }
+                }
+            });
+        }
+    });
+    match failure.into_inner().unwrap_or(None) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Stage 1's verdict, once its searches and confirmations are stored: each parameter's result (kept with the
+/// run as meta `stage1_results`) and the active parameters.
+pub(super) fn verdict(ctx: &Ctx) -> Result<(Vec<ParamResult>, Vec<Param>), PipelineError> {
+    let cfg = ctx.cfg;
+    let results = stage1_results(ctx.store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
+    ctx.store.set_meta(
+        "stage1_results",
+        &serde_json::to_value(&results).unwrap_or_default(),
+    )?;
+    let active = results
+        .iter()
+        .filter(|r| r.active)
+        .filter_map(|r| Param::parse(&r.param).ok())
+        .collect();
+    Ok((results, active))
+}

@@ -1,0 +1,601 @@
+//! The codesign run's config: what `config.toml` in a run directory holds, the presets it starts from, and
+//! how a user's TOML file merges over them.
+//!
+//! It lives with the run, not with the pipeline, so that whoever reads a run (the report, `dexco report DIR`)
+//! depends on the config's type and not on the orchestration that wrote it.
+
+use crate::control::dial::DialConfig;
+use crate::control::mppi::MppiConfig;
+use crate::control::spline::Interpolation;
+use crate::design::Param;
+use crate::scene::ObjectSpec;
+use crate::task::TaskConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One search stage's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    /// Stage 1: the parameters searched one at a time (ignored in stage 2, which takes the active ones).
+    #[serde(default)]
+    pub params: Vec<String>,
+    /// Evaluations per search (per parameter in stage 1).
+    pub samples: usize,
+    /// Random starts before expected improvement takes over.
+    pub random_starts: usize,
+    /// Objects each design is evaluated on. The stage's (object, seed) pairs are `objects` × `seeds`: every
+    /// design of the stage and its baseline run on the same pairs (common random numbers).
+    pub objects: Vec<String>,
+    /// Controller seeds each design is evaluated with (one episode per object and seed).
+    pub seeds: Vec<u64>,
+    /// Episode length (control steps).
+    pub steps: usize,
+    pub mppi: MppiConfig,
+}
+
+/// The damping × friction grid (the paper's Fig. 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridConfig {
+    /// Points per axis (0 skips the grid).
+    pub points: usize,
+}
+
+/// Confirmation: fresh (object, seed) pairs, never used by a search, on which each stage-1 pick and the top
+/// stage-2 designs are re-evaluated against the baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConfirmConfig {
+    /// Objects of the confirmation pairs (the friction parameters use `friction_objects` with these seeds).
+    pub objects: Vec<String>,
+    /// Seeds of the confirmation pairs: disjoint from every search seed.
+    pub seeds: Vec<u64>,
+    /// Stage-2 designs (best posterior means) re-evaluated; the best confirmed mean wins.
+    pub top: usize,
+}
+
+/// Stage 3's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FinalConfig {
+    /// Held-out objects, disjoint from every search and confirmation object.
+    pub objects: Vec<String>,
+    /// Held-out seeds, disjoint from every search and confirmation seed.
+    pub seeds: Vec<u64>,
+    pub steps: usize,
+    pub dial: DialConfig,
+    pub mppi: MppiConfig,
+    /// Also test the paper's reported best hand (a reference row).
+    #[serde(default = "yes")]
+    pub paper_reference: bool,
+    /// DIAL-MPC runs on the first this many held-out pairs only (0: all): at its reference scale one episode
+    /// takes minutes, so its check is smaller than MPPI's.
+    #[serde(default)]
+    pub dial_pairs: usize,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn cores() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// The whole run's resolved config, written to `config.toml` in the run directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CodesignConfig {
+    /// The preset the values started from (`quick`, `study` or `paper`).
+    pub preset: String,
+    /// The evaluator: `default` (dexco's baseline hand, reward with a yaw goal) or `paper` (the reference hand
+    /// and the paper's eq. 1 reward). The hand it names is the baseline design of the search; its reward is the
+    /// run's reward unless the config sets `[reward]` keys.
+    pub evaluator: crate::config::Preset,
+    /// What the searches maximise: `rotation` (the rotation score, rad) or `return`. Both are stored.
+    pub objective: Objective,
+    /// δ: the relative improvement (of |baseline|, confirmed on fresh pairs) that makes a parameter active.
+    pub delta: f64,
+    /// Rollout threads in all (default: all cores). Not part of the pinned config: results do not depend on it,
+    /// so a run resumes on a machine with another core count.
+    #[serde(default = "cores")]
+    pub threads: usize,
+    /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads); not pinned.
+    #[serde(default = "cores")]
+    pub parallel_designs: usize,
+    /// Seed of the searches' random starts.
+    pub seed: u64,
+    /// Objects of the friction study (tip_friction and link_friction are searched over these).
+    pub friction_objects: Vec<String>,
+    pub reward: TaskConfig,
+    pub stage1: StageConfig,
+    pub stage2: StageConfig,
+    pub confirm: ConfirmConfig,
+    pub grid: GridConfig,
+    pub stage3: FinalConfig,
+}
+
+/// Why a codesign config cannot be used: one line naming the file or key and the problem.
+#[derive(Debug, thiserror::Error)]
+#[error("config {}", crate::design::printable(.0))]
+pub struct ConfigError(pub String);
+
+fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
+    MppiConfig {
+        samples,
+        horizon,
+        knots,
+        interpolation: Interpolation::Cubic,
+        ..MppiConfig::default()
+    }
+}
+
+fn names(prefix: &str, range: std::ops::Range<usize>) -> Vec<String> {
+    range.map(|i| format!("{prefix}:{i}")).collect()
+}
+
+/// A search stage over `objects` × `seeds`.
+fn stage(
+    params: Vec<String>,
+    (samples, random_starts): (usize, usize),
+    objects: Vec<String>,
+    seeds: Vec<u64>,
+    steps: usize,
+    mppi: MppiConfig,
+) -> StageConfig {
+    StageConfig {
+        params,
+        samples,
+        random_starts,
+        objects,
+        seeds,
+        steps,
+        mppi,
+    }
+}
+
+impl CodesignConfig {
+    /// A preset: `paper` (the paper's budgets), `study` (a co-design whose verdict is meant to hold, ≤ 60 min
+    /// on two cores without DIAL-MPC) or `quick` (every stage, small, in minutes).
+    ///
+    /// Pairs: searches use set10 members of all three shapes (cube, cylinder, prism: set10:0, :1, :2) with
+    /// seeds 0, 1, …; confirmations use other set10 members with seeds from 500; stage 3 uses heldout10 objects
+    /// with seeds from 1000, disjoint from both.
+    pub fn preset(name: &str) -> Result<CodesignConfig, ConfigError> {
+        let threads = cores();
+        let all: Vec<String> = Param::all().into_iter().map(|p| p.name()).collect();
+        let search_objects = names("set10", 0..3);
+        match name {
+            "paper" => Ok(CodesignConfig {
+                preset: name.into(),
+                evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
+                delta: 0.1,
+                threads,
+                parallel_designs: 1,
+                seed: 0,
+                friction_objects: names("set10", 0..10),
+                reward: TaskConfig::default(),
+                stage1: stage(
+                    all,
+                    (50, 5),
+                    search_objects.clone(),
+                    vec![0, 1],
+                    200,
+                    mppi(30, 40, 6),
+                ),
+                stage2: stage(
+                    vec![],
+                    (100, 10),
+                    search_objects,
+                    vec![0, 1],
+                    200,
+                    mppi(20, 60, 6),
+                ),
+                confirm: ConfirmConfig {
+                    objects: names("set10", 3..9),
+                    seeds: vec![500, 501],
+                    top: 3,
+                },
+                grid: GridConfig { points: 8 },
+                stage3: FinalConfig {
+                    objects: names("heldout10", 0..10),
+                    seeds: vec![1000, 1001, 1002],
+                    steps: 200,
+                    dial: DialConfig::default(),
+                    mppi: mppi(20, 60, 6),
+                    paper_reference: true,
+                    dial_pairs: 0,
+                },
+            }),
+            "study" => Ok(CodesignConfig {
+                preset: name.into(),
+                evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
+                delta: 0.1,
+                threads,
+                parallel_designs: threads,
+                seed: 0,
+                friction_objects: vec!["set10:0".into(), "set10:4".into(), "set10:8".into()],
+                reward: TaskConfig::default(),
+                // The levers the paper and the quick runs point at; 4 pairs per design (3 shapes).
+                stage1: stage(
+                    [
+                        "tip_friction",
+                        "tip_length_scale",
+                        "tip_solref_timeconst",
+                        "joint_damping",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                    (6, 3),
+                    vec![
+                        "set10:0".into(),
+                        "set10:1".into(),
+                        "set10:2".into(),
+                        "set10:3".into(),
+                    ],
+                    vec![0],
+                    150,
+                    mppi(16, 40, 6),
+                ),
+                stage2: stage(
+                    vec![],
+                    (16, 5),
+                    vec![
+                        "set10:0".into(),
+                        "set10:1".into(),
+                        "set10:2".into(),
+                        "set10:3".into(),
+                    ],
+                    vec![0],
+                    150,
+                    mppi(16, 40, 6),
+                ),
+                confirm: ConfirmConfig {
+                    objects: names("set10", 4..10),
+                    seeds: vec![500],
+                    top: 3,
+                },
+                grid: GridConfig { points: 0 },
+                stage3: FinalConfig {
+                    objects: names("heldout10", 0..10),
+                    seeds: vec![1000, 1001],
+                    steps: 200,
+                    // DIAL-MPC at the reference's scale (2048 samples) on the first 6 pairs.
+                    dial: DialConfig::default(),
+                    mppi: mppi(20, 60, 6),
+                    paper_reference: true,
+                    dial_pairs: 6,
+                },
+            }),
+            "quick" => Ok(CodesignConfig {
+                preset: name.into(),
+                evaluator: crate::config::Preset::Default,
+                objective: Objective::Rotation,
+                delta: 0.1,
+                threads,
+                parallel_designs: threads,
+                seed: 0,
+                friction_objects: vec!["set10:0".into(), "set10:1".into()],
+                reward: TaskConfig::default(),
+                stage1: stage(
+                    [
+                        "joint_damping",
+                        "kp",
+                        "tip_friction",
+                        "tip_solref_timeconst",
+                        "mass_scale",
+                        "tip_length_scale",
+                    ]
+                    .map(String::from)
+                    .to_vec(),
+                    (5, 2),
+                    vec!["set10:0".into(), "set10:1".into()],
+                    vec![0],
+                    100,
+                    mppi(10, 20, 4),
+                ),
+                stage2: stage(
+                    vec![],
+                    (12, 4),
+                    vec!["set10:0".into(), "set10:2".into()],
+                    vec![0],
+                    100,
+                    mppi(10, 20, 4),
+                ),
+                confirm: ConfirmConfig {
+                    objects: vec!["set10:3".into(), "set10:4".into()],
+                    seeds: vec![500],
+                    top: 2,
+                },
+                grid: GridConfig { points: 4 },
+                stage3: FinalConfig {
+                    objects: vec![
+                        "heldout10:0".into(),
+                        "heldout10:1".into(),
+                        "heldout10:2".into(),
+                    ],
+                    seeds: vec![1000],
+                    steps: 100,
+                    dial: DialConfig {
+                        samples: 128,
+                        ..DialConfig::default()
+                    },
+                    mppi: mppi(10, 20, 4),
+                    paper_reference: true,
+                    dial_pairs: 2,
+                },
+            }),
+            other => Err(ConfigError(format!(
+                "preset '{other}': choose quick, study or paper"
+            ))),
+        }
+    }
+
+    /// The preset with a user's TOML file merged over it (tables merge key by key; unknown keys are errors).
+    /// `evaluator = "paper"` brings the paper's reward with the reference hand; `[reward]` keys still override.
+    pub fn load(preset: &str, file: Option<&Path>) -> Result<CodesignConfig, ConfigError> {
+        let Some(path) = file else {
+            return CodesignConfig::preset(preset);
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
+        CodesignConfig::from_toml_over(preset, &text, &path.display().to_string())
+    }
+
+    /// The preset with TOML `text` merged over it; `source` names the text in errors (a file's path).
+    pub fn from_toml_over(
+        preset: &str,
+        text: &str,
+        source: &str,
+    ) -> Result<CodesignConfig, ConfigError> {
+        let mut base = CodesignConfig::preset(preset)?;
+        let path = std::path::Path::new(source);
+        let user: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            ConfigError(format!(
+                "{}: not valid TOML: {}",
+                path.display(),
+                e.message().lines().next().unwrap_or("")
+            ))
+        })?;
+        if let Some(v) = user.get("evaluator") {
+            let evaluator: crate::config::Preset =
+                v.clone().try_into().map_err(|e: toml::de::Error| {
+                    ConfigError(format!(
+                        "{}: 'evaluator': {}",
+                        path.display(),
+                        e.message().trim()
+                    ))
+                })?;
+            base.evaluator = evaluator;
+            base.reward = evaluator.settings().reward;
+        }
+        let mut merged = toml::Table::try_from(&base).map_err(|e| ConfigError(e.to_string()))?;
+        merge(&mut merged, user);
+        // serde_path_to_error names the key a wrong type or value sits at (`stage1.samples: invalid value …`).
+        let cfg: CodesignConfig = serde_path_to_error::deserialize(toml::Value::Table(merged))
+            .map_err(|e: serde_path_to_error::Error<toml::de::Error>| {
+                let at = e.path().to_string();
+                let problem = e.into_inner().message().trim().to_string();
+                ConfigError(if at.is_empty() || at == "." {
+                    format!("{}: {problem}", path.display())
+                } else {
+                    format!("{}: '{at}': {problem}", path.display())
+                })
+            })?;
+        cfg.check()
+            .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
+        Ok(cfg)
+    }
+
+    /// Checks names and counts, and that stage 3's pairs are held out: its objects and seeds are disjoint from
+    /// every search's and confirmation's, and the confirmation seeds from the search seeds.
+    pub fn check(&self) -> Result<(), String> {
+        for p in &self.stage1.params {
+            Param::parse(p).map_err(|e| e.to_string())?;
+        }
+        for o in self
+            .stage1
+            .objects
+            .iter()
+            .chain(&self.stage2.objects)
+            .chain(&self.stage3.objects)
+            .chain(&self.friction_objects)
+            .chain(&self.confirm.objects)
+        {
+            ObjectSpec::named(o).map_err(|e| e.to_string())?;
+        }
+        let count = |key: &str, v: usize, lo: usize, hi: usize| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("'{key}' = {v} is out of range [{lo}, {hi}]"))
+            }
+        };
+        let nonempty = |key: &str, n: usize| {
+            if n == 0 {
+                Err(format!("'{key}' is empty"))
+            } else {
+                Ok(())
+            }
+        };
+        for (name, s) in [("stage1", &self.stage1), ("stage2", &self.stage2)] {
+            count(&format!("{name}.samples"), s.samples, 1, 100_000)?;
+            count(
+                &format!("{name}.random_starts"),
+                s.random_starts,
+                1,
+                100_000,
+            )?;
+            count(&format!("{name}.steps"), s.steps, 1, 1_000_000)?;
+            nonempty(&format!("{name}.objects"), s.objects.len())?;
+            nonempty(&format!("{name}.seeds"), s.seeds.len())?;
+            crate::config::check_mppi(&s.mppi, &format!("{name}.mppi"))
+                .map_err(|e| e.to_string())?;
+        }
+        nonempty("friction_objects", self.friction_objects.len())?;
+        nonempty("stage3.objects", self.stage3.objects.len())?;
+        nonempty("stage3.seeds", self.stage3.seeds.len())?;
+        count("stage3.steps", self.stage3.steps, 1, 1_000_000)?;
+        count("grid.points", self.grid.points, 0, 100)?;
+        count("threads", self.threads, 1, 256)?;
+        count("parallel_designs", self.parallel_designs, 1, 256)?;
+        crate::config::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
+        crate::config::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
+        crate::config::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
+        nonempty("confirm.objects", self.confirm.objects.len())?;
+        nonempty("confirm.seeds", self.confirm.seeds.len())?;
+        count("confirm.top", self.confirm.top, 1, 1000)?;
+        let search_seeds: Vec<u64> = self
+            .stage1
+            .seeds
+            .iter()
+            .chain(&self.stage2.seeds)
+            .copied()
+            .collect();
+        if let Some(s) = self.confirm.seeds.iter().find(|s| search_seeds.contains(s)) {
+            return Err(format!(
+                "confirm.seeds: seed {s} is also a search seed; confirmation pairs must be fresh"
+            ));
+        }
+        if let Some(s) = self
+            .stage3
+            .seeds
+            .iter()
+            .find(|s| search_seeds.contains(s) || self.confirm.seeds.contains(s))
+        {
+            return Err(format!(
+                "stage3.seeds: seed {s} is also a search or confirmation seed; held-out pairs must be disjoint"
+            ));
+        }
+        let seen: Vec<&String> = self
+            .stage1
+            .objects
+            .iter()
+            .chain(&self.stage2.objects)
+            .chain(&self.friction_objects)
+            .chain(&self.confirm.objects)
+            .collect();
+        if let Some(o) = self.stage3.objects.iter().find(|o| seen.contains(o)) {
+            return Err(format!(
+                "stage3.objects: '{o}' is also a search or confirmation object; held-out objects must be disjoint"
+            ));
+        }
+        if !(0.0..=10.0).contains(&self.delta) {
+            return Err(format!("'delta' = {} is out of range [0, 10]", self.delta));
+        }
+        Ok(())
+    }
+
+    /// The config as TOML (what `config.toml` holds).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The config the run store pins: everything that decides the results, i.e. the config without `threads`
+    /// and `parallel_designs` (results are the same whatever the thread count, SPEC §10), so that a run
+    /// resumes on a machine with another number of cores.
+    pub fn pinned_toml(&self) -> String {
+        let mut t = toml::Table::try_from(self).unwrap_or_default();
+        t.remove("threads");
+        t.remove("parallel_designs");
+        toml::to_string_pretty(&t).unwrap_or_default()
+    }
+}
+
+fn merge(base: &mut toml::Table, user: toml::Table) {
+    for (k, v) in user {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(u)) => merge(b, u),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// What dexco's searches maximise. Default: the rotation score, every preset's objective (what
+/// [`RunView`](crate::run::RunView) takes a config without the key to mean).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// The episode return (the reward's sum): dominated by the contact and fingertip-distance terms, so long
+    /// fingertips earn it without turning the object more (SPEC §14).
+    Return,
+    /// The rotation score: signed rotation about z (rad); a dropped episode counts its rotation only when it
+    /// is negative (so dropping never pays, and turning the wrong way before a drop still costs).
+    #[default]
+    Rotation,
+}
+
+impl Objective {
+    /// The name stored with every evaluation.
+    pub fn name(self) -> &'static str {
+        match self {
+            Objective::Return => "return",
+            Objective::Rotation => "rotation",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::Store;
+
+    fn load(text: &str) -> Result<CodesignConfig, ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, text).unwrap();
+        CodesignConfig::load("quick", Some(&path))
+    }
+
+    #[test]
+    fn the_paper_evaluator_brings_the_papers_reward() {
+        let cfg = load("evaluator = \"paper\"\n").unwrap();
+        assert_eq!(cfg.reward, TaskConfig::paper());
+        // [reward] keys still override it.
+        let cfg = load("evaluator = \"paper\"\n[reward]\nw_goal = 5.0\n").unwrap();
+        assert_eq!((cfg.reward.w_goal, cfg.reward.w_ang), (5.0, 100.0));
+        assert_eq!(load("").unwrap().reward, TaskConfig::default());
+    }
+
+    #[test]
+    fn the_pinned_config_does_not_depend_on_the_core_count() {
+        let a = load("threads = 1\nparallel_designs = 1\n").unwrap();
+        let b = load("threads = 2\nparallel_designs = 2\n").unwrap();
+        assert_ne!(a.to_toml(), b.to_toml());
+        assert_eq!(a.pinned_toml(), b.pinned_toml());
+        // What the store pins reads back as a config (the report reads it), threads defaulting to the cores.
+        let back: CodesignConfig = toml::from_str(&a.pinned_toml()).unwrap();
+        assert_eq!(back.stage2, a.stage2);
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store.pin_config(&a.pinned_toml()).unwrap();
+        store.pin_config(&b.pinned_toml()).unwrap();
+        assert!(
+            store
+                .pin_config(&load("delta = 0.2\n").unwrap().pinned_toml())
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn held_out_and_confirmation_pairs_must_be_disjoint_from_the_search() {
+        let e = load("[stage3]\nseeds = [0]\n").unwrap_err().to_string();
+        assert!(e.contains("stage3.seeds") && e.contains("disjoint"), "{e}");
+        let e = load("[stage3]\nobjects = [\"set10:0\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stage3.objects"), "{e}");
+        let e = load("[confirm]\nseeds = [0]\n").unwrap_err().to_string();
+        assert!(e.contains("confirm.seeds"), "{e}");
+        for preset in ["quick", "study", "paper"] {
+            CodesignConfig::preset(preset).unwrap().check().unwrap();
+        }
+    }
+}

@@ -1,0 +1,235 @@
+//! What a run's stored evaluations add up to: each stage-1 parameter's result, how stage 2's best design was
+//! chosen, and stage 3's paired tests. The pipeline computes them to decide and the report to show; both read
+//! them from the store through the functions here, so the rule (say, when a parameter is active) is written
+//! once.
+
+use super::config::Objective;
+use super::{design_from_row, is_friction};
+use crate::design::Param;
+use crate::search;
+use crate::store::{Evaluation, Store, StoreError};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One stage-1 parameter's result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ParamResult {
+    pub param: String,
+    /// The baseline's score on the search pairs.
+    pub baseline_score: f64,
+    /// The posterior mean at the chosen value (the search's recommendation), on the search pairs.
+    pub best_score: Option<f64>,
+    /// The chosen value: the evaluated value with the best posterior mean.
+    pub best_value: Option<f64>,
+    /// The chosen value against the baseline on fresh confirmation pairs (objective, chosen − baseline).
+    pub confirmed: Option<crate::stats::PairedDifference>,
+    /// The baseline's mean on the confirmation pairs.
+    pub confirmed_baseline: Option<f64>,
+    /// Confirmed mean improvement / |baseline's confirmed mean|.
+    pub improvement: Option<f64>,
+    /// Improvement ≥ δ and the 95 % interval of the confirmed difference above zero.
+    pub active: bool,
+}
+
+/// The optimiser's data: coordinates, scores (failed designs at the penalty) and standard errors (NaN where
+/// unknown).
+pub fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+    let ok: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
+    let pen = search::penalty(&ok);
+    (
+        rows.iter().map(|r| r.x.clone()).collect(),
+        rows.iter().map(|r| r.score.unwrap_or(pen)).collect(),
+        rows.iter()
+            .map(|r| r.score.and(r.score_se).unwrap_or(f64::NAN))
+            .collect(),
+    )
+}
+
+/// The rows of a search ranked by the GP's posterior mean (best first), with that mean: what the search
+/// recommends under noise.
+pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
+    if rows.is_empty() {
+        return vec![];
+    }
+    let (xs, scores, ses) = training_data(rows);
+    let means = if rows.len() >= 2 {
+        search::posterior_means(&xs, &scores, &ses)
+    } else {
+        scores.clone()
+    };
+    let mut order: Vec<usize> = (0..rows.len())
+        .filter(|&i| rows[i].score.is_some())
+        .collect();
+    order.sort_by(|&a, &b| means[b].total_cmp(&means[a]));
+    order.into_iter().map(|i| (i, means[i])).collect()
+}
+
+/// A stage-2 design re-evaluated on the confirmation pairs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Its step in the stage-2 search.
+    pub search_step: i64,
+    /// Its parameters that differ from the baseline.
+    pub design: BTreeMap<String, f64>,
+    /// The GP's posterior mean at it (search pairs).
+    pub posterior_mean: f64,
+    /// Its own mean on the search pairs.
+    pub search_score: Option<f64>,
+    /// Mean and standard error on the fresh confirmation pairs.
+    pub confirmed_mean: Option<f64>,
+    pub confirmed_se: Option<f64>,
+}
+
+/// How the best design was chosen (stored as meta `choice`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Choice {
+    pub candidates: Vec<Candidate>,
+    /// The index of the chosen candidate (the best confirmed mean); none if no candidate ran.
+    pub chosen: Option<usize>,
+    pub baseline_confirmed_mean: Option<f64>,
+    pub baseline_confirmed_se: Option<f64>,
+    /// The chosen design's parameters that differ from the baseline.
+    pub best: BTreeMap<String, f64>,
+}
+
+/// The per-pair values of `key` (`"rotation"` or `"return"`) of the rows of a search, keyed by (object, seed).
+fn pair_map(rows: &[Evaluation], key: &str) -> BTreeMap<(String, u64), f64> {
+    let mut out = BTreeMap::new();
+    for r in rows {
+        let Some(serde_json::Value::Array(pairs)) = &r.pair_values else {
+            continue;
+        };
+        for p in pairs {
+            if let (Some(o), Some(s), Some(v)) =
+                (p["object"].as_str(), p["seed"].as_u64(), p[key].as_f64())
+            {
+                out.insert((o.to_string(), s), v);
+            }
+        }
+    }
+    out
+}
+
+/// The paired difference a − b in `key` over the (object, seed) pairs both have.
+pub fn paired(
+    a: &[Evaluation],
+    b: &[Evaluation],
+    key: &str,
+    seed: u64,
+) -> crate::stats::PairedDifference {
+    let (ma, mb) = (pair_map(a, key), pair_map(b, key));
+    let (mut xa, mut xb) = (Vec::new(), Vec::new());
+    for (k, v) in &ma {
+        if let Some(w) = mb.get(k) {
+            xa.push(*v);
+            xb.push(*w);
+        }
+    }
+    crate::stats::paired_difference(&xa, &xb, seed)
+}
+
+/// Each stage-1 parameter against its baseline: the search's pick, and its confirmation on fresh pairs.
+///
+/// A parameter is active when its confirmed mean improvement is at least `delta`·|baseline's confirmed mean|
+/// and the 95 % interval of the paired difference (in `objective`) excludes zero.
+pub fn stage1_results(
+    store: &Store,
+    params: &[String],
+    delta: f64,
+    objective: Objective,
+) -> Result<Vec<ParamResult>, StoreError> {
+    let score = |name: &str| -> Result<f64, StoreError> {
+        Ok(store
+            .get(name, 0)?
+            .and_then(|r| r.score)
+            .unwrap_or(f64::NAN))
+    };
+    let (base, base_f) = (
+        score("stage1/baseline")?,
+        score("stage1/baseline-friction")?,
+    );
+    let (cbase, cbase_f) = (
+        store.search("confirm1/baseline")?,
+        store.search("confirm1/baseline-friction")?,
+    );
+    let key = objective.name();
+    let mut out = Vec::new();
+    for name in params {
+        let Ok(p) = Param::parse(name) else { continue };
+        let rows = store.search(&format!("stage1/{name}"))?;
+        let b = if is_friction(p) { base_f } else { base };
+        let pick = ranked_by_posterior(&rows).first().copied();
+        let confirm = store.search(&format!("confirm1/{name}"))?;
+        let cb = if is_friction(p) { &cbase_f } else { &cbase };
+        let ok = |v: &[Evaluation]| v.iter().all(|r| r.score.is_some()) && !v.is_empty();
+        let (confirmed, confirmed_baseline) = if ok(&confirm) && ok(cb) {
+            (Some(paired(&confirm, cb, key, fxhash(name))), cb[0].score)
+        } else {
+            (None, None)
+        };
+        let improvement = match (&confirmed, confirmed_baseline) {
+            (Some(d), Some(b)) => Some(d.mean / b.abs().max(1e-9)),
+            _ => None,
+        };
+        out.push(ParamResult {
+            param: name.clone(),
+            baseline_score: b,
+            best_score: pick.map(|(_, m)| m),
+            best_value: pick.map(|(i, _)| design_from_row(&rows[i]).get(p)),
+            active: improvement.is_some_and(|i| i >= delta)
+                && confirmed.as_ref().is_some_and(|d| d.ci_lo > 0.0),
+            confirmed,
+            confirmed_baseline,
+            improvement,
+        });
+    }
+    Ok(out)
+}
+
+/// One stage-3 test: a hand against the baseline under one controller, in one metric, over the held-out pairs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Stage3Test {
+    /// `mppi` or `dial`.
+    pub controller: String,
+    /// `best − baseline` or `paper − baseline`.
+    pub comparison: String,
+    /// `rotation` (rad) or `return`.
+    pub metric: String,
+    pub diff: crate::stats::PairedDifference,
+}
+
+/// The stage-3 tests of a run: per controller, best − baseline (and paper − baseline when the reference ran),
+/// in rotation and in return, paired over the held-out (object, seed) pairs.
+pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
+    let mut out = Vec::new();
+    for ctrl in ["mppi", "dial"] {
+        let base = store.search(&format!("stage3/baseline/{ctrl}"))?;
+        for hand in ["best", "paper"] {
+            let rows = store.search(&format!("stage3/{hand}/{ctrl}"))?;
+            if rows.is_empty() || base.is_empty() {
+                continue;
+            }
+            for metric in ["rotation", "return"] {
+                out.push(Stage3Test {
+                    controller: ctrl.into(),
+                    comparison: format!("{hand} − baseline"),
+                    metric: metric.into(),
+                    diff: paired(
+                        &rows,
+                        &base,
+                        metric,
+                        fxhash(&format!("{ctrl}{hand}{metric}")),
+                    ),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// FNV-1a of a name: a seed that names give the same on every build and platform.
+pub fn fxhash(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
+}
