@@ -164,19 +164,6 @@ impl std::fmt::Display for EvalStatus {
     }
 }
 
-/// Comparing with the stored text (`row.status == "ok"`) keeps readers of the store short.
-impl PartialEq<&str> for EvalStatus {
-    fn eq(&self, other: &&str) -> bool {
-        self.as_str() == *other
-    }
-}
-
-impl PartialEq<str> for EvalStatus {
-    fn eq(&self, other: &str) -> bool {
-        self.as_str() == other
-    }
-}
-
 /// One evaluation as stored. `Default` is an empty row: a pending one sets what identifies it and leaves the
 /// outcome fields `None`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -1245,7 +1232,8 @@ mod tests {
     fn statuses_round_trip_through_their_text() {
         for s in EvalStatus::ALL {
             assert_eq!(EvalStatus::parse(s.as_str()), Some(s));
-            assert!(s == s.as_str());
+            // The JSON of a row (serde) and the status column hold the same text.
+            assert_eq!(serde_json::to_value(s).unwrap(), s.as_str());
         }
         assert_eq!(EvalStatus::parse("done"), None);
         assert_eq!(

@@ -6,7 +6,7 @@ use super::{Paired, R, e, mean_ci, ramp};
 use crate::design::{Finger, Param};
 use crate::run::{self, ParamResult};
 use crate::scene::{ObjectSpec, Shape};
-use crate::store::{Evaluation, Store};
+use crate::store::{EvalStatus, Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -182,7 +182,7 @@ pub fn damping_friction<DB: DrawingBackend>(
 ) -> R {
     let cells: Vec<GridCell> = rows
         .iter()
-        .filter(|r| r.status != "pending")
+        .filter(|r| r.status != EvalStatus::Pending)
         .map(|r| {
             let d = run::design_from_row(r);
             GridCell {
@@ -274,7 +274,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
         "stage1/tip_solref_timeconst",
     ] {
         for r in store.search(search).map_err(e)? {
-            if r.status == "pending" || (search == "stage2" && r.search != "stage2") {
+            if r.status == EvalStatus::Pending || (search == "stage2" && r.search != "stage2") {
                 continue;
             }
             if search == "stage2" {
@@ -653,7 +653,7 @@ pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 pub fn friction_series(store: &Store) -> Result<Vec<FrictionSeries>, String> {
     let rows = store.search("stage1/tip_friction").map_err(e)?;
     let mut out: Vec<FrictionSeries> = Vec::new();
-    for r in rows.iter().filter(|r| r.status == "ok") {
+    for r in rows.iter().filter(|r| r.status == EvalStatus::Ok) {
         let mu = run::design_from_row(r).tip_friction;
         for ep in r
             .episodes

@@ -4,7 +4,7 @@
 
 use crate::design::{Design, Param};
 use crate::run::{self, RunView};
-use crate::store::Store;
+use crate::store::{EvalStatus, Store};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -78,7 +78,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         preset = esc(&cfg.preset)
     );
     let all = store.all().map_err(|e| e.to_string())?;
-    let count = |s: &str| all.iter().filter(|r| r.status == s).count();
+    let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();
     for (file, what) in [
         ("../best_design.toml", "best_design.toml"),
@@ -97,9 +97,9 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         "<p>{} evaluations ({} ok, {} failed, {} diverged), {:.0} s of evaluation time in all. \
          The best hand and the text summary: {}.</p>",
         all.len(),
-        count("ok"),
-        count("failed"),
-        count("diverged"),
+        count(EvalStatus::Ok),
+        count(EvalStatus::Failed),
+        count(EvalStatus::Diverged),
         all.iter().filter_map(|r| r.wall_s).sum::<f64>(),
         if links.is_empty() {
             "not written".to_string()

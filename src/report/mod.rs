@@ -6,7 +6,7 @@ pub mod media;
 
 use crate::design::{Design, Param};
 use crate::run::{self, CodesignConfig, ParamResult};
-use crate::store::{Evaluation, Store};
+use crate::store::{EvalStatus, Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -116,7 +116,7 @@ fn stage1_panels<DB: DrawingBackend>(
             .collect();
         let failed: Vec<f64> = evals
             .iter()
-            .filter(|ev| ev.score.is_none() && ev.status != "pending")
+            .filter(|ev| ev.score.is_none() && ev.status != EvalStatus::Pending)
             .map(|ev| run::design_from_row(ev).get(p))
             .collect();
         let threshold = r.baseline_score + delta * r.baseline_score.abs();
@@ -443,9 +443,13 @@ fn summary(
         s,
         "{} evaluations ({} ok, {} failed, {} diverged), {:.0} s of evaluation time in all.\n",
         all.len(),
-        all.iter().filter(|r| r.status == "ok").count(),
-        all.iter().filter(|r| r.status == "failed").count(),
-        all.iter().filter(|r| r.status == "diverged").count(),
+        all.iter().filter(|r| r.status == EvalStatus::Ok).count(),
+        all.iter()
+            .filter(|r| r.status == EvalStatus::Failed)
+            .count(),
+        all.iter()
+            .filter(|r| r.status == EvalStatus::Diverged)
+            .count(),
         all.iter().filter_map(|r| r.wall_s).sum::<f64>()
     );
     s.push_str(&stage1_summary(cfg, results));
