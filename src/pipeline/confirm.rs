@@ -26,20 +26,40 @@ pub(super) fn stage1_pick(
     } else {
         &cfg.confirm.objects
     };
-    run_fixed(
-        ctx.store,
+    on_fresh_pairs(
+        ctx,
         &format!("confirm1/{}", p.name()),
-        5,
         0,
         &chosen,
-        &ctx.base,
         objects,
-        &cfg.confirm.seeds,
-        ControllerKind::Mppi,
         settings,
-        cfg.objective,
     )
     .map(|_| ())
+}
+
+/// Evaluates `design` as step `step` of confirmation search `name`, with MPPI, on `objects` × the
+/// confirmation seeds.
+fn on_fresh_pairs(
+    ctx: &Ctx,
+    name: &str,
+    step: i64,
+    design: &Design,
+    objects: &[String],
+    settings: &Settings,
+) -> Result<Evaluation, PipelineError> {
+    run_fixed(
+        ctx.store,
+        name,
+        5,
+        step,
+        design,
+        &ctx.base,
+        objects,
+        &ctx.cfg.confirm.seeds,
+        ControllerKind::Mppi,
+        settings,
+        ctx.cfg.objective,
+    )
 }
 
 /// The baseline on both sets of stage-1 confirmation pairs (with all rollout threads).
@@ -49,19 +69,7 @@ pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), Pip
         ("confirm1/baseline", &cfg.confirm.objects),
         ("confirm1/baseline-friction", &cfg.friction_objects),
     ] {
-        run_fixed(
-            ctx.store,
-            name,
-            5,
-            0,
-            &ctx.base,
-            &ctx.base,
-            objects,
-            &cfg.confirm.seeds,
-            ControllerKind::Mppi,
-            settings,
-            cfg.objective,
-        )?;
+        on_fresh_pairs(ctx, name, 0, &ctx.base, objects, settings)?;
     }
     Ok(())
 }
@@ -76,19 +84,7 @@ pub(super) fn choose(
 ) -> Result<(Choice, Design), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
     let fixed = |name: &str, step: i64, design: &Design| {
-        run_fixed(
-            store,
-            name,
-            5,
-            step,
-            design,
-            base,
-            &cfg.confirm.objects,
-            &cfg.confirm.seeds,
-            ControllerKind::Mppi,
-            settings,
-            cfg.objective,
-        )
+        on_fresh_pairs(ctx, name, step, design, &cfg.confirm.objects, settings)
     };
     let ranked = ranked_by_posterior(rows2);
     let mut candidates = Vec::new();
