@@ -1,43 +1,28 @@
 //! The co-design pipeline: a small real run, killed with SIGKILL and resumed; the report; bad configs.
 
+#[path = "common/tiny.rs"]
+mod tiny;
+
 use rusqlite::Connection;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
+use tiny::{Tiny, dexco};
 
-const TINY: &str = r#"
-threads = 2
-parallel_designs = 2
-friction_objects = ["set10:0"]
-[stage1]
-params = ["kp", "tip_friction", "joint_damping"]
-samples = 3
-random_starts = 2
-steps = 30
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[stage2]
-samples = 3
-random_starts = 2
-steps = 30
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[grid]
-points = 2
-[stage3]
-objects = ["heldout10:0"]
-seeds = [1000]
-steps = 5
-dial = { samples = 8, iterations_init = 2 }
-mppi = { samples = 6, horizon = 8, knots = 3 }
-"#;
+/// Three stage-1 parameters, two evaluations at once: long enough to be killed mid-way.
+const TINY: Tiny = Tiny {
+    threads: 2,
+    parallel_designs: 2,
+    friction_objects: &["set10:0"],
+    params: &["kp", "tip_friction", "joint_damping"],
+    steps: 30,
+    stage3_steps: 5,
+};
 
 /// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
 /// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
 /// quick preset's top 2) + 4 grid + 3 hands × 2 controllers × 1 held-out pair.
 const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 4 + 6;
-
-fn dexco() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dexco"))
-}
 
 type Row = (
     i64,
@@ -98,7 +83,7 @@ fn run_to_end(config: &Path, out: &Path) {
 fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("tiny.toml");
-    std::fs::write(&config, TINY).unwrap();
+    std::fs::write(&config, TINY.toml()).unwrap();
     let killed = tmp.path().join("killed");
     let mut child = dexco()
         .args(["codesign", "--config"])

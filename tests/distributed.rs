@@ -4,6 +4,8 @@
 
 #[path = "common/postgres.rs"]
 mod postgres;
+#[path = "common/tiny.rs"]
+mod tiny;
 
 use dexco::config::{ControllerKind, Settings};
 use dexco::store::{EvalStatus, Evaluation, Store};
@@ -11,10 +13,7 @@ use postgres::PgServer;
 use std::collections::HashSet;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn dexco() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dexco"))
-}
+use tiny::{Tiny, dexco};
 
 fn connect(url: &str, study: &str) -> Store {
     Store::connect(url, study, Duration::from_secs(60)).unwrap()
@@ -282,30 +281,14 @@ fn workers_ride_out_a_server_crash_and_restart() {
     );
 }
 
-const TINY: &str = r#"
-threads = 1
-parallel_designs = 2
-friction_objects = ["set10:0"]
-[stage1]
-params = ["kp", "tip_friction"]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[stage2]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[grid]
-points = 2
-[stage3]
-objects = ["heldout10:0"]
-seeds = [1000]
-steps = 5
-dial = { samples = 8, iterations_init = 2 }
-mppi = { samples = 6, horizon = 8, knots = 3 }
-"#;
+const TINY: Tiny = Tiny {
+    threads: 1,
+    parallel_designs: 2,
+    friction_objects: &["set10:0"],
+    params: &["kp", "tip_friction"],
+    steps: 20,
+    stage3_steps: 5,
+};
 
 /// (search, step, status, score, design) of every row, in (search, step) order: what a run computed.
 fn results(store: &Store) -> Vec<(String, i64, String, Option<f64>, String)> {
@@ -333,7 +316,7 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     let url = pg.url();
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("tiny.toml");
-    std::fs::write(&config, TINY).unwrap();
+    std::fs::write(&config, TINY.toml()).unwrap();
     let coordinator = || {
         dexco()
             .args(["codesign", "--config"])

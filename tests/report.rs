@@ -2,37 +2,21 @@
 //! `.ci/run` installs): no console message (script errors, pictures that do not load), a screenshot that is not
 //! blank, every linked file present; and the same check catching a script error and a missing figure.
 
+#[path = "common/tiny.rs"]
+mod tiny;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tiny::{Tiny, dexco};
 
-const TINY: &str = r#"
-threads = 2
-parallel_designs = 2
-friction_objects = ["set10:0", "set10:1"]
-[stage1]
-params = ["tip_friction", "tip_length_scale"]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[stage2]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[grid]
-points = 2
-[stage3]
-objects = ["heldout10:0"]
-seeds = [1000]
-steps = 10
-dial = { samples = 8, iterations_init = 2 }
-mppi = { samples = 6, horizon = 8, knots = 3 }
-"#;
-
-fn dexco() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dexco"))
-}
+const TINY: Tiny = Tiny {
+    threads: 2,
+    parallel_designs: 2,
+    friction_objects: &["set10:0", "set10:1"],
+    params: &["tip_friction", "tip_length_scale"],
+    steps: 20,
+    stage3_steps: 10,
+};
 
 /// Every `src="…"` and `href="…"` of a page that names a local file.
 fn linked_files(html: &str) -> Vec<String> {
@@ -130,7 +114,7 @@ fn missing_links(page: &Path) -> Vec<String> {
 fn tiny_run() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
-    std::fs::write(&config, TINY).unwrap();
+    std::fs::write(&config, TINY.toml()).unwrap();
     let run = dir.path().join("run");
     let out = dexco()
         .args(["codesign", "--config"])

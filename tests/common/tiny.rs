@@ -1,0 +1,52 @@
+//! A tiny co-design run for the tests that run `dexco codesign` end to end: every stage, a few seconds of
+//! work. The tests differ only in the knobs of [`Tiny`]; what the stages share (three samples per search, a
+//! 2 × 2 grid, one held-out pair, small MPPI and DIAL-MPC) is written once here.
+#![allow(dead_code)]
+
+use std::process::Command;
+
+/// The knobs the tests set of a tiny codesign config.
+pub struct Tiny<'a> {
+    pub threads: usize,
+    pub parallel_designs: usize,
+    pub friction_objects: &'a [&'a str],
+    /// Stage 1's parameters.
+    pub params: &'a [&'a str],
+    /// Episode length of the searches (control steps).
+    pub steps: usize,
+    /// Episode length of stage 3.
+    pub stage3_steps: usize,
+}
+
+/// A TOML list of strings.
+fn list(items: &[&str]) -> String {
+    let quoted: Vec<String> = items.iter().map(|s| format!("\"{s}\"")).collect();
+    format!("[{}]", quoted.join(", "))
+}
+
+impl Tiny<'_> {
+    /// The config file's text (merged over the quick preset by `dexco codesign --config`).
+    pub fn toml(&self) -> String {
+        let mppi = "mppi = { samples = 6, horizon = 8, knots = 3 }";
+        let search = format!(
+            "samples = 3\nrandom_starts = 2\nsteps = {}\n{mppi}",
+            self.steps
+        );
+        format!(
+            "threads = {}\nparallel_designs = {}\nfriction_objects = {}\n\
+             [stage1]\nparams = {}\n{search}\n[stage2]\n{search}\n[grid]\npoints = 2\n\
+             [stage3]\nobjects = [\"heldout10:0\"]\nseeds = [1000]\nsteps = {}\n\
+             dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n",
+            self.threads,
+            self.parallel_designs,
+            list(self.friction_objects),
+            list(self.params),
+            self.stage3_steps,
+        )
+    }
+}
+
+/// The `dexco` binary built with the tests.
+pub fn dexco() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dexco"))
+}
