@@ -180,7 +180,7 @@ pub enum Command {
         out: PathBuf,
     },
     /// Co-design the hand: stage 1 (each parameter alone), stage 2 (the active ones jointly), the damping ×
-    /// friction grid, stage 3 (DIAL-MPC and MPPI on the best hand and the baseline, held-out objects and seeds),
+    /// friction grid, each finger's length alone, stage 3 (DIAL-MPC and MPPI on the best hand and the baseline, held-out objects and seeds),
     /// then the report. Every evaluation is stored in DIR/runs.sqlite; the same command again resumes.
     Codesign {
         /// A TOML file merged over the preset (see the README for the keys).

@@ -100,6 +100,14 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
             "'grid.points' = 1000",
         ),
         (
+            cfg("c12f.toml", "[fingertips]\nvalues = [0.6, 3.0]\n"),
+            "'fingertips.values': 3 is out of range [0.5, 2.5]",
+        ),
+        (
+            cfg("c12g.toml", "[fingertips]\nvalues = [nan]\n"),
+            "'fingertips.values': NaN is out of range",
+        ),
+        (
             cfg("c13.toml", "[stage3.dial]\nsigma = 0.0\n"),
             "stage3.dial.sigma",
         ),

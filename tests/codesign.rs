@@ -17,6 +17,7 @@ const TINY: Tiny = Tiny {
     params: &["kp", "tip_friction", "joint_damping"],
     steps: 30,
     stage3_steps: 5,
+    fingertips: &[],
 };
 
 /// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation

@@ -288,6 +288,7 @@ const TINY: Tiny = Tiny {
     params: &["kp", "tip_friction"],
     steps: 20,
     stage3_steps: 5,
+    fingertips: &[],
 };
 
 /// (search, step, status, score, design) of every row, in (search, step) order: what a run computed.

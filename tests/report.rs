@@ -16,6 +16,7 @@ const TINY: Tiny = Tiny {
     params: &["tip_friction", "tip_length_scale"],
     steps: 20,
     stage3_steps: 10,
+    fingertips: &[0.7, 1.8],
 };
 
 /// Every `src="…"` and `href="…"` of a page that names a local file.
@@ -173,6 +174,43 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         assert!(html.contains(part), "index.html lacks {part}");
     }
     assert_eq!(missing_links(&page), Vec::<String>::new());
+    // Fig. 4's sweep: each finger alone at each value, the other fingers at the baseline, on stage 1's pairs.
+    let db = rusqlite::Connection::open(run.join("runs.sqlite")).unwrap();
+    let pairs_of = |search: &str| -> String {
+        db.query_row(
+            "SELECT objects || seeds FROM evaluations WHERE search = ?1 ORDER BY step LIMIT 1",
+            [search],
+            |r| r.get(0),
+        )
+        .unwrap()
+    };
+    let baseline_pairs = pairs_of("stage1/baseline");
+    for finger in ["ff", "mf", "rf", "th"] {
+        let search = format!("fingertips/tip_length_scale.{finger}");
+        let mut stmt = db
+            .prepare("SELECT step, status, design FROM evaluations WHERE search = ?1 ORDER BY step")
+            .unwrap();
+        let rows: Vec<(i64, String, String)> = stmt
+            .query_map([&search], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        assert_eq!(rows.len(), 2, "{search}: {rows:?}");
+        for ((step, status, design), want) in rows.iter().zip([0.7, 1.8]) {
+            assert_eq!(status, "ok", "{search}#{step}");
+            let d: serde_json::Value = serde_json::from_str(design).unwrap();
+            for other in ["ff", "mf", "rf", "th"] {
+                let v = d[format!("tip_length_scale.{other}")].as_f64().unwrap();
+                let expect = if other == finger { want } else { 1.0 };
+                assert!((v - expect).abs() < 1e-9, "{search}#{step}: {other} = {v}");
+            }
+        }
+        assert_eq!(
+            pairs_of(&search),
+            baseline_pairs,
+            "{search} on stage 1's pairs"
+        );
+    }
     // Importance comes from the stage-2 surrogate, its method named, one row per searched parameter.
     let summary = std::fs::read_to_string(run.join("report").join("summary.md")).unwrap();
     let importance = summary

@@ -5,8 +5,9 @@
 //! baseline on fresh pairs (`confirm.rs`); a parameter is active when that confirmed improvement is at least
 //! δ·|baseline| and its 95 % interval excludes zero. Stage 2 (`stage2.rs`) searches the active parameters
 //! jointly, and its top designs are confirmed the same way to choose the best. A damping × friction grid
-//! (`grid.rs`) gives the paper's Fig. 1. Stage 3 (`stage3.rs`) runs MPPI and DIAL-MPC on the best design and the
-//! baseline, on held-out objects and seeds. Every evaluation goes through the [`Store`] (`search.rs`); running
+//! (`grid.rs`) gives the paper's Fig. 1, a sweep of each finger's length (`fingertips.rs`) its Fig. 4.
+//! Stage 3 (`stage3.rs`) runs MPPI and DIAL-MPC on the best design and the baseline, on held-out objects and
+//! seeds. Every evaluation goes through the [`Store`] (`search.rs`); running
 //! the same command again resumes.
 //!
 //! This module is the orchestration: [`run_with`] calls the stages in order and is the only place that
@@ -16,6 +17,7 @@
 
 mod confirm;
 mod evaluate;
+mod fingertips;
 mod grid;
 mod outputs;
 mod search;
@@ -24,7 +26,8 @@ mod stage2;
 mod stage3;
 
 pub use crate::run::config::{
-    CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, GridConfig, Objective, StageConfig,
+    CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, FingertipsConfig, GridConfig,
+    Objective, StageConfig,
 };
 pub use evaluate::{Outcome, apply_outcome, evaluate_design, rotation_score};
 pub use outputs::{chosen_design, write_outputs};
@@ -219,6 +222,13 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         let bg = bar(grid::evaluations(cfg.grid.points), "grid   ");
         grid::run(&ctx, &|_| bg.inc(1))?;
         bg.finish_and_clear();
+    }
+
+    // Each finger's length alone (paper Fig. 4).
+    if !cfg.fingertips.values.is_empty() {
+        let bf = bar(fingertips::evaluations(&cfg.fingertips.values), "fingers");
+        fingertips::run(&ctx, &|_| bf.inc(1))?;
+        bf.finish_and_clear();
     }
 
     // Stage 3 on the held-out pairs.

@@ -42,6 +42,24 @@ pub struct GridConfig {
     pub points: usize,
 }
 
+/// The per-finger fingertip-length sweep (the paper's Fig. 4): each finger's `tip_length_scale.<finger>` at
+/// each of `values`, everything else at the baseline, on stage 1's pairs and settings.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FingertipsConfig {
+    /// The length scales (0.5–2.5) every finger is evaluated at; empty skips the sweep. The baseline (1) is
+    /// stage 1's baseline row, on the same pairs.
+    #[serde(default)]
+    pub values: Vec<f64>,
+}
+
+impl FingertipsConfig {
+    /// No sweep.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+}
+
 /// Confirmation: fresh (object, seed) pairs, never used by a search, on which each stage-1 pick and the top
 /// stage-2 designs are re-evaluated against the baseline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -115,6 +133,10 @@ pub struct CodesignConfig {
     pub stage2: StageConfig,
     pub confirm: ConfirmConfig,
     pub grid: GridConfig,
+    /// Absent (no sweep) in a config written before the sweep existed; left out of the TOML when empty, so
+    /// that such a run's pinned config still matches and resumes.
+    #[serde(default, skip_serializing_if = "FingertipsConfig::is_empty")]
+    pub fingertips: FingertipsConfig,
     pub stage3: FinalConfig,
 }
 
@@ -201,6 +223,8 @@ impl CodesignConfig {
                     top: 3,
                 },
                 grid: GridConfig { points: 8 },
+                // Stage 1 searches every tip_length_scale.<finger> already (Fig. 4 reads those searches).
+                fingertips: FingertipsConfig::default(),
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
                     seeds: vec![1000, 1001, 1002],
@@ -261,6 +285,7 @@ impl CodesignConfig {
                     top: 3,
                 },
                 grid: GridConfig { points: 0 },
+                fingertips: FingertipsConfig::default(),
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
                     seeds: vec![1000, 1001],
@@ -313,6 +338,10 @@ impl CodesignConfig {
                     top: 2,
                 },
                 grid: GridConfig { points: 4 },
+                // Fig. 4 with the baseline's 1: four lengths per finger, 12 evaluations on stage 1's pairs.
+                fingertips: FingertipsConfig {
+                    values: vec![0.6, 1.6, 2.4],
+                },
                 stage3: FinalConfig {
                     objects: vec![
                         "heldout10:0".into(),
@@ -442,6 +471,13 @@ impl CodesignConfig {
         nonempty("stage3.seeds", self.stage3.seeds.len())?;
         count("stage3.steps", self.stage3.steps, 1, 1_000_000)?;
         count("grid.points", self.grid.points, 0, 100)?;
+        count("fingertips.values", self.fingertips.values.len(), 0, 100)?;
+        let finger = Param::TipLengthScale(crate::design::Finger::Ff);
+        for v in &self.fingertips.values {
+            finger
+                .check(*v)
+                .map_err(|_| format!("'fingertips.values': {v} is out of range [0.5, 2.5]"))?;
+        }
         count("threads", self.threads, 1, 256)?;
         count("parallel_designs", self.parallel_designs, 1, 256)?;
         crate::config::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;

@@ -1,6 +1,7 @@
 //! A tiny co-design run for the tests that run `dexco codesign` end to end: every stage, a few seconds of
 //! work. The tests differ only in the knobs of [`Tiny`]; what the stages share (three samples per search, a
-//! 2 × 2 grid, one held-out pair, small MPPI and DIAL-MPC) is written once here.
+//! 2 × 2 grid, one held-out pair, small MPPI and DIAL-MPC; the fingertip sweep only where a test asks) is written
+//! once here.
 #![allow(dead_code)]
 
 use std::process::Command;
@@ -16,6 +17,9 @@ pub struct Tiny<'a> {
     pub steps: usize,
     /// Episode length of stage 3.
     pub stage3_steps: usize,
+    /// Each finger's length values of the fingertip sweep (empty: none; the quick preset's would add 12
+    /// evaluations to every test).
+    pub fingertips: &'a [f64],
 }
 
 /// A TOML list of strings.
@@ -35,12 +39,14 @@ impl Tiny<'_> {
         format!(
             "threads = {}\nparallel_designs = {}\nfriction_objects = {}\n\
              [stage1]\nparams = {}\n{search}\n[stage2]\n{search}\n[grid]\npoints = 2\n\
+             [fingertips]\nvalues = {:?}\n\
              [stage3]\nobjects = [\"heldout10:0\"]\nseeds = [1000]\nsteps = {}\n\
              dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n",
             self.threads,
             self.parallel_designs,
             list(self.friction_objects),
             list(self.params),
+            self.fingertips,
             self.stage3_steps,
         )
     }
