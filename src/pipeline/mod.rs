@@ -193,7 +193,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     // Stage 2, then the choice of the best among its top designs on fresh pairs.
     let dims = stage2::dims(&results, &active);
     let p2 = Progress::new(cfg.stage2.samples, "stage 2", objective);
-    let rows2 = stage2::search(&ctx, &dims, &|r| p2.tick(r))?;
+    let rows2 = stage2::search(&ctx, &dims, &results, &|r| p2.tick(r))?;
     p2.stage.finish_and_clear();
     let stage2_base = stage2::baseline(&ctx)?;
     let (choice, best) = confirm::choose(&ctx, &rows2, &stage2::settings(&ctx))?;

@@ -113,16 +113,21 @@ pub(super) fn run_search(
     samples: usize,
     random_starts: usize,
     seed: u64,
+    first: &[Vec<f64>],
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
     let dim = spec.dims.len();
     let q = store.in_flight();
+    // Steps below `first.len()` evaluate the given points (a warm start) instead of a suggestion.
+    let given = |step: i64| first.get(step as usize).cloned();
     if q <= 1 {
         let mut rows: Vec<Evaluation> = Vec::new();
         for step in 0..samples as i64 {
             let row = run_step(store, spec, base, step, &mut || {
-                let (xs, scores, ses) = training_data(&rows);
-                search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+                given(step).unwrap_or_else(|| {
+                    let (xs, scores, ses) = training_data(&rows);
+                    search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+                })
             })?;
             tick(&row);
             rows.push(row);
@@ -132,6 +137,9 @@ pub(super) fn run_search(
     // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
     // lock is held, is either done (data) or in flight (pending).
     let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
+        if let Some(x) = given(step) {
+            return (x, Some(serde_json::json!({ "warm_start": true })));
+        }
         let stored: Vec<Evaluation> = store
             .search(&spec.name)
             .unwrap_or_default()

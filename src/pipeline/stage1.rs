@@ -81,6 +81,7 @@ pub(super) fn search(
                         cfg.stage1.samples,
                         cfg.stage1.random_starts,
                         seed,
+                        &[],
                         tick,
                     )
                     .and_then(|rows| confirm::stage1_pick(ctx, p, &rows, &s1));

@@ -4,7 +4,7 @@
 use super::search::{SearchSpec, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
 use crate::config::{ControllerKind, Settings};
-use crate::design::Param;
+use crate::design::{Design, Param};
 use crate::run::ParamResult;
 use crate::search::Dimension;
 use crate::store::Evaluation;
@@ -51,10 +51,30 @@ fn spec<'a>(ctx: &Ctx<'a>, name: &str, dims: &[Dimension]) -> SearchSpec<'a> {
     }
 }
 
-/// The joint search over `dims` (no rows when there is nothing to search). `tick` sees each row.
+/// Stage 2's first point: every dimension at stage 1's chosen value for it (the baseline's value where stage 1
+/// chose none), in normalised coordinates. Without it the joint search starts from random points only and can
+/// miss what stage 1 found: the first `study` run's five random stage-2 starts over joint damping all fell
+/// above 3.9 N·m·s/rad and EI stayed at 3.1–3.3, while stage 1's confirmed value was 0.53.
+pub(super) fn warm_start(results: &[ParamResult], dims: &[Dimension], base: &Design) -> Vec<f64> {
+    dims.iter()
+        .map(|d| {
+            let name = d.param.name();
+            let v = results
+                .iter()
+                .find(|r| r.param == name)
+                .and_then(|r| r.best_value)
+                .unwrap_or_else(|| base.get(d.param));
+            ((v - d.lo) / (d.hi - d.lo)).clamp(0.0, 1.0)
+        })
+        .collect()
+}
+
+/// The joint search over `dims` (no rows when there is nothing to search), its first point at stage 1's
+/// choices ([`warm_start`]). `tick` sees each row.
 pub(super) fn search(
     ctx: &Ctx,
     dims: &[Dimension],
+    results: &[ParamResult],
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
     if dims.is_empty() {
@@ -68,6 +88,7 @@ pub(super) fn search(
         cfg.stage2.samples,
         cfg.stage2.random_starts,
         cfg.seed ^ 2,
+        &[warm_start(results, dims, &ctx.base)],
         tick,
     )
 }
@@ -81,4 +102,39 @@ pub(super) fn baseline(ctx: &Ctx) -> Result<Evaluation, PipelineError> {
         0,
         &mut Vec::new,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(param: &str, best_value: Option<f64>) -> ParamResult {
+        ParamResult {
+            param: param.into(),
+            baseline_score: 0.8,
+            best_score: Some(1.0),
+            best_value,
+            confirmed: None,
+            confirmed_baseline: None,
+            improvement: None,
+            active: true,
+        }
+    }
+
+    #[test]
+    fn stage_two_starts_at_stage_one_choices() {
+        let base = Design::default();
+        let dims = [
+            Dimension::full(Param::JointDamping),
+            Dimension::full(Param::Kp),
+        ];
+        // Stage 1 chose joint damping 0.53 of 0…10; kp was not searched: the baseline's kp.
+        let x = warm_start(&[result("joint_damping", Some(0.53))], &dims, &base);
+        assert!((x[0] - 0.053).abs() < 1e-12, "{x:?}");
+        let kp = dims[1].value(x[1]);
+        assert!((kp - base.get(Param::Kp)).abs() < 1e-9, "{kp}");
+        // A design built from the warm start carries those values.
+        let d = crate::search::design_at(&base, &dims, &x).unwrap();
+        assert!((d.get(Param::JointDamping) - 0.53).abs() < 1e-9);
+    }
 }

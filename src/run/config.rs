@@ -22,7 +22,8 @@ pub struct StageConfig {
     pub params: Vec<String>,
     /// Evaluations per search (per parameter in stage 1).
     pub samples: usize,
-    /// Random starts before expected improvement takes over.
+    /// Random starts before expected improvement takes over (in stage 2 the first of them is the warm start at
+    /// stage 1's choices).
     pub random_starts: usize,
     /// Objects each design is evaluated on. The stage's (object, seed) pairs are `objects` × `seeds`: every
     /// design of the stage and its baseline run on the same pairs (common random numbers).
