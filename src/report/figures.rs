@@ -249,6 +249,8 @@ fn scatter_by_score<DB: DrawingBackend>(
     let span = if hi > lo { hi - lo } else { 1.0 };
     let mut chart = ChartBuilder::on(area)
         .margin(15)
+        // Room below the axis title for the colour note.
+        .margin_bottom(34)
         .caption(title, ("sans-serif", 18))
         .x_label_area_size(45)
         .y_label_area_size(65)
@@ -274,23 +276,39 @@ fn scatter_by_score<DB: DrawingBackend>(
                 .map(|&(x, y, _)| Cross::new((x, y), 7, BLACK.stroke_width(2))),
         )
         .map_err(e)?;
-    chart
-        .draw_series(points.iter().filter_map(|&(x, y, s)| {
-            s.map(|s| {
-                Text::new(
-                    score_text(s, hi - lo),
-                    (x, y),
-                    ("sans-serif", 12).into_font().color(&BLACK),
-                )
-            })
-        }))
-        .map_err(e)?;
+    // A label only where it does not overprint one already drawn (within 6 % of the x range and 3 % of the
+    // y range): searches repeat nearby designs, and stacked numbers are unreadable; the colour still shows.
+    let mut labelled: Vec<(f64, f64)> = Vec::new();
+    let (wx, wy) = (0.06 * (xi.hi - xi.lo), 0.03 * (yi.hi - yi.lo));
+    let mut labels = Vec::new();
+    for &(x, y, s) in points {
+        let Some(s) = s else { continue };
+        if labelled
+            .iter()
+            .any(|&(a, b)| (a - x).abs() < wx && (b - y).abs() < wy)
+        {
+            continue;
+        }
+        labelled.push((x, y));
+        labels.push(Text::new(
+            score_text(s, hi - lo),
+            (x, y),
+            ("sans-serif", 12).into_font().color(&BLACK),
+        ));
+    }
+    let hidden = scores.len() - labels.len();
+    chart.draw_series(labels).map_err(e)?;
     if !scores.is_empty() {
         area.draw(&Text::new(
             format!(
-                "colour: {score} {} (dark) … {} (yellow); × failed",
+                "colour: {score} {} (dark) … {} (yellow); × failed{}",
                 score_text(lo, hi - lo),
-                score_text(hi, hi - lo)
+                score_text(hi, hi - lo),
+                if hidden > 0 {
+                    format!("; {hidden} labels left off where designs overlap")
+                } else {
+                    String::new()
+                }
             ),
             (80, area.dim_in_pixel().1 as i32 - 18),
             ("sans-serif", 13),
