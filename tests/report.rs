@@ -2,37 +2,22 @@
 //! `.ci/run` installs): no console message (script errors, pictures that do not load), a screenshot that is not
 //! blank, every linked file present; and the same check catching a script error and a missing figure.
 
+#[path = "common/tiny.rs"]
+mod tiny;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use tiny::{Tiny, dexco};
 
-const TINY: &str = r#"
-threads = 2
-parallel_designs = 2
-friction_objects = ["set10:0", "set10:1"]
-[stage1]
-params = ["tip_friction", "tip_length_scale"]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[stage2]
-samples = 3
-random_starts = 2
-steps = 20
-mppi = { samples = 6, horizon = 8, knots = 3 }
-[grid]
-points = 2
-[stage3]
-objects = ["heldout10:0"]
-seeds = [1000]
-steps = 10
-dial = { samples = 8, iterations_init = 2 }
-mppi = { samples = 6, horizon = 8, knots = 3 }
-"#;
-
-fn dexco() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dexco"))
-}
+const TINY: Tiny = Tiny {
+    threads: 2,
+    parallel_designs: 2,
+    friction_objects: &["set10:0", "set10:1"],
+    params: &["tip_friction", "tip_length_scale"],
+    steps: 20,
+    stage3_steps: 10,
+    fingertips: &[0.7, 1.8],
+};
 
 /// Every `src="…"` and `href="…"` of a page that names a local file.
 fn linked_files(html: &str) -> Vec<String> {
@@ -130,7 +115,7 @@ fn missing_links(page: &Path) -> Vec<String> {
 fn tiny_run() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
-    std::fs::write(&config, TINY).unwrap();
+    std::fs::write(&config, TINY.toml()).unwrap();
     let run = dir.path().join("run");
     let out = dexco()
         .args(["codesign", "--config"])
@@ -189,6 +174,59 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         assert!(html.contains(part), "index.html lacks {part}");
     }
     assert_eq!(missing_links(&page), Vec::<String>::new());
+    // Fig. 4's sweep: each finger alone at each value, the other fingers at the baseline, on stage 1's pairs.
+    let db = rusqlite::Connection::open(run.join("runs.sqlite")).unwrap();
+    let pairs_of = |search: &str| -> String {
+        db.query_row(
+            "SELECT objects || seeds FROM evaluations WHERE search = ?1 ORDER BY step LIMIT 1",
+            [search],
+            |r| r.get(0),
+        )
+        .unwrap()
+    };
+    let baseline_pairs = pairs_of("stage1/baseline");
+    for finger in ["ff", "mf", "rf", "th"] {
+        let search = format!("fingertips/tip_length_scale.{finger}");
+        let mut stmt = db
+            .prepare("SELECT step, status, design FROM evaluations WHERE search = ?1 ORDER BY step")
+            .unwrap();
+        let rows: Vec<(i64, String, String)> = stmt
+            .query_map([&search], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        assert_eq!(rows.len(), 2, "{search}: {rows:?}");
+        for ((step, status, design), want) in rows.iter().zip([0.7, 1.8]) {
+            assert_eq!(status, "ok", "{search}#{step}");
+            let d: serde_json::Value = serde_json::from_str(design).unwrap();
+            for other in ["ff", "mf", "rf", "th"] {
+                let v = d[format!("tip_length_scale.{other}")].as_f64().unwrap();
+                let expect = if other == finger { want } else { 1.0 };
+                assert!((v - expect).abs() < 1e-9, "{search}#{step}: {other} = {v}");
+            }
+        }
+        assert_eq!(
+            pairs_of(&search),
+            baseline_pairs,
+            "{search} on stage 1's pairs"
+        );
+    }
+    // Importance comes from the stage-2 surrogate, its method named, one row per searched parameter.
+    let summary = std::fs::read_to_string(run.join("report").join("summary.md")).unwrap();
+    let importance = summary
+        .split("## Parameter importance (stage 2's surrogate)")
+        .nth(1)
+        .expect("summary.md has the importance section");
+    assert!(
+        importance.contains("Method: Sobol' indices of the stage-2 GP's posterior mean"),
+        "{importance}"
+    );
+    let rows = importance
+        .lines()
+        .take_while(|l| !l.starts_with("## "))
+        .filter(|l| l.starts_with("| tip_"))
+        .count();
+    assert!(rows >= 1, "{importance}");
     assert!(
         !html.contains("http://") && !html.contains("https://"),
         "the page must not need the network"
