@@ -260,6 +260,10 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
                 .filter_map(|r| r.episodes.clone())
                 .flat_map(|v| v.as_array().cloned().unwrap_or_default())
                 .collect();
+            // A cell with no finished episode yet (an interrupted run's DIAL-MPC check) is left out.
+            if eps.is_empty() {
+                continue;
+            }
             let ret: Vec<f64> = eps.iter().filter_map(|e| e["return"].as_f64()).collect();
             let rot: Vec<f64> = eps
                 .iter()
