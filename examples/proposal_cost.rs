@@ -1,24 +1,69 @@
-//! The coordinator's cost per proposal: fit the noise-aware GP to `n` stored evaluations, add 100 in flight as
-//! kriging believers (a second fit and a prediction), and maximise EI — what `run_search` does per step with
-//! `--in-flight`. Synthetic 4-D data (a smooth bump plus noise, standard error 0.1 per score).
+//! The coordinator's cost per proposal: [`dexco::search::propose`] with `n` stored evaluations and 100 in flight
+//! (fit the noise-aware GP, believe the pending points, maximise EI) — what `run_search` does per step with
+//! `--in-flight`. Synthetic 4-D data (a smooth bump plus noise, standard error 0.1 per score), the same data for
+//! every repeat of a size; each repeat proposes with another seed. Prints, per size, the median wall and CPU
+//! seconds of the whole proposal and of its GP fit alone. CPU time is this process's (all threads), so it
+//! stays meaningful on a shared machine where wall time does not.
 //!
-//! `cargo run --release --example proposal_cost -- 250 500 1000` (sizes; default 250 500 1000).
+//! `cargo run --release --example proposal_cost -- 100 1000 10000` (sizes; default 100 1000 10000; `--repeats R`,
+//! default 3).
 
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
+/// CPU seconds this process has used (user + system, all threads), from /proc/self/stat.
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .map(|(_, rest)| rest.split_whitespace().collect())
+        .unwrap_or_default();
+    let tick = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    // utime and stime are fields 14 and 15 of the file, 12 and 13 after the command name; in clock ticks (100/s
+    // on Linux).
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
 fn main() {
-    let sizes: Vec<usize> = std::env::args()
-        .skip(1)
-        .filter_map(|a| a.parse().ok())
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let repeats = args
+        .iter()
+        .position(|a| a == "--repeats")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(3usize);
+    let sizes: Vec<usize> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || args[i - 1] != "--repeats")
+        .filter_map(|(_, a)| a.parse().ok())
         .collect();
     let sizes = if sizes.is_empty() {
-        vec![250, 500, 1000]
+        vec![100, 1000, 10000]
     } else {
         sizes
     };
     let dim = 4;
     let pending_n = 100;
+    println!(
+        "| stored | in flight | GP points | proposal wall s | proposal CPU s | GP fit wall s | GP fit CPU s |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
     for n in sizes {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
         let mut point = || {
@@ -37,14 +82,32 @@ fn main() {
             })
             .collect();
         let ses = vec![0.1; n];
-        let began = Instant::now();
-        let (x2, y2, s2, how) = dexco::search::with_pending(&xs, &ys, &ses, &pending);
-        let believe = began.elapsed().as_secs_f64();
-        let x = dexco::search::suggest(dim, &x2, &y2, &s2, 2, 1);
-        let total = began.elapsed().as_secs_f64();
+        let (mut wall, mut cpu, mut fit_wall, mut fit_cpu) = (vec![], vec![], vec![], vec![]);
+        let mut points = 0;
+        for rep in 0..repeats {
+            let (w0, c0) = (Instant::now(), cpu_s());
+            let model = dexco::search::Surrogate::fit(&xs, &ys, &ses);
+            fit_wall.push(w0.elapsed().as_secs_f64());
+            fit_cpu.push(cpu_s() - c0);
+            points = model
+                .as_ref()
+                .map(|m| m.fitted_on.as_ref().map_or(n, Vec::len))
+                .unwrap_or(0);
+            let (w0, c0) = (Instant::now(), cpu_s());
+            let (x, how) = dexco::search::propose(dim, &xs, &ys, &ses, &pending, 2, 1 + rep as u64);
+            wall.push(w0.elapsed().as_secs_f64());
+            cpu.push(cpu_s() - c0);
+            eprintln!(
+                "n = {n}, repeat {rep}: {how:?}, proposal {:.2} s wall / {:.2} s CPU -> {x:.3?}",
+                wall[rep], cpu[rep]
+            );
+        }
         println!(
-            "n = {n} stored, {pending_n} in flight ({how:?}): proposal {total:.2} s (pending points {believe:.2} s, fit + EI {:.2} s) -> {x:.3?}",
-            total - believe
+            "| {n} | {pending_n} | {points} (+{pending_n} believed) | {:.2} | {:.2} | {:.2} | {:.2} |",
+            median(&mut wall),
+            median(&mut cpu),
+            median(&mut fit_wall),
+            median(&mut fit_cpu)
         );
     }
 }

@@ -11,9 +11,9 @@
 //! scores the best observed value is the luckiest draw, and EI over it chases noise (SPEC §15).
 
 use crate::design::{Design, DesignError, Param};
-use egobox_gp::GaussianProcess;
 use egobox_gp::correlation_models::SquaredExponentialCorr;
 use egobox_gp::mean_models::ConstantMean;
+use egobox_gp::{GaussianProcess, ThetaTuning};
 use linfa::prelude::{Dataset, Fit};
 use ndarray::{Array1, Array2};
 use rand::{Rng, SeedableRng};
@@ -81,6 +81,79 @@ pub struct Surrogate {
     dim: usize,
     /// The nugget the GP was fitted with (noise variance relative to the process variance).
     pub nugget: f64,
+    /// The points the GP was fitted to (all given, or the bounded subset of [`subset`]) and their scores.
+    x: Array2<f64>,
+    y: Array1<f64>,
+    /// Which of the given points those are, when a subset ([`subset`]); `None` when all of them.
+    pub fitted_on: Option<Vec<usize>>,
+}
+
+/// Up to this many points the surrogate is an exact GP on all of them, with its hyper-parameters optimised at
+/// every fit (every preset stays below it: the largest search, the paper's stage 2, has 100 steps). Above it,
+/// an exact GP on a bounded subset of [`SUBSET_BEST`] + [`SUBSET_RECENT`] + [`SUBSET_SPREAD`] points, so a
+/// proposal costs the same with 1,000 or 10,000 stored evaluations. Measured with `cargo run --release --example
+/// proposal_cost` (shared 2-core machine, CPU seconds): one exact fit costs 0.3 s at 100 points and 1.6 s at
+/// 200 (cubic, ×10 multistart of the likelihood), so an exact GP on 1,000 points is out of reach; egobox-gp's
+/// sparse GP (FITC, 100 inducing points) costs 1.9 s per fit at 1,000 points and 18.6 s at 10,000 — linear in
+/// the data, still unbounded, and with its own noise model in place of the replicates' nugget. The subset keeps
+/// this GP, its noise model and its cost bound.
+pub const EXACT_MAX: usize = 200;
+/// The subset's best-scored points: the incumbent's neighbourhood, where EI exploits.
+pub const SUBSET_BEST: usize = 50;
+/// The subset's most recent points (the last given): where the search is working now.
+pub const SUBSET_RECENT: usize = 50;
+/// The subset's space-filling rest (greedy max-min distance): keeps the posterior variance, and so EI's
+/// exploration, honest away from the other two parts.
+pub const SUBSET_SPREAD: usize = 50;
+
+/// The indices (ascending) of the bounded subset a large data set is fitted on: the [`SUBSET_BEST`] best
+/// scores, the [`SUBSET_RECENT`] last points of the rest, and [`SUBSET_SPREAD`] more chosen one at a time as the
+/// point farthest from all chosen so far. Deterministic (ties go to the lower index). All indices when `xs`
+/// has no more than [`EXACT_MAX`] points.
+pub fn subset(xs: &[Vec<f64>], scores: &[f64]) -> Vec<usize> {
+    let n = xs.len();
+    if n <= EXACT_MAX {
+        return (0..n).collect();
+    }
+    let mut chosen = vec![false; n];
+    let mut by_score: Vec<usize> = (0..n).collect();
+    by_score.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    for &i in by_score.iter().take(SUBSET_BEST) {
+        chosen[i] = true;
+    }
+    let mut recent = 0;
+    for i in (0..n).rev() {
+        if recent == SUBSET_RECENT {
+            break;
+        }
+        if !chosen[i] {
+            chosen[i] = true;
+            recent += 1;
+        }
+    }
+    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>();
+    let picked: Vec<usize> = (0..n).filter(|&i| chosen[i]).collect();
+    let mut nearest: Vec<f64> = (0..n)
+        .map(|i| {
+            picked
+                .iter()
+                .map(|&j| dist2(&xs[i], &xs[j]))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    for _ in 0..SUBSET_SPREAD {
+        let Some(far) = (0..n)
+            .filter(|&i| !chosen[i])
+            .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(b.cmp(&a)))
+        else {
+            break;
+        };
+        chosen[far] = true;
+        for i in 0..n {
+            nearest[i] = nearest[i].min(dist2(&xs[i], &xs[far]));
+        }
+    }
+    (0..n).filter(|&i| chosen[i]).collect()
 }
 
 /// Nuggets tried when the noise is estimated by maximum likelihood (no replicate standard errors).
@@ -118,7 +191,23 @@ impl Surrogate {
     /// Fits the GP to `(xs, scores)`. `ses` are the scores' standard errors (NaN where unknown, e.g. a single
     /// pair or a failed design's penalty): when any is known, the nugget comes from them, otherwise from the
     /// likelihood over [`NUGGET_GRID`]. `None` when the data cannot be fitted (too few or degenerate points).
+    /// Above [`EXACT_MAX`] points, the GP is fitted to the bounded [`subset`] of them.
     pub fn fit(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
+        if xs.len() > EXACT_MAX && scores.len() == xs.len() && ses.len() == xs.len() {
+            let keep = subset(xs, scores);
+            let x: Vec<Vec<f64>> = keep.iter().map(|&i| xs[i].clone()).collect();
+            let y: Vec<f64> = keep.iter().map(|&i| scores[i]).collect();
+            let s: Vec<f64> = keep.iter().map(|&i| ses[i]).collect();
+            return Self::fit_all(&x, &y, &s).map(|m| Surrogate {
+                fitted_on: Some(keep),
+                ..m
+            });
+        }
+        Self::fit_all(xs, scores, ses)
+    }
+
+    /// The exact GP on every given point.
+    fn fit_all(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
         let n = xs.len();
         let dim = xs.first()?.len();
         if n < 2 || dim == 0 || scores.len() != n || scores.iter().any(|s| !s.is_finite()) {
@@ -126,7 +215,7 @@ impl Surrogate {
         }
         let x = Array2::from_shape_fn((n, dim), |(i, j)| xs[i][j]);
         let y = Array1::from_iter(scores.iter().copied());
-        let data = Dataset::new(x, y);
+        let data = Dataset::new(x.clone(), y.clone());
         let fit_with = |nugget: f64| {
             std::panic::catch_unwind(|| {
                 GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
@@ -164,7 +253,53 @@ impl Surrogate {
                 .filter(|(gp, _)| gp.likelihood().is_finite())
                 .max_by(|a, b| a.0.likelihood().total_cmp(&b.0.likelihood()))?,
         };
-        Some(Surrogate { gp, dim, nugget })
+        Some(Surrogate {
+            gp,
+            dim,
+            nugget,
+            x,
+            y,
+            fitted_on: None,
+        })
+    }
+
+    /// This GP with more observations `(xs, ys)` added, its hyper-parameters (length scales, nugget) kept: one
+    /// factorisation, no likelihood search. What the kriging believer needs once the fitted data is large: the
+    /// believed points change the posterior near them, not what the data says about length scales.
+    pub fn condition_on(&self, xs: &[Vec<f64>], ys: &[f64]) -> Option<Surrogate> {
+        if xs.len() != ys.len() || xs.iter().any(|x| x.len() != self.dim) {
+            return None;
+        }
+        let n = self.x.nrows() + xs.len();
+        let x = Array2::from_shape_fn((n, self.dim), |(i, j)| {
+            if i < self.x.nrows() {
+                self.x[[i, j]]
+            } else {
+                xs[i - self.x.nrows()][j]
+            }
+        });
+        let y = Array1::from_iter(self.y.iter().copied().chain(ys.iter().copied()));
+        let data = Dataset::new(x.clone(), y.clone());
+        let gp = std::panic::catch_unwind(|| {
+            GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
+                ConstantMean::default(),
+                SquaredExponentialCorr::default(),
+            )
+            .theta_tuning(ThetaTuning::Fixed(self.gp.theta().clone()))
+            .nugget(self.nugget)
+            .fit(&data)
+            .ok()
+        })
+        .ok()
+        .flatten()?;
+        Some(Surrogate {
+            gp,
+            dim: self.dim,
+            nugget: self.nugget,
+            x,
+            y,
+            fitted_on: None,
+        })
     }
 
     /// Posterior mean and variance of the latent score (without the observation noise) at `points`.
@@ -232,7 +367,15 @@ pub fn suggest(
     let Some(model) = Surrogate::fit(xs, scores, ses) else {
         return random_point(dim, seed, step);
     };
-    let Some((at_data, _)) = model.predict(xs) else {
+    maximise_ei(&model, dim, seed, step)
+}
+
+/// The maximiser of `model`'s expected improvement over its best posterior mean at the points it was fitted to
+/// (all the data, or the bounded subset), as [`suggest`] describes; a random point when EI is zero everywhere
+/// or the model cannot predict. `step` (the number of data points) seeds the candidates.
+fn maximise_ei(model: &Surrogate, dim: usize, seed: u64, step: usize) -> Vec<f64> {
+    let fitted: Vec<Vec<f64>> = model.x.rows().into_iter().map(|r| r.to_vec()).collect();
+    let Some((at_data, _)) = model.predict(&fitted) else {
         return random_point(dim, seed, step);
     };
     let incumbent = at_data.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -476,6 +619,41 @@ pub fn with_pending(
     (x, y, s, strategy)
 }
 
+/// The next point to evaluate while the `pending` points are in flight, and how they entered: what
+/// [`with_pending`] followed by [`suggest`] gives, as long as data and pending points together are no more than
+/// [`EXACT_MAX`]. Above that, the hyper-parameters are fitted once, to the done data (its bounded [`subset`]),
+/// and the pending points' beliefs condition that GP ([`Surrogate::condition_on`]) instead of a second
+/// likelihood search: the cost of a proposal is then bounded whatever the number of stored evaluations.
+pub fn propose(
+    dim: usize,
+    xs: &[Vec<f64>],
+    scores: &[f64],
+    ses: &[f64],
+    pending: &[Vec<f64>],
+    random_starts: usize,
+    seed: u64,
+) -> (Vec<f64>, PendingStrategy) {
+    let step = xs.len() + pending.len();
+    let small = || {
+        let (x, y, s, how) = with_pending(xs, scores, ses, pending);
+        (suggest(dim, &x, &y, &s, random_starts, seed), how)
+    };
+    if pending.is_empty() || step <= EXACT_MAX || step < random_starts.max(2) {
+        return small();
+    }
+    let believed = Surrogate::fit(xs, scores, ses).and_then(|m| {
+        let (beliefs, _) = m.predict(pending)?;
+        m.condition_on(pending, &beliefs)
+    });
+    match believed {
+        Some(model) => (
+            maximise_ei(&model, dim, seed, step),
+            PendingStrategy::KrigingBeliever,
+        ),
+        None => small(),
+    }
+}
+
 #[cfg(test)]
 mod pending_tests {
     use super::*;
@@ -504,5 +682,76 @@ mod pending_tests {
         // Without data to fit, the pending point stands at the lowest score.
         let (_, y, _, how) = with_pending(&xs[..1], &ys[..1], &ses[..1], &[vec![0.5]]);
         assert_eq!((how, y[1]), (PendingStrategy::ConstantLiarMinimum, ys[0]));
+    }
+}
+
+#[cfg(test)]
+mod large_tests {
+    use super::*;
+
+    /// `n` seeded uniform points in 2-D with a noisy bump at (0.7, 0.3) (noise σ 0.05).
+    fn data(n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let xs: Vec<Vec<f64>> = (0..n)
+            .map(|_| vec![rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)])
+            .collect();
+        let ys = xs
+            .iter()
+            .map(|x| {
+                (-((x[0] - 0.7).powi(2) + (x[1] - 0.3).powi(2)) / 0.05).exp()
+                    + 0.05 * rng.random_range(-1.0..1.0)
+            })
+            .collect();
+        (xs, ys, vec![0.05; n])
+    }
+
+    #[test]
+    fn the_subset_keeps_the_best_the_latest_and_spreads_the_rest() {
+        let (xs, ys, _) = data(1000, 1);
+        assert_eq!(subset(&xs[..EXACT_MAX], &ys[..EXACT_MAX]).len(), EXACT_MAX);
+        let keep = subset(&xs, &ys);
+        assert_eq!(keep.len(), SUBSET_BEST + SUBSET_RECENT + SUBSET_SPREAD);
+        assert_eq!(keep, subset(&xs, &ys), "deterministic");
+        let mut best: Vec<usize> = (0..1000).collect();
+        best.sort_by(|&a, &b| ys[b].total_cmp(&ys[a]));
+        assert!(best[..SUBSET_BEST].iter().all(|i| keep.contains(i)));
+        assert!((1000 - SUBSET_RECENT..1000).all(|i| keep.contains(&i)));
+        // The spread part covers the square: every cell of a 3 × 3 grid holds a kept point.
+        for cell in 0..9 {
+            let (cx, cy) = ((cell % 3) as f64 / 3.0, (cell / 3) as f64 / 3.0);
+            assert!(
+                keep.iter().any(|&i| (xs[i][0] - cx) * 3.0 >= 0.0
+                    && (xs[i][0] - cx) * 3.0 < 1.0
+                    && (xs[i][1] - cy) * 3.0 >= 0.0
+                    && (xs[i][1] - cy) * 3.0 < 1.0),
+                "cell {cell} empty"
+            );
+        }
+    }
+
+    #[test]
+    fn a_large_search_recommends_and_proposes_near_the_peak_and_away_from_flight() {
+        let (xs, ys, ses) = data(1000, 2);
+        let m = Surrogate::fit(&xs, &ys, &ses).unwrap();
+        assert_eq!(m.fitted_on.as_ref().map(Vec::len), Some(150));
+        // Conditioning on nothing reproduces the fitted posterior.
+        let probe = vec![vec![0.5, 0.5], vec![0.7, 0.3]];
+        let same = m.condition_on(&[], &[]).unwrap();
+        let (a, b) = (m.predict(&probe).unwrap(), same.predict(&probe).unwrap());
+        assert!(a.0.iter().zip(&b.0).all(|(p, q)| (p - q).abs() < 1e-9));
+        // The recommendation (best posterior mean over all 1,000) is near the peak.
+        let top = &xs[rank_by_posterior_mean(&xs, &ys, &ses)[0]];
+        assert!(
+            ((top[0] - 0.7).powi(2) + (top[1] - 0.3).powi(2)).sqrt() < 0.1,
+            "{top:?}"
+        );
+        // With nothing in flight the proposal goes where EI is highest; in flight there, the next goes elsewhere.
+        let (first, how) = propose(2, &xs, &ys, &ses, &[], 8, 3);
+        assert_eq!(how, PendingStrategy::None);
+        let flying = vec![first.clone(); 1];
+        let (second, how) = propose(2, &xs, &ys, &ses, &flying, 8, 3);
+        assert_eq!(how, PendingStrategy::KrigingBeliever);
+        let moved = ((second[0] - first[0]).powi(2) + (second[1] - first[1]).powi(2)).sqrt();
+        assert!(moved > 1e-3, "{first:?} proposed again: {second:?}");
     }
 }
