@@ -774,6 +774,7 @@ fn await_row(
     threads: usize,
 ) -> Result<Evaluation, PipelineError> {
     loop {
+        let seen = store.changes_seen();
         let row = store
             .get(search, step)?
             .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
@@ -786,7 +787,9 @@ fn await_row(
             crate::worker::run_leased(store, &lease, &row, threads)?;
             continue;
         }
-        std::thread::sleep(std::time::Duration::from_millis(100));
+        // Woken by the row's result (or a free slot) as soon as it is announced; the timeout is for a lease that
+        // expires, which nobody announces.
+        store.wait_for_change(seen, std::time::Duration::from_millis(500));
     }
 }
 

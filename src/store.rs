@@ -13,8 +13,14 @@
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
+
+/// The PostgreSQL channel on which a store announces changes (payload: the study) — a pending row written, a
+/// result stored, the study finished — so that an idle worker claims a new row, and a coordinator sees a
+/// worker's result, within milliseconds rather than at its next poll.
+const CHANNEL: &str = "dexco_changes";
 
 /// Errors of the store.
 #[derive(Debug, thiserror::Error)]
@@ -241,6 +247,8 @@ pub struct Store {
     path: String,
     /// This process's share of the evaluating (see [`Store::set_local`]).
     local: Local,
+    /// Set when the store is dropped: stops its listener thread (PostgreSQL), if one was started.
+    listening: Mutex<Option<Arc<AtomicBool>>>,
 }
 
 /// How many evaluations this process runs at once, and how long its leases are.
@@ -248,6 +256,7 @@ struct Local {
     free: Mutex<usize>,
     lease_s: f64,
     in_flight: usize,
+    changes: Arc<Changes>,
 }
 
 impl Default for Local {
@@ -256,16 +265,103 @@ impl Default for Local {
             free: Mutex::new(usize::MAX),
             lease_s: 60.0,
             in_flight: 1,
+            changes: Arc::default(),
         }
     }
 }
 
-/// One of this process's evaluation slots, given back when dropped.
+/// A count of the changes this process has seen to its study (its own writes, its freed slots, and — on
+/// PostgreSQL — other processes' writes as notified on [`CHANNEL`]), with a condition variable to wait for the
+/// next one. A waiter reads the count, looks at the store, and waits only if the count has not moved since: no
+/// change between the look and the wait is missed.
+#[derive(Default)]
+struct Changes {
+    count: Mutex<u64>,
+    moved: Condvar,
+}
+
+impl Changes {
+    fn bump(&self) {
+        *self.count.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+        self.moved.notify_all();
+    }
+
+    fn now(&self) -> u64 {
+        *self.count.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Waits until the count differs from `seen`, or `timeout`.
+    fn wait(&self, seen: u64, timeout: Duration) {
+        let count = self.count.lock().unwrap_or_else(|e| e.into_inner());
+        let _ = self
+            .moved
+            .wait_timeout_while(count, timeout, |c| *c == seen)
+            .unwrap_or_else(|e| e.into_inner());
+    }
+}
+
+/// One of this process's evaluation slots, given back when dropped (which counts as a change: a thread waiting
+/// for a slot wakes).
 pub struct Slot<'a>(&'a Local);
 
 impl Drop for Slot<'_> {
     fn drop(&mut self) {
         *self.0.free.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+        self.0.changes.bump();
+    }
+}
+
+impl Drop for Store {
+    fn drop(&mut self) {
+        if let Some(stop) = self
+            .listening
+            .get_mut()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        {
+            stop.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Listens on [`CHANNEL`] on a connection of its own and counts every notification for `study` (any study when
+/// `study` is empty) into `changes`, until `stop`. Reconnects with back-off when the server goes away and counts
+/// a change after each reconnection (notifications sent meanwhile are lost; waiters look again).
+fn listen(url: String, study: String, changes: Arc<Changes>, stop: Arc<AtomicBool>) {
+    use postgres::fallible_iterator::FallibleIterator;
+    let mut wait = Duration::from_millis(50);
+    while !stop.load(Ordering::Relaxed) {
+        let mut client = match postgres::Client::connect(&url, postgres::NoTls)
+            .and_then(|mut c| c.batch_execute(&format!("LISTEN {CHANNEL}")).map(|_| c))
+        {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::debug!("store listener: {e}; retrying in {wait:?}");
+                std::thread::sleep(wait);
+                wait = (wait * 2).min(Duration::from_secs(2));
+                continue;
+            }
+        };
+        wait = Duration::from_millis(50);
+        changes.bump();
+        'connected: while !stop.load(Ordering::Relaxed) {
+            // Wakes at least every 200 ms to see `stop`.
+            {
+                let mut notices = client.notifications();
+                let mut batch = notices.timeout_iter(Duration::from_millis(200));
+                loop {
+                    match batch.next() {
+                        Ok(Some(n)) if study.is_empty() || n.payload() == study => changes.bump(),
+                        Ok(Some(_)) => {}
+                        Ok(None) => break,
+                        Err(_) => break 'connected,
+                    }
+                }
+            }
+            if client.is_closed() {
+                break;
+            }
+        }
     }
 }
 
@@ -579,6 +675,7 @@ impl Store {
             study: String::new(),
             path: p,
             local: Local::default(),
+            listening: Mutex::new(None),
         })
     }
 
@@ -606,6 +703,7 @@ impl Store {
             study: study.into(),
             path,
             local: Local::default(),
+            listening: Mutex::new(None),
         })
     }
 
@@ -616,7 +714,47 @@ impl Store {
             free: Mutex::new(evaluators.max(1)),
             lease_s: lease_s.max(0.1),
             in_flight: in_flight.max(1),
+            changes: self.local.changes.clone(),
         };
+    }
+
+    /// The count of changes seen so far, to pass to [`Store::wait_for_change`] after looking at the store. On
+    /// PostgreSQL the first call starts a thread that listens for other processes' changes.
+    pub fn changes_seen(&self) -> u64 {
+        if let Backend::Postgres(pg) = &self.backend {
+            let mut listening = self.listening.lock().unwrap_or_else(|e| e.into_inner());
+            if listening.is_none() {
+                let stop = Arc::new(AtomicBool::new(false));
+                let (url, study, changes) = (
+                    pg.url.clone(),
+                    self.study.clone(),
+                    self.local.changes.clone(),
+                );
+                let flag = stop.clone();
+                std::thread::spawn(move || listen(url, study, changes, flag));
+                *listening = Some(stop);
+            }
+        }
+        self.local.changes.now()
+    }
+
+    /// Waits until something changed since [`Store::changes_seen`] returned `seen` — a row written or completed
+    /// (by any process, on PostgreSQL), the study finished, one of this process's slots freed — or `timeout`
+    /// passed. The timeout is the fallback for what sends no notice: a lease that expires.
+    pub fn wait_for_change(&self, seen: u64, timeout: Duration) {
+        self.local.changes.wait(seen, timeout);
+    }
+
+    /// Counts a change here and announces it to the other processes of a shared store. The notice only saves
+    /// them a poll, so it is sent once, and failing to send it is not an error.
+    fn announce(&self) {
+        self.local.changes.bump();
+        if let Backend::Postgres(pg) = &self.backend {
+            let mut guard = pg.client.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(c) = guard.as_mut() {
+                let _ = c.execute("SELECT pg_notify($1, $2)", &[&CHANNEL, &self.study]);
+            }
+        }
     }
 
     /// How many evaluations of one search may be in flight at once (1: sequential proposals).
@@ -752,7 +890,9 @@ impl Store {
 
     /// Marks the study finished (or not): workers of a finished study exit.
     pub fn set_finished(&self, finished: bool) -> Result<(), StoreError> {
-        self.set_meta("finished", &serde_json::Value::Bool(finished))
+        self.set_meta("finished", &serde_json::Value::Bool(finished))?;
+        self.announce();
+        Ok(())
     }
 
     /// Whether there is nothing left to wait for: the store's study is finished — or, for a store opened without
@@ -839,7 +979,7 @@ impl Store {
             e.controller.to_string(),
         ];
         let proposal = e.proposal.as_ref().map(|p| p.to_string());
-        match &self.backend {
+        let inserted = match &self.backend {
             Backend::Sqlite(c) => self.lite(c, |c| {
                 c.execute(
                     sql,
@@ -880,6 +1020,9 @@ impl Store {
                 })? as usize
             }
         };
+        if inserted == 1 {
+            self.announce();
+        }
         Ok(())
     }
 
@@ -1056,6 +1199,9 @@ impl Store {
                 }
             }
         };
+        if n == 1 {
+            self.announce();
+        }
         Ok(n == 1)
     }
 

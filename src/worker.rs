@@ -18,7 +18,9 @@ pub struct WorkerOptions {
     pub threads: usize,
     /// The lease's length, s: a worker that stops heart-beating loses its evaluation after this long.
     pub lease_s: f64,
-    /// How often to look for work when there is none, s.
+    /// How often to look for work when there is none and no notice of any arrives, s. On PostgreSQL a new
+    /// pending row is announced (LISTEN/NOTIFY) and claimed within milliseconds; the poll is the fallback for
+    /// what sends no notice — another worker's lease expiring.
     pub poll_s: f64,
     /// Stop after this many evaluations (for tests and benchmarks; `None`: until the study is done).
     pub max_evaluations: Option<usize>,
@@ -159,6 +161,8 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, Pipeline
         {
             return Ok(report);
         }
+        // Read before looking, so that a row written between the look and the wait is not waited past.
+        let seen = store.changes_seen();
         match store.claim_next(opts.lease_s)? {
             Some((row, lease)) => {
                 tracing::info!(
@@ -181,7 +185,7 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, Pipeline
                 if store.finished()? {
                     return Ok(report);
                 }
-                std::thread::sleep(Duration::from_secs_f64(opts.poll_s.max(0.01)));
+                store.wait_for_change(seen, Duration::from_secs_f64(opts.poll_s.max(0.01)));
             }
         }
     }

@@ -391,18 +391,128 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     assert!(tmp.path().join("pg/report/summary.md").is_file());
 }
 
-const STAGE1: &str = r#"
+/// A stage 1 of 24 evaluations (2 baselines, 4 parameters × 4 steps, 4 + 2 confirmations) at `steps` control
+/// steps with MPPI `samples` × `horizon`.
+fn stage1(steps: usize, samples: usize, horizon: usize) -> String {
+    format!(
+        r#"
 threads = 1
 friction_objects = ["set10:0"]
 [stage1]
 params = ["kp", "tip_friction", "joint_damping", "armature"]
 samples = 4
 random_starts = 2
-steps = 40
-mppi = { samples = 12, horizon = 10, knots = 3 }
-"#;
+steps = {steps}
+mppi = {{ samples = {samples}, horizon = {horizon}, knots = 4 }}
+"#
+    )
+}
 
-/// Seconds from start until `cmd` prints its stage-1 summary line (then it is killed).
+/// Each process's stage-1 evaluations of `study` — who (`host:pid`), and when, on the database's clock: start
+/// (finish − wall time) and finish, s.
+fn stage1_intervals(url: &str, study: &str) -> Vec<(String, f64, f64)> {
+    let mut c = ::postgres::Client::connect(url, ::postgres::NoTls).unwrap();
+    c.query(
+        "SELECT worker, extract(epoch FROM finished_at::timestamptz)::double precision - wall_s,
+             extract(epoch FROM finished_at::timestamptz)::double precision
+         FROM evaluations WHERE study = $1 AND finished_at IS NOT NULL
+             AND (search LIKE 'stage1/%' OR search LIKE 'confirm1/%')",
+        &[&study],
+    )
+    .unwrap()
+    .iter()
+    .map(|r| (r.get(0), r.get(1), r.get(2)))
+    .collect()
+}
+
+/// Evaluation seconds summed over all rows, divided by the time at least one evaluation ran: 1 when the
+/// processes took turns, 2 when two evaluated side by side throughout.
+fn parallelism(rows: &[(String, f64, f64)]) -> f64 {
+    let mut spans: Vec<(f64, f64)> = rows.iter().map(|r| (r.1, r.2)).collect();
+    spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (mut union, mut reach) = (0.0, f64::NEG_INFINITY);
+    for (a, b) in &spans {
+        if *b > reach {
+            union += b - a.max(reach);
+            reach = *b;
+        }
+    }
+    spans.iter().map(|(a, b)| b - a).sum::<f64>() / union
+}
+
+/// Rows per process, most first.
+fn shares(rows: &[(String, f64, f64)]) -> Vec<usize> {
+    let mut by: std::collections::BTreeMap<&str, usize> = Default::default();
+    for r in rows {
+        *by.entry(r.0.as_str()).or_default() += 1;
+    }
+    let mut v: Vec<usize> = by.into_values().collect();
+    v.sort_by(|a, b| b.cmp(a));
+    v
+}
+
+/// Starts a coordinator (two designs at once, one of them evaluated here) and a `dexco worker` on study `study`
+/// of `config`, and returns the seconds until the coordinator's stage-1 line (both are stopped then).
+fn two_processes_to_stage1(
+    url: &str,
+    config: &std::path::Path,
+    out: &std::path::Path,
+    study: &str,
+) -> f64 {
+    let mut c = dexco();
+    c.args(["codesign", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(["--store", url, "--study", study, "--evaluators", "1"]);
+    let mut w = dexco()
+        .args(["worker", "--store", url, "--study", study, "--threads", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = time_to_stage1(c);
+    let _ = w.kill();
+    let _ = w.wait();
+    t
+}
+
+/// What the two-process speed-up rests on, checked from the store rather than timed: with a coordinator that
+/// runs two designs at once but evaluates one, and one worker, each process evaluates a fair share of stage 1
+/// and the two evaluate side by side. A worker that notices pending rows late (polling) or a stage that puts one
+/// design in flight at a time leaves the processes taking turns (parallelism near 1).
+#[test]
+fn a_coordinator_and_a_worker_evaluate_stage1_side_by_side() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("s1.toml");
+    std::fs::write(
+        &config,
+        format!("parallel_designs = 2\n{}", stage1(40, 8, 8)),
+    )
+    .unwrap();
+    two_processes_to_stage1(&url, &config, &tmp.path().join("out"), "pair");
+    let rows = stage1_intervals(&url, "pair");
+    let (par, share) = (parallelism(&rows), shares(&rows));
+    eprintln!(
+        "stage 1: {} rows, per process {share:?}, parallelism {par:.2}",
+        rows.len()
+    );
+    assert_eq!(rows.len(), 24);
+    assert!(
+        share.len() == 2 && share[1] >= 6,
+        "each process evaluated at least a quarter: {share:?}"
+    );
+    assert!(
+        par >= 1.5,
+        "the two processes mostly took turns: parallelism {par:.2}"
+    );
+}
+
+/// Seconds from start until `cmd` prints its stage-1 summary line, "stage 1: N evaluations; active parameters
+/// …" (then it is killed). Not the progress lines "stage 1: k/N done" before it (a bench that stopped at the
+/// first of those timed the first evaluation, which both set-ups run alone).
 fn time_to_stage1(mut cmd: Command) -> f64 {
     use std::io::BufRead;
     let began = Instant::now();
@@ -414,7 +524,8 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
     let out = std::io::BufReader::new(child.stdout.take().unwrap());
     let mut at = None;
     for line in out.lines() {
-        if line.unwrap().starts_with("stage 1:") {
+        let line = line.unwrap();
+        if line.starts_with("stage 1:") && line.contains("active parameters") {
             at = Some(began.elapsed().as_secs_f64());
             break;
         }
@@ -426,8 +537,10 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
 
 /// The budget of issue 13: two worker processes (the coordinator evaluating one design at a time, one
 /// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (24
-/// evaluations), alternating, two runs each. Prints the times and the ratio of medians; asserts nothing about
-/// time (the machine is shared).
+/// evaluations of 100 steps, MPPI 16 × 16 on one or two pairs: 1–2 s each, over 30 s for one process, so
+/// that evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,
+/// and, per two-process run, each process's rows and the parallelism read from the store; asserts nothing about
+/// time (the machine is shared: run it on an idle one).
 /// `cargo test --release --test distributed -- --ignored --nocapture stage1`
 #[test]
 #[ignore]
@@ -436,9 +549,17 @@ fn bench_stage1_two_processes_against_one() {
     let url = pg.url();
     let tmp = tempfile::tempdir().unwrap();
     let one = tmp.path().join("one.toml");
-    std::fs::write(&one, format!("parallel_designs = 1\n{STAGE1}")).unwrap();
+    std::fs::write(
+        &one,
+        format!("parallel_designs = 1\n{}", stage1(100, 16, 16)),
+    )
+    .unwrap();
     let two = tmp.path().join("two.toml");
-    std::fs::write(&two, format!("parallel_designs = 2\n{STAGE1}")).unwrap();
+    std::fs::write(
+        &two,
+        format!("parallel_designs = 2\n{}", stage1(100, 16, 16)),
+    )
+    .unwrap();
     let (mut t1, mut t2) = (vec![], vec![]);
     for rep in 0..2 {
         let mut c = dexco();
@@ -448,30 +569,18 @@ fn bench_stage1_two_processes_against_one() {
             .arg(tmp.path().join(format!("one{rep}")));
         t1.push(time_to_stage1(c));
         let study = format!("two{rep}");
-        let mut c = dexco();
-        c.args(["codesign", "--config"])
-            .arg(&two)
-            .arg("--out")
-            .arg(tmp.path().join(&study))
-            .args(["--store", &url, "--evaluators", "1"]);
-        let w = dexco()
-            .args([
-                "worker",
-                "--store",
-                &url,
-                "--study",
-                &study,
-                "--threads",
-                "1",
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        t2.push(time_to_stage1(c));
-        let mut w = w;
-        let _ = w.kill();
-        let _ = w.wait();
+        t2.push(two_processes_to_stage1(
+            &url,
+            &two,
+            &tmp.path().join(&study),
+            &study,
+        ));
+        let rows = stage1_intervals(&url, &study);
+        println!(
+            "two processes, run {rep}: rows per process {:?}, parallelism {:.2}",
+            shares(&rows),
+            parallelism(&rows)
+        );
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
