@@ -2,8 +2,10 @@
 //! (fit the noise-aware GP, believe the pending points, maximise EI) — what `run_search` does per step with
 //! `--in-flight`. Synthetic 4-D data (a smooth bump plus noise, standard error 0.1 per score), the same data for
 //! every repeat of a size; each repeat proposes with another seed. Prints, per size, the median wall and CPU
-//! seconds of the whole proposal and of its GP fit alone. CPU time is this process's (all threads), so it
-//! stays meaningful on a shared machine where wall time does not.
+//! seconds of a cold proposal (hyper-parameters searched), of its GP fit alone, and of a proposal by a
+//! [`dexco::search::Proposer`] that kept its hyper-parameters from a proposal before (what `--in-flight` does
+//! between hyper-parameter searches). CPU time is this process's (all threads), so it stays meaningful on a
+//! shared machine where wall time does not.
 //!
 //! `cargo run --release --example proposal_cost -- 100 1000 10000` (sizes; default 100 1000 10000; `--repeats R`,
 //! default 3).
@@ -61,9 +63,9 @@ fn main() {
     let dim = 4;
     let pending_n = 100;
     println!(
-        "| stored | in flight | GP points | proposal wall s | proposal CPU s | GP fit wall s | GP fit CPU s |"
+        "| stored | in flight | GP points | cold proposal wall s | cold CPU s | of which GP fit CPU s | kept hyper-parameters wall s | kept CPU s |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in sizes {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
         let mut point = || {
@@ -82,12 +84,12 @@ fn main() {
             })
             .collect();
         let ses = vec![0.1; n];
-        let (mut wall, mut cpu, mut fit_wall, mut fit_cpu) = (vec![], vec![], vec![], vec![]);
+        let (mut wall, mut cpu, mut fit_cpu) = (vec![], vec![], vec![]);
+        let (mut warm_wall, mut warm_cpu) = (vec![], vec![]);
         let mut points = 0;
         for rep in 0..repeats {
-            let (w0, c0) = (Instant::now(), cpu_s());
+            let c0 = cpu_s();
             let model = dexco::search::Surrogate::fit(&xs, &ys, &ses);
-            fit_wall.push(w0.elapsed().as_secs_f64());
             fit_cpu.push(cpu_s() - c0);
             points = model
                 .as_ref()
@@ -97,17 +99,25 @@ fn main() {
             let (x, how) = dexco::search::propose(dim, &xs, &ys, &ses, &pending, 2, 1 + rep as u64);
             wall.push(w0.elapsed().as_secs_f64());
             cpu.push(cpu_s() - c0);
+            let proposer = dexco::search::Proposer::default();
+            let seed = 100 + rep as u64;
+            let _ = proposer.propose(dim, &xs, &ys, &ses, &pending, 2, seed);
+            let (w0, c0) = (Instant::now(), cpu_s());
+            let (warm, _) = proposer.propose(dim, &xs, &ys, &ses, &pending, 2, seed + 1);
+            warm_wall.push(w0.elapsed().as_secs_f64());
+            warm_cpu.push(cpu_s() - c0);
             eprintln!(
-                "n = {n}, repeat {rep}: {how:?}, proposal {:.2} s wall / {:.2} s CPU -> {x:.3?}",
-                wall[rep], cpu[rep]
+                "n = {n}, repeat {rep}: {how:?}, cold proposal {:.2} s wall / {:.2} s CPU -> {x:.3?}; kept hyper-parameters {:.3} s wall / {:.3} s CPU -> {warm:.3?}",
+                wall[rep], cpu[rep], warm_wall[rep], warm_cpu[rep]
             );
         }
         println!(
-            "| {n} | {pending_n} | {points} (+{pending_n} believed) | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {n} | {pending_n} | {points} (+{pending_n} believed) | {:.2} | {:.2} | {:.2} | {:.3} | {:.3} |",
             median(&mut wall),
             median(&mut cpu),
-            median(&mut fit_wall),
-            median(&mut fit_cpu)
+            median(&mut fit_cpu),
+            median(&mut warm_wall),
+            median(&mut warm_cpu)
         );
     }
 }
