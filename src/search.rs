@@ -841,4 +841,28 @@ mod large_tests {
         let moved = ((second[0] - first[0]).powi(2) + (second[1] - first[1]).powi(2)).sqrt();
         assert!(moved > 1e-3, "{first:?} proposed again: {second:?}");
     }
+
+    #[test]
+    fn a_proposer_keeps_its_hyper_parameters_until_the_data_grows_a_tenth() {
+        let (xs, ys, ses) = data(1100, 4);
+        let p = Proposer::default();
+        let searched = |p: &Proposer| p.kept.lock().unwrap().as_ref().map(|k| k.searched_at);
+        let pending = vec![vec![0.7, 0.3]];
+        let cold = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1000));
+        // The same data with the kept hyper-parameters is the same GP: the same proposal.
+        let warm = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        assert_eq!(cold, warm);
+        assert_eq!(cold.1, PendingStrategy::KrigingBeliever);
+        p.propose(2, &xs[..1099], &ys[..1099], &ses[..1099], &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1000));
+        p.propose(2, &xs, &ys, &ses, &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1100));
+        // Small data: exactly `propose`.
+        let small = p.propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5);
+        assert_eq!(
+            small,
+            propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5)
+        );
+    }
 }
