@@ -430,6 +430,12 @@ const COLUMNS: &str = "id, search, step, stage, design, x, seeds, objects, contr
     episodes, wall_s, error, finished_at, objective, score_se, return_mean, return_se, rotation_mean,
     rotation_se, pair_values, attempts, worker, proposal";
 
+/// [`COLUMNS`] without the large ones (per-episode JSON, metrics, per-pair values, the proposal record), read as
+/// NULL: what a proposal needs of every earlier row of its search.
+const LIGHT_COLUMNS: &str = "id, search, step, stage, design, x, seeds, objects, controller, status, score,
+    CAST(NULL AS TEXT), CAST(NULL AS TEXT), wall_s, error, finished_at, objective, score_se, return_mean,
+    return_se, rotation_mean, rotation_se, CAST(NULL AS TEXT), attempts, worker, CAST(NULL AS TEXT)";
+
 const UPDATE_RESULT: &str =
     "status = ?3, score = ?4, metrics = ?5, episodes = ?6, wall_s = ?7, error = ?8,
     score_se = ?9, return_mean = ?10, return_se = ?11, rotation_mean = ?12, rotation_se = ?13,
@@ -916,7 +922,16 @@ impl Store {
     }
 
     fn select(&self, filter: &str, args: SelectArgs) -> Result<Vec<Evaluation>, StoreError> {
-        let sql = format!("SELECT {COLUMNS} FROM evaluations WHERE study = ?1 {filter}");
+        self.select_columns(COLUMNS, filter, args)
+    }
+
+    fn select_columns(
+        &self,
+        columns: &str,
+        filter: &str,
+        args: SelectArgs,
+    ) -> Result<Vec<Evaluation>, StoreError> {
+        let sql = format!("SELECT {columns} FROM evaluations WHERE study = ?1 {filter}");
         match &self.backend {
             Backend::Sqlite(c) => self.lite(c, |c| {
                 let mut stmt = c.prepare_cached(&sql)?;
@@ -956,6 +971,17 @@ impl Store {
     /// Every evaluation of a search, by step.
     pub fn search(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
         self.select(
+            "AND search = ?2 ORDER BY step",
+            SelectArgs::Search(search.into()),
+        )
+    }
+
+    /// Every evaluation of a search, by step, without the large fields (`metrics`, `episodes`, `pair_values`
+    /// and `proposal` are `None`): what a proposal reads, which at thousands of rows would otherwise be megabytes
+    /// of per-episode JSON each time.
+    pub fn search_light(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
+        self.select_columns(
+            LIGHT_COLUMNS,
             "AND search = ?2 ORDER BY step",
             SelectArgs::Search(search.into()),
         )
@@ -1347,6 +1373,17 @@ mod tests {
         assert_eq!(
             (row.score_se, row.objective.as_str()),
             (Some(0.5), "rotation")
+        );
+        // A proposal's read: the same row without its large fields.
+        assert_eq!(
+            store.search_light("stage2").unwrap(),
+            vec![Evaluation {
+                metrics: None,
+                episodes: None,
+                pair_values: None,
+                proposal: None,
+                ..row.clone()
+            }]
         );
         assert_eq!(row.pair_values.unwrap()[1]["rotation"], -4.0);
         assert!(store.pin_config("a = 2").is_err());
