@@ -510,6 +510,78 @@ fn a_coordinator_and_a_worker_evaluate_stage1_side_by_side() {
     );
 }
 
+/// `--in-flight 3`: a search proposes its next step while earlier ones run, with a worker evaluating beside the
+/// coordinator. The stage finishes, and the rows proposed while others ran record what they were based on.
+#[test]
+fn proposals_with_steps_in_flight_record_what_they_were_based_on() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("s1.toml");
+    let cfg = stage1(40, 8, 8).replace("samples = 4\n", "samples = 6\n");
+    std::fs::write(&config, format!("parallel_designs = 1\n{cfg}")).unwrap();
+    let mut c = dexco();
+    c.args(["codesign", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(tmp.path().join("out"))
+        .args([
+            "--store",
+            &url,
+            "--study",
+            "q",
+            "--evaluators",
+            "1",
+            "--in-flight",
+            "3",
+        ]);
+    let mut w = worker(&url, "q", 10.0);
+    time_to_stage1(c);
+    let _ = w.kill();
+    let _ = w.wait();
+    let rows: Vec<Evaluation> = connect(&url, "q")
+        .all()
+        .unwrap()
+        .into_iter()
+        .filter(|r| r.search.starts_with("stage1/") && !r.search.contains("baseline"))
+        .collect();
+    assert_eq!(rows.len(), 4 * 6, "four searches of six steps");
+    assert!(rows.iter().all(|r| r.status.is_done()));
+    let with_flight: Vec<&Evaluation> = rows
+        .iter()
+        .filter(|r| {
+            r.proposal
+                .as_ref()
+                .is_some_and(|p| p["in_flight"].as_array().is_some_and(|a| !a.is_empty()))
+        })
+        .collect();
+    assert!(
+        !with_flight.is_empty(),
+        "no proposal was made with a step in flight"
+    );
+    for r in &with_flight {
+        let p = r.proposal.as_ref().unwrap();
+        let (done, flying) = (
+            p["done"].as_array().unwrap(),
+            p["in_flight"].as_array().unwrap(),
+        );
+        assert!(
+            done.iter()
+                .chain(flying)
+                .all(|s| s.as_i64().unwrap() < r.step),
+            "{}#{} was based on later steps: {p}",
+            r.search,
+            r.step
+        );
+        assert!(flying.len() <= 2, "at most two others in flight: {p}");
+        assert!(
+            ["kriging_believer", "constant_liar_minimum"]
+                .contains(&p["pending_strategy"].as_str().unwrap()),
+            "{p}"
+        );
+    }
+}
+
 /// Seconds from start until `cmd` prints its stage-1 summary line, "stage 1: N evaluations; active parameters
 /// …" (then it is killed). Not the progress lines "stage 1: k/N done" before it (a bench that stopped at the
 /// first of those timed the first evaluation, which both set-ups run alone).
