@@ -1,0 +1,254 @@
+//! `dexco codesign`: the paper's Algorithm 1 as one resumable command.
+//!
+//! Stage 1 (`stage1.rs`) searches each design parameter alone (others at the baseline) by Bayesian optimisation;
+//! the friction parameters over the friction-study objects. Each search's pick is re-evaluated with the
+//! baseline on fresh pairs (`confirm.rs`); a parameter is active when that confirmed improvement is at least
+//! δ·|baseline| and its 95 % interval excludes zero. Stage 2 (`stage2.rs`) searches the active parameters
+//! jointly, and its top designs are confirmed the same way to choose the best. A damping × friction grid
+//! (`grid.rs`) gives the paper's Fig. 1. Stage 3 (`stage3.rs`) runs MPPI and DIAL-MPC on the best design and the
+//! baseline, on held-out objects and seeds. Every evaluation goes through the [`Store`] (`search.rs`); running
+//! the same command again resumes.
+//!
+//! This module is the orchestration: [`run_with`] calls the stages in order and is the only place that
+//! draws progress or prints. The run's config and the rules its results are judged by live in
+//! [`crate::run`], which the report reads; the pipeline writes the outputs through the report
+//! ([`write_outputs`]), never the other way round.
+
+mod confirm;
+mod evaluate;
+mod grid;
+mod outputs;
+mod search;
+mod stage1;
+mod stage2;
+mod stage3;
+
+pub use crate::run::config::{
+    CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, GridConfig, Objective, StageConfig,
+};
+pub use evaluate::{Outcome, apply_outcome, evaluate_design, rotation_score};
+pub use outputs::{chosen_design, write_outputs};
+pub use stage3::paper_best;
+
+use crate::design::Design;
+use crate::store::{Evaluation, Store};
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::Instant;
+
+/// Why a codesign run could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("config {}", crate::design::printable(.0))]
+    Config(String),
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error("{0}")]
+    Io(String),
+    /// The run directory cannot be created (bad input: the user's path).
+    #[error("{0}")]
+    OutDir(String),
+}
+
+impl From<ConfigError> for PipelineError {
+    fn from(e: ConfigError) -> PipelineError {
+        PipelineError::Config(e.0)
+    }
+}
+
+/// What every stage reads: the run's config, its store and the evaluator's hand (the searches' baseline).
+struct Ctx<'a> {
+    cfg: &'a CodesignConfig,
+    store: &'a Store,
+    base: Design,
+}
+
+/// A stage's progress: its bar (or lines), with the best score so far as the message.
+struct Progress {
+    stage: crate::progress::Stage,
+    best: Mutex<f64>,
+    objective: Objective,
+}
+
+impl Progress {
+    fn new(total: usize, name: &str, objective: Objective) -> Progress {
+        Progress {
+            stage: bar(total, name),
+            best: Mutex::new(f64::NEG_INFINITY),
+            objective,
+        }
+    }
+
+    /// One more evaluation finished.
+    fn tick(&self, row: &Evaluation) {
+        if let Some(s) = row.score {
+            let mut b = self.best.lock().unwrap_or_else(|e| e.into_inner());
+            *b = b.max(s);
+            self.stage
+                .set_message(format!("best {} {:.2}", self.objective.name(), *b));
+        }
+        self.stage.inc(1);
+    }
+}
+
+fn bar(total: usize, stage: &str) -> crate::progress::Stage {
+    crate::progress::Stage::new(total, stage, "evaluations")
+}
+
+/// A score as the stage lines print it.
+fn score_text(s: Option<f64>) -> String {
+    s.map(|s| format!("{s:.3}")).unwrap_or_else(|| "n/a".into())
+}
+
+/// Where a run keeps its evaluations and how this process takes part in evaluating them.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// A PostgreSQL store (`postgresql://user@host:port/db`) instead of `runs.sqlite` in the run directory.
+    pub store_url: Option<String>,
+    /// The study's name in a shared store (default: the run directory's name).
+    pub study: Option<String>,
+    /// Evaluations this process runs at once in a shared store (default: `parallel_designs`); workers take the
+    /// rest.
+    pub evaluators: Option<usize>,
+    /// The lease of an evaluation in a shared store, s (default 60).
+    pub lease_s: Option<f64>,
+    /// Evaluations of one search in flight at once (default 1: each step proposed after the previous is done).
+    pub in_flight: Option<usize>,
+}
+
+/// The study name a run directory gives: its last component.
+pub fn default_study(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "study".into())
+}
+
+/// Opens the store a run uses: PostgreSQL when `opts.store_url` is set, else `runs.sqlite` in `dir`.
+pub fn open_store(dir: &Path, opts: &RunOptions) -> Result<Store, PipelineError> {
+    Ok(match &opts.store_url {
+        Some(url) => Store::connect(
+            url,
+            &opts.study.clone().unwrap_or_else(|| default_study(dir)),
+            std::time::Duration::from_secs(120),
+        )?,
+        None => Store::open(dir)?,
+    })
+}
+
+/// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
+pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+    run_with(cfg, dir, &RunOptions::default())
+}
+
+/// [`run`] on the store and with the evaluation share `opts` give.
+pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| PipelineError::OutDir(format!("cannot create {}: {e}", dir.display())))?;
+    let _lock = crate::store::DirLock::take(dir)?;
+    let mut store = open_store(dir, opts)?;
+    store.set_local(
+        opts.evaluators.unwrap_or(cfg.parallel_designs),
+        opts.lease_s.unwrap_or(60.0),
+        opts.in_flight.unwrap_or(1),
+    );
+    store.pin_config(&cfg.pinned_toml())?;
+    store.set_finished(false)?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())
+        .map_err(|e| PipelineError::Io(e.to_string()))?;
+    let began = Instant::now();
+    let ctx = Ctx {
+        cfg,
+        store: &store,
+        base: cfg.evaluator.hand(),
+    };
+    let objective = cfg.objective;
+
+    // Stage 1, each pick confirmed as its search ends; then the baselines on the confirmation pairs.
+    let params = stage1::params(&ctx)?;
+    let p1 = Progress::new(
+        stage1::evaluations(&params, cfg.stage1.samples),
+        "stage 1",
+        objective,
+    );
+    stage1::search(&ctx, &params, &|r| p1.tick(r))?;
+    p1.stage.finish_and_clear();
+    let all_threads = search::settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads);
+    confirm::stage1_baselines(&ctx, &all_threads)?;
+    let (results, active) = stage1::verdict(&ctx)?;
+    println!(
+        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs): {}",
+        store.all()?.iter().filter(|e| e.stage == 1).count(),
+        cfg.delta,
+        if active.is_empty() {
+            "none".to_string()
+        } else {
+            active
+                .iter()
+                .map(|p| p.name())
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    );
+
+    // Stage 2, then the choice of the best among its top designs on fresh pairs.
+    let dims = stage2::dims(&results, &active);
+    let p2 = Progress::new(cfg.stage2.samples, "stage 2", objective);
+    let rows2 = stage2::search(&ctx, &dims, &|r| p2.tick(r))?;
+    p2.stage.finish_and_clear();
+    let stage2_base = stage2::baseline(&ctx)?;
+    let (choice, best) = confirm::choose(&ctx, &rows2, &stage2::settings(&ctx))?;
+    println!(
+        "stage 2: {} evaluations over {}; chosen by posterior mean and confirmed on fresh pairs: {} {} (baseline {} on the search pairs, {} on the confirmation pairs)",
+        rows2.len(),
+        dims.iter()
+            .map(|d| d.param.name())
+            .collect::<Vec<_>>()
+            .join(", "),
+        objective.name(),
+        score_text(
+            choice
+                .chosen
+                .and_then(|k| choice.candidates[k].confirmed_mean)
+        ),
+        score_text(stage2_base.score),
+        score_text(choice.baseline_confirmed_mean),
+    );
+
+    // The damping × friction grid (paper Fig. 1).
+    if cfg.grid.points > 0 {
+        let bg = bar(grid::evaluations(cfg.grid.points), "grid   ");
+        grid::run(&ctx, &|_| bg.inc(1))?;
+        bg.finish_and_clear();
+    }
+
+    // Stage 3 on the held-out pairs.
+    let cells = stage3::cells(&ctx, &best);
+    let b3 = bar(stage3::evaluations(&cells), "stage 3");
+    stage3::run(&ctx, &cells, &|_| b3.inc(1))?;
+    b3.finish_and_clear();
+
+    write_outputs(&store, cfg, dir)?;
+    store.set_finished(true)?;
+    crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
+    for t in crate::run::stage3_tests(&store)? {
+        println!(
+            "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",
+            t.controller,
+            t.comparison,
+            t.metric,
+            t.diff.mean,
+            t.diff.ci_lo,
+            t.diff.ci_hi,
+            t.diff.p,
+            t.diff.wins,
+            t.diff.n,
+            t.diff.verdict.text()
+        );
+    }
+    println!(
+        "codesign finished in {:.1} s; outputs in {}",
+        began.elapsed().as_secs_f64(),
+        dir.display()
+    );
+    Ok(())
+}
