@@ -375,14 +375,15 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
 }
 
 /// A stage 1 of 24 evaluations (2 baselines, 4 parameters × 4 steps, 4 + 2 confirmations) at `steps` control
-/// steps with MPPI `samples` × `horizon`.
+/// steps with MPPI `samples` × `horizon`, every evaluation on two pairs (no friction parameter, two friction
+/// objects), so that two processes can share it evenly.
 fn stage1(steps: usize, samples: usize, horizon: usize) -> String {
     format!(
         r#"
 threads = 1
-friction_objects = ["set10:0"]
+friction_objects = ["set10:0", "set10:1"]
 [stage1]
-params = ["kp", "tip_friction", "joint_damping", "armature"]
+params = ["kp", "joint_damping", "armature", "mass_scale"]
 samples = 4
 random_starts = 2
 steps = {steps}
@@ -592,8 +593,8 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
 
 /// The budget of issue 13: two worker processes (the coordinator evaluating one design at a time, one
 /// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (24
-/// evaluations of 100 steps, MPPI 16 × 16 on one or two pairs: 1–2 s each, over 30 s for one process, so
-/// that evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,
+/// evaluations of 100 steps, MPPI 16 × 16 on two pairs: ~2 s each, over 30 s for one process, so that
+/// evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,
 /// and, per two-process run, each process's rows and the parallelism read from the store; asserts nothing about
 /// time (the machine is shared: run it on an idle one).
 /// `cargo test --release --test distributed -- --ignored --nocapture stage1`
