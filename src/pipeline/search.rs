@@ -131,6 +131,7 @@ pub(super) fn run_pair<A: Send, B: Send>(
 /// others run, the running ones entering the data as pending points ([`search::Proposer`]: kriging believer,
 /// its hyper-parameters kept between proposals once the search is large); each such proposal stores what it was
 /// based on (the steps done and in flight, and how the pending ones entered).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn run_search(
     store: &Store,
     spec: &SearchSpec,
