@@ -9,6 +9,11 @@
 //!
 //! `cargo run --release --example proposal_cost -- 100 1000 10000` (sizes; default 100 1000 10000; `--repeats R`,
 //! default 3).
+//!
+//! `… -- --models 100 200 1000 10000`: instead, the cost of one GP fit by the models considered for large data,
+//! on the same data: the exact GP on all points (sizes up to `search::EXACT_MAX`), the exact GP on the bounded
+//! subset (above), and egobox-gp's sparse GP (FITC, 100 inducing points picked at random from the data, its
+//! noise variance estimated) — the reason `src/search.rs` bounds the data rather than going sparse.
 
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
@@ -41,6 +46,62 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// `n` synthetic stored evaluations in `dim` dimensions (coordinates, scores, standard errors) and 100 points
+/// in flight.
+#[allow(clippy::type_complexity)]
+fn data(n: usize, dim: usize) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>, Vec<Vec<f64>>) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
+    let mut point = || {
+        (0..dim)
+            .map(|_| rng.random_range(0.0..1.0))
+            .collect::<Vec<f64>>()
+    };
+    let xs: Vec<Vec<f64>> = (0..n).map(|_| point()).collect();
+    let pending: Vec<Vec<f64>> = (0..100).map(|_| point()).collect();
+    let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|x| {
+            -x.iter().map(|v| (v - 0.6).powi(2)).sum::<f64>() * 5.0 + noise.random_range(-0.2..0.2)
+        })
+        .collect();
+    (xs, ys, vec![0.1; n], pending)
+}
+
+/// One fit per model and size: wall and CPU seconds.
+fn models(sizes: &[usize]) {
+    use egobox_gp::{Inducings, SparseKriging};
+    use linfa::prelude::{Dataset, Fit};
+    println!("| points | model | fit wall s | fit CPU s |");
+    println!("|---:|---|---:|---:|");
+    for &n in sizes {
+        let (xs, ys, ses, _) = data(n, 4);
+        let (w0, c0) = (Instant::now(), cpu_s());
+        let m = dexco::search::Surrogate::fit(&xs, &ys, &ses);
+        let what = match m.as_ref().and_then(|m| m.fitted_on.as_ref()) {
+            Some(keep) => format!("exact GP on the subset of {}", keep.len()),
+            None => "exact GP on all".to_string(),
+        };
+        println!(
+            "| {n} | {what} | {:.2} | {:.2} |",
+            w0.elapsed().as_secs_f64(),
+            cpu_s() - c0
+        );
+        let x = ndarray::Array2::from_shape_fn((n, 4), |(i, j)| xs[i][j]);
+        let data = Dataset::new(x, ndarray::Array1::from(ys.clone()));
+        let (w0, c0) = (Instant::now(), cpu_s());
+        let sparse = SparseKriging::<f64>::params(Inducings::Randomized(100))
+            .seed(Some(1))
+            .fit(&data);
+        println!(
+            "| {n} | sparse GP (FITC, 100 inducing){} | {:.2} | {:.2} |",
+            if sparse.is_ok() { "" } else { ", failed" },
+            w0.elapsed().as_secs_f64(),
+            cpu_s() - c0
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let repeats = args
@@ -60,6 +121,10 @@ fn main() {
     } else {
         sizes
     };
+    if args.iter().any(|a| a == "--models") {
+        models(&sizes);
+        return;
+    }
     let dim = 4;
     let pending_n = 100;
     println!(
@@ -67,23 +132,7 @@ fn main() {
     );
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in sizes {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(n as u64);
-        let mut point = || {
-            (0..dim)
-                .map(|_| rng.random_range(0.0..1.0))
-                .collect::<Vec<f64>>()
-        };
-        let xs: Vec<Vec<f64>> = (0..n).map(|_| point()).collect();
-        let pending: Vec<Vec<f64>> = (0..pending_n).map(|_| point()).collect();
-        let mut noise = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let ys: Vec<f64> = xs
-            .iter()
-            .map(|x| {
-                -x.iter().map(|v| (v - 0.6).powi(2)).sum::<f64>() * 5.0
-                    + noise.random_range(-0.2..0.2)
-            })
-            .collect();
-        let ses = vec![0.1; n];
+        let (xs, ys, ses, pending) = data(n, dim);
         let (mut wall, mut cpu, mut fit_cpu) = (vec![], vec![], vec![]);
         let (mut warm_wall, mut warm_cpu) = (vec![], vec![]);
         let mut points = 0;

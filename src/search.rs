@@ -96,11 +96,11 @@ pub struct Surrogate {
 /// every fit (every preset stays below it: the largest search, the paper's stage 2, has 100 steps). Above it,
 /// an exact GP on a bounded subset of [`SUBSET_BEST`] + [`SUBSET_RECENT`] + [`SUBSET_SPREAD`] points, so a
 /// proposal costs the same with 1,000 or 10,000 stored evaluations. Measured with `cargo run --release --example
-/// proposal_cost` (shared 2-core machine, CPU seconds): one exact fit costs 0.3 s at 100 points and 1.6 s at
-/// 200 (cubic, ×10 multistart of the likelihood), so an exact GP on 1,000 points is out of reach; egobox-gp's
-/// sparse GP (FITC, 100 inducing points) costs 1.9 s per fit at 1,000 points and 18.6 s at 10,000 — linear in
-/// the data, still unbounded, and with its own noise model in place of the replicates' nugget. The subset keeps
-/// this GP, its noise model and its cost bound.
+/// proposal_cost -- --models 100 200 1000 10000` (shared 2-core machine, CPU seconds per fit): the exact GP
+/// 0.26 s at 100 points and 1.59 s at 200 (cubic, ×10 multistart of the likelihood), so on 1,000 points it is
+/// out of reach; on the subset 0.72 s at 1,000 and 0.75 s at 10,000; egobox-gp's sparse GP (FITC, 100 inducing
+/// points) 1.59 s at 1,000 and 16.2 s at 10,000 — linear in the data, so still unbounded, and with its own
+/// noise variance in place of the replicates' nugget. The subset keeps this GP, its noise model and a bound.
 pub const EXACT_MAX: usize = 200;
 /// The subset's best-scored points: the incumbent's neighbourhood, where EI exploits.
 pub const SUBSET_BEST: usize = 50;
