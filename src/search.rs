@@ -90,6 +90,22 @@ pub struct Surrogate {
     y: Array1<f64>,
     /// Which of the given points those are, when a subset ([`subset`]); `None` when all of them.
     pub fitted_on: Option<Vec<usize>>,
+    /// The training coordinates' standard deviation per dimension, as egobox-gp standardises them (ddof 1, 1
+    /// where constant): its kernel lengths are in these units.
+    x_std: Vec<f64>,
+}
+
+/// The standard deviation of each column of `x` (ddof 1; 1 where constant), as egobox-gp standardises inputs.
+fn column_std(x: &Array2<f64>) -> Vec<f64> {
+    let n = x.nrows();
+    (0..x.ncols())
+        .map(|j| {
+            let m = x.column(j).iter().sum::<f64>() / n as f64;
+            let v =
+                x.column(j).iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1).max(1) as f64;
+            if v > 0.0 { v.sqrt() } else { 1.0 }
+        })
+        .collect()
 }
 
 /// Up to this many points the surrogate is an exact GP on all of them, with its hyper-parameters optimised at
@@ -257,6 +273,7 @@ impl Surrogate {
                 .filter(|(gp, _)| gp.likelihood().is_finite())
                 .max_by(|a, b| a.0.likelihood().total_cmp(&b.0.likelihood()))?,
         };
+        let x_std = column_std(&x);
         Some(Surrogate {
             gp,
             dim,
@@ -264,7 +281,21 @@ impl Surrogate {
             x,
             y,
             fitted_on: None,
+            x_std,
         })
+    }
+
+    /// The kernel's length-scale per dimension (ARD) in the normalised coordinates the GP was fitted on: the
+    /// correlation of two points is exp(−½ Σ (Δx_j / ℓ_j)²). egobox-gp fits θ_j on standardised inputs,
+    /// exp(−½ Σ (θ_j Δx_j / s_j)²), so ℓ_j = s_j / θ_j. A long length-scale (≫ 1, the searched range) means the
+    /// score hardly changes along that parameter.
+    pub fn length_scales(&self) -> Vec<f64> {
+        self.gp
+            .theta()
+            .iter()
+            .zip(&self.x_std)
+            .map(|(t, s)| s / t.max(1e-300))
+            .collect()
     }
 
     /// This GP with more observations `(xs, ys)` added, its hyper-parameters (length scales, nugget) kept: one
@@ -283,16 +314,26 @@ impl Surrogate {
             }
         });
         let y = Array1::from_iter(self.y.iter().copied().chain(ys.iter().copied()));
-        Self::with_hyper(x, y, self.gp.theta().clone(), self.nugget)
+        Self::with_hyper(x, y, &self.length_scales(), self.nugget)
     }
 
-    /// The GP on `(x, y)` with length-scale parameters `theta` and `nugget` given rather than searched.
+    /// The GP on `(x, y)` with the `length_scales` (in normalised coordinates, see
+    /// [`Surrogate::length_scales`]) and `nugget` given rather than searched. egobox-gp's θ is per
+    /// standardised input, so it is derived from the length scales and this data's spread: the same length
+    /// scales on data with another spread are the same kernel.
     fn with_hyper(
         x: Array2<f64>,
         y: Array1<f64>,
-        theta: Array1<f64>,
+        length_scales: &[f64],
         nugget: f64,
     ) -> Option<Surrogate> {
+        let x_std = column_std(&x);
+        let theta = Array1::from_iter(
+            x_std
+                .iter()
+                .zip(length_scales)
+                .map(|(s, l)| s / l.max(1e-300)),
+        );
         let data = Dataset::new(x.clone(), y.clone());
         let gp = std::panic::catch_unwind(|| {
             GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
@@ -313,6 +354,7 @@ impl Surrogate {
             x,
             y,
             fitted_on: None,
+            x_std,
         })
     }
 
@@ -686,7 +728,7 @@ pub struct Proposer {
 /// Hyper-parameters a [`Proposer`] keeps, and the number of done points they were searched on.
 struct Kept {
     searched_at: usize,
-    theta: Array1<f64>,
+    length_scales: Vec<f64>,
     nugget: f64,
 }
 
@@ -716,12 +758,12 @@ impl Proposer {
             let keep = subset(xs, scores);
             let x = Array2::from_shape_fn((keep.len(), dim), |(i, j)| xs[keep[i]][j]);
             let y = Array1::from_iter(keep.iter().map(|&i| scores[i]));
-            Surrogate::with_hyper(x, y, k.theta.clone(), k.nugget)
+            Surrogate::with_hyper(x, y, &k.length_scales, k.nugget)
         } else {
             let m = Surrogate::fit(xs, scores, ses);
             *kept = m.as_ref().map(|m| Kept {
                 searched_at: n,
-                theta: m.gp.theta().clone(),
+                length_scales: m.length_scales(),
                 nugget: m.nugget,
             });
             m

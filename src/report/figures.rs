@@ -6,11 +6,39 @@ use super::{Paired, R, e, mean_ci, ramp};
 use crate::design::{Finger, Param};
 use crate::run::{self, ParamResult};
 use crate::scene::{ObjectSpec, Shape};
+use crate::sensitivity::{HALF_SAMPLE_REFITS, SurrogateImportance, surrogate_importance};
 use crate::store::{EvalStatus, Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 const FAILED: RGBColor = RGBColor(190, 190, 190);
+
+/// What the rows' scores are (the run's objective), for titles and legends.
+pub fn score_name(rows: &[Evaluation]) -> &'static str {
+    objective_name(
+        rows.iter()
+            .map(|r| r.objective.as_str())
+            .find(|o| !o.is_empty()),
+    )
+}
+
+fn objective_name(objective: Option<&str>) -> &'static str {
+    match objective {
+        Some("rotation") => "mean rotation score (rad)",
+        _ => "mean return",
+    }
+}
+
+/// A score with as many decimals as a spread of `span` needs to tell values apart (a return of 1000s: none;
+/// a rotation of a fraction of a radian: two or three).
+pub fn score_text(v: f64, span: f64) -> String {
+    let digits = if span > 0.0 && span.is_finite() {
+        (2.0 - span.log10().floor()).clamp(0.0, 4.0) as usize
+    } else {
+        2
+    };
+    format!("{v:.digits$}")
+}
 
 /// A note in red-brown at the top of an area, for figures drawn from too few points.
 fn note<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, text: &str, y: i32) -> R {
@@ -34,8 +62,8 @@ pub struct GridCell {
 pub fn grid_heatmap<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
-    xlabel: &str,
-    ylabel: &str,
+    (xlabel, ylabel): (&str, &str),
+    score: &str,
     cells: &[GridCell],
 ) -> R {
     let mut xs: Vec<f64> = cells.iter().map(|c| c.x).collect();
@@ -115,7 +143,7 @@ pub fn grid_heatmap<DB: DrawingBackend>(
             )))
             .map_err(e)?;
         let (label, colour) = match (c.score, t) {
-            (Some(s), Some(t)) => (format!("{s:.0}"), if t < 0.6 { WHITE } else { BLACK }),
+            (Some(s), Some(t)) => (score_text(s, hi - lo), if t < 0.6 { WHITE } else { BLACK }),
             _ => ("× failed".to_string(), BLACK),
         };
         chart
@@ -147,14 +175,18 @@ pub fn grid_heatmap<DB: DrawingBackend>(
     let small = ("sans-serif", 13);
     if !scores.is_empty() {
         legend
-            .draw(&Text::new(format!("{hi:.0}"), (50, top - 6), small))
+            .draw(&Text::new(score_text(hi, hi - lo), (50, top - 6), small))
             .map_err(e)?;
         legend
-            .draw(&Text::new(format!("{lo:.0}"), (50, bottom - 6), small))
+            .draw(&Text::new(score_text(lo, hi - lo), (50, bottom - 6), small))
             .map_err(e)?;
     }
     legend
-        .draw(&Text::new("mean return", (5, 30), small))
+        .draw(&Text::new(
+            score.trim_start_matches("mean ").to_string(),
+            (5, 30),
+            small,
+        ))
         .map_err(e)?;
     let failed = cells.iter().filter(|c| c.score.is_none()).count();
     if failed > 0 {
@@ -192,11 +224,12 @@ pub fn damping_friction<DB: DrawingBackend>(
             }
         })
         .collect();
+    let score = score_name(rows);
     grid_heatmap(
         root,
-        "Fig. 1: joint damping × fingertip friction (MPPI mean return)",
-        "joint_damping (N·m·s/rad)",
-        "tip_friction",
+        &format!("Fig. 1: joint damping × fingertip friction (MPPI {score})"),
+        ("joint_damping (N·m·s/rad)", "tip_friction"),
+        score,
         &cells,
     )
 }
@@ -206,6 +239,7 @@ fn scatter_by_score<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     (px, py): (Param, Param),
+    score: &str,
     points: &[(f64, f64, Option<f64>)],
 ) -> R {
     let (xi, yi) = (px.info(), py.info());
@@ -215,6 +249,8 @@ fn scatter_by_score<DB: DrawingBackend>(
     let span = if hi > lo { hi - lo } else { 1.0 };
     let mut chart = ChartBuilder::on(area)
         .margin(15)
+        // Room below the axis title for the colour note.
+        .margin_bottom(34)
         .caption(title, ("sans-serif", 18))
         .x_label_area_size(45)
         .y_label_area_size(65)
@@ -240,20 +276,40 @@ fn scatter_by_score<DB: DrawingBackend>(
                 .map(|&(x, y, _)| Cross::new((x, y), 7, BLACK.stroke_width(2))),
         )
         .map_err(e)?;
-    chart
-        .draw_series(points.iter().filter_map(|&(x, y, s)| {
-            s.map(|s| {
-                Text::new(
-                    format!("{s:.0}"),
-                    (x, y),
-                    ("sans-serif", 12).into_font().color(&BLACK),
-                )
-            })
-        }))
-        .map_err(e)?;
+    // A label only where it does not overprint one already drawn (within 6 % of the x range and 3 % of the
+    // y range): searches repeat nearby designs, and stacked numbers are unreadable; the colour still shows.
+    let mut labelled: Vec<(f64, f64)> = Vec::new();
+    let (wx, wy) = (0.06 * (xi.hi - xi.lo), 0.03 * (yi.hi - yi.lo));
+    let mut labels = Vec::new();
+    for &(x, y, s) in points {
+        let Some(s) = s else { continue };
+        if labelled
+            .iter()
+            .any(|&(a, b)| (a - x).abs() < wx && (b - y).abs() < wy)
+        {
+            continue;
+        }
+        labelled.push((x, y));
+        labels.push(Text::new(
+            score_text(s, hi - lo),
+            (x, y),
+            ("sans-serif", 12).into_font().color(&BLACK),
+        ));
+    }
+    let hidden = scores.len() - labels.len();
+    chart.draw_series(labels).map_err(e)?;
     if !scores.is_empty() {
         area.draw(&Text::new(
-            format!("colour: mean return {lo:.0} (dark) … {hi:.0} (yellow); × failed"),
+            format!(
+                "colour: {score} {} (dark) … {} (yellow); × failed{}",
+                score_text(lo, hi - lo),
+                score_text(hi, hi - lo),
+                if hidden > 0 {
+                    format!("; {hidden} labels left off where designs overlap")
+                } else {
+                    String::new()
+                }
+            ),
             (80, area.dim_in_pixel().1 as i32 - 18),
             ("sans-serif", 13),
         ))
@@ -267,6 +323,7 @@ fn scatter_by_score<DB: DrawingBackend>(
 pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let mut points = Vec::new();
+    let mut objective = None;
     let mut n2 = 0;
     for search in [
         "stage2",
@@ -280,6 +337,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
             if search == "stage2" {
                 n2 += 1;
             }
+            objective.get_or_insert_with(|| r.objective.clone());
             let d = run::design_from_row(&r);
             points.push((d.get(px), d.get(py), r.score));
         }
@@ -289,6 +347,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
         &body,
         "Fig. 2: fingertip length scale × fingertip contact time constant",
         (px, py),
+        objective_name(objective.as_deref()),
         &points,
     )?;
     let varied_x = points.iter().any(|p| (p.0 - 1.0).abs() > 1e-9);
@@ -314,48 +373,64 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
     note(&foot, &text, 10)
 }
 
-/// Fig. 4: one panel per finger, stage-1 score against `tip_length_scale.<finger>`.
+/// Fig. 4: one panel per finger, the score against `tip_length_scale.<finger>` (the other fingers and every
+/// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
+/// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
 pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let base = store
-        .get("stage1/baseline", 0)
-        .map_err(e)?
-        .and_then(|r| r.score);
-    let fingers = [
-        ("ff", Param::TipLengthScale(Finger::Ff)),
-        ("mf", Param::TipLengthScale(Finger::Mf)),
-        ("rf", Param::TipLengthScale(Finger::Rf)),
-        ("th", Param::TipLengthScale(Finger::Th)),
-    ];
+    let base_row = store.get("stage1/baseline", 0).map_err(e)?;
+    let base = base_row.as_ref().and_then(|r| r.score);
     let (title, body) = root.split_vertically(40);
+    let swept: Vec<Vec<Evaluation>> = Finger::ALL
+        .iter()
+        .map(|&f| -> Result<Vec<Evaluation>, String> {
+            let p = Param::TipLengthScale(f);
+            let mut rows = store.search(&run::fingertip_search(f)).map_err(e)?;
+            rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
+            rows.retain(|r| r.status.is_done() && r.search != "stage1/baseline");
+            Ok(rows)
+        })
+        .collect::<Result<_, _>>()?;
+    let score = score_name(
+        &swept
+            .iter()
+            .flatten()
+            .cloned()
+            .chain(base_row.clone())
+            .collect::<Vec<_>>(),
+    );
     title
         .draw(&Text::new(
-            "Fig. 4: each fingertip's length alone (stage 1, MPPI mean return; grey: baseline)",
+            format!(
+                "Fig. 4: each fingertip's length alone (MPPI {score}, stage 1's pairs; grey: baseline)"
+            ),
             (10, 10),
             ("sans-serif", 19),
         ))
         .map_err(e)?;
-    let swept: Vec<Vec<Evaluation>> = fingers
-        .iter()
-        .map(|(f, _)| store.search(&format!("stage1/tip_length_scale.{f}")))
-        .collect::<Result<_, _>>()
-        .map_err(e)?;
-    let all_scores = swept.iter().flatten().filter_map(|r| r.score).chain(base);
-    let (ylo, yhi) = super::range_of(all_scores);
-    for (area, ((f, p), rows)) in body
+    let (ylo, yhi) = super::range_of(swept.iter().flatten().filter_map(|r| r.score).chain(base));
+    let blue = RGBColor(31, 119, 180);
+    for (area, (&f, rows)) in body
         .split_evenly((1, 4))
         .into_iter()
-        .zip(fingers.iter().zip(&swept))
+        .zip(Finger::ALL.iter().zip(&swept))
     {
+        let p = Param::TipLengthScale(f);
+        let info = p.info();
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter_map(|r| r.score.map(|s| (run::design_from_row(r).get(*p), s)))
+            .filter_map(|r| r.score.map(|s| (run::design_from_row(r).get(p), s)))
+            .collect();
+        let failed: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.score.is_none())
+            .map(|r| run::design_from_row(r).get(p))
             .collect();
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
-            .caption(format!("tip_length_scale.{f}"), ("sans-serif", 16))
+            .caption(p.name(), ("sans-serif", 16))
             .x_label_area_size(35)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.5f64..2.5, ylo..yhi)
+            .build_cartesian_2d(info.lo..info.hi, ylo..yhi)
             .map_err(e)?;
         chart
             .configure_mesh()
@@ -363,30 +438,46 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
             .label_style(("sans-serif", 12))
             .draw()
             .map_err(e)?;
+        let mut line = pts.clone();
         if let Some(b) = base {
             chart
-                .draw_series(LineSeries::new([(0.5, b), (2.5, b)], super::GREY_LINE))
+                .draw_series(LineSeries::new(
+                    [(info.lo, b), (info.hi, b)],
+                    super::GREY_LINE,
+                ))
                 .map_err(e)?;
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    {
+                        let (dx, dy) = (0.04, (yhi - ylo) * 0.025);
+                        vec![(1.0 - dx, b), (1.0, b + dy), (1.0 + dx, b), (1.0, b - dy)]
+                    },
+                    super::GREY_LINE.filled(),
+                )))
+                .map_err(e)?;
+            line.push((1.0, b));
         }
-        let mut sorted = pts.clone();
-        sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
+        line.sort_by(|a, b| a.0.total_cmp(&b.0));
+        chart.draw_series(LineSeries::new(line, blue)).map_err(e)?;
         chart
-            .draw_series(LineSeries::new(sorted, RGBColor(31, 119, 180)))
+            .draw_series(pts.iter().map(|&q| Circle::new(q, 4, blue.filled())))
             .map_err(e)?;
         chart
             .draw_series(
-                pts.iter()
-                    .map(|&q| Circle::new(q, 4, RGBColor(31, 119, 180).filled())),
+                failed
+                    .iter()
+                    .map(|&x| Cross::new((x, ylo), 5, RED.stroke_width(2))),
             )
             .map_err(e)?;
-        if pts.len() < 3 {
+        // With the baseline, two swept values give three points: the fewest that show a trend's shape.
+        if pts.len() < 2 {
             note(
                 &area,
                 &format!(
                     "{} points: {}",
                     pts.len(),
                     if pts.is_empty() {
-                        format!("no sweep (add tip_length_scale.{f} to stage1.params)")
+                        "no sweep (set fingertips.values)".to_string()
                     } else {
                         "too few for a trend".into()
                     }
@@ -398,164 +489,270 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
     Ok(())
 }
 
-/// Standardised least-squares coefficients of score on the parameters (each scaled to [0, 1] over its
-/// range) with their standard errors; None when there are not more points than coefficients.
-fn regression(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<(f64, f64)>> {
-    let (n, k) = (y.len(), x.first()?.len() + 1);
-    if n <= k {
-        return None;
-    }
-    // Normal equations with an intercept: (XᵀX) β = Xᵀy, solved by Gauss–Jordan with partial pivoting.
-    let row = |i: usize| {
-        std::iter::once(1.0)
-            .chain(x[i].iter().copied())
-            .collect::<Vec<f64>>()
-    };
-    let mut a = vec![vec![0.0; 2 * k]; k];
-    let mut b = vec![0.0; k];
-    for (i, &yi) in y.iter().enumerate() {
-        let r = row(i);
-        for p in 0..k {
-            b[p] += r[p] * yi;
-            for q in 0..k {
-                a[p][q] += r[p] * r[q];
-            }
-        }
-    }
-    for (p, a_row) in a.iter_mut().enumerate() {
-        a_row[k + p] = 1.0;
-    }
-    for c in 0..k {
-        let piv = (c..k).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[piv][c].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(c, piv);
-        let d = a[c][c];
-        a[c].iter_mut().for_each(|v| *v /= d);
-        for r in 0..k {
-            if r != c {
-                let f = a[r][c];
-                let src = a[c].clone();
-                a[r].iter_mut().zip(&src).for_each(|(v, s)| *v -= f * s);
-            }
-        }
-    }
-    let inv: Vec<Vec<f64>> = a.iter().map(|r| r[k..].to_vec()).collect();
-    let beta: Vec<f64> = (0..k)
-        .map(|p| (0..k).map(|q| inv[p][q] * b[q]).sum())
-        .collect();
-    let rss: f64 = (0..n)
-        .map(|i| {
-            let r = row(i);
-            let fit: f64 = (0..k).map(|p| r[p] * beta[p]).sum();
-            (y[i] - fit).powi(2)
-        })
-        .sum();
-    let s2 = rss / (n - k) as f64;
-    Some((1..k).map(|p| (beta[p], (s2 * inv[p][p]).sqrt())).collect())
+/// The stage-2 surrogate's reading of each searched parameter's importance, for the figure and `summary.md`.
+pub struct Stage2Importance {
+    /// The searched parameters, in the search's coordinate order.
+    pub params: Vec<String>,
+    /// None when no GP could be fitted (fewer than two evaluations, or degenerate data).
+    pub result: Option<SurrogateImportance>,
 }
 
-/// Parameter importance: stage 1's relative improvement per parameter (one design's mean over the stage's
-/// episodes, no interval), and stage 2's least-squares effect of each active parameter across its range with
-/// a 95 % t-interval (the method named on the figure).
-pub fn importance<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
-    store: &Store,
-    results: &[ParamResult],
-) -> R {
-    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-    // Stage 1.
-    let vals: Vec<(String, f64)> = results
-        .iter()
-        .map(|r| (r.param.clone(), 100.0 * r.improvement.unwrap_or(f64::NAN)))
-        .collect();
-    hbars(
-        &left,
-        "Stage 1: best improvement over the baseline (%), one parameter at a time",
-        &vals
-            .iter()
-            .map(|(n, v)| (n.clone(), *v, f64::NAN))
-            .collect::<Vec<_>>(),
-        "improvement of mean return (%)",
-    )?;
-    // Stage 2: regression of score on the searched parameters, scaled to [0, 1].
+/// How [`Stage2Importance`] was computed, in one sentence (on the figure and in `summary.md`).
+pub fn importance_method(imp: &SurrogateImportance) -> String {
+    format!(
+        "Sobol' indices of the stage-2 GP's posterior mean over the searched box (the search's noise-aware GP \
+         refitted to the {} stored evaluations; Saltelli 2010 first-order and Jansen total estimators, N = {} \
+         base points), and the GP's ARD length-scales; intervals: 95 % delete-half jackknife over the evaluations \
+         (percentiles of {} of {} GP refits, each to a random half of them)",
+        imp.n, imp.sobol_points, imp.refits.0, imp.refits.1
+    )
+}
+
+/// Fits the search's GP to the stored stage-2 evaluations and reads each parameter's importance from it.
+pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, String> {
     let rows: Vec<Evaluation> = store
         .search("stage2")
         .map_err(e)?
         .into_iter()
-        .filter(|r| r.search == "stage2" && r.score.is_some())
+        .filter(|r| r.search == "stage2" && r.status.is_done())
         .collect();
-    // The parameters stage 2 searched: the active ones, else the two most improved (as the pipeline does).
-    let mut ranked: Vec<&ParamResult> = results.iter().collect();
-    ranked.sort_by(|a, b| {
-        b.improvement
-            .unwrap_or(f64::NEG_INFINITY)
-            .total_cmp(&a.improvement.unwrap_or(f64::NEG_INFINITY))
-    });
-    let active: Vec<&ParamResult> = results.iter().filter(|r| r.active).collect();
-    let searched = if active.is_empty() {
-        ranked.into_iter().take(2).collect()
-    } else {
-        active
-    };
-    let params: Vec<Param> = searched
-        .iter()
-        .filter_map(|r| Param::parse(&r.param).ok())
+    let params = run::searched_params(&rows)
+        .into_iter()
+        .enumerate()
+        .map(|(j, p)| p.map(|p| p.name()).unwrap_or_else(|| format!("x{j}")))
         .collect();
-    let x: Vec<Vec<f64>> = rows
+    let (xs, scores, ses) = run::training_data(&rows);
+    let result = surrogate_importance(&xs, &scores, &ses, HALF_SAMPLE_REFITS, 0);
+    Ok(Stage2Importance { params, result })
+}
+
+/// Parameter importance: the Sobol' indices of the stage-2 surrogate's posterior mean (first order and total)
+/// and its ARD length-scales, both with delete-half jackknife intervals, and stage 1's confirmed improvement per parameter
+/// (no interval on the figure; the stage-1 table has it). The method is written on the figure.
+pub fn importance<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    imp: &Stage2Importance,
+    results: &[ParamResult],
+) -> R {
+    let (title, rest) = root.split_vertically(36);
+    let (body, foot) = rest.split_vertically(rest.dim_in_pixel().1.saturating_sub(80));
+    title
+        .draw(&Text::new(
+            "Parameter importance: stage 2's surrogate (left, middle) and stage 1 alone (right)",
+            (10, 8),
+            ("sans-serif", 19),
+        ))
+        .map_err(e)?;
+    let w = body.dim_in_pixel().0;
+    let (left, rest) = body.split_horizontally(w * 2 / 5);
+    let (middle, right) = rest.split_horizontally(w * 3 / 10);
+    let vals: Vec<(String, f64, f64)> = results
         .iter()
         .map(|r| {
-            let d = run::design_from_row(r);
-            params
-                .iter()
-                .map(|p| {
-                    let i = p.info();
-                    (d.get(*p) - i.lo) / (i.hi - i.lo)
-                })
-                .collect()
+            (
+                r.param.clone(),
+                100.0 * r.improvement.unwrap_or(f64::NAN),
+                f64::NAN,
+            )
         })
         .collect();
-    let y: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
-    match regression(&x, &y) {
-        Some(coef) => {
-            let df = y.len() - params.len() - 1;
-            let t = super::t975(df);
-            let bars: Vec<(String, f64, f64)> = params
-                .iter()
-                .zip(&coef)
-                .map(|(p, (b, se))| (p.name(), *b, t * se))
-                .collect();
-            hbars(
-                &right,
-                &format!(
-                    "Stage 2: least-squares effect over each range, 95 % interval ({} designs)",
-                    y.len()
-                ),
-                &bars,
-                "Δ mean return from range low to high",
-            )
-        }
-        None => {
-            right
-                .draw(&Text::new(
-                    "Stage 2: least-squares effects",
-                    (15, 15),
-                    ("sans-serif", 16),
-                ))
-                .map_err(e)?;
-            note(
-                &right,
-                &format!(
-                    "{} scored designs for {} parameters: too few for a regression (needs more than {}).",
-                    y.len(),
-                    params.len(),
-                    params.len() + 1
-                ),
-                60,
-            )
-        }
+    hbars(
+        &right,
+        "Stage 1: confirmed improvement (%)",
+        &vals,
+        "improvement over the baseline (%)",
+    )?;
+    let Some(s) = &imp.result else {
+        left.draw(&Text::new(
+            "Stage 2: Sobol' indices of the GP's posterior mean",
+            (15, 15),
+            ("sans-serif", 15),
+        ))
+        .map_err(e)?;
+        return note(
+            &foot,
+            "No stage-2 surrogate: fewer than two stage-2 evaluations, or none the GP could be fitted to.",
+            8,
+        );
+    };
+    sobol_bars(&left, &imp.params, s)?;
+    length_scales(&middle, &imp.params, s)?;
+    let d = imp.params.len();
+    let mut text = importance_method(s);
+    text.push('.');
+    // About 7.5 px per character at the note's size.
+    let per_line = (foot.dim_in_pixel().0 as usize / 8).max(40);
+    let lines = wrap(&text, per_line);
+    for (k, line) in lines.iter().enumerate() {
+        note(&foot, line, 2 + 20 * k as i32)?;
     }
+    let below = 2 + 20 * lines.len() as i32;
+    // A GP over d parameters wants about 10·d points (Loeppky, Sacks & Welch 2009): say when it has fewer.
+    let warn = if s.n < 10 * d {
+        format!(
+            "Only {} evaluations for {d} parameters (fewer than 10·d = {}): the surrogate and its indices rest on few points.",
+            s.n,
+            10 * d
+        )
+    } else {
+        format!(
+            "{} evaluations for {d} parameters; GP nugget {:.3}.",
+            s.n, s.nugget
+        )
+    };
+    note(&foot, &warn, below)
+}
+
+/// Splits `text` into lines of at most `width` characters at spaces.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// Sobol' first-order (light) and total (dark) indices per parameter with their intervals.
+fn sobol_bars<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    params: &[String],
+    s: &SurrogateImportance,
+) -> R {
+    let n = params.len().max(1);
+    let ends = s
+        .first
+        .iter()
+        .chain(&s.total)
+        .flat_map(|x| [x.value, x.lo, x.hi])
+        .filter(|v| v.is_finite());
+    let (lo, hi) = ends.fold((0.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .caption(
+            "Stage 2: Sobol' indices of the GP posterior mean",
+            ("sans-serif", 15),
+        )
+        .x_label_area_size(40)
+        .y_label_area_size(150)
+        .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(n * 2 + 1)
+        .y_label_formatter(&|y| {
+            if (y - y.round()).abs() < 1e-6 {
+                params.get(y.round() as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("share of the posterior mean's variance")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    let light = RGBColor(158, 202, 225);
+    let dark = RGBColor(31, 119, 180);
+    for (estimates, offset, colour, label) in [
+        (&s.first, 0.17, light, "first order S_i"),
+        (&s.total, -0.17, dark, "total S_Ti"),
+    ] {
+        chart
+            .draw_series(estimates.iter().enumerate().map(|(i, x)| {
+                let y = i as f64 + offset;
+                Rectangle::new([(0.0, y - 0.14), (x.value, y + 0.14)], colour.filled())
+            }))
+            .map_err(e)?
+            .label(label)
+            .legend(move |(x, y)| {
+                Rectangle::new([(x - 8, y - 5), (x + 8, y + 5)], colour.filled())
+            });
+        chart
+            .draw_series(
+                estimates
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, x)| x.lo.is_finite())
+                    .map(|(i, x)| {
+                        let y = i as f64 + offset;
+                        PathElement::new([(x.lo, y), (x.hi, y)], BLACK.stroke_width(2))
+                    }),
+            )
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(e)
+}
+
+/// The GP's ARD length-scale per parameter (log axis; 1 = the whole searched range) with its interval.
+fn length_scales<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    params: &[String],
+    s: &SurrogateImportance,
+) -> R {
+    let n = params.len().max(1);
+    let clamp = |v: f64| v.clamp(0.01, 100.0);
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .caption("Stage 2: GP length-scales", ("sans-serif", 15))
+        .x_label_area_size(40)
+        .y_label_area_size(20)
+        .build_cartesian_2d((0.01f64..100.0).log_scale(), -0.5..(n as f64 - 0.5))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(0)
+        .x_desc("length-scale (× searched range; short = steep)")
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(LineSeries::new(
+            [(1.0, -0.5), (1.0, n as f64 - 0.5)],
+            super::GREY_LINE.stroke_width(2),
+        ))
+        .map_err(e)?;
+    chart
+        .draw_series(
+            s.length_scale
+                .iter()
+                .enumerate()
+                .filter(|(_, x)| x.lo.is_finite())
+                .map(|(i, x)| {
+                    PathElement::new(
+                        [(clamp(x.lo), i as f64), (clamp(x.hi), i as f64)],
+                        BLACK.stroke_width(2),
+                    )
+                }),
+        )
+        .map_err(e)?;
+    chart
+        .draw_series(s.length_scale.iter().enumerate().map(|(i, x)| {
+            Circle::new(
+                (clamp(x.value), i as f64),
+                5,
+                RGBColor(31, 119, 180).filled(),
+            )
+        }))
+        .map_err(e)?;
+    Ok(())
 }
 
 /// Horizontal bars with optional ± half-widths.
@@ -590,6 +787,7 @@ fn hbars<DB: DrawingBackend>(
             }
         })
         .x_desc(xlabel)
+        .x_labels(6)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
@@ -646,6 +844,25 @@ fn slope(pts: &[(f64, f64)]) -> f64 {
     if sxx > 0.0 { sxy / sxx } else { f64::NAN }
 }
 
+/// The least-squares line of y on x over the points' x range (empty when it is undefined).
+fn fit_line(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let k = slope(pts);
+    if !k.is_finite() {
+        return vec![];
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let (x0, x1) = pts
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.0), b.max(p.0))
+        });
+    vec![(x0, my + k * (x0 - mx)), (x1, my + k * (x1 - mx))]
+}
+
 /// Per-object results of the fingertip friction sweep: (object, shape, object friction, [(tip friction, return)]).
 pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 
@@ -691,12 +908,18 @@ pub fn friction_series(store: &Store) -> Result<Vec<FrictionSeries>, String> {
 pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
     let series = friction_series(store)?;
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(70));
-    let (ylo, yhi) = super::range_of(series.iter().flat_map(|s| s.3.iter().map(|p| p.1)));
+    let fits: Vec<Vec<(f64, f64)>> = series.iter().map(|s| fit_line(&s.3)).collect();
+    let (ylo, yhi) = super::range_of(
+        series
+            .iter()
+            .flat_map(|s| s.3.iter().map(|p| p.1))
+            .chain(fits.iter().flatten().map(|p| p.1)),
+    );
     let info = Param::TipFriction.info();
     let mut chart = ChartBuilder::on(&body)
         .margin(15)
         .caption(
-            "Fingertip friction per object (stage 1, one episode per object and design)",
+            "Fingertip friction per object (stage 1, one episode per object and design; lines: least squares)",
             ("sans-serif", 18),
         )
         .x_label_area_size(45)
@@ -717,17 +940,20 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
         _ => RGBColor(100, 100, 100),
     };
     let mut up = 0;
-    for (name, shape, mu, pts) in &series {
+    for (i, (name, shape, mu, pts)) in series.iter().enumerate() {
         let c = colour(shape);
         let k = slope(pts);
         if k > 0.0 {
             up += 1;
         }
+        // The least-squares line over the sweep's range, not a polyline: the search repeats nearby values,
+        // and joining noisy repeats draws vertical zigzags that read as structure.
+        let fit = fits[i].clone();
         chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .draw_series(LineSeries::new(fit, c.stroke_width(2)))
             .map_err(e)?
             .label(format!(
-                "{name} ({shape}, μ {mu:.2}): slope {k:+.0} per unit friction"
+                "{name} ({shape}, μ {mu:.2}): least-squares slope {k:+.0} per unit friction"
             ))
             .legend(move |(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], c.stroke_width(2)));
         chart
