@@ -85,6 +85,7 @@ pub(super) fn await_row(
     threads: usize,
 ) -> Result<Evaluation, PipelineError> {
     loop {
+        let seen = store.changes_seen();
         let row = store
             .get(search, step)?
             .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
@@ -97,15 +98,40 @@ pub(super) fn await_row(
             crate::worker::run_leased(store, &lease, &row, threads)?;
             continue;
         }
-        std::thread::sleep(std::time::Duration::from_millis(100));
+        // Woken by the row's result (or a freed slot) as soon as it is announced; the timeout is for a lease
+        // that expires, which nobody announces.
+        store.wait_for_change(seen, std::time::Duration::from_millis(500));
     }
+}
+
+/// Runs `a` and `b` — one after the other, or, when `side_by_side`, `b` on a thread of its own, so that both
+/// rows are pending at once for this process's other evaluation slot or a worker. Results in order.
+pub(super) fn run_pair<A: Send, B: Send>(
+    side_by_side: bool,
+    a: impl FnOnce() -> Result<A, PipelineError> + Send,
+    b: impl FnOnce() -> Result<B, PipelineError> + Send,
+) -> Result<(A, B), PipelineError> {
+    if !side_by_side {
+        let first = a()?;
+        return Ok((first, b()?));
+    }
+    std::thread::scope(|s| {
+        let second = s.spawn(b);
+        let first = a();
+        let second = second
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        Ok((first?, second?))
+    })
 }
 
 /// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
 /// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
 /// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
-/// others run, the running ones entering the data as pending points ([`search::with_pending`]); each such
-/// proposal stores what it was based on (the steps done and in flight, and how the pending ones entered).
+/// others run, the running ones entering the data as pending points ([`search::Proposer`]: kriging believer,
+/// its hyper-parameters kept between proposals once the search is large); each such proposal stores what it was
+/// based on (the steps done and in flight, and how the pending ones entered).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn run_search(
     store: &Store,
     spec: &SearchSpec,
@@ -136,12 +162,13 @@ pub(super) fn run_search(
     }
     // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
     // lock is held, is either done (data) or in flight (pending).
+    let proposer = search::Proposer::default();
     let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
         if let Some(x) = given(step) {
             return (x, Some(serde_json::json!({ "warm_start": true })));
         }
         let stored: Vec<Evaluation> = store
-            .search(&spec.name)
+            .search_light(&spec.name)
             .unwrap_or_default()
             .into_iter()
             .filter(|r| r.step < step)
@@ -150,8 +177,7 @@ pub(super) fn run_search(
             stored.into_iter().partition(|r| r.status.is_done());
         let (xs, scores, ses) = training_data(&done);
         let pending: Vec<Vec<f64>> = flying.iter().map(|r| r.x.clone()).collect();
-        let (xs, scores, ses, how) = search::with_pending(&xs, &scores, &ses, &pending);
-        let x = search::suggest(dim, &xs, &scores, &ses, random_starts, seed);
+        let (x, how) = proposer.propose(dim, &xs, &scores, &ses, &pending, random_starts, seed);
         let record = serde_json::json!({
             "done": done.iter().map(|r| r.step).collect::<Vec<_>>(),
             "in_flight": flying.iter().map(|r| r.step).collect::<Vec<_>>(),
