@@ -9,11 +9,15 @@
 //! benchmark of kriging-based infill criteria for noisy optimization" (Struct. Multidisc. Optim. 48, 2013), the
 //! simplest of the family to which Letham et al.'s noisy EI (Bayesian Analysis 14, 2019) belongs: with noisy
 //! scores the best observed value is the luckiest draw, and EI over it chases noise (SPEC §15).
+//!
+//! The cost of a proposal is bounded: up to [`EXACT_MAX`] points the GP is exact on all of them; above, on a
+//! bounded [`subset`], and a [`Proposer`] keeps the hyper-parameters between proposals while the data grows
+//! (README "Scale, measured").
 
 use crate::design::{Design, DesignError, Param};
-use egobox_gp::GaussianProcess;
 use egobox_gp::correlation_models::SquaredExponentialCorr;
 use egobox_gp::mean_models::ConstantMean;
+use egobox_gp::{GaussianProcess, ThetaTuning};
 use linfa::prelude::{Dataset, Fit};
 use ndarray::{Array1, Array2};
 use rand::{Rng, SeedableRng};
@@ -81,9 +85,95 @@ pub struct Surrogate {
     dim: usize,
     /// The nugget the GP was fitted with (noise variance relative to the process variance).
     pub nugget: f64,
+    /// The points the GP was fitted to (all given, or the bounded subset of [`subset`]) and their scores.
+    x: Array2<f64>,
+    y: Array1<f64>,
+    /// Which of the given points those are, when a subset ([`subset`]); `None` when all of them.
+    pub fitted_on: Option<Vec<usize>>,
     /// The training coordinates' standard deviation per dimension, as egobox-gp standardises them (ddof 1, 1
     /// where constant): its kernel lengths are in these units.
     x_std: Vec<f64>,
+}
+
+/// The standard deviation of each column of `x` (ddof 1; 1 where constant), as egobox-gp standardises inputs.
+fn column_std(x: &Array2<f64>) -> Vec<f64> {
+    let n = x.nrows();
+    (0..x.ncols())
+        .map(|j| {
+            let m = x.column(j).iter().sum::<f64>() / n as f64;
+            let v =
+                x.column(j).iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1).max(1) as f64;
+            if v > 0.0 { v.sqrt() } else { 1.0 }
+        })
+        .collect()
+}
+
+/// Up to this many points the surrogate is an exact GP on all of them, with its hyper-parameters optimised at
+/// every fit (every preset stays below it: the largest search, the paper's stage 2, has 100 steps). Above it,
+/// an exact GP on a bounded subset of [`SUBSET_BEST`] + [`SUBSET_RECENT`] + [`SUBSET_SPREAD`] points, so a
+/// proposal costs the same with 1,000 or 10,000 stored evaluations. Measured with `cargo run --release --example
+/// proposal_cost -- --models 100 200 1000 10000` (shared 2-core machine, CPU seconds per fit): the exact GP
+/// 0.26 s at 100 points and 1.59 s at 200 (cubic, ×10 multistart of the likelihood), so on 1,000 points it is
+/// out of reach; on the subset 0.72 s at 1,000 and 0.75 s at 10,000; egobox-gp's sparse GP (FITC, 100 inducing
+/// points) 1.59 s at 1,000 and 16.2 s at 10,000 — linear in the data, so still unbounded, and with its own
+/// noise variance in place of the replicates' nugget. The subset keeps this GP, its noise model and a bound.
+pub const EXACT_MAX: usize = 200;
+/// The subset's best-scored points: the incumbent's neighbourhood, where EI exploits.
+pub const SUBSET_BEST: usize = 50;
+/// The subset's most recent points (the last given): where the search is working now.
+pub const SUBSET_RECENT: usize = 50;
+/// The subset's space-filling rest (greedy max-min distance): keeps the posterior variance, and so EI's
+/// exploration, honest away from the other two parts.
+pub const SUBSET_SPREAD: usize = 50;
+
+/// The indices (ascending) of the bounded subset a large data set is fitted on: the [`SUBSET_BEST`] best
+/// scores, the [`SUBSET_RECENT`] last points of the rest, and [`SUBSET_SPREAD`] more chosen one at a time as the
+/// point farthest from all chosen so far. Deterministic (ties go to the lower index). All indices when `xs`
+/// has no more than [`EXACT_MAX`] points.
+pub fn subset(xs: &[Vec<f64>], scores: &[f64]) -> Vec<usize> {
+    let n = xs.len();
+    if n <= EXACT_MAX {
+        return (0..n).collect();
+    }
+    let mut chosen = vec![false; n];
+    let mut by_score: Vec<usize> = (0..n).collect();
+    by_score.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+    for &i in by_score.iter().take(SUBSET_BEST) {
+        chosen[i] = true;
+    }
+    let mut recent = 0;
+    for i in (0..n).rev() {
+        if recent == SUBSET_RECENT {
+            break;
+        }
+        if !chosen[i] {
+            chosen[i] = true;
+            recent += 1;
+        }
+    }
+    let dist2 = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>();
+    let picked: Vec<usize> = (0..n).filter(|&i| chosen[i]).collect();
+    let mut nearest: Vec<f64> = (0..n)
+        .map(|i| {
+            picked
+                .iter()
+                .map(|&j| dist2(&xs[i], &xs[j]))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    for _ in 0..SUBSET_SPREAD {
+        let Some(far) = (0..n)
+            .filter(|&i| !chosen[i])
+            .max_by(|&a, &b| nearest[a].total_cmp(&nearest[b]).then(b.cmp(&a)))
+        else {
+            break;
+        };
+        chosen[far] = true;
+        for i in 0..n {
+            nearest[i] = nearest[i].min(dist2(&xs[i], &xs[far]));
+        }
+    }
+    (0..n).filter(|&i| chosen[i]).collect()
 }
 
 /// Nuggets tried when the noise is estimated by maximum likelihood (no replicate standard errors).
@@ -121,7 +211,23 @@ impl Surrogate {
     /// Fits the GP to `(xs, scores)`. `ses` are the scores' standard errors (NaN where unknown, e.g. a single
     /// pair or a failed design's penalty): when any is known, the nugget comes from them, otherwise from the
     /// likelihood over [`NUGGET_GRID`]. `None` when the data cannot be fitted (too few or degenerate points).
+    /// Above [`EXACT_MAX`] points, the GP is fitted to the bounded [`subset`] of them.
     pub fn fit(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
+        if xs.len() > EXACT_MAX && scores.len() == xs.len() && ses.len() == xs.len() {
+            let keep = subset(xs, scores);
+            let x: Vec<Vec<f64>> = keep.iter().map(|&i| xs[i].clone()).collect();
+            let y: Vec<f64> = keep.iter().map(|&i| scores[i]).collect();
+            let s: Vec<f64> = keep.iter().map(|&i| ses[i]).collect();
+            return Self::fit_all(&x, &y, &s).map(|m| Surrogate {
+                fitted_on: Some(keep),
+                ..m
+            });
+        }
+        Self::fit_all(xs, scores, ses)
+    }
+
+    /// The exact GP on every given point.
+    fn fit_all(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
         let n = xs.len();
         let dim = xs.first()?.len();
         if n < 2 || dim == 0 || scores.len() != n || scores.iter().any(|s| !s.is_finite()) {
@@ -129,7 +235,7 @@ impl Surrogate {
         }
         let x = Array2::from_shape_fn((n, dim), |(i, j)| xs[i][j]);
         let y = Array1::from_iter(scores.iter().copied());
-        let data = Dataset::new(x, y);
+        let data = Dataset::new(x.clone(), y.clone());
         let fit_with = |nugget: f64| {
             std::panic::catch_unwind(|| {
                 GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
@@ -167,17 +273,14 @@ impl Surrogate {
                 .filter(|(gp, _)| gp.likelihood().is_finite())
                 .max_by(|a, b| a.0.likelihood().total_cmp(&b.0.likelihood()))?,
         };
-        let x_std = (0..dim)
-            .map(|j| {
-                let m = xs.iter().map(|x| x[j]).sum::<f64>() / n as f64;
-                let v = xs.iter().map(|x| (x[j] - m).powi(2)).sum::<f64>() / (n - 1) as f64;
-                if v > 0.0 { v.sqrt() } else { 1.0 }
-            })
-            .collect();
+        let x_std = column_std(&x);
         Some(Surrogate {
             gp,
             dim,
             nugget,
+            x,
+            y,
+            fitted_on: None,
             x_std,
         })
     }
@@ -193,6 +296,66 @@ impl Surrogate {
             .zip(&self.x_std)
             .map(|(t, s)| s / t.max(1e-300))
             .collect()
+    }
+
+    /// This GP with more observations `(xs, ys)` added, its hyper-parameters (length scales, nugget) kept: one
+    /// factorisation, no likelihood search. What the kriging believer needs once the fitted data is large: the
+    /// believed points change the posterior near them, not what the data says about length scales.
+    pub fn condition_on(&self, xs: &[Vec<f64>], ys: &[f64]) -> Option<Surrogate> {
+        if xs.len() != ys.len() || xs.iter().any(|x| x.len() != self.dim) {
+            return None;
+        }
+        let n = self.x.nrows() + xs.len();
+        let x = Array2::from_shape_fn((n, self.dim), |(i, j)| {
+            if i < self.x.nrows() {
+                self.x[[i, j]]
+            } else {
+                xs[i - self.x.nrows()][j]
+            }
+        });
+        let y = Array1::from_iter(self.y.iter().copied().chain(ys.iter().copied()));
+        Self::with_hyper(x, y, &self.length_scales(), self.nugget)
+    }
+
+    /// The GP on `(x, y)` with the `length_scales` (in normalised coordinates, see
+    /// [`Surrogate::length_scales`]) and `nugget` given rather than searched. egobox-gp's θ is per
+    /// standardised input, so it is derived from the length scales and this data's spread: the same length
+    /// scales on data with another spread are the same kernel.
+    fn with_hyper(
+        x: Array2<f64>,
+        y: Array1<f64>,
+        length_scales: &[f64],
+        nugget: f64,
+    ) -> Option<Surrogate> {
+        let x_std = column_std(&x);
+        let theta = Array1::from_iter(
+            x_std
+                .iter()
+                .zip(length_scales)
+                .map(|(s, l)| s / l.max(1e-300)),
+        );
+        let data = Dataset::new(x.clone(), y.clone());
+        let gp = std::panic::catch_unwind(|| {
+            GaussianProcess::<f64, ConstantMean, SquaredExponentialCorr>::params(
+                ConstantMean::default(),
+                SquaredExponentialCorr::default(),
+            )
+            .theta_tuning(ThetaTuning::Fixed(theta))
+            .nugget(nugget)
+            .fit(&data)
+            .ok()
+        })
+        .ok()
+        .flatten()?;
+        Some(Surrogate {
+            gp,
+            dim: x.ncols(),
+            nugget,
+            x,
+            y,
+            fitted_on: None,
+            x_std,
+        })
     }
 
     /// Posterior mean and variance of the latent score (without the observation noise) at `points`.
@@ -260,7 +423,15 @@ pub fn suggest(
     let Some(model) = Surrogate::fit(xs, scores, ses) else {
         return random_point(dim, seed, step);
     };
-    let Some((at_data, _)) = model.predict(xs) else {
+    maximise_ei(&model, dim, seed, step)
+}
+
+/// The maximiser of `model`'s expected improvement over its best posterior mean at the points it was fitted to
+/// (all the data, or the bounded subset), as [`suggest`] describes; a random point when EI is zero everywhere
+/// or the model cannot predict. `step` (the number of data points) seeds the candidates.
+fn maximise_ei(model: &Surrogate, dim: usize, seed: u64, step: usize) -> Vec<f64> {
+    let fitted: Vec<Vec<f64>> = model.x.rows().into_iter().map(|r| r.to_vec()).collect();
+    let Some((at_data, _)) = model.predict(&fitted) else {
         return random_point(dim, seed, step);
     };
     let incumbent = at_data.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -504,6 +675,118 @@ pub fn with_pending(
     (x, y, s, strategy)
 }
 
+/// The next point to evaluate while the `pending` points are in flight, and how they entered: what
+/// [`with_pending`] followed by [`suggest`] gives, as long as data and pending points together are no more than
+/// [`EXACT_MAX`]. Above that, the hyper-parameters are fitted once, to the done data (its bounded [`subset`]),
+/// and the pending points' beliefs condition that GP ([`Surrogate::condition_on`]) instead of a second
+/// likelihood search: the cost of a proposal is then bounded whatever the number of stored evaluations.
+pub fn propose(
+    dim: usize,
+    xs: &[Vec<f64>],
+    scores: &[f64],
+    ses: &[f64],
+    pending: &[Vec<f64>],
+    random_starts: usize,
+    seed: u64,
+) -> (Vec<f64>, PendingStrategy) {
+    let step = xs.len() + pending.len();
+    let small = || {
+        let (x, y, s, how) = with_pending(xs, scores, ses, pending);
+        (suggest(dim, &x, &y, &s, random_starts, seed), how)
+    };
+    if pending.is_empty() || step <= EXACT_MAX || step < random_starts.max(2) {
+        return small();
+    }
+    let believed = Surrogate::fit(xs, scores, ses).and_then(|m| {
+        let (beliefs, _) = m.predict(pending)?;
+        m.condition_on(pending, &beliefs)
+    });
+    match believed {
+        Some(model) => (
+            maximise_ei(&model, dim, seed, step),
+            PendingStrategy::KrigingBeliever,
+        ),
+        None => small(),
+    }
+}
+
+/// Once the done data has grown by this share since the hyper-parameters were last searched, a [`Proposer`]
+/// searches them again. Between searches a proposal conditions a GP with the kept ones: its cost is then the
+/// factorisation and EI, not the likelihood search (0.9 of the 1.0 CPU s of a cold proposal, measured).
+pub const REFIT_GROWTH: f64 = 0.1;
+
+/// Proposes the steps of one search, as [`propose`] does, but above [`EXACT_MAX`] points keeps the GP's
+/// hyper-parameters (length scales and nugget) from one proposal to the next and searches them again only once
+/// the done data has grown by [`REFIT_GROWTH`]. What the data says about length scales and noise changes little
+/// when a tenth more points arrive; re-deriving it at every proposal is what would make one coordinator the
+/// bottleneck of a large array. Up to [`EXACT_MAX`] points it is [`propose`] exactly.
+#[derive(Default)]
+pub struct Proposer {
+    kept: std::sync::Mutex<Option<Kept>>,
+}
+
+/// Hyper-parameters a [`Proposer`] keeps, and the number of done points they were searched on.
+struct Kept {
+    searched_at: usize,
+    length_scales: Vec<f64>,
+    nugget: f64,
+}
+
+impl Proposer {
+    /// The next point while `pending` points are in flight, and how they entered (see [`propose`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn propose(
+        &self,
+        dim: usize,
+        xs: &[Vec<f64>],
+        scores: &[f64],
+        ses: &[f64],
+        pending: &[Vec<f64>],
+        random_starts: usize,
+        seed: u64,
+    ) -> (Vec<f64>, PendingStrategy) {
+        let n = xs.len();
+        if n + pending.len() <= EXACT_MAX || n <= EXACT_MAX || scores.len() != n || ses.len() != n {
+            return propose(dim, xs, scores, ses, pending, random_starts, seed);
+        }
+        let mut kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
+        let fresh = kept
+            .as_ref()
+            .is_some_and(|k| (n as f64) < k.searched_at as f64 * (1.0 + REFIT_GROWTH));
+        let model = if fresh {
+            let k = kept.as_ref().expect("checked above");
+            let keep = subset(xs, scores);
+            let x = Array2::from_shape_fn((keep.len(), dim), |(i, j)| xs[keep[i]][j]);
+            let y = Array1::from_iter(keep.iter().map(|&i| scores[i]));
+            Surrogate::with_hyper(x, y, &k.length_scales, k.nugget)
+        } else {
+            let m = Surrogate::fit(xs, scores, ses);
+            *kept = m.as_ref().map(|m| Kept {
+                searched_at: n,
+                length_scales: m.length_scales(),
+                nugget: m.nugget,
+            });
+            m
+        };
+        drop(kept);
+        let step = n + pending.len();
+        let believed = model.and_then(|m| {
+            if pending.is_empty() {
+                return Some((m, PendingStrategy::None));
+            }
+            let (beliefs, _) = m.predict(pending)?;
+            Some((
+                m.condition_on(pending, &beliefs)?,
+                PendingStrategy::KrigingBeliever,
+            ))
+        });
+        match believed {
+            Some((model, how)) => (maximise_ei(&model, dim, seed, step), how),
+            None => propose(dim, xs, scores, ses, pending, random_starts, seed),
+        }
+    }
+}
+
 #[cfg(test)]
 mod pending_tests {
     use super::*;
@@ -532,5 +815,100 @@ mod pending_tests {
         // Without data to fit, the pending point stands at the lowest score.
         let (_, y, _, how) = with_pending(&xs[..1], &ys[..1], &ses[..1], &[vec![0.5]]);
         assert_eq!((how, y[1]), (PendingStrategy::ConstantLiarMinimum, ys[0]));
+    }
+}
+
+#[cfg(test)]
+mod large_tests {
+    use super::*;
+
+    /// `n` seeded uniform points in 2-D with a noisy bump at (0.7, 0.3) (noise σ 0.05).
+    fn data(n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let xs: Vec<Vec<f64>> = (0..n)
+            .map(|_| vec![rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)])
+            .collect();
+        let ys = xs
+            .iter()
+            .map(|x| {
+                (-((x[0] - 0.7).powi(2) + (x[1] - 0.3).powi(2)) / 0.05).exp()
+                    + 0.05 * rng.random_range(-1.0..1.0)
+            })
+            .collect();
+        (xs, ys, vec![0.05; n])
+    }
+
+    #[test]
+    fn the_subset_keeps_the_best_the_latest_and_spreads_the_rest() {
+        let (xs, ys, _) = data(1000, 1);
+        assert_eq!(subset(&xs[..EXACT_MAX], &ys[..EXACT_MAX]).len(), EXACT_MAX);
+        let keep = subset(&xs, &ys);
+        assert_eq!(keep.len(), SUBSET_BEST + SUBSET_RECENT + SUBSET_SPREAD);
+        assert_eq!(keep, subset(&xs, &ys), "deterministic");
+        let mut best: Vec<usize> = (0..1000).collect();
+        best.sort_by(|&a, &b| ys[b].total_cmp(&ys[a]));
+        assert!(best[..SUBSET_BEST].iter().all(|i| keep.contains(i)));
+        assert!((1000 - SUBSET_RECENT..1000).all(|i| keep.contains(&i)));
+        // The spread part covers the square: every cell of a 3 × 3 grid holds a kept point.
+        for cell in 0..9 {
+            let (cx, cy) = ((cell % 3) as f64 / 3.0, (cell / 3) as f64 / 3.0);
+            assert!(
+                keep.iter().any(|&i| (xs[i][0] - cx) * 3.0 >= 0.0
+                    && (xs[i][0] - cx) * 3.0 < 1.0
+                    && (xs[i][1] - cy) * 3.0 >= 0.0
+                    && (xs[i][1] - cy) * 3.0 < 1.0),
+                "cell {cell} empty"
+            );
+        }
+    }
+
+    #[test]
+    fn a_large_search_recommends_and_proposes_near_the_peak_and_away_from_flight() {
+        let (xs, ys, ses) = data(1000, 2);
+        let m = Surrogate::fit(&xs, &ys, &ses).unwrap();
+        assert_eq!(m.fitted_on.as_ref().map(Vec::len), Some(150));
+        // Conditioning on nothing reproduces the fitted posterior.
+        let probe = vec![vec![0.5, 0.5], vec![0.7, 0.3]];
+        let same = m.condition_on(&[], &[]).unwrap();
+        let (a, b) = (m.predict(&probe).unwrap(), same.predict(&probe).unwrap());
+        assert!(a.0.iter().zip(&b.0).all(|(p, q)| (p - q).abs() < 1e-9));
+        // The recommendation (best posterior mean over all 1,000) is near the peak.
+        let top = &xs[rank_by_posterior_mean(&xs, &ys, &ses)[0]];
+        assert!(
+            ((top[0] - 0.7).powi(2) + (top[1] - 0.3).powi(2)).sqrt() < 0.1,
+            "{top:?}"
+        );
+        // With nothing in flight the proposal goes where EI is highest; in flight there, the next goes elsewhere.
+        let (first, how) = propose(2, &xs, &ys, &ses, &[], 8, 3);
+        assert_eq!(how, PendingStrategy::None);
+        let flying = vec![first.clone(); 1];
+        let (second, how) = propose(2, &xs, &ys, &ses, &flying, 8, 3);
+        assert_eq!(how, PendingStrategy::KrigingBeliever);
+        let moved = ((second[0] - first[0]).powi(2) + (second[1] - first[1]).powi(2)).sqrt();
+        assert!(moved > 1e-3, "{first:?} proposed again: {second:?}");
+    }
+
+    #[test]
+    fn a_proposer_keeps_its_hyper_parameters_until_the_data_grows_a_tenth() {
+        let (xs, ys, ses) = data(1100, 4);
+        let p = Proposer::default();
+        let searched = |p: &Proposer| p.kept.lock().unwrap().as_ref().map(|k| k.searched_at);
+        let pending = vec![vec![0.7, 0.3]];
+        let cold = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1000));
+        // The same data with the kept hyper-parameters is the same GP: the same proposal.
+        let warm = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        assert_eq!(cold, warm);
+        assert_eq!(cold.1, PendingStrategy::KrigingBeliever);
+        p.propose(2, &xs[..1099], &ys[..1099], &ses[..1099], &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1000));
+        p.propose(2, &xs, &ys, &ses, &pending, 8, 5);
+        assert_eq!(searched(&p), Some(1100));
+        // Small data: exactly `propose`.
+        let small = p.propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5);
+        assert_eq!(
+            small,
+            propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5)
+        );
     }
 }

@@ -1,7 +1,7 @@
 //! Confirmation: designs a search picked, re-evaluated with the baseline on fresh (object, seed) pairs that no
 //! search used, so that a pick is judged on pairs it was not chosen on.
 
-use super::search::run_fixed;
+use super::search::{run_fixed, run_pair};
 use super::{Ctx, PipelineError};
 use crate::config::{ControllerKind, Settings};
 use crate::design::{Design, Param};
@@ -62,15 +62,40 @@ fn on_fresh_pairs(
     )
 }
 
-/// The baseline on both sets of stage-1 confirmation pairs (with all rollout threads).
+/// The baseline on both sets of stage-1 confirmation pairs: with all rollout threads one after the other, or,
+/// when `parallel_designs` ≥ 2, side by side with `threads / parallel_designs` each (threads do not change
+/// results, SPEC §10).
 pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), PipelineError> {
     let cfg = ctx.cfg;
-    for (name, objects) in [
-        ("confirm1/baseline", &cfg.confirm.objects),
-        ("confirm1/baseline-friction", &cfg.friction_objects),
-    ] {
-        on_fresh_pairs(ctx, name, 0, &ctx.base, objects, settings)?;
+    let side_by_side = cfg.parallel_designs >= 2;
+    let mut settings = settings.clone();
+    if side_by_side {
+        settings.threads = (cfg.threads / cfg.parallel_designs).max(1);
     }
+    let settings = &settings;
+    run_pair(
+        side_by_side,
+        || {
+            on_fresh_pairs(
+                ctx,
+                "confirm1/baseline",
+                0,
+                &ctx.base,
+                &cfg.confirm.objects,
+                settings,
+            )
+        },
+        || {
+            on_fresh_pairs(
+                ctx,
+                "confirm1/baseline-friction",
+                0,
+                &ctx.base,
+                &cfg.friction_objects,
+                settings,
+            )
+        },
+    )?;
     Ok(())
 }
 

@@ -1,7 +1,7 @@
 //! Stage 1: each design parameter searched alone (the others at the baseline), the friction parameters over the
 //! friction-study objects; each search's pick is confirmed on fresh pairs as soon as its search ends.
 
-use super::search::{SearchSpec, baseline_spec, run_search, run_step, settings_for};
+use super::search::{SearchSpec, baseline_spec, run_pair, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError, confirm};
 use crate::config::ControllerKind;
 use crate::design::Param;
@@ -28,8 +28,9 @@ pub(super) fn params(ctx: &Ctx) -> Result<Vec<Param>, PipelineError> {
         .map_err(|e| PipelineError::Config(e.to_string()))
 }
 
-/// The baselines on the search pairs, then every parameter's search and the confirmation of its pick, up to
-/// `parallel_designs` parameters at once. `tick` sees each search row (not the confirmations).
+/// The baselines on the search pairs (side by side when `parallel_designs` ≥ 2), then every parameter's search
+/// and the confirmation of its pick, up to `parallel_designs` parameters at once. `tick` sees each search row
+/// (not the confirmations).
 pub(super) fn search(
     ctx: &Ctx,
     params: &[Param],
@@ -40,19 +41,21 @@ pub(super) fn search(
     let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
     let objects1: &[String] = &cfg.stage1.objects;
     let objects_f: &[String] = &cfg.friction_objects;
-    for (name, objects) in [
-        ("stage1/baseline", objects1),
-        ("stage1/baseline-friction", objects_f),
-    ] {
-        let row = run_step(
-            store,
-            &baseline_spec(cfg, name, objects),
-            base,
-            0,
-            &mut Vec::new,
-        )?;
+    let side_by_side = cfg.parallel_designs >= 2;
+    let baseline = |name: &str, objects| {
+        let mut spec = baseline_spec(cfg, name, objects);
+        if side_by_side {
+            spec.settings.threads = per_worker;
+        }
+        let row = run_step(store, &spec, base, 0, &mut Vec::new)?;
         tick(&row);
-    }
+        Ok(())
+    };
+    run_pair(
+        side_by_side,
+        || baseline("stage1/baseline", objects1),
+        || baseline("stage1/baseline-friction", objects_f),
+    )?;
     let queue = Mutex::new(params.iter().copied().collect::<VecDeque<_>>());
     let failure: Mutex<Option<PipelineError>> = Mutex::new(None);
     std::thread::scope(|scope| {
