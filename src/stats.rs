@@ -201,13 +201,13 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
     }
 }
 
-/// The mean of paired differences `b − a` with its 95 % Student-t interval (which suits the 9–30 pairs the
+/// The mean of paired differences `a − b` with its 95 % Student-t interval (which suits the 9–30 pairs the
 /// controller studies afford).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairedT {
     /// Pairs compared.
     pub n: usize,
-    /// Mean of `b[i] − a[i]`.
+    /// Mean of `a[i] − b[i]`.
     pub mean: f64,
     /// Sample standard deviation of the differences (n − 1 in the denominator).
     pub std: f64,
@@ -217,7 +217,7 @@ pub struct PairedT {
 }
 
 impl PairedT {
-    /// The interval includes zero or lies above it: `b` is not worse than `a` at this sample size.
+    /// The interval includes zero or lies above it: `a` is not worse than `b` at this sample size.
     pub fn not_worse(&self) -> bool {
         self.hi >= 0.0
     }
@@ -241,13 +241,13 @@ pub fn t95(df: usize) -> f64 {
     }
 }
 
-/// Paired difference `b − a` over pairs with a Student-t interval; `None` unless both have the same length ≥ 2
-/// and all values are finite. (Note the order: b − a, where [`paired_difference`] takes a − b.)
+/// Paired difference `a − b` over pairs with a Student-t interval (the same order as [`paired_difference`]);
+/// `None` unless both have the same length ≥ 2 and all values are finite.
 pub fn paired_t(a: &[f64], b: &[f64]) -> Option<PairedT> {
     if a.len() != b.len() || a.len() < 2 || a.iter().chain(b).any(|x| !x.is_finite()) {
         return None;
     }
-    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
     let n = d.len();
     let mean = d.iter().sum::<f64>() / n as f64;
     let std = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
@@ -327,14 +327,14 @@ mod tests {
     #[test]
     fn paired_t_by_hand() {
         // Differences 1, 2, 3: mean 2, sd 1, half-width 4.303/√3.
-        let p = paired_t(&[0.0, 0.0, 0.0], &[1.0, 2.0, 3.0]).unwrap();
+        let p = paired_t(&[1.0, 2.0, 3.0], &[0.0, 0.0, 0.0]).unwrap();
         assert_eq!((p.n, p.mean, p.std), (3, 2.0, 1.0));
         assert!((p.hi - p.mean - 4.303 / 3f64.sqrt()).abs() < 1e-12);
         assert!(p.not_worse());
         // Pairing removes what the pairs share: a large common offset does not widen the interval.
-        let q = paired_t(&[100.0, -50.0, 7.0], &[101.0, -48.0, 10.0]).unwrap();
+        let q = paired_t(&[101.0, -48.0, 10.0], &[100.0, -50.0, 7.0]).unwrap();
         assert!((q.mean - p.mean).abs() < 1e-12 && (q.hi - p.hi).abs() < 1e-12);
-        let worse = paired_t(&[1.0, 1.0, 1.0], &[0.0, 0.1, -0.1]).unwrap();
+        let worse = paired_t(&[0.0, 0.1, -0.1], &[1.0, 1.0, 1.0]).unwrap();
         assert!(!worse.not_worse());
         assert!(paired_t(&[1.0], &[2.0]).is_none());
         assert!(paired_t(&[1.0, 2.0], &[2.0]).is_none());

@@ -91,7 +91,7 @@ fn planning_model_is_not_worse_than_the_world_model() {
             plan.push(episode(object, 500, seed, &["plan.dt=0.01"]).rotation_z_rad);
         }
     }
-    let d = paired_t(&world, &plan).unwrap();
+    let d = paired_t(&plan, &world).unwrap();
     eprintln!("planning − world model: {d:?}");
     assert!(d.not_worse(), "{d:?}");
 }
