@@ -825,33 +825,12 @@ pub fn stage3_pairs(store: &Store) -> Result<Vec<Paired>, String> {
     Ok(out)
 }
 
-/// The 97.5 % quantile of Student's t with `df` degrees of freedom (for 95 % intervals of small samples).
-pub fn t975(df: usize) -> f64 {
-    const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    match df {
-        0 => f64::NAN,
-        d if d <= 30 => T[d - 1],
-        _ => 1.96,
-    }
-}
-
-/// Mean and 95 % t-interval half-width of values (NaN half-width for fewer than two).
+/// Mean and 95 % t-interval half-width of the finite values (NaN half-width for fewer than two): the stats
+/// module's mean, standard error and t quantile.
 pub fn mean_ci(v: &[f64]) -> (f64, f64) {
     let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    let n = v.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN);
-    }
-    let m = v.iter().sum::<f64>() / n as f64;
-    if n < 2 {
-        return (m, f64::NAN);
-    }
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
-    (m, t975(n - 1) * (var / n as f64).sqrt())
+    let (m, se) = crate::stats::mean_se(&v);
+    (m, crate::stats::t95(v.len().saturating_sub(1)) * se)
 }
 
 /// Stage 3 as HTML: each cell's mean ± std, then the paired differences best − baseline per controller.
