@@ -41,13 +41,16 @@ pub struct TaskConfig {
 
 impl Default for TaskConfig {
     /// dexco's default reward: the paper's terms with a moving yaw goal (weight 200), the angular-velocity weight
-    /// cut from 100 to 10, the twist term capped at 2 rad/s, and the goal's lead held to 0.5 rad (README, "Presets"; docs/rotation-log.md).
+    /// cut from 100 to 10, the twist term capped at 2 rad/s, the goal's lead held to 0.5 rad, and the fingertip
+    /// term raised from 20 to 500 so that keeping the tips on the object pays (README, "Presets";
+    /// docs/rotation-log.md: with σ 0.1 it turned 27 held-out 10 s episodes +1.68 rad further, paired).
     fn default() -> Self {
         TaskConfig {
             w_goal: 200.0,
             w_ang: 10.0,
             twist_cap: 2.0,
             goal_max_lead: 0.5,
+            w_finger: 500.0,
             ..TaskConfig::paper()
         }
     }

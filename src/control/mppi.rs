@@ -49,7 +49,7 @@ impl Default for MppiConfig {
             samples: 20,
             horizon: 60,
             iterations: 1,
-            sigma: 0.05,
+            sigma: 0.1,
             temperature: 0.1,
             knots: 6,
             interpolation: Interpolation::Cubic,
