@@ -743,6 +743,9 @@ pub enum RenderError {
     Frame(String),
 }
 
+/// Slices and stacks of a rendered capsule or cylinder (MuJoCo's default is 28 and 16).
+const RENDER_SLICES: i32 = 12;
+
 /// Where a free camera looks from: MuJoCo's `mjvCamera` of type free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CameraView {
@@ -757,17 +760,38 @@ pub struct CameraView {
 }
 
 impl Model {
-    /// A copy of the model for rendering on a software rasteriser: no shadow maps and no multisampling, which
-    /// cost Mesa's llvmpipe most of a frame's time and add little to a picture of a hand and an object.
+    /// A copy of the model for rendering on a software rasteriser, where every triangle and every pass costs CPU
+    /// time: no shadow maps and no multisampling (most of a frame's time on Mesa's llvmpipe), finite planes
+    /// drawn as one grid cell instead of one per `size[2]` (the floor's 100 × 100 cells were a fifth of a
+    /// frame; under directional lights and no texture a plane is evenly lit either way), box faces as one quad
+    /// instead of 4 × 4 (flat faces under directional lights look the same), and capsules and cylinders with 12
+    /// slices and stacks instead of 28 and 16 (still round at 640 × 480). The physics model is untouched: these
+    /// are rendering-only fields.
     pub fn render_copy(&self) -> Model {
         let mut copy = self.duplicate();
-        // SAFETY: exclusive access to the copy; `light_castshadow` has `nlight` entries for the model's lifetime;
-        // `vis.quality.offsamples` is a plain field read when a rendering context is made.
+        // SAFETY: exclusive access to the copy; `light_castshadow` has `nlight` entries and `geom_type` and
+        // `geom_size` have `ngeom` and 3 × `ngeom` for the model's lifetime; `vis.quality` holds plain fields
+        // read when a rendering context is made or a scene is drawn.
         unsafe {
             let m = copy.raw.ffi_mut();
             m.vis.quality.offsamples = 0;
+            m.vis.quality.numquads = 1;
+            m.vis.quality.numslices = RENDER_SLICES;
+            m.vis.quality.numstacks = RENDER_SLICES;
             if m.nlight > 0 {
                 std::slice::from_raw_parts_mut(m.light_castshadow, m.nlight as usize).fill(false);
+            }
+            let ngeom = m.ngeom.max(0) as usize;
+            if ngeom > 0 {
+                let types = std::slice::from_raw_parts(m.geom_type, ngeom);
+                let sizes = std::slice::from_raw_parts_mut(m.geom_size, 3 * ngeom);
+                for (g, &t) in types.iter().enumerate() {
+                    let s = &mut sizes[3 * g..3 * g + 3];
+                    // An infinite plane (size 0) keeps MuJoCo's own grid.
+                    if t == ffi::mjtGeom::mjGEOM_PLANE as i32 && s[0] > 0.0 && s[1] > 0.0 {
+                        s[2] = s[0].max(s[1]);
+                    }
+                }
             }
         }
         copy
