@@ -453,14 +453,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 );
             }
             println!(
-                "wrote {}, {}, {}: {} frames; episodes {:.2} s, rendering {:.2} s ({:.1} ms per frame, {:.0} % of the whole)",
+                "wrote {}, {}, {}: {} frames ({} drawn alongside the episodes, {:.1} ms each); episodes {:.2} s, rendering beyond them {:.2} s ({:.2} s after the last episode), {:.0} % of the whole",
                 outcome.video.display(),
                 outcome.strip.display(),
                 outcome.episode_json.display(),
                 outcome.frames,
+                outcome.frames_alongside,
+                outcome.ms_per_frame,
                 outcome.episode_wall_s,
                 outcome.render_wall_s,
-                outcome.ms_per_frame,
+                outcome.after_episodes_s,
                 100.0 * outcome.render_share()
             );
             Ok(())

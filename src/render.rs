@@ -1,13 +1,17 @@
 //! Rendered episodes: `dexco render` and the best-vs-baseline clips at the end of `codesign`.
 //!
 //! An episode runs exactly as `evaluate` runs it (same scene, task, engine and controller; the controller is
-//! wrapped only to record the state it is shown at each control step). The recorded states are then replayed
-//! through MuJoCo's offscreen renderer (EGL, see [`crate::sim::Renderer`]), one frame per control step, with
-//! the time, the rotation so far and the design's name drawn on each frame. Frames go to Debian's `ffmpeg`
-//! (H.264, 50 fps) through a pipe; six of them, at even times, make the strip (the paper's Fig. 3).
+//! wrapped only to pass on the state it is shown at each control step). A drawing thread replays those states
+//! through MuJoCo's offscreen renderer (EGL, see [`crate::sim::Renderer`]) while the episode runs, one frame
+//! per control step, with the time, the rotation so far and the design's name drawn on each frame. Frames go
+//! to Debian's `ffmpeg` (H.264, 50 fps) through a pipe; six of them, at even times, make the strip (the
+//! paper's Fig. 3).
 //!
-//! Rendering after the episode rather than during it keeps the episode's wall time the episode's own, so the
-//! render's cost is measured apart, and the controller's random stream and results are those of `evaluate`.
+//! Drawing alongside the episode rather than after it hides most of the frames' cost in the controller's
+//! serial parts and the machine's idle time; the controller's random stream and results stay those of
+//! `evaluate`, because the drawing thread only reads copies of the states. What drawing takes from the
+//! episode shows in the episode's own wall time, so the render's cost is the whole against `evaluate`'s
+//! episode (README, "Cost").
 
 use crate::config::{ControllerKind, Preset, Settings};
 use crate::control::Controller;
@@ -21,6 +25,7 @@ use plotters::prelude::*;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, Sender, SyncSender, channel, sync_channel};
 use std::time::Instant;
 
 /// Frame size of one hand's panel (MuJoCo's offscreen buffer in dexco's scenes is 640 × 480).
@@ -84,11 +89,19 @@ pub struct RenderOutcome {
     pub episode_json: PathBuf,
     /// Frames in the video (the longest episode's control steps).
     pub frames: usize,
-    /// Wall time of the episodes (s), summed over entrants.
+    /// The episodes' own wall time (s), summed over entrants: each result's `wall_s`, as `evaluate` reports
+    /// it. The frames are drawn alongside, so this includes whatever drawing took from the episodes.
     pub episode_wall_s: f64,
-    /// Wall time of rendering, drawing the text, encoding and the strip (s).
+    /// Wall time of the render beyond the episodes' own (s): opening the renderers and the encoder, setting up
+    /// each episode's planner, the frames left when the last episode ended, the encoder's finish, the strip.
     pub render_wall_s: f64,
-    /// Rendering time per hand-frame (ms): `render_wall_s` / (frames × entrants).
+    /// Of `render_wall_s`, the part after the last episode ended (s).
+    pub after_episodes_s: f64,
+    /// Frames composed while an episode was still running.
+    pub frames_alongside: usize,
+    /// The drawing thread's busy time per hand-frame (ms): restoring the state, rendering and reading back,
+    /// the text, compositing, handing the frame to the encoder, and the strip; not the time spent waiting for
+    /// the episode's next state.
     pub ms_per_frame: f64,
     pub results: Vec<EpisodeResult>,
 }
@@ -100,11 +113,19 @@ impl RenderOutcome {
     }
 }
 
-/// Passes every call to the controller it wraps and keeps the state shown at each step: the frames are
-/// rendered from these states, and the episode is the one `evaluate` runs.
+/// What the episode tells the drawing thread, one message per control step and one at the end.
+enum Step {
+    /// The state the controller is shown at the next control step.
+    State(Vec<f64>),
+    /// The episode is over.
+    End(EpisodeResult),
+}
+
+/// Passes every call to the controller it wraps and sends the state shown at each step to the drawing thread:
+/// the frames are drawn from these states, and the episode is the one `evaluate` runs.
 struct Recording<'c> {
     inner: &'c mut dyn Controller,
-    states: Vec<Vec<f64>>,
+    states: Sender<Step>,
 }
 
 impl Controller for Recording<'_> {
@@ -112,11 +133,11 @@ impl Controller for Recording<'_> {
         self.inner.name()
     }
     fn reset(&mut self, home_ctrl: &[f64], seed: u64) {
-        self.states.clear();
         self.inner.reset(home_ctrl, seed);
     }
     fn act(&mut self, engine: &RolloutEngine, state: &[f64], u_prev: &[f64]) -> Vec<f64> {
-        self.states.push(state.to_vec());
+        // A drawing thread that has stopped (it failed) says why after the episode; the episode goes on.
+        let _ = self.states.send(Step::State(state.to_vec()));
         self.inner.act(engine, state, u_prev)
     }
 }
@@ -144,46 +165,6 @@ fn from_render(e: RenderError) -> RenderFailure {
         RenderError::NoEgl(_) => RenderFailure::Missing(e.to_string()),
         other => RenderFailure::Internal(other.to_string()),
     }
-}
-
-/// One entrant's scene, episode and recorded states.
-struct Take {
-    name: String,
-    scene: Scene,
-    result: EpisodeResult,
-    states: Vec<Vec<f64>>,
-    /// Control step (s).
-    dt: f64,
-}
-
-fn run_take(
-    entrant: &Entrant,
-    job: &RenderJob,
-    progress: &mut dyn FnMut(usize),
-) -> Result<Take, RenderFailure> {
-    let scene = Scene::build(&entrant.design, &job.object).map_err(|e| {
-        RenderFailure::Input(format!(
-            "design '{}' on {}: {e}",
-            entrant.name, job.object.name
-        ))
-    })?;
-    let mut inner =
-        crate::evaluate::make_controller(job.controller, &job.settings, scene.model.nu());
-    let mut rec = Recording {
-        inner: inner.as_mut(),
-        states: Vec::new(),
-    };
-    let result = crate::evaluate::episode_with(&scene, &mut rec, &job.settings, job.seed, progress);
-    let states = rec.states;
-    // The world's control step (the controller may plan on a coarser model; the world steps at its own dt).
-    let dt = scene.model.timestep() * crate::rollout::substeps_for(scene.model.timestep()) as f64;
-    Ok(Take {
-        name: entrant.name.clone(),
-        scene,
-        result,
-        states,
-        dt,
-    })
 }
 
 /// An RGB image, row-major from the top.
@@ -292,7 +273,7 @@ impl Image {
     }
 }
 
-/// A hand's frame and the text on it, for frame `k` of a take.
+/// A hand's frame and the text on it.
 struct Panel {
     image: Image,
     time_s: f64,
@@ -300,79 +281,149 @@ struct Panel {
     ended: bool,
 }
 
-/// Replays one take frame by frame.
+/// One hand's episode as the drawing thread sees it: the states received so far and, once it is over, its
+/// result.
+struct Feed {
+    states: Vec<Vec<f64>>,
+    result: Option<EpisodeResult>,
+    from: Receiver<Step>,
+}
+
+impl Feed {
+    /// Waits until state `k` has arrived or the episode is over.
+    fn reach(&mut self, k: usize) -> Result<(), RenderFailure> {
+        while self.states.len() <= k && self.result.is_none() {
+            match self.from.recv() {
+                Ok(Step::State(s)) => self.states.push(s),
+                Ok(Step::End(r)) => self.result = Some(r),
+                Err(_) => {
+                    return Err(RenderFailure::Internal(
+                        "an episode stopped before its end".into(),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Frame `k`'s state (the last one again once the episode has ended; none if it had no step) and whether
+    /// the episode has ended by then. Call [`Feed::reach`] first.
+    fn at(&self, k: usize) -> (usize, Option<&[f64]>, bool) {
+        let n = self.states.len();
+        let j = k.min(n.saturating_sub(1));
+        (
+            j,
+            self.states.get(j).map(Vec::as_slice),
+            self.result.is_some() && k >= n,
+        )
+    }
+}
+
+/// Draws one hand's frames from its states.
 struct Player<'s> {
-    take: &'s Take,
+    name: &'s str,
+    scene: &'s Scene,
     task: Task,
     sim: Sim<'s>,
     renderer: Renderer,
     rotation: f64,
-    next: usize,
+    /// The rotation shown on each frame drawn so far (the strip's text, drawn after the last frame).
+    rotations: Vec<f64>,
+    /// Control step (s).
     dt: f64,
 }
 
 impl<'s> Player<'s> {
     fn new(
-        take: &'s Take,
+        name: &'s str,
+        scene: &'s Scene,
         render_model: &'s crate::sim::Model,
     ) -> Result<Player<'s>, RenderFailure> {
         let mut renderer = Renderer::new(render_model, WIDTH, HEIGHT).map_err(from_render)?;
         renderer.set_view(VIEW);
-        let task = Task::new(&take.scene, crate::task::TaskConfig::default());
         Ok(Player {
-            take,
-            task,
+            name,
+            scene,
+            task: Task::new(scene, crate::task::TaskConfig::default()),
             sim: Sim::new(render_model),
             renderer,
             rotation: 0.0,
-            next: 0,
-            dt: take.dt,
+            rotations: Vec::new(),
+            // The world's control step (the controller may plan on a coarser model; the world steps at its own dt).
+            dt: scene.model.timestep()
+                * crate::rollout::substeps_for(scene.model.timestep()) as f64,
         })
     }
 
-    /// The next frame (the last one again once the episode has ended, marked as ended).
-    fn frame(&mut self) -> Result<Panel, RenderFailure> {
-        let n = self.take.states.len();
-        let k = self.next.min(n.saturating_sub(1));
-        let ended = self.next >= n;
-        self.next += 1;
-        if let Some(state) = self.take.states.get(k) {
-            self.sim
+    /// Puts the simulation in `state` (the home posture for none) and renders it.
+    fn show(&mut self, state: Option<&[f64]>) -> Result<Vec<u8>, RenderFailure> {
+        match state {
+            Some(state) => self
+                .sim
                 .restore_state(state)
-                .map_err(|e| RenderFailure::Internal(e.to_string()))?;
-        } else {
-            self.take.scene.reset_to_home(&mut self.sim);
+                .map_err(|e| RenderFailure::Internal(e.to_string()))?,
+            None => self.scene.reset_to_home(&mut self.sim),
         }
         self.sim.forward();
+        Ok(self
+            .renderer
+            .render(&mut self.sim)
+            .map_err(from_render)?
+            .to_vec())
+    }
+
+    /// Frame `k` (the next one: frames are drawn in order).
+    fn frame(&mut self, feed: &Feed, k: usize) -> Result<Panel, RenderFailure> {
+        let (j, state, ended) = feed.at(k);
+        let rgb = self.show(state)?;
         if !ended && k > 0 {
             // The episode's rotation is ∫ω_z dt over the steps; summing the recorded states' ω_z gives it to
             // within one step's integration order.
             self.rotation += self.task.observe(&self.sim).omega[2] * self.dt;
         }
-        let rgb = self
-            .renderer
-            .render(&mut self.sim)
-            .map_err(from_render)?
-            .to_vec();
+        self.rotations.push(self.rotation);
         Ok(Panel {
             image: Image {
                 width: WIDTH,
                 height: HEIGHT,
                 rgb,
             },
-            time_s: k as f64 * self.dt,
+            time_s: j as f64 * self.dt,
             rotation: self.rotation,
             ended,
         })
     }
+
+    /// Frame `k`, drawn again after the last frame, scaled for the strip and captioned (with the hand's name
+    /// on the first).
+    fn strip_frame(&mut self, feed: &Feed, k: usize, first: bool) -> Result<Image, RenderFailure> {
+        let (j, state, _) = feed.at(k);
+        let rgb = self.show(state)?;
+        let mut small = Image {
+            width: WIDTH,
+            height: HEIGHT,
+            rgb,
+        }
+        .scaled(STRIP_FRAME.0, STRIP_FRAME.1);
+        let mut lines = vec![format!(
+            "t = {:.2} s   {:+.2} rad",
+            j as f64 * self.dt,
+            self.rotations.get(k).copied().unwrap_or(self.rotation)
+        )];
+        if first {
+            lines.insert(0, self.name.to_string());
+        }
+        small.caption(&lines, 16).map_err(RenderFailure::Internal)?;
+        Ok(small)
+    }
 }
 
 /// The lines drawn on a frame.
-fn frame_text(name: &str, p: &Panel, result: &EpisodeResult) -> Vec<String> {
+fn frame_text(name: &str, p: &Panel, result: Option<&EpisodeResult>) -> Vec<String> {
     let mut status = String::new();
     if p.ended {
-        status = match (result.dropped, result.time_to_drop_s) {
-            (true, Some(t)) => format!("  (dropped at {t:.2} s)"),
+        status = match result.map(|r| (r.dropped, r.time_to_drop_s)) {
+            Some((true, Some(t))) => format!("  (dropped at {t:.2} s)"),
             _ => "  (ended)".into(),
         };
     }
@@ -385,14 +436,23 @@ fn frame_text(name: &str, p: &Panel, result: &EpisodeResult) -> Vec<String> {
     ]
 }
 
-/// An ffmpeg process reading raw RGB frames from a pipe and writing H.264.
+/// Frames the encoder may hold before the drawing thread waits for it.
+const ENCODER_QUEUE: usize = 4;
+
+/// An ffmpeg process reading raw RGB frames from a pipe and writing H.264. A thread of its own writes the
+/// frames into the pipe, so drawing the next frame never waits for ffmpeg to read the last one; it hands the
+/// written buffers back for reuse.
 struct Encoder {
     child: Child,
+    frames: Option<SyncSender<Vec<u8>>>,
+    spare: Receiver<Vec<u8>>,
+    writer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
+    frame_len: usize,
 }
 
 impl Encoder {
     fn start(path: &Path, width: usize, height: usize) -> Result<Encoder, RenderFailure> {
-        let child = Command::new("ffmpeg")
+        let mut child = Command::new("ffmpeg")
             .args(["-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo"])
             .args(["-pix_fmt", "rgb24", "-s", &format!("{width}x{height}")])
             .args(["-r", &FPS.to_string(), "-i", "-"])
@@ -407,22 +467,75 @@ impl Encoder {
             .map_err(|e| {
                 RenderFailure::Missing(format!("cannot start ffmpeg ({e}): install ffmpeg"))
             })?;
-        Ok(Encoder { child })
+        let mut stdin = child
+            .stdin
+            .take()
+            .ok_or_else(|| RenderFailure::Internal("ffmpeg's input is closed".into()))?;
+        let (frames, queue) = sync_channel::<Vec<u8>>(ENCODER_QUEUE);
+        let (give_back, spare) = channel();
+        let writer = std::thread::Builder::new()
+            .name("dexco-encoder".into())
+            .spawn(move || -> std::io::Result<()> {
+                for frame in queue {
+                    stdin.write_all(&frame)?;
+                    let _ = give_back.send(frame);
+                }
+                // Dropping `stdin` closes the pipe: ffmpeg finishes the file.
+                Ok(())
+            })
+            .map_err(|e| {
+                RenderFailure::Internal(format!("cannot start the encoder's thread: {e}"))
+            })?;
+        Ok(Encoder {
+            child,
+            frames: Some(frames),
+            spare,
+            writer: Some(writer),
+            frame_len: width * height * 3,
+        })
     }
 
-    fn push(&mut self, frame: &Image) -> Result<(), RenderFailure> {
-        let stdin = self
-            .child
-            .stdin
-            .as_mut()
-            .ok_or_else(|| RenderFailure::Internal("ffmpeg's input is closed".into()))?;
-        stdin
-            .write_all(&frame.rgb)
-            .map_err(|e| RenderFailure::Internal(format!("ffmpeg stopped reading frames: {e}")))
+    /// A frame buffer to fill: one the writer is done with, or a new one.
+    fn buffer(&self) -> Vec<u8> {
+        self.spare
+            .try_recv()
+            .unwrap_or_else(|_| vec![0; self.frame_len])
+    }
+
+    fn push(&mut self, frame: Vec<u8>) -> Result<(), RenderFailure> {
+        let sent = self.frames.as_ref().map(|f| f.send(frame).is_ok());
+        if sent != Some(true) {
+            // The writer has stopped: ffmpeg stopped reading. `finish` says why.
+            return Err(self.stop());
+        }
+        Ok(())
+    }
+
+    /// Stops the writer and returns what went wrong with ffmpeg.
+    fn stop(&mut self) -> RenderFailure {
+        drop(self.frames.take());
+        let write = match self.writer.take().map(|w| w.join()) {
+            Some(Ok(Err(e))) => format!("ffmpeg stopped reading frames: {e}"),
+            _ => "ffmpeg stopped reading frames".into(),
+        };
+        let _ = self.child.kill();
+        let mut stderr = String::new();
+        if let Some(mut e) = self.child.stderr.take() {
+            let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
+        }
+        let _ = self.child.wait();
+        match stderr.trim() {
+            "" => RenderFailure::Internal(write),
+            why => RenderFailure::Internal(format!("{write}: {why}")),
+        }
     }
 
     fn finish(mut self) -> Result<(), RenderFailure> {
-        drop(self.child.stdin.take());
+        drop(self.frames.take());
+        let written = self.writer.take().map(|w| w.join());
+        if !matches!(written, Some(Ok(Ok(())))) {
+            return Err(self.stop());
+        }
         let out = self
             .child
             .wait_with_output()
@@ -450,9 +563,120 @@ pub fn strip_indices(frames: usize, n: usize) -> Vec<usize> {
         .collect()
 }
 
+/// What the drawing thread did.
+struct Drawn {
+    frames: usize,
+    /// Time spent drawing, captioning, compositing and handing frames to the encoder, and on the strip (s): not
+    /// the time spent waiting for states.
+    busy_s: f64,
+    /// Frames composed before the last episode ended.
+    alongside: usize,
+    results: Vec<EpisodeResult>,
+}
+
+/// The drawing thread: opens a renderer per hand and the encoder, says so on `ready` (or why not), then draws
+/// frame `k` as soon as every hand's state `k` has arrived (or its episode has ended), writes the video and
+/// then the strip.
+fn draw(
+    names: &[&str],
+    scenes: &[Scene],
+    mut feeds: Vec<Feed>,
+    out: &Path,
+    ready: Sender<bool>,
+) -> Result<Drawn, RenderFailure> {
+    let models: Vec<_> = scenes.iter().map(|s| s.model.render_copy()).collect();
+    let opened = check_encoder().and_then(|()| {
+        let players = names
+            .iter()
+            .zip(scenes)
+            .zip(&models)
+            .map(|((name, scene), model)| Player::new(name, scene, model))
+            .collect::<Result<Vec<_>, _>>()?;
+        let encoder = Encoder::start(&out.join("rollout.mp4"), WIDTH * scenes.len(), HEIGHT)?;
+        Ok((players, encoder))
+    });
+    let (mut players, mut encoder) = match opened {
+        Ok(v) => {
+            let _ = ready.send(true);
+            v
+        }
+        Err(e) => {
+            let _ = ready.send(false);
+            return Err(e);
+        }
+    };
+
+    let mut busy = 0.0;
+    let mut alongside = 0;
+    let mut k = 0;
+    loop {
+        for feed in feeds.iter_mut() {
+            feed.reach(k)?;
+        }
+        let over = feeds.iter().all(|f| f.result.is_some());
+        let frames = feeds
+            .iter()
+            .map(|f| f.states.len())
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        if over && k >= frames {
+            break;
+        }
+        if !over {
+            alongside += 1;
+        }
+        let started = Instant::now();
+        let mut composite = encoder.buffer();
+        for (i, (player, feed)) in players.iter_mut().zip(&feeds).enumerate() {
+            let mut panel = player.frame(feed, k)?;
+            let text = frame_text(player.name, &panel, feed.result.as_ref());
+            panel
+                .image
+                .caption(&text, 20)
+                .map_err(RenderFailure::Internal)?;
+            let mut frame = Image {
+                width: WIDTH * feeds.len(),
+                height: HEIGHT,
+                rgb: composite,
+            };
+            frame.blit(&panel.image, i * WIDTH, 0);
+            composite = frame.rgb;
+        }
+        encoder.push(composite)?;
+        busy += started.elapsed().as_secs_f64();
+        k += 1;
+    }
+    let frames = k;
+    encoder.finish()?;
+
+    let started = Instant::now();
+    let mut strip = Image::blank(STRIP_FRAME.0 * STRIP_FRAMES, STRIP_FRAME.1 * players.len());
+    for (slot, &pick) in strip_indices(frames, STRIP_FRAMES).iter().enumerate() {
+        for (i, (player, feed)) in players.iter_mut().zip(&feeds).enumerate() {
+            let small = player.strip_frame(feed, pick, slot == 0)?;
+            strip.blit(&small, slot * STRIP_FRAME.0, i * STRIP_FRAME.1);
+        }
+    }
+    strip
+        .save_png(&out.join("strip.png"))
+        .map_err(RenderFailure::Internal)?;
+    busy += started.elapsed().as_secs_f64();
+    Ok(Drawn {
+        frames,
+        busy_s: busy,
+        alongside,
+        results: feeds.into_iter().filter_map(|f| f.result).collect(),
+    })
+}
+
 /// Runs the job's episodes, renders them side by side and writes `rollout.mp4`, `strip.png` and
 /// `episode.json` into `out`. `progress` gets a line of text per phase. An error MuJoCo raises while
 /// rendering is returned, not an exit.
+///
+/// Frames are drawn on a thread of their own while the episodes run: frame `k` as soon as every hand has
+/// reached control step `k`, i.e. alongside the last hand's episode (alongside the only one for one hand).
+/// The episodes themselves are `evaluate`'s: the drawing thread only reads the states they send.
 pub fn render(
     job: &RenderJob,
     out: &Path,
@@ -470,87 +694,93 @@ fn render_unguarded(
     if job.entrants.is_empty() {
         return Err(RenderFailure::Input("nothing to render: no design".into()));
     }
-    // Fail before the episodes run, not after: the encoder, the folder, then an EGL context.
-    check_encoder()?;
+    // Fail before the episodes run, not after: the folder, every design's scene, then (on the drawing thread)
+    // the encoder and an EGL context.
     std::fs::create_dir_all(out)
         .map_err(|e| RenderFailure::Input(format!("cannot create {}: {e}", out.display())))?;
-    {
-        let probe = Scene::build(&Design::baseline(), &ObjectSpec::cube())
-            .map_err(|e| RenderFailure::Internal(e.to_string()))?;
-        Renderer::new(&probe.model.render_copy(), WIDTH, HEIGHT).map_err(from_render)?;
-    }
+    let scenes = job
+        .entrants
+        .iter()
+        .map(|e| {
+            Scene::build(&e.design, &job.object).map_err(|err| {
+                RenderFailure::Input(format!("design '{}' on {}: {err}", e.name, job.object.name))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let names: Vec<&str> = job.entrants.iter().map(|e| e.name.as_str()).collect();
 
     let started = Instant::now();
-    let mut takes = Vec::new();
-    for entrant in &job.entrants {
-        progress(&format!(
-            "episode: {} on {} (seed {}, {} steps)",
-            entrant.name, job.object.name, job.seed, job.settings.episode.steps
-        ));
-        takes.push(run_take(entrant, job, &mut |_| {})?);
-    }
-    let episode_wall_s = started.elapsed().as_secs_f64();
-
-    let render_started = Instant::now();
-    let models: Vec<_> = takes.iter().map(|t| t.scene.model.render_copy()).collect();
-    let mut players = takes
+    let (senders, feeds): (Vec<_>, Vec<_>) = scenes
         .iter()
-        .zip(&models)
-        .map(|(t, m)| Player::new(t, m))
-        .collect::<Result<Vec<_>, _>>()?;
-    let frames = takes
-        .iter()
-        .map(|t| t.states.len())
-        .max()
-        .unwrap_or(0)
-        .max(1);
-    let picks = strip_indices(frames, STRIP_FRAMES);
-    let video = out.join("rollout.mp4");
-    let mut encoder = Encoder::start(&video, WIDTH * takes.len(), HEIGHT)?;
-    let mut strip = Image::blank(STRIP_FRAME.0 * STRIP_FRAMES, STRIP_FRAME.1 * takes.len());
-    progress(&format!(
-        "rendering {frames} frames × {} hands to {}",
-        takes.len(),
-        video.display()
-    ));
-    let mut composite = Image::blank(WIDTH * takes.len(), HEIGHT);
-    for k in 0..frames {
-        for (i, player) in players.iter_mut().enumerate() {
-            let mut panel = player.frame()?;
-            if let Some(slot) = picks.iter().position(|&p| p == k) {
-                let mut small = panel.image.scaled(STRIP_FRAME.0, STRIP_FRAME.1);
-                let mut lines = vec![format!(
-                    "t = {:.2} s   {:+.2} rad",
-                    panel.time_s, panel.rotation
-                )];
-                if slot == 0 {
-                    lines.insert(0, player.take.name.clone());
-                }
-                small.caption(&lines, 16).map_err(RenderFailure::Internal)?;
-                strip.blit(&small, slot * STRIP_FRAME.0, i * STRIP_FRAME.1);
-            }
-            let text = frame_text(&player.take.name, &panel, &player.take.result);
-            panel
-                .image
-                .caption(&text, 20)
-                .map_err(RenderFailure::Internal)?;
-            composite.blit(&panel.image, i * WIDTH, 0);
+        .map(|_| {
+            let (tx, rx) = channel();
+            (
+                tx,
+                Feed {
+                    states: Vec::new(),
+                    result: None,
+                    from: rx,
+                },
+            )
+        })
+        .unzip();
+    let (ready_tx, ready) = channel();
+    let (drawn, episode_end) = std::thread::scope(|s| {
+        let drawer = std::thread::Builder::new()
+            .name("dexco-render".into())
+            .spawn_scoped(s, || {
+                crate::sim::contain(|| draw(&names, &scenes, feeds, out, ready_tx))
+                    .unwrap_or_else(|e| Err(RenderFailure::Internal(format!("MuJoCo: {e}"))))
+            })
+            .map_err(|e| {
+                RenderFailure::Internal(format!("cannot start the drawing thread: {e}"))
+            })?;
+        let joined = |drawer: std::thread::ScopedJoinHandle<'_, _>| {
+            drawer
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        };
+        if ready.recv() != Ok(true) {
+            return joined(drawer).map(|d| (d, Instant::now()));
         }
-        encoder.push(&composite)?;
-    }
-    encoder.finish()?;
-    drop(players);
-    let strip_path = out.join("strip.png");
-    strip
-        .save_png(&strip_path)
-        .map_err(RenderFailure::Internal)?;
-    let render_wall_s = render_started.elapsed().as_secs_f64();
+        progress(&format!(
+            "drawing {} hand(s) to {} alongside the episodes",
+            scenes.len(),
+            out.join("rollout.mp4").display()
+        ));
+        for ((entrant, scene), states) in job.entrants.iter().zip(&scenes).zip(senders) {
+            progress(&format!(
+                "episode: {} on {} (seed {}, {} steps)",
+                entrant.name, job.object.name, job.seed, job.settings.episode.steps
+            ));
+            let mut inner =
+                crate::evaluate::make_controller(job.controller, &job.settings, scene.model.nu());
+            let mut rec = Recording {
+                inner: inner.as_mut(),
+                states,
+            };
+            let result = crate::evaluate::episode_with(
+                scene,
+                &mut rec,
+                &job.settings,
+                job.seed,
+                &mut |_| {},
+            );
+            let _ = rec.states.send(Step::End(result));
+        }
+        let episode_end = Instant::now();
+        joined(drawer).map(|d| (d, episode_end))
+    })?;
+    let whole = started.elapsed().as_secs_f64();
+    let episode_wall_s: f64 = drawn.results.iter().map(|r| r.wall_s).sum();
+    let tail_s = (Instant::now() - episode_end).as_secs_f64();
 
-    let docs: Vec<serde_json::Value> = takes
+    let docs: Vec<serde_json::Value> = drawn
+        .results
         .iter()
         .zip(&job.entrants)
-        .map(|(t, e)| {
-            let results = vec![t.result.clone()];
+        .map(|(r, e)| {
+            let results = vec![r.clone()];
             let mut doc = crate::evaluate::report_json(
                 job.preset,
                 &e.design,
@@ -559,7 +789,7 @@ fn render_unguarded(
                 &results,
                 &Summary::of(&results),
             );
-            doc["name"] = serde_json::Value::String(t.name.clone());
+            doc["name"] = serde_json::Value::String(e.name.clone());
             doc
         })
         .collect();
@@ -576,13 +806,15 @@ fn render_unguarded(
     .map_err(|e| RenderFailure::Input(format!("cannot write {}: {e}", episode_json.display())))?;
 
     Ok(RenderOutcome {
-        video,
-        strip: strip_path,
+        video: out.join("rollout.mp4"),
+        strip: out.join("strip.png"),
         episode_json,
-        frames,
+        frames: drawn.frames,
         episode_wall_s,
-        render_wall_s,
-        ms_per_frame: 1000.0 * render_wall_s / (frames * takes.len()) as f64,
-        results: takes.into_iter().map(|t| t.result).collect(),
+        render_wall_s: (whole - episode_wall_s).max(0.0),
+        after_episodes_s: tail_s,
+        frames_alongside: drawn.alongside,
+        ms_per_frame: 1000.0 * drawn.busy_s / (drawn.frames * scenes.len()) as f64,
+        results: drawn.results,
     })
 }

@@ -5,8 +5,12 @@
 mod common;
 
 use common::dexco;
+use dexco::config::{ControllerKind, Preset};
+use dexco::control::Controller;
 use dexco::design::Design;
-use dexco::render::{HEIGHT, VIEW, WIDTH};
+use dexco::evaluate::{episode_with, make_controller};
+use dexco::render::{Entrant, HEIGHT, RenderJob, VIEW, WIDTH};
+use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::sim::{Renderer, Sim};
 use std::path::Path;
@@ -199,6 +203,126 @@ fn render_writes_side_by_side_video_strip_and_the_episodes_of_evaluate() {
         );
     }
     assert_eq!(rendered["design"], eval["design"]);
+}
+
+/// Passes every call on and keeps the state shown at each control step.
+struct Keep<'c> {
+    inner: &'c mut dyn Controller,
+    states: Vec<Vec<f64>>,
+}
+
+impl Controller for Keep<'_> {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn reset(&mut self, home_ctrl: &[f64], seed: u64) {
+        self.states.clear();
+        self.inner.reset(home_ctrl, seed);
+    }
+    fn act(&mut self, engine: &RolloutEngine, state: &[f64], u_prev: &[f64]) -> Vec<f64> {
+        self.states.push(state.to_vec());
+        self.inner.act(engine, state, u_prev)
+    }
+}
+
+/// Mean absolute difference of two RGB frames below the caption band (the top 60 rows).
+fn diff_below_text(a: &[u8], b: &[u8]) -> f64 {
+    let skip = 60 * WIDTH * 3;
+    let (a, b) = (&a[skip..], &b[skip..]);
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| (x as f64 - y as f64).abs())
+        .sum::<f64>()
+        / a.len() as f64
+}
+
+#[test]
+fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
+    let steps = 40;
+    let mut settings = Preset::Default.settings();
+    for s in [
+        "mppi.samples=8",
+        "mppi.horizon=10",
+        "threads=2",
+        &format!("episode.steps={steps}"),
+    ] {
+        settings.set(s).unwrap();
+    }
+    let job = RenderJob {
+        entrants: vec![Entrant {
+            name: "baseline".into(),
+            design: Design::baseline(),
+        }],
+        object: ObjectSpec::cube(),
+        controller: ControllerKind::Mppi,
+        settings: settings.clone(),
+        seed: 5,
+        preset: Preset::Default,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let outcome = dexco::render::render(&job, dir.path(), &mut |_| {}).unwrap();
+    assert_eq!(outcome.frames, steps);
+    assert!(
+        outcome.frames_alongside > 0,
+        "no frame was drawn while the episode ran"
+    );
+
+    // The same episode again, keeping its states, and each state rendered on its own.
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    let mut inner = make_controller(ControllerKind::Mppi, &settings, scene.model.nu());
+    let mut keep = Keep {
+        inner: inner.as_mut(),
+        states: Vec::new(),
+    };
+    let result = episode_with(&scene, &mut keep, &settings, 5, &mut |_| {});
+    assert_eq!(result.return_, outcome.results[0].return_);
+    assert_eq!(keep.states.len(), steps);
+    let model = scene.model.render_copy();
+    let mut renderer = Renderer::new(&model, WIDTH, HEIGHT).unwrap();
+    renderer.set_view(VIEW);
+    let mut sim = Sim::new(&model);
+    let own: Vec<Vec<u8>> = keep
+        .states
+        .iter()
+        .map(|s| {
+            sim.restore_state(s).unwrap();
+            sim.forward();
+            renderer.render(&mut sim).unwrap().to_vec()
+        })
+        .collect();
+
+    // The video's frames, decoded.
+    let raw = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(dir.path().join("rollout.mp4"))
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .unwrap();
+    assert!(raw.status.success());
+    let video: Vec<&[u8]> = raw.stdout.chunks(WIDTH * HEIGHT * 3).collect();
+    assert_eq!(video.len(), steps);
+
+    // Frame k is state k: closest to it of all the states (ties where the hand had not moved yet), and no
+    // further from it than the encoder's loss (a mean 2.2–2.5 levels at crf 26); and the hand moves, so a
+    // frame out of place would be told apart.
+    let mut moved = 0;
+    for (k, frame) in video.iter().enumerate() {
+        let d: Vec<f64> = own.iter().map(|o| diff_below_text(frame, o)).collect();
+        let best = d.iter().cloned().fold(f64::INFINITY, f64::min);
+        assert!(
+            d[k] <= best + 0.02 && d[k] < 4.0,
+            "video frame {k} differs from state {k} by {:.2}, from the closest state by {best:.2}",
+            d[k]
+        );
+        if k >= 5 && d[k - 5] > d[k] + 0.5 {
+            moved += 1;
+        }
+    }
+    eprintln!("{moved} of {} frames differ from 5 steps back", steps - 5);
+    assert!(
+        moved > steps / 2,
+        "the hand hardly moves: {moved} frames differ from 5 steps back"
+    );
 }
 
 #[test]
