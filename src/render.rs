@@ -144,20 +144,38 @@ impl Controller for Recording<'_> {
 
 /// Checks that `ffmpeg` runs and has the H.264 encoder; the error names the package to install.
 pub fn check_encoder() -> Result<(), RenderFailure> {
-    let missing = || {
-        RenderFailure::Missing(
-            "ffmpeg with libx264 is needed to encode the video: install ffmpeg (apt-get install ffmpeg)".into(),
-        )
-    };
-    let out = Command::new("ffmpeg")
-        .args(["-hide_banner", "-encoders"])
-        .stdin(Stdio::null())
-        .output()
-        .map_err(|_| missing())?;
-    if !out.status.success() || !String::from_utf8_lossy(&out.stdout).contains("libx264") {
-        return Err(missing());
+    EncoderCheck::start()?.finish()
+}
+
+/// [`check_encoder`] in two halves, so that the check (`ffmpeg -encoders`, a tenth of a second or more:
+/// ffmpeg loads all its libraries) runs while the renderers open.
+struct EncoderCheck(Child);
+
+fn no_encoder() -> RenderFailure {
+    RenderFailure::Missing(
+        "ffmpeg with libx264 is needed to encode the video: install ffmpeg (apt-get install ffmpeg)".into(),
+    )
+}
+
+impl EncoderCheck {
+    fn start() -> Result<EncoderCheck, RenderFailure> {
+        Command::new("ffmpeg")
+            .args(["-hide_banner", "-encoders"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .map(EncoderCheck)
+            .map_err(|_| no_encoder())
     }
-    Ok(())
+
+    fn finish(self) -> Result<(), RenderFailure> {
+        let out = self.0.wait_with_output().map_err(|_| no_encoder())?;
+        if !out.status.success() || !String::from_utf8_lossy(&out.stdout).contains("libx264") {
+            return Err(no_encoder());
+        }
+        Ok(())
+    }
 }
 
 fn from_render(e: RenderError) -> RenderFailure {
@@ -273,9 +291,8 @@ impl Image {
     }
 }
 
-/// A hand's frame and the text on it.
+/// What a hand's frame shows besides the picture.
 struct Panel {
-    image: Image,
     time_s: f64,
     rotation: f64,
     ended: bool,
@@ -326,6 +343,8 @@ struct Player<'s> {
     task: Task,
     sim: Sim<'s>,
     renderer: Renderer,
+    /// The last frame rendered (reused: a frame is 0.9 MB).
+    image: Image,
     rotation: f64,
     /// The rotation shown on each frame drawn so far (the strip's text, drawn after the last frame).
     rotations: Vec<f64>,
@@ -347,6 +366,7 @@ impl<'s> Player<'s> {
             task: Task::new(scene, crate::task::TaskConfig::default()),
             sim: Sim::new(render_model),
             renderer,
+            image: Image::blank(WIDTH, HEIGHT),
             rotation: 0.0,
             rotations: Vec::new(),
             // The world's control step (the controller may plan on a coarser model; the world steps at its own dt).
@@ -355,8 +375,8 @@ impl<'s> Player<'s> {
         })
     }
 
-    /// Puts the simulation in `state` (the home posture for none) and renders it.
-    fn show(&mut self, state: Option<&[f64]>) -> Result<Vec<u8>, RenderFailure> {
+    /// Puts the simulation in `state` (the home posture for none) and renders it into `self.image`.
+    fn show(&mut self, state: Option<&[f64]>) -> Result<(), RenderFailure> {
         match state {
             Some(state) => self
                 .sim
@@ -365,17 +385,15 @@ impl<'s> Player<'s> {
             None => self.scene.reset_to_home(&mut self.sim),
         }
         self.sim.forward();
-        Ok(self
-            .renderer
-            .render(&mut self.sim)
-            .map_err(from_render)?
-            .to_vec())
+        let rgb = self.renderer.render(&mut self.sim).map_err(from_render)?;
+        self.image.rgb.copy_from_slice(rgb);
+        Ok(())
     }
 
-    /// Frame `k` (the next one: frames are drawn in order).
+    /// Frame `k` (the next one: frames are drawn in order), into `self.image`.
     fn frame(&mut self, feed: &Feed, k: usize) -> Result<Panel, RenderFailure> {
         let (j, state, ended) = feed.at(k);
-        let rgb = self.show(state)?;
+        self.show(state)?;
         if !ended && k > 0 {
             // The episode's rotation is ∫ω_z dt over the steps; summing the recorded states' ω_z gives it to
             // within one step's integration order.
@@ -383,11 +401,6 @@ impl<'s> Player<'s> {
         }
         self.rotations.push(self.rotation);
         Ok(Panel {
-            image: Image {
-                width: WIDTH,
-                height: HEIGHT,
-                rgb,
-            },
             time_s: j as f64 * self.dt,
             rotation: self.rotation,
             ended,
@@ -398,13 +411,8 @@ impl<'s> Player<'s> {
     /// on the first).
     fn strip_frame(&mut self, feed: &Feed, k: usize, first: bool) -> Result<Image, RenderFailure> {
         let (j, state, _) = feed.at(k);
-        let rgb = self.show(state)?;
-        let mut small = Image {
-            width: WIDTH,
-            height: HEIGHT,
-            rgb,
-        }
-        .scaled(STRIP_FRAME.0, STRIP_FRAME.1);
+        self.show(state)?;
+        let mut small = self.image.scaled(STRIP_FRAME.0, STRIP_FRAME.1);
         let mut lines = vec![format!(
             "t = {:.2} s   {:+.2} rad",
             j as f64 * self.dt,
@@ -436,12 +444,55 @@ fn frame_text(name: &str, p: &Panel, result: Option<&EpisodeResult>) -> Vec<Stri
     ]
 }
 
+/// x264's preset (README, "Cost": `veryfast` against the faster presets).
+const X264_PRESET: &str = "veryfast";
+
 /// Frames the encoder may hold before the drawing thread waits for it.
 const ENCODER_QUEUE: usize = 4;
 
-/// An ffmpeg process reading raw RGB frames from a pipe and writing H.264. A thread of its own writes the
-/// frames into the pipe, so drawing the next frame never waits for ffmpeg to read the last one; it hands the
-/// written buffers back for reuse.
+/// Converts an RGB frame (even width and height) to planar YUV 4:2:0 (BT.601, limited range: what ffmpeg
+/// assumes of untagged `yuv420p`, and what its own conversion of `rgb24` made): `out` gets the Y plane, then U
+/// and V, each chroma sample from the mean of a 2 × 2 block.
+pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize, out: &mut Vec<u8>) {
+    assert!(
+        width.is_multiple_of(2) && height.is_multiple_of(2) && rgb.len() == width * height * 3,
+        "rgb_to_yuv420 needs an even-sized RGB frame"
+    );
+    let (cw, ch) = (width / 2, height / 2);
+    out.resize(width * height + 2 * cw * ch, 0);
+    let (y_plane, chroma) = out.split_at_mut(width * height);
+    let (u_plane, v_plane) = chroma.split_at_mut(cw * ch);
+    for (row, y_row) in rgb
+        .chunks_exact(width * 3)
+        .zip(y_plane.chunks_exact_mut(width))
+    {
+        for (p, y) in row.chunks_exact(3).zip(y_row.iter_mut()) {
+            let (r, g, b) = (p[0] as i32, p[1] as i32, p[2] as i32);
+            *y = (((66 * r + 129 * g + 25 * b + 128) >> 8) + 16) as u8;
+        }
+    }
+    for cy in 0..ch {
+        let top = &rgb[2 * cy * width * 3..(2 * cy + 1) * width * 3];
+        let bottom = &rgb[(2 * cy + 1) * width * 3..(2 * cy + 2) * width * 3];
+        for cx in 0..cw {
+            let (mut r, mut g, mut b) = (0i32, 0i32, 0i32);
+            for line in [top, bottom] {
+                let q = &line[6 * cx..6 * cx + 6];
+                r += q[0] as i32 + q[3] as i32;
+                g += q[1] as i32 + q[4] as i32;
+                b += q[2] as i32 + q[5] as i32;
+            }
+            // Sums of four samples: the coefficients' scale is 2^10 rather than 2^8.
+            u_plane[cy * cw + cx] = (((-38 * r - 74 * g + 112 * b + 512) >> 10) + 128) as u8;
+            v_plane[cy * cw + cx] = (((112 * r - 94 * g - 18 * b + 512) >> 10) + 128) as u8;
+        }
+    }
+}
+
+/// An ffmpeg process reading raw YUV 4:2:0 frames from a pipe and writing H.264. A thread of its own converts
+/// each RGB frame and writes it into the pipe, so drawing the next frame waits neither for the conversion nor
+/// for ffmpeg to read the last one; it hands the RGB buffers back for reuse. Converting here rather than in
+/// ffmpeg halves what goes through the pipe and costs less than ffmpeg's generic `rgb24` path.
 struct Encoder {
     child: Child,
     frames: Option<SyncSender<Vec<u8>>>,
@@ -454,10 +505,12 @@ impl Encoder {
     fn start(path: &Path, width: usize, height: usize) -> Result<Encoder, RenderFailure> {
         let mut child = Command::new("ffmpeg")
             .args(["-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo"])
-            .args(["-pix_fmt", "rgb24", "-s", &format!("{width}x{height}")])
+            .args(["-pix_fmt", "yuv420p", "-s", &format!("{width}x{height}")])
             .args(["-r", &FPS.to_string(), "-i", "-"])
+            .args(["-c:v", "libx264", "-preset", X264_PRESET, "-crf", "26"])
+            // One encoding thread: it keeps up with the frames, and more would only contend with the episode.
+            .args(["-threads", "1"])
             // yuv420p and faststart: what browsers and players expect of an mp4.
-            .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "26"])
             .args(["-pix_fmt", "yuv420p", "-movflags", "+faststart"])
             .arg(path)
             .stdin(Stdio::piped())
@@ -476,9 +529,11 @@ impl Encoder {
         let writer = std::thread::Builder::new()
             .name("dexco-encoder".into())
             .spawn(move || -> std::io::Result<()> {
+                let mut yuv = Vec::new();
                 for frame in queue {
-                    stdin.write_all(&frame)?;
+                    rgb_to_yuv420(&frame, width, height, &mut yuv);
                     let _ = give_back.send(frame);
+                    stdin.write_all(&yuv)?;
                 }
                 // Dropping `stdin` closes the pipe: ffmpeg finishes the file.
                 Ok(())
@@ -530,12 +585,19 @@ impl Encoder {
         }
     }
 
-    fn finish(mut self) -> Result<(), RenderFailure> {
+    /// Closes ffmpeg's input once every frame is written; ffmpeg then finishes the file while the caller goes
+    /// on (the strip), until [`Encoder::finish`].
+    fn close(&mut self) -> Result<(), RenderFailure> {
         drop(self.frames.take());
         let written = self.writer.take().map(|w| w.join());
         if !matches!(written, Some(Ok(Ok(())))) {
             return Err(self.stop());
         }
+        Ok(())
+    }
+
+    /// Waits for ffmpeg to finish the file (call [`Encoder::close`] first).
+    fn finish(self) -> Result<(), RenderFailure> {
         let out = self
             .child
             .wait_with_output()
@@ -575,8 +637,8 @@ struct Drawn {
 }
 
 /// The drawing thread: opens a renderer per hand and the encoder, says so on `ready` (or why not), then draws
-/// frame `k` as soon as every hand's state `k` has arrived (or its episode has ended), writes the video and
-/// then the strip.
+/// frame `k` as soon as every hand's state `k` has arrived (or its episode has ended), and draws the strip
+/// while ffmpeg finishes the video.
 fn draw(
     names: &[&str],
     scenes: &[Scene],
@@ -585,13 +647,16 @@ fn draw(
     ready: Sender<bool>,
 ) -> Result<Drawn, RenderFailure> {
     let models: Vec<_> = scenes.iter().map(|s| s.model.render_copy()).collect();
-    let opened = check_encoder().and_then(|()| {
+    let opened = EncoderCheck::start().and_then(|check| {
         let players = names
             .iter()
             .zip(scenes)
             .zip(&models)
             .map(|((name, scene), model)| Player::new(name, scene, model))
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect::<Result<Vec<_>, _>>();
+        // The encoder's verdict first: a machine without ffmpeg is told so whatever EGL says.
+        check.finish()?;
+        let players = players?;
         let encoder = Encoder::start(&out.join("rollout.mp4"), WIDTH * scenes.len(), HEIGHT)?;
         Ok((players, encoder))
     });
@@ -629,9 +694,9 @@ fn draw(
         let started = Instant::now();
         let mut composite = encoder.buffer();
         for (i, (player, feed)) in players.iter_mut().zip(&feeds).enumerate() {
-            let mut panel = player.frame(feed, k)?;
+            let panel = player.frame(feed, k)?;
             let text = frame_text(player.name, &panel, feed.result.as_ref());
-            panel
+            player
                 .image
                 .caption(&text, 20)
                 .map_err(RenderFailure::Internal)?;
@@ -640,7 +705,7 @@ fn draw(
                 height: HEIGHT,
                 rgb: composite,
             };
-            frame.blit(&panel.image, i * WIDTH, 0);
+            frame.blit(&player.image, i * WIDTH, 0);
             composite = frame.rgb;
         }
         encoder.push(composite)?;
@@ -648,7 +713,7 @@ fn draw(
         k += 1;
     }
     let frames = k;
-    encoder.finish()?;
+    encoder.close()?;
 
     let started = Instant::now();
     let mut strip = Image::blank(STRIP_FRAME.0 * STRIP_FRAMES, STRIP_FRAME.1 * players.len());
@@ -662,6 +727,7 @@ fn draw(
         .save_png(&out.join("strip.png"))
         .map_err(RenderFailure::Internal)?;
     busy += started.elapsed().as_secs_f64();
+    encoder.finish()?;
     Ok(Drawn {
         frames,
         busy_s: busy,

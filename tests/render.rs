@@ -326,6 +326,47 @@ fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
 }
 
 #[test]
+fn frames_go_to_the_encoder_as_bt601_limited_range_yuv420() {
+    // 4 × 2 pixels: a white 2 × 2 block and a red one. BT.601 limited range: white is (235, 128, 128), black
+    // (16, 128, 128), pure red (81, 90, 240) within a level of rounding.
+    let (w, h) = (4, 2);
+    let mut rgb = vec![0u8; w * h * 3];
+    for y in 0..h {
+        for x in 0..w {
+            let px = if x < 2 { [255, 255, 255] } else { [255, 0, 0] };
+            rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&px);
+        }
+    }
+    let mut yuv = Vec::new();
+    dexco::render::rgb_to_yuv420(&rgb, w, h, &mut yuv);
+    assert_eq!(yuv.len(), w * h * 3 / 2);
+    let (y_plane, chroma) = yuv.split_at(w * h);
+    for row in y_plane.chunks(w) {
+        assert!(
+            row[0].abs_diff(235) <= 1 && row[1].abs_diff(235) <= 1,
+            "{row:?}"
+        );
+        assert!(
+            row[2].abs_diff(81) <= 1 && row[3].abs_diff(81) <= 1,
+            "{row:?}"
+        );
+    }
+    let (u, v) = chroma.split_at(2);
+    assert!(
+        u[0].abs_diff(128) <= 1 && v[0].abs_diff(128) <= 1,
+        "{u:?} {v:?}"
+    );
+    assert!(
+        u[1].abs_diff(90) <= 1 && v[1].abs_diff(240) <= 1,
+        "{u:?} {v:?}"
+    );
+
+    // A black frame.
+    dexco::render::rgb_to_yuv420(&[0; 4 * 2 * 3], w, h, &mut yuv);
+    assert!(yuv[..8].iter().all(|&y| y == 16) && yuv[8..].iter().all(|&c| c == 128));
+}
+
+#[test]
 fn without_ffmpeg_or_egl_render_says_what_to_install_and_exits_2() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
