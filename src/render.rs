@@ -444,8 +444,11 @@ fn frame_text(name: &str, p: &Panel, result: Option<&EpisodeResult>) -> Vec<Stri
     ]
 }
 
-/// x264's preset (README, "Cost": `veryfast` against the faster presets).
-const X264_PRESET: &str = "veryfast";
+/// x264's preset. `ultrafast` encodes a frame in about a third of `veryfast`'s CPU time (0.9 against 3 ms
+/// per 640 × 480 frame, one thread) for a file about 3 times the size (850 against 270 kB for 200 frames at
+/// crf 26, the same quality target): on 2 cores the encoder's time is taken from the episode's rollouts, and
+/// the video is small either way (README, "Cost").
+const X264_PRESET: &str = "ultrafast";
 
 /// Frames the encoder may hold before the drawing thread waits for it.
 const ENCODER_QUEUE: usize = 4;

@@ -303,7 +303,7 @@ fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
     assert_eq!(video.len(), steps);
 
     // Frame k is state k: closest to it of all the states (ties where the hand had not moved yet), and no
-    // further from it than the encoder's loss (a mean 2.2–2.5 levels at crf 26); and the hand moves, so a
+    // further from it than the encoder's loss (a mean of about 2 levels at crf 26); and the hand moves, so a
     // frame out of place would be told apart.
     let mut moved = 0;
     for (k, frame) in video.iter().enumerate() {
