@@ -1,5 +1,5 @@
 //! Where a rendered frame's time goes: restoring the state, MuJoCo's render and read-back, the text, the
-//! composite. 200 frames of the baseline hand with the cube turning on the palm, one thread of ours (llvmpipe
+//! composite, the conversion to YUV for the encoder. 200 frames of the baseline hand with the cube turning on the palm, one thread of ours (llvmpipe
 //! has its own).
 //!
 //! ```text
@@ -23,7 +23,8 @@ fn main() {
     let mut sim = Sim::new(&model);
     scene.reset_to_home(&mut sim);
     let q = scene.ids.object_qpos;
-    let mut t = [0.0f64; 5];
+    let mut t = [0.0f64; 6];
+    let mut yuv = Vec::new();
     let mut composite = Image::blank(WIDTH, HEIGHT);
     let all = Instant::now();
     for k in 0..frames {
@@ -56,17 +57,21 @@ fn main() {
         let c = Instant::now();
         composite.blit(&image, 0, 0);
         t[4] += c.elapsed().as_secs_f64();
+        let c = Instant::now();
+        dexco::render::rgb_to_yuv420(&composite.rgb, WIDTH, HEIGHT, &mut yuv);
+        t[5] += c.elapsed().as_secs_f64();
     }
     let total = all.elapsed().as_secs_f64();
     let ms = |s: f64| 1000.0 * s / frames as f64;
     println!(
-        "{frames} frames: {:.2} ms per frame: forward {:.2}, render+read {:.2}, copy {:.2}, text {:.2}, blit {:.2}",
+        "{frames} frames: {:.2} ms per frame: forward {:.2}, render+read {:.2}, copy {:.2}, text {:.2}, blit {:.2}, yuv {:.2}",
         ms(total),
         ms(t[0]),
         ms(t[1]),
         ms(t[2]),
         ms(t[3]),
-        ms(t[4])
+        ms(t[4]),
+        ms(t[5])
     );
     composite
         .save_png(std::path::Path::new("/tmp/render_cost.png"))

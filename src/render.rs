@@ -465,29 +465,35 @@ pub fn rgb_to_yuv420(rgb: &[u8], width: usize, height: usize, out: &mut Vec<u8>)
     out.resize(width * height + 2 * cw * ch, 0);
     let (y_plane, chroma) = out.split_at_mut(width * height);
     let (u_plane, v_plane) = chroma.split_at_mut(cw * ch);
-    for (row, y_row) in rgb
-        .chunks_exact(width * 3)
-        .zip(y_plane.chunks_exact_mut(width))
-    {
-        for (p, y) in row.chunks_exact(3).zip(y_row.iter_mut()) {
-            let (r, g, b) = (p[0] as i32, p[1] as i32, p[2] as i32);
-            *y = (((66 * r + 129 * g + 25 * b + 128) >> 8) + 16) as u8;
-        }
-    }
-    for cy in 0..ch {
-        let top = &rgb[2 * cy * width * 3..(2 * cy + 1) * width * 3];
-        let bottom = &rgb[(2 * cy + 1) * width * 3..(2 * cy + 2) * width * 3];
-        for cx in 0..cw {
-            let (mut r, mut g, mut b) = (0i32, 0i32, 0i32);
-            for line in [top, bottom] {
-                let q = &line[6 * cx..6 * cx + 6];
-                r += q[0] as i32 + q[3] as i32;
-                g += q[1] as i32 + q[4] as i32;
-                b += q[2] as i32 + q[5] as i32;
-            }
+    let luma = |p: &[u8]| {
+        (((66 * p[0] as i32 + 129 * p[1] as i32 + 25 * p[2] as i32 + 128) >> 8) + 16) as u8
+    };
+    // One pass over each pair of rows: the four luma samples of a 2 × 2 block and its chroma sample together,
+    // so each pixel is read once.
+    let rows = rgb
+        .chunks_exact(2 * width * 3)
+        .zip(y_plane.chunks_exact_mut(2 * width));
+    let chroma_rows = u_plane
+        .chunks_exact_mut(cw)
+        .zip(v_plane.chunks_exact_mut(cw));
+    for ((pair, y_pair), (u_row, v_row)) in rows.zip(chroma_rows) {
+        let (top, bottom) = pair.split_at(width * 3);
+        let (y_top, y_bottom) = y_pair.split_at_mut(width);
+        let blocks = top
+            .chunks_exact(6)
+            .zip(bottom.chunks_exact(6))
+            .zip(y_top.chunks_exact_mut(2).zip(y_bottom.chunks_exact_mut(2)));
+        for (((t, b), (yt, yb)), (u, v)) in blocks.zip(u_row.iter_mut().zip(v_row.iter_mut())) {
+            yt[0] = luma(&t[0..3]);
+            yt[1] = luma(&t[3..6]);
+            yb[0] = luma(&b[0..3]);
+            yb[1] = luma(&b[3..6]);
+            let r = t[0] as i32 + t[3] as i32 + b[0] as i32 + b[3] as i32;
+            let g = t[1] as i32 + t[4] as i32 + b[1] as i32 + b[4] as i32;
+            let bl = t[2] as i32 + t[5] as i32 + b[2] as i32 + b[5] as i32;
             // Sums of four samples: the coefficients' scale is 2^10 rather than 2^8.
-            u_plane[cy * cw + cx] = (((-38 * r - 74 * g + 112 * b + 512) >> 10) + 128) as u8;
-            v_plane[cy * cw + cx] = (((112 * r - 94 * g - 18 * b + 512) >> 10) + 128) as u8;
+            *u = (((-38 * r - 74 * g + 112 * bl + 512) >> 10) + 128) as u8;
+            *v = (((112 * r - 94 * g - 18 * bl + 512) >> 10) + 128) as u8;
         }
     }
 }
