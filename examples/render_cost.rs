@@ -1,14 +1,14 @@
-//! Where a rendered frame's time goes: restoring the state, MuJoCo's render and read-back, the text, the
-//! composite, the conversion to YUV for the encoder. 200 frames of the baseline hand with the cube turning on the palm, one thread of ours (llvmpipe
-//! has its own).
+//! Where a rendered frame's time goes: restoring the state, MuJoCo's render and read-back over the floor's
+//! backdrop, the text, the composite, the conversion to YUV for the encoder. 200 frames of the baseline hand
+//! with the cube turning on the palm, one thread of ours (llvmpipe has its own).
 //!
 //! ```text
 //! cargo run --release --example render_cost
 //! ```
 use dexco::design::Design;
-use dexco::render::{HEIGHT, Image, VIEW, WIDTH};
+use dexco::render::{HEIGHT, Image, LayeredRenderer, VIEW, WIDTH};
 use dexco::scene::{ObjectSpec, Scene};
-use dexco::sim::{Renderer, Sim};
+use dexco::sim::Sim;
 use std::time::Instant;
 
 fn main() {
@@ -17,10 +17,10 @@ fn main() {
         .and_then(|a| a.parse().ok())
         .unwrap_or(200);
     let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
-    let model = scene.model.render_copy();
-    let mut renderer = Renderer::new(&model, WIDTH, HEIGHT).unwrap();
-    renderer.set_view(VIEW);
-    let mut sim = Sim::new(&model);
+    let (front, back) = scene.model.render_layers();
+    let mut renderer = LayeredRenderer::new(&front, &back, VIEW).unwrap();
+    let mut sim = Sim::new(&front);
+    let mut rgb = vec![0; WIDTH * HEIGHT * 3];
     scene.reset_to_home(&mut sim);
     let q = scene.ids.object_qpos;
     let mut t = [0.0f64; 6];
@@ -34,7 +34,7 @@ fn main() {
         sim.forward();
         t[0] += c.elapsed().as_secs_f64();
         let c = Instant::now();
-        let rgb = renderer.render(&mut sim).unwrap();
+        renderer.render(&mut sim, &mut rgb).unwrap();
         t[1] += c.elapsed().as_secs_f64();
         let c = Instant::now();
         let mut image = Image {

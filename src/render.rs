@@ -291,6 +291,50 @@ impl Image {
     }
 }
 
+/// Renders a scene's frames in two layers ([`crate::sim::Model::render_layers`]): the planes once, as a
+/// backdrop, then each frame's hand and object over it, so the rasteriser draws the floor once rather than
+/// on every frame. The picture equals a render of the whole scene (test
+/// `a_layered_frame_is_the_whole_scene_rendered`) wherever the foreground is not pure black, MuJoCo's clear
+/// colour, which no lit geom of dexco's scenes reaches (the darkest, the hand's 0.2 grey under the
+/// headlight's 0.1 ambient, is 5 levels).
+pub struct LayeredRenderer {
+    renderer: Renderer,
+    backdrop: Vec<u8>,
+}
+
+impl LayeredRenderer {
+    /// `front` and `back` as [`crate::sim::Model::render_layers`] makes them, the camera at `view`.
+    pub fn new(
+        front: &crate::sim::Model,
+        back: &crate::sim::Model,
+        view: CameraView,
+    ) -> Result<LayeredRenderer, RenderError> {
+        let mut renderer = Renderer::new(back, WIDTH, HEIGHT)?;
+        renderer.set_view(view);
+        // The planes are fixed to the world: any state of the back layer shows them where every frame does.
+        let mut planes = Sim::new(back);
+        planes.forward();
+        let backdrop = renderer.render(&mut planes)?.to_vec();
+        // The two layers have the same sizes, so the context made for one draws the other.
+        debug_assert_eq!(front.offscreen_size(), back.offscreen_size());
+        Ok(LayeredRenderer { renderer, backdrop })
+    }
+
+    /// Renders `sim` (a simulation of the front layer, after [`Sim::forward`]) over the backdrop into `out`
+    /// (RGB, `WIDTH × HEIGHT × 3`).
+    pub fn render(&mut self, sim: &mut Sim, out: &mut [u8]) -> Result<(), RenderError> {
+        let front = self.renderer.render(sim)?;
+        for ((o, f), b) in out
+            .chunks_exact_mut(3)
+            .zip(front.chunks_exact(3))
+            .zip(self.backdrop.chunks_exact(3))
+        {
+            o.copy_from_slice(if f == [0, 0, 0] { b } else { f });
+        }
+        Ok(())
+    }
+}
+
 /// What a hand's frame shows besides the picture.
 struct Panel {
     time_s: f64,
@@ -342,7 +386,7 @@ struct Player<'s> {
     scene: &'s Scene,
     task: Task,
     sim: Sim<'s>,
-    renderer: Renderer,
+    renderer: LayeredRenderer,
     /// The last frame rendered (reused: a frame is 0.9 MB).
     image: Image,
     rotation: f64,
@@ -356,15 +400,14 @@ impl<'s> Player<'s> {
     fn new(
         name: &'s str,
         scene: &'s Scene,
-        render_model: &'s crate::sim::Model,
+        (front, back): &'s (crate::sim::Model, crate::sim::Model),
     ) -> Result<Player<'s>, RenderFailure> {
-        let mut renderer = Renderer::new(render_model, WIDTH, HEIGHT).map_err(from_render)?;
-        renderer.set_view(VIEW);
+        let renderer = LayeredRenderer::new(front, back, VIEW).map_err(from_render)?;
         Ok(Player {
             name,
             scene,
             task: Task::new(scene, crate::task::TaskConfig::default()),
-            sim: Sim::new(render_model),
+            sim: Sim::new(front),
             renderer,
             image: Image::blank(WIDTH, HEIGHT),
             rotation: 0.0,
@@ -385,9 +428,9 @@ impl<'s> Player<'s> {
             None => self.scene.reset_to_home(&mut self.sim),
         }
         self.sim.forward();
-        let rgb = self.renderer.render(&mut self.sim).map_err(from_render)?;
-        self.image.rgb.copy_from_slice(rgb);
-        Ok(())
+        self.renderer
+            .render(&mut self.sim, &mut self.image.rgb)
+            .map_err(from_render)
     }
 
     /// Frame `k` (the next one: frames are drawn in order), into `self.image`.
@@ -655,7 +698,7 @@ fn draw(
     out: &Path,
     ready: Sender<bool>,
 ) -> Result<Drawn, RenderFailure> {
-    let models: Vec<_> = scenes.iter().map(|s| s.model.render_copy()).collect();
+    let models: Vec<_> = scenes.iter().map(|s| s.model.render_layers()).collect();
     let opened = EncoderCheck::start().and_then(|check| {
         let players = names
             .iter()

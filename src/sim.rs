@@ -797,6 +797,43 @@ impl Model {
         copy
     }
 
+    /// The render copy split in two layers: every geom but the planes, and the planes alone. Each hides the
+    /// other's geoms by alpha 0, which MuJoCo's scene skips, and both hide the sites. Under directional lights and no shadows, a
+    /// plane's pixels do not depend on what else is in view, so the planes rendered once are a backdrop for
+    /// every frame of a fixed camera, and each frame rasterises only the hand and the object (the floor was a
+    /// quarter of a frame's time on llvmpipe).
+    pub fn render_layers(&self) -> (Model, Model) {
+        let mut front = self.render_copy();
+        let mut back = self.render_copy();
+        for (model, keep_planes) in [(&mut front, false), (&mut back, true)] {
+            // SAFETY: exclusive access to the copy; `geom_type`, `geom_rgba` and `site_rgba` have `ngeom`,
+            // 4 × `ngeom` and 4 × `nsite` entries for the model's lifetime; colours are read when a scene is
+            // updated.
+            unsafe {
+                let m = model.raw.ffi_mut();
+                let ngeom = m.ngeom.max(0) as usize;
+                if ngeom == 0 {
+                    continue;
+                }
+                let types = std::slice::from_raw_parts(m.geom_type, ngeom);
+                let rgba = std::slice::from_raw_parts_mut(m.geom_rgba, 4 * ngeom);
+                for (g, &t) in types.iter().enumerate() {
+                    if (t == ffi::mjtGeom::mjGEOM_PLANE as i32) != keep_planes {
+                        rgba[4 * g + 3] = 0.0;
+                    }
+                }
+                // Sites are markers inside geoms; without the floor in the front layer, those under the floor
+                // would show through it.
+                if m.nsite > 0 {
+                    std::slice::from_raw_parts_mut(m.site_rgba, 4 * m.nsite as usize)
+                        .chunks_exact_mut(4)
+                        .for_each(|c| c[3] = 0.0);
+                }
+            }
+        }
+        (front, back)
+    }
+
     /// The offscreen buffer's size (`<visual><global offwidth offheight>`).
     pub fn offscreen_size(&self) -> (usize, usize) {
         let g = &self.ffi().vis.global;

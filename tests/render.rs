@@ -9,7 +9,7 @@ use dexco::config::{ControllerKind, Preset};
 use dexco::control::Controller;
 use dexco::design::Design;
 use dexco::evaluate::{episode_with, make_controller};
-use dexco::render::{Entrant, HEIGHT, RenderJob, VIEW, WIDTH};
+use dexco::render::{Entrant, HEIGHT, LayeredRenderer, RenderJob, VIEW, WIDTH};
 use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::sim::{Renderer, Sim};
@@ -73,6 +73,46 @@ fn a_frame_shows_the_object_on_the_hand_and_an_empty_scene_does_not() {
         dark as f64 > 0.1 * frame,
         "the hand is not in view ({dark} dark pixels)"
     );
+}
+
+#[test]
+fn a_layered_frame_is_the_whole_scene_rendered() {
+    // The floor drawn once as a backdrop and the hand and object over it, against the whole scene drawn at
+    // once: the same picture, at home and with the fingers bent and the object turned and moved.
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
+    let whole_model = scene.model.render_copy();
+    let mut whole = Renderer::new(&whole_model, WIDTH, HEIGHT).unwrap();
+    whole.set_view(VIEW);
+    let layers = scene.model.render_layers();
+    let mut layered = LayeredRenderer::new(&layers.0, &layers.1, VIEW).unwrap();
+    let mut a = Sim::new(&whole_model);
+    let mut b = Sim::new(&layers.0);
+    let mut out = vec![0u8; WIDTH * HEIGHT * 3];
+    for pose in 0..3 {
+        for sim in [&mut a, &mut b] {
+            scene.reset_to_home(sim);
+            if pose > 0 {
+                for &q in &scene.ids.hand_qpos {
+                    sim.qpos_mut()[q] += 0.3 * pose as f64;
+                }
+                let o = scene.ids.object_qpos;
+                let turn = 0.4 * pose as f64;
+                sim.qpos_mut()[o] += 0.01 * pose as f64;
+                sim.qpos_mut()[o + 3..o + 7].copy_from_slice(&[turn.cos(), 0.0, 0.0, turn.sin()]);
+            }
+            sim.forward();
+        }
+        let reference = whole.render(&mut a).unwrap().to_vec();
+        layered.render(&mut b, &mut out).unwrap();
+        let differing = reference
+            .chunks(3)
+            .zip(out.chunks(3))
+            .filter(|(x, y)| x != y)
+            .count();
+        assert_eq!(differing, 0, "pose {pose}: {differing} pixels differ");
+        // Not trivially equal: the floor is most of the picture and the hand and the object are in it.
+        assert!(orange_pixels(&out) as f64 > 0.01 * (WIDTH * HEIGHT) as f64);
+    }
 }
 
 /// `ffprobe`'s count of decoded frames and the video's size and codec.
