@@ -462,13 +462,7 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
         chart
             .draw_series(pts.iter().map(|&q| Circle::new(q, 4, blue.filled())))
             .map_err(e)?;
-        chart
-            .draw_series(
-                failed
-                    .iter()
-                    .map(|&x| Cross::new((x, ylo), 5, RED.stroke_width(2))),
-            )
-            .map_err(e)?;
+        super::failed_marks(&mut chart, &failed, ylo)?;
         // With the baseline, two swept values give three points: the fewest that show a trend's shape.
         if pts.len() < 2 {
             note(
@@ -628,7 +622,6 @@ fn sobol_bars<DB: DrawingBackend>(
     params: &[String],
     s: &SurrogateImportance,
 ) -> R {
-    let n = params.len().max(1);
     let ends = s
         .first
         .iter()
@@ -636,31 +629,14 @@ fn sobol_bars<DB: DrawingBackend>(
         .flat_map(|x| [x.value, x.lo, x.hi])
         .filter(|v| v.is_finite());
     let (lo, hi) = ends.fold((0.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .caption(
-            "Stage 2: Sobol' indices of the GP posterior mean",
-            ("sans-serif", 15),
-        )
-        .x_label_area_size(40)
-        .y_label_area_size(150)
-        .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .disable_y_mesh()
-        .y_labels(n * 2 + 1)
-        .y_label_formatter(&|y| {
-            if (y - y.round()).abs() < 1e-6 {
-                params.get(y.round() as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
-        .x_desc("share of the posterior mean's variance")
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(e)?;
+    let mut chart = hbar_axes(
+        area,
+        "Stage 2: Sobol' indices of the GP posterior mean",
+        params,
+        (lo, hi),
+        "share of the posterior mean's variance",
+        None,
+    )?;
     let light = RGBColor(158, 202, 225);
     let dark = RGBColor(31, 119, 180);
     for (estimates, offset, colour, label) in [
@@ -755,6 +731,44 @@ fn length_scales<DB: DrawingBackend>(
     Ok(())
 }
 
+/// A chart's axes for horizontal bars: one row per name (row i at y = i, named on the left), x over `lo..hi`
+/// with `x_labels` ticks (plotters' default for none).
+fn hbar_axes<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    names: &[String],
+    (lo, hi): (f64, f64),
+    xlabel: &str,
+    x_labels: Option<usize>,
+) -> Result<super::Chart<'a, DB>, String> {
+    let n = names.len().max(1);
+    let mut chart = ChartBuilder::on(area)
+        .margin(15)
+        .caption(title, ("sans-serif", 15))
+        .x_label_area_size(40)
+        .y_label_area_size(150)
+        .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
+        .map_err(e)?;
+    let name_of = |y: &f64| {
+        if (y - y.round()).abs() < 1e-6 {
+            names.get(y.round() as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.disable_y_mesh()
+        .y_labels(n * 2 + 1)
+        .y_label_formatter(&name_of)
+        .x_desc(xlabel)
+        .label_style(("sans-serif", 13));
+    if let Some(k) = x_labels {
+        mesh.x_labels(k);
+    }
+    mesh.draw().map_err(e)?;
+    Ok(chart)
+}
+
 /// Horizontal bars with optional ± half-widths.
 fn hbars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -766,31 +780,8 @@ fn hbars<DB: DrawingBackend>(
         let h = if h.is_finite() { *h } else { 0.0 };
         [v - h, v + h, 0.0]
     }));
-    let n = bars.len().max(1);
     let names: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
-    let mut chart = ChartBuilder::on(area)
-        .margin(15)
-        .caption(title, ("sans-serif", 15))
-        .x_label_area_size(40)
-        .y_label_area_size(150)
-        .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
-        .map_err(e)?;
-    chart
-        .configure_mesh()
-        .disable_y_mesh()
-        .y_labels(n * 2 + 1)
-        .y_label_formatter(&|y| {
-            if (y - y.round()).abs() < 1e-6 {
-                names.get(y.round() as usize).cloned().unwrap_or_default()
-            } else {
-                String::new()
-            }
-        })
-        .x_desc(xlabel)
-        .x_labels(6)
-        .label_style(("sans-serif", 13))
-        .draw()
-        .map_err(e)?;
+    let mut chart = hbar_axes(area, title, &names, (lo, hi), xlabel, Some(6))?;
     chart
         .draw_series(
             bars.iter()

@@ -37,6 +37,24 @@ fn e<E: std::fmt::Debug>(err: E) -> String {
     format!("{err:?}")
 }
 
+/// A chart on two `f64` axes, as the report's figures draw them.
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Failed evaluations as red crosses at their parameter value `x`, on the bottom of the axis (`y`).
+fn failed_marks<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, xs: &[f64], y: f64) -> R {
+    chart
+        .draw_series(
+            xs.iter()
+                .map(|&x| Cross::new((x, y), 5, RED.stroke_width(2))),
+        )
+        .map_err(e)?;
+    Ok(())
+}
+
 /// Draws a figure to `report/NAME.png` and `report/NAME.svg`.
 fn both(
     dir: &Path,
@@ -159,13 +177,7 @@ fn stage1_panels<DB: DrawingBackend>(
                     .map(|&(x, y)| Circle::new((x, y), 4, BLUE.filled())),
             )
             .map_err(e)?;
-        chart
-            .draw_series(
-                failed
-                    .iter()
-                    .map(|&x| Cross::new((x, ylo), 5, RED.stroke_width(2))),
-            )
-            .map_err(e)?;
+        failed_marks(&mut chart, &failed, ylo)?;
     }
     Ok(())
 }
