@@ -588,7 +588,25 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
             if choice.chosen == Some(k) { "yes" } else { "" }
         );
     }
+    if baseline_unbeaten(&choice) {
+        let _ = writeln!(
+            s,
+            "\n**No candidate's confirmed mean beat the baseline's**: the chosen design is the best of the candidates, not a hand shown better than the baseline; stage 3 tests it on held-out pairs."
+        );
+    }
     Ok(s)
+}
+
+/// Whether candidates were confirmed and none of their confirmed means is above the baseline's.
+fn baseline_unbeaten(choice: &run::Choice) -> bool {
+    let Some(base) = choice.baseline_confirmed_mean else {
+        return false;
+    };
+    !choice.candidates.is_empty()
+        && !choice
+            .candidates
+            .iter()
+            .any(|c| c.confirmed_mean.is_some_and(|m| m > base))
 }
 
 /// The stage-2 parameters' importance as the surrogate gives it, with the method named.
@@ -870,4 +888,35 @@ fn stage3_html(store: &Store) -> Result<String, String> {
     }
     h.push_str("</table>\n");
     Ok(h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn candidate(confirmed: f64) -> run::Candidate {
+        run::Candidate {
+            search_step: 0,
+            design: Default::default(),
+            posterior_mean: 1.0,
+            search_score: Some(1.0),
+            confirmed_mean: Some(confirmed),
+            confirmed_se: Some(0.1),
+        }
+    }
+
+    #[test]
+    fn the_summary_says_when_no_candidate_beat_the_baseline_on_confirmation() {
+        let mut choice = run::Choice {
+            candidates: vec![candidate(0.7), candidate(0.75)],
+            chosen: Some(1),
+            baseline_confirmed_mean: Some(0.8),
+            ..Default::default()
+        };
+        assert!(baseline_unbeaten(&choice));
+        choice.candidates.push(candidate(0.81));
+        assert!(!baseline_unbeaten(&choice));
+        choice.candidates.clear();
+        assert!(!baseline_unbeaten(&choice), "no candidates: nothing to say");
+    }
 }
