@@ -322,16 +322,24 @@ impl Model {
 
     /// Recomputes the constants MuJoCo derives at compile time (`mj_setConst`), after masses or inertias changed.
     pub fn recompute_constants(&mut self) {
+        /// Frees the scratch data on every way out, the unwind of a MuJoCo error raised in mj_setConst included.
+        struct Scratch(*mut ffi::mjData);
+        impl Drop for Scratch {
+            fn drop(&mut self) {
+                // SAFETY: the pointer came from mj_makeData, is non-NULL and is freed only here.
+                unsafe { ffi::mj_deleteData(self.0) }
+            }
+        }
         // SAFETY: the model pointer is valid and exclusively borrowed; the scratch data is made for this model,
-        // checked for NULL (allocation failure), used once by mj_setConst and freed right after.
+        // checked for NULL (allocation failure), used once by mj_setConst and freed by its guard.
         unsafe {
             let m = self.raw.ffi_mut() as *mut ffi::mjModel;
             let scratch = ffi::mj_makeData(m);
             if scratch.is_null() {
                 return;
             }
-            mj_setConst(m, scratch);
-            ffi::mj_deleteData(scratch);
+            let scratch = Scratch(scratch);
+            mj_setConst(m, scratch.0);
         }
     }
 
