@@ -83,11 +83,7 @@ pub fn job_of(
     }
     let settings: Settings =
         serde_json::from_value(full).map_err(|e| format!("stored settings: {e}"))?;
-    let objective = match row.objective.as_str() {
-        "return" => Objective::Return,
-        "rotation" => Objective::Rotation,
-        other => return Err(format!("unknown objective '{other}'")),
-    };
+    let objective = Objective::from_name(&row.objective)?;
     Ok((kind, settings, objective))
 }
 

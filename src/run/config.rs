@@ -579,12 +579,31 @@ impl Objective {
             Objective::Rotation => "rotation",
         }
     }
+
+    /// The objective a stored name stands for (the inverse of [`Objective::name`]).
+    pub fn from_name(name: &str) -> Result<Objective, String> {
+        [Objective::Return, Objective::Rotation]
+            .into_iter()
+            .find(|o| o.name() == name)
+            .ok_or_else(|| format!("unknown objective '{name}'"))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::store::Store;
+
+    #[test]
+    fn objective_names_round_trip_and_unknown_names_are_errors() {
+        for o in [Objective::Return, Objective::Rotation] {
+            assert_eq!(Objective::from_name(o.name()), Ok(o));
+        }
+        assert_eq!(
+            Objective::from_name("speed"),
+            Err("unknown objective 'speed'".to_string())
+        );
+    }
 
     fn load(text: &str) -> Result<CodesignConfig, ConfigError> {
         let dir = tempfile::tempdir().unwrap();
