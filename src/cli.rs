@@ -400,8 +400,15 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 .config()
                 .map_err(Failure::internal)?
                 .ok_or_else(|| Failure::input("the run store has no config"))?;
-            let cfg: crate::pipeline::CodesignConfig =
-                toml::from_str(&text).map_err(Failure::internal)?;
+            // The summary needs the whole config; a run written by another dexco version may not parse (the
+            // HTML page alone reads it tolerantly, `RunView`), which is the user's input, not a bug.
+            let cfg: crate::pipeline::CodesignConfig = toml::from_str(&text).map_err(|e| {
+                Failure::input(format!(
+                    "{}: the run's stored config does not parse with this dexco version ({}); rebuild the report with the dexco that wrote the run",
+                    dir.display(),
+                    e.message().trim()
+                ))
+            })?;
             crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
             if render {
                 crate::report::media::render_for_run(&store, &dir, &mut |line| eprintln!("{line}"));

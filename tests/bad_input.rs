@@ -58,6 +58,14 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
         damaged.extend(std::iter::repeat_n(0xA5u8, bytes.len() - 4096));
         std::fs::write(p, damaged).unwrap();
     });
+    // A run whose pinned config this dexco cannot read (as one written by another version would be).
+    let other_version = t.join("other_version");
+    std::fs::create_dir_all(&other_version).unwrap();
+    dexco::store::Store::open(&other_version)
+        .unwrap()
+        .pin_config("preset = \"quick\"\nsetting_from_the_future = 1\n")
+        .unwrap();
+    let other_version = other_version.to_str().unwrap().to_string();
     let no_store = t.join("empty_dir");
     std::fs::create_dir_all(&no_store).unwrap();
     let no_store = no_store.to_str().unwrap().to_string();
@@ -307,6 +315,10 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
     case(&["report", &no_store], "not a codesign run directory");
     case(&["report", &corrupt], "is not a dexco run store");
     case(&["report", &foreign], "is not a dexco run store");
+    case(
+        &["report", &other_version],
+        "stored config does not parse with this dexco version",
+    );
     case(&["report", "/no/such/dir"], "/no/such/dir");
     // bench
     case(&["bench", "--repeats", "0"], "--repeats 0 is out of range");
