@@ -133,6 +133,7 @@ fn main() {
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in sizes {
         let (xs, ys, ses, pending) = data(n, dim);
+        let draw = |seed| dexco::search::Draw::new(dim, 2, seed);
         let (mut wall, mut cpu, mut fit_cpu) = (vec![], vec![], vec![]);
         let (mut warm_wall, mut warm_cpu) = (vec![], vec![]);
         let mut points = 0;
@@ -145,14 +146,14 @@ fn main() {
                 .map(|m| m.fitted_on.as_ref().map_or(n, Vec::len))
                 .unwrap_or(0);
             let (w0, c0) = (Instant::now(), cpu_s());
-            let (x, how) = dexco::search::propose(dim, &xs, &ys, &ses, &pending, 2, 1 + rep as u64);
+            let (x, how) = dexco::search::propose(&xs, &ys, &ses, &pending, draw(1 + rep as u64));
             wall.push(w0.elapsed().as_secs_f64());
             cpu.push(cpu_s() - c0);
             let proposer = dexco::search::Proposer::default();
             let seed = 100 + rep as u64;
-            let _ = proposer.propose(dim, &xs, &ys, &ses, &pending, 2, seed);
+            let _ = proposer.propose(&xs, &ys, &ses, &pending, draw(seed));
             let (w0, c0) = (Instant::now(), cpu_s());
-            let (warm, _) = proposer.propose(dim, &xs, &ys, &ses, &pending, 2, seed + 1);
+            let (warm, _) = proposer.propose(&xs, &ys, &ses, &pending, draw(seed + 1));
             warm_wall.push(w0.elapsed().as_secs_f64());
             warm_cpu.push(cpu_s() - c0);
             eprintln!(

@@ -403,19 +403,37 @@ pub fn posterior_means(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Vec<f64>
         .unwrap_or_else(|| scores.to_vec())
 }
 
+/// How a search draws its points: the space's dimension (coordinates in the unit cube), the number of uniform
+/// random starts before the GP takes over, and the seed of both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Draw {
+    pub dim: usize,
+    pub random_starts: usize,
+    pub seed: u64,
+}
+
+impl Draw {
+    /// `dim` coordinates, `random_starts` random points first, seeded by `seed`.
+    pub const fn new(dim: usize, random_starts: usize, seed: u64) -> Draw {
+        Draw {
+            dim,
+            random_starts,
+            seed,
+        }
+    }
+}
+
 /// The next point to evaluate. The first `random_starts` points are uniform random (seeded by `seed` and the
 /// step); after that, the maximiser of expected improvement over the best posterior mean at the evaluated
 /// points, of the noise-aware GP fitted to `(xs, scores, ses)` (`ses`: standard errors, NaN where unknown). The
 /// maximiser is searched over 512·dim seeded random candidates and 64 local moves around each of the 8 best.
 /// If the GP cannot be fitted (degenerate data), a random point is taken and the search goes on.
-pub fn suggest(
-    dim: usize,
-    xs: &[Vec<f64>],
-    scores: &[f64],
-    ses: &[f64],
-    random_starts: usize,
-    seed: u64,
-) -> Vec<f64> {
+pub fn suggest(xs: &[Vec<f64>], scores: &[f64], ses: &[f64], draw: Draw) -> Vec<f64> {
+    let Draw {
+        dim,
+        random_starts,
+        seed,
+    } = draw;
     let step = xs.len();
     if step < random_starts.max(2) {
         return random_point(dim, seed, step);
@@ -488,7 +506,8 @@ mod tests {
         let f = |x: &[f64]| -(x[0] - 0.3).powi(2) * 100.0;
         let (mut xs, mut ys) = (Vec::new(), Vec::new());
         for _ in 0..12 {
-            let x = suggest(1, &xs, &ys, &vec![f64::NAN; ys.len()], 3, 7);
+            let nan = vec![f64::NAN; ys.len()];
+            let x = suggest(&xs, &ys, &nan, Draw::new(1, 3, 7));
             ys.push(f(&x));
             xs.push(x);
         }
@@ -497,8 +516,8 @@ mod tests {
         // Deterministic: the same data and seed suggest the same point.
         let nan = vec![f64::NAN; ys.len()];
         assert_eq!(
-            suggest(1, &xs, &ys, &nan, 3, 7),
-            suggest(1, &xs, &ys, &nan, 3, 7)
+            suggest(&xs, &ys, &nan, Draw::new(1, 3, 7)),
+            suggest(&xs, &ys, &nan, Draw::new(1, 3, 7))
         );
     }
 
@@ -547,7 +566,7 @@ mod tests {
     fn noise_aware_pick(run: u64, rng: &mut rand_chacha::ChaCha8Rng) -> Vec<f64> {
         let (mut xs, mut ys, mut ses) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..BUDGET {
-            let x = suggest(2, &xs, &ys, &ses, 8, run);
+            let x = suggest(&xs, &ys, &ses, Draw::new(2, 8, run));
             let (m, se) = observe(&x, rng);
             xs.push(x);
             ys.push(m);
@@ -681,20 +700,18 @@ pub fn with_pending(
 /// and the pending points' beliefs condition that GP ([`Surrogate::condition_on`]) instead of a second
 /// likelihood search: the cost of a proposal is then bounded whatever the number of stored evaluations.
 pub fn propose(
-    dim: usize,
     xs: &[Vec<f64>],
     scores: &[f64],
     ses: &[f64],
     pending: &[Vec<f64>],
-    random_starts: usize,
-    seed: u64,
+    draw: Draw,
 ) -> (Vec<f64>, PendingStrategy) {
     let step = xs.len() + pending.len();
     let small = || {
         let (x, y, s, how) = with_pending(xs, scores, ses, pending);
-        (suggest(dim, &x, &y, &s, random_starts, seed), how)
+        (suggest(&x, &y, &s, draw), how)
     };
-    if pending.is_empty() || step <= EXACT_MAX || step < random_starts.max(2) {
+    if pending.is_empty() || step <= EXACT_MAX || step < draw.random_starts.max(2) {
         return small();
     }
     let believed = Surrogate::fit(xs, scores, ses).and_then(|m| {
@@ -703,7 +720,7 @@ pub fn propose(
     });
     match believed {
         Some(model) => (
-            maximise_ei(&model, dim, seed, step),
+            maximise_ei(&model, draw.dim, draw.seed, step),
             PendingStrategy::KrigingBeliever,
         ),
         None => small(),
@@ -734,21 +751,19 @@ struct Kept {
 
 impl Proposer {
     /// The next point while `pending` points are in flight, and how they entered (see [`propose`]).
-    #[allow(clippy::too_many_arguments)]
     pub fn propose(
         &self,
-        dim: usize,
         xs: &[Vec<f64>],
         scores: &[f64],
         ses: &[f64],
         pending: &[Vec<f64>],
-        random_starts: usize,
-        seed: u64,
+        draw: Draw,
     ) -> (Vec<f64>, PendingStrategy) {
         let n = xs.len();
         if n + pending.len() <= EXACT_MAX || n <= EXACT_MAX || scores.len() != n || ses.len() != n {
-            return propose(dim, xs, scores, ses, pending, random_starts, seed);
+            return propose(xs, scores, ses, pending, draw);
         }
+        let dim = draw.dim;
         let mut kept = self.kept.lock().unwrap_or_else(|e| e.into_inner());
         let fresh = kept
             .as_ref()
@@ -781,8 +796,8 @@ impl Proposer {
             ))
         });
         match believed {
-            Some((model, how)) => (maximise_ei(&model, dim, seed, step), how),
-            None => propose(dim, xs, scores, ses, pending, random_starts, seed),
+            Some((model, how)) => (maximise_ei(&model, dim, draw.seed, step), how),
+            None => propose(xs, scores, ses, pending, draw),
         }
     }
 }
@@ -800,14 +815,14 @@ mod pending_tests {
             .collect();
         let ys: Vec<f64> = xs.iter().map(|x| -(x[0] - 0.7f64).powi(2) * 10.0).collect();
         let ses = vec![0.01; xs.len()];
-        let first = suggest(1, &xs, &ys, &ses, 2, 7);
+        let first = suggest(&xs, &ys, &ses, Draw::new(1, 2, 7));
         let (x2, y2, s2, how) = with_pending(&xs, &ys, &ses, std::slice::from_ref(&first));
         assert_eq!(
             (how, x2.len(), y2.len(), s2.len()),
             (PendingStrategy::KrigingBeliever, 7, 7, 7)
         );
         assert!(s2[6].is_nan());
-        let second = suggest(1, &x2, &y2, &s2, 2, 7);
+        let second = suggest(&x2, &y2, &s2, Draw::new(1, 2, 7));
         assert!(
             (second[0] - first[0]).abs() > 1e-3,
             "the same point proposed twice: {first:?} then {second:?}"
@@ -879,10 +894,10 @@ mod large_tests {
             "{top:?}"
         );
         // With nothing in flight the proposal goes where EI is highest; in flight there, the next goes elsewhere.
-        let (first, how) = propose(2, &xs, &ys, &ses, &[], 8, 3);
+        let (first, how) = propose(&xs, &ys, &ses, &[], Draw::new(2, 8, 3));
         assert_eq!(how, PendingStrategy::None);
         let flying = vec![first.clone(); 1];
-        let (second, how) = propose(2, &xs, &ys, &ses, &flying, 8, 3);
+        let (second, how) = propose(&xs, &ys, &ses, &flying, Draw::new(2, 8, 3));
         assert_eq!(how, PendingStrategy::KrigingBeliever);
         let moved = ((second[0] - first[0]).powi(2) + (second[1] - first[1]).powi(2)).sqrt();
         assert!(moved > 1e-3, "{first:?} proposed again: {second:?}");
@@ -894,21 +909,51 @@ mod large_tests {
         let p = Proposer::default();
         let searched = |p: &Proposer| p.kept.lock().unwrap().as_ref().map(|k| k.searched_at);
         let pending = vec![vec![0.7, 0.3]];
-        let cold = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        let cold = p.propose(
+            &xs[..1000],
+            &ys[..1000],
+            &ses[..1000],
+            &pending,
+            Draw::new(2, 8, 5),
+        );
         assert_eq!(searched(&p), Some(1000));
         // The same data with the kept hyper-parameters is the same GP: the same proposal.
-        let warm = p.propose(2, &xs[..1000], &ys[..1000], &ses[..1000], &pending, 8, 5);
+        let warm = p.propose(
+            &xs[..1000],
+            &ys[..1000],
+            &ses[..1000],
+            &pending,
+            Draw::new(2, 8, 5),
+        );
         assert_eq!(cold, warm);
         assert_eq!(cold.1, PendingStrategy::KrigingBeliever);
-        p.propose(2, &xs[..1099], &ys[..1099], &ses[..1099], &pending, 8, 5);
+        p.propose(
+            &xs[..1099],
+            &ys[..1099],
+            &ses[..1099],
+            &pending,
+            Draw::new(2, 8, 5),
+        );
         assert_eq!(searched(&p), Some(1000));
-        p.propose(2, &xs, &ys, &ses, &pending, 8, 5);
+        p.propose(&xs, &ys, &ses, &pending, Draw::new(2, 8, 5));
         assert_eq!(searched(&p), Some(1100));
         // Small data: exactly `propose`.
-        let small = p.propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5);
+        let small = p.propose(
+            &xs[..50],
+            &ys[..50],
+            &ses[..50],
+            &pending,
+            Draw::new(2, 8, 5),
+        );
         assert_eq!(
             small,
-            propose(2, &xs[..50], &ys[..50], &ses[..50], &pending, 8, 5)
+            propose(
+                &xs[..50],
+                &ys[..50],
+                &ses[..50],
+                &pending,
+                Draw::new(2, 8, 5)
+            )
         );
     }
 }

@@ -142,7 +142,7 @@ pub(super) fn run_search(
     first: &[Vec<f64>],
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
-    let dim = spec.dims.len();
+    let draw = search::Draw::new(spec.dims.len(), random_starts, seed);
     let q = store.in_flight();
     // Steps below `first.len()` evaluate the given points (a warm start) instead of a suggestion.
     let given = |step: i64| first.get(step as usize).cloned();
@@ -152,7 +152,7 @@ pub(super) fn run_search(
             let row = run_step(store, spec, base, step, &mut || {
                 given(step).unwrap_or_else(|| {
                     let (xs, scores, ses) = training_data(&rows);
-                    search::suggest(dim, &xs, &scores, &ses, random_starts, seed)
+                    search::suggest(&xs, &scores, &ses, draw)
                 })
             })?;
             tick(&row);
@@ -177,7 +177,7 @@ pub(super) fn run_search(
             stored.into_iter().partition(|r| r.status.is_done());
         let (xs, scores, ses) = training_data(&done);
         let pending: Vec<Vec<f64>> = flying.iter().map(|r| r.x.clone()).collect();
-        let (x, how) = proposer.propose(dim, &xs, &scores, &ses, &pending, random_starts, seed);
+        let (x, how) = proposer.propose(&xs, &scores, &ses, &pending, draw);
         let record = serde_json::json!({
             "done": done.iter().map(|r| r.step).collect::<Vec<_>>(),
             "in_flight": flying.iter().map(|r| r.step).collect::<Vec<_>>(),
