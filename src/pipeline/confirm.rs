@@ -5,7 +5,9 @@ use super::search::{run_fixed, run_pair};
 use super::{Ctx, PipelineError};
 use crate::config::{ControllerKind, Settings};
 use crate::design::{Design, Param};
-use crate::run::{Candidate, Choice, design_from_row, is_friction, ranked_by_posterior};
+use crate::run::{
+    Candidate, Choice, ParamResult, design_from_row, is_friction, ranked_by_posterior,
+};
 use crate::store::Evaluation;
 
 /// A stage-1 search's pick (its best posterior mean) on the confirmation pairs (the friction parameters' on the
@@ -99,12 +101,16 @@ pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), Pip
     Ok(())
 }
 
-/// Chooses the best design of stage 2: the top `confirm.top` designs by posterior mean, each re-evaluated with
-/// the baseline on the confirmation pairs; the best confirmed mean wins (the baseline when none ran). The
-/// choice is kept with the run as meta `choice`.
+/// Chooses the best design: the top `confirm.top` designs of stage 2 by posterior mean and each active
+/// parameter's stage-1 pick, each re-evaluated with the baseline on the confirmation pairs; the best confirmed
+/// mean wins (the baseline when none ran). The stage-1 picks are candidates because a short, noisy joint
+/// search can drop what stage 1 confirmed: the third `study` run's stage 2 ranked joint damping 0.25 first
+/// (posterior means 1.004–1.010 across its top three) while stage 1's pick, damping 0.57, had confirmed +0.357
+/// rad [+0.090, +0.612] on the same pairs. The choice is kept with the run as meta `choice`.
 pub(super) fn choose(
     ctx: &Ctx,
     rows2: &[Evaluation],
+    results: &[ParamResult],
     settings: &Settings,
 ) -> Result<(Choice, Design), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
@@ -119,9 +125,22 @@ pub(super) fn choose(
         let row = fixed("confirm2/candidate", k as i64, &design)?;
         candidates.push(Candidate {
             search_step: rows2[i].step,
+            source: String::new(),
             design: design.differences(),
             posterior_mean: posterior,
             search_score: rows2[i].score,
+            confirmed_mean: row.score,
+            confirmed_se: row.score_se,
+        });
+    }
+    for (k, (r, design)) in stage1_picks(results, base)?.into_iter().enumerate() {
+        let row = fixed("confirm2/stage1-pick", k as i64, &design)?;
+        candidates.push(Candidate {
+            search_step: -1,
+            source: format!("stage1/{}", r.param),
+            design: design.differences(),
+            posterior_mean: r.best_score.unwrap_or(f64::NAN),
+            search_score: None,
             confirmed_mean: row.score,
             confirmed_se: row.score_se,
         });
@@ -155,4 +174,65 @@ pub(super) fn choose(
     };
     store.set_meta("choice", &serde_json::to_value(&choice).unwrap_or_default())?;
     Ok((choice, best))
+}
+
+/// Each active parameter's stage-1 pick as a design: the baseline with that one parameter at its chosen value.
+fn stage1_picks<'a>(
+    results: &'a [ParamResult],
+    base: &Design,
+) -> Result<Vec<(&'a ParamResult, Design)>, PipelineError> {
+    results
+        .iter()
+        .filter(|r| r.active)
+        .filter_map(|r| Some((r, Param::parse(&r.param).ok()?, r.best_value?)))
+        .map(|(r, p, value)| {
+            base.with(p, value)
+                .map(|d| (r, d))
+                .map_err(|e| PipelineError::Config(e.to_string()))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(param: &str, best_value: Option<f64>, active: bool) -> ParamResult {
+        ParamResult {
+            param: param.into(),
+            baseline_score: 0.8,
+            best_score: Some(1.0),
+            best_value,
+            confirmed: None,
+            confirmed_baseline: None,
+            improvement: None,
+            active,
+        }
+    }
+
+    #[test]
+    fn only_active_parameters_stage_one_picks_are_candidates() {
+        let base = Design::baseline();
+        let results = [
+            result("joint_damping", Some(0.57), true),
+            result("tip_friction", Some(0.9), false),
+            result("tip_length_scale", Some(1.6), true),
+            result("kp", None, true),
+        ];
+        let picks = stage1_picks(&results, &base).unwrap();
+        let names: Vec<&str> = picks.iter().map(|(r, _)| r.param.as_str()).collect();
+        assert_eq!(names, ["joint_damping", "tip_length_scale"]);
+        // Each pick changes its own parameter only.
+        let damping = &picks[0].1;
+        assert_eq!(damping.get(Param::JointDamping), 0.57);
+        assert_eq!(
+            damping.get(Param::TipFriction),
+            base.get(Param::TipFriction)
+        );
+        let lengths = picks[1].1.differences();
+        assert!(
+            lengths.keys().all(|k| k.starts_with("tip_length_scale")) && lengths.len() == 4,
+            "{lengths:?}"
+        );
+    }
 }

@@ -199,7 +199,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let rows2 = stage2::search(&ctx, &dims, &results, &|r| p2.tick(r))?;
     p2.stage.finish_and_clear();
     let stage2_base = stage2::baseline(&ctx)?;
-    let (choice, best) = confirm::choose(&ctx, &rows2, &stage2::settings(&ctx))?;
+    let (choice, best) = confirm::choose(&ctx, &rows2, &results, &stage2::settings(&ctx))?;
     println!(
         "stage 2: {} evaluations over {}; chosen by posterior mean and confirmed on fresh pairs: {} {} (baseline {} on the search pairs, {} on the confirmation pairs)",
         rows2.len(),

@@ -558,7 +558,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
     let choice: run::Choice = serde_json::from_value(v).map_err(e)?;
     let _ = writeln!(
         s,
-        "\n## Stage 2: choosing the best\n\nThe top {} stage-2 designs by posterior mean, re-evaluated on fresh pairs ({:?} × seeds {:?}); the best confirmed mean wins. Baseline on those pairs: {} ± {} (SE).\n",
+        "\n## Stage 2: choosing the best\n\nThe top {} stage-2 designs by posterior mean and each active parameter's stage-1 pick, re-evaluated on fresh pairs ({:?} × seeds {:?}); the best confirmed mean wins. Baseline on those pairs: {} ± {} (SE).\n",
         cfg.confirm.top,
         cfg.confirm.objects,
         cfg.confirm.seeds,
@@ -567,7 +567,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
     );
     let _ = writeln!(
         s,
-        "| candidate (stage-2 step) | design | posterior mean (search) | search mean | confirmed mean ± SE | chosen |\n|---|---|---|---|---|---|"
+        "| candidate | design | posterior mean (search) | search mean | confirmed mean ± SE | chosen |\n|---|---|---|---|---|---|"
     );
     for (k, c) in choice.candidates.iter().enumerate() {
         let design = c
@@ -579,7 +579,11 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
         let _ = writeln!(
             s,
             "| {} | {} | {:.3} | {} | {} ± {} | {} |",
-            c.search_step,
+            if c.source.is_empty() {
+                format!("stage 2, step {}", c.search_step)
+            } else {
+                format!("{} pick", c.source)
+            },
             design,
             c.posterior_mean,
             opt(c.search_score, 3),
@@ -897,6 +901,7 @@ mod tests {
     fn candidate(confirmed: f64) -> run::Candidate {
         run::Candidate {
             search_step: 0,
+            source: String::new(),
             design: Default::default(),
             posterior_mean: 1.0,
             search_score: Some(1.0),

@@ -186,7 +186,7 @@ impl CodesignConfig {
     ///
     /// Pairs: searches use set10 members of all three shapes (cube, cylinder, prism: set10:0, :1, :2) with
     /// seeds 0, 1, …; confirmations use other set10 members with seeds from 500; stage 3 uses heldout10 objects
-    /// with seeds from 1000 (`study`: 2000–2003), disjoint from both.
+    /// with seeds from 1000 (`study`: 3000–3003), disjoint from both.
     pub fn preset(name: &str) -> Result<CodesignConfig, ConfigError> {
         let threads = cores();
         let all: Vec<String> = Param::all().into_iter().map(|p| p.name()).collect();
@@ -290,8 +290,9 @@ impl CodesignConfig {
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
                     // 40 pairs: run 2 (seeds 1000–1001, 20 pairs) had an SD of the rotation differences of
-                    // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15.
-                    seeds: vec![2000, 2001, 2002, 2003],
+                    // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Run 3 used seeds 2000–2003;
+                    // run 4 (stage-1 picks among the candidates) fresh ones again.
+                    seeds: vec![3000, 3001, 3002, 3003],
                     steps: 200,
                     // DIAL-MPC at the reference's scale (2048 samples) on the first 6 pairs.
                     dial: DialConfig::default(),

@@ -64,14 +64,19 @@ pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
     order.into_iter().map(|i| (i, means[i])).collect()
 }
 
-/// A stage-2 design re-evaluated on the confirmation pairs.
+/// A design re-evaluated on the confirmation pairs to choose the best: one of stage 2's top designs, or an
+/// active parameter's stage-1 pick.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Candidate {
-    /// Its step in the stage-2 search.
+    /// Its step in the stage-2 search (−1 for a stage-1 pick).
     pub search_step: i64,
+    /// The search it came from: empty for stage 2 (runs before stage-1 picks were candidates), else
+    /// `stage1/<param>`.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub source: String,
     /// Its parameters that differ from the baseline.
     pub design: BTreeMap<String, f64>,
-    /// The GP's posterior mean at it (search pairs).
+    /// The GP's posterior mean at it (its search's pairs).
     pub posterior_mean: f64,
     /// Its own mean on the search pairs.
     pub search_score: Option<f64>,
