@@ -22,8 +22,9 @@ const TINY: Tiny = Tiny {
 
 /// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
 /// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
-/// quick preset's top 2) + 4 grid + 3 hands × 2 controllers × 1 held-out pair.
-const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 4 + 6;
+/// quick preset's top 2) + 1 confirmed stage-1 pick (TINY's one active parameter, checked below) + 4 grid +
+/// 3 hands × 2 controllers × 1 held-out pair.
+const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 1 + 4 + 6;
 
 type Row = (
     i64,
@@ -190,6 +191,28 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .unwrap();
     let stage1: serde_json::Value = serde_json::from_str(&stage1).unwrap();
     assert_eq!(stage1.as_array().unwrap().len(), 3);
+    let active: Vec<&str> = stage1
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["active"] == true)
+        .map(|r| r["param"].as_str().unwrap())
+        .collect();
+    assert_eq!(active.len(), 1, "TINY_ROWS counts one active parameter");
+    // The active parameter's stage-1 pick was confirmed beside stage 2's top designs, as a candidate.
+    let choice: String = conn
+        .query_row("SELECT value FROM meta WHERE key = 'choice'", [], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    let choice: serde_json::Value = serde_json::from_str(&choice).unwrap();
+    let sources: Vec<&str> = choice["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c["source"].as_str())
+        .collect();
+    assert_eq!(sources, [format!("stage1/{}", active[0])], "{choice}");
     assert!(stage1[0].get("improvement").is_some() && stage1[0].get("active").is_some());
     assert!(stage1[0]["confirmed"]["ci_lo"].is_number(), "{stage1}");
     // Every completed evaluation keeps its per-pair values (both objectives), mean and standard error: a
