@@ -111,10 +111,13 @@ pub enum Command {
     /// Each episode starts from the scene's settled state; episode i of object o uses seed SEED + i. Settings
     /// keys for --set: mppi.samples (K), mppi.horizon (H, control steps), mppi.iterations (N), mppi.sigma
     /// (noise std as a fraction of each joint's range), mppi.temperature (λ as a multiple of the cost std),
-    /// mppi.knots (0 = per step), mppi.interpolation (zero|linear|cubic|quadratic), episode.steps (0.02 s each),
-    /// threads, reward.w_* (weights of eq. 1), reward.omega_target (rad/s about z); for DIAL-MPC dial.samples,
-    /// dial.horizon, dial.nodes, dial.iterations, dial.iterations_init, dial.temperature, dial.horizon_factor,
-    /// dial.trajectory_factor, dial.sigma.
+    /// mppi.knots (0 = per step), mppi.interpolation (zero|linear|cubic|quadratic), mppi.control_cost (R),
+    /// mppi.home_tail (0–1, the plan's end pulled toward the home grasp), episode.steps (0.02 s each), threads,
+    /// plan.dt, plan.iterations, plan.ls_iterations (the controllers' planning model), reward.w_* (weights of
+    /// eq. 1, w_goal of the moving yaw goal), reward.twist_cap (rad/s), reward.goal_max_lead (rad),
+    /// reward.omega_target (rad/s about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC
+    /// dial.samples, dial.horizon, dial.nodes, dial.iterations, dial.iterations_init, dial.temperature,
+    /// dial.horizon_factor, dial.trajectory_factor, dial.sigma.
     Evaluate {
         /// Design file (TOML or JSON).
         #[arg(long, value_name = "FILE")]

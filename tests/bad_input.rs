@@ -410,3 +410,19 @@ fn a_run_directory_in_use_is_refused_naming_the_holder() {
     let again = dexco::store::DirLock::take(&dir);
     assert!(again.is_ok(), "the lock outlived its holder");
 }
+
+/// `evaluate --help` names every key `--set` accepts (the weights as `reward.w_*`), so no setting is hidden.
+#[test]
+fn evaluate_help_names_every_setting_key() {
+    let (code, stdout, _) = dexco(&["evaluate", "--help"]);
+    assert_eq!(code, 0);
+    let help: String = stdout.split_whitespace().collect::<Vec<_>>().join(" ");
+    let missing: Vec<&str> = dexco::config::SETTING_KEYS
+        .iter()
+        .copied()
+        .filter(|k| {
+            !(help.contains(k) || (k.starts_with("reward.w_") && help.contains("reward.w_*")))
+        })
+        .collect();
+    assert!(missing.is_empty(), "not in `evaluate --help`: {missing:?}");
+}
