@@ -197,27 +197,14 @@ fn stage1_picks<'a>(
 mod tests {
     use super::*;
 
-    fn result(param: &str, best_value: Option<f64>, active: bool) -> ParamResult {
-        ParamResult {
-            param: param.into(),
-            baseline_score: 0.8,
-            best_score: Some(1.0),
-            best_value,
-            confirmed: None,
-            confirmed_baseline: None,
-            improvement: None,
-            active,
-        }
-    }
-
     #[test]
     fn only_active_parameters_stage_one_picks_are_candidates() {
         let base = Design::baseline();
         let results = [
-            result("joint_damping", Some(0.57), true),
-            result("tip_friction", Some(0.9), false),
-            result("tip_length_scale", Some(1.6), true),
-            result("kp", None, true),
+            ParamResult::picked("joint_damping", Some(0.57), true),
+            ParamResult::picked("tip_friction", Some(0.9), false),
+            ParamResult::picked("tip_length_scale", Some(1.6), true),
+            ParamResult::picked("kp", None, true),
         ];
         let picks = stage1_picks(&results, &base).unwrap();
         let names: Vec<&str> = picks.iter().map(|(r, _)| r.param.as_str()).collect();

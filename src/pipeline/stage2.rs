@@ -108,19 +108,6 @@ pub(super) fn baseline(ctx: &Ctx) -> Result<Evaluation, PipelineError> {
 mod tests {
     use super::*;
 
-    fn result(param: &str, best_value: Option<f64>) -> ParamResult {
-        ParamResult {
-            param: param.into(),
-            baseline_score: 0.8,
-            best_score: Some(1.0),
-            best_value,
-            confirmed: None,
-            confirmed_baseline: None,
-            improvement: None,
-            active: true,
-        }
-    }
-
     #[test]
     fn stage_two_starts_at_stage_one_choices() {
         let base = Design::default();
@@ -129,7 +116,11 @@ mod tests {
             Dimension::full(Param::Kp),
         ];
         // Stage 1 chose joint damping 0.53 of 0…10; kp was not searched: the baseline's kp.
-        let x = warm_start(&[result("joint_damping", Some(0.53))], &dims, &base);
+        let x = warm_start(
+            &[ParamResult::picked("joint_damping", Some(0.53), true)],
+            &dims,
+            &base,
+        );
         assert!((x[0] - 0.053).abs() < 1e-12, "{x:?}");
         let kp = dims[1].value(x[1]);
         assert!((kp - base.get(Param::Kp)).abs() < 1e-9, "{kp}");

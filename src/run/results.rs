@@ -31,6 +31,24 @@ pub struct ParamResult {
     pub active: bool,
 }
 
+impl ParamResult {
+    /// A stage-1 result for tests: `param` picked at `best_value` (posterior mean 1.0 against a baseline 0.8),
+    /// active or not, with no confirmation figures.
+    #[cfg(test)]
+    pub(crate) fn picked(param: &str, best_value: Option<f64>, active: bool) -> ParamResult {
+        ParamResult {
+            param: param.into(),
+            baseline_score: 0.8,
+            best_score: Some(1.0),
+            best_value,
+            confirmed: None,
+            confirmed_baseline: None,
+            improvement: None,
+            active,
+        }
+    }
+}
+
 /// The optimiser's data: coordinates, scores (failed designs at the penalty) and standard errors (NaN where
 /// unknown).
 pub fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
