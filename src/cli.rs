@@ -112,7 +112,11 @@ pub enum Command {
     /// keys for --set: mppi.samples (K), mppi.horizon (H, control steps), mppi.iterations (N), mppi.sigma
     /// (noise std as a fraction of each joint's range), mppi.temperature (λ as a multiple of the cost std),
     /// mppi.knots (0 = per step), mppi.interpolation (zero|linear|cubic|quadratic), mppi.control_cost (R),
-    /// mppi.home_tail (0–1, the plan's end pulled toward the home grasp), episode.steps (0.02 s each), threads,
+    /// mppi.home_tail (0–1, the plan's end pulled toward the home grasp), mppi.regrasp_gap (m, 0 = off: re-grasp
+    /// the object where it lies once the fingertips' mean distance to it has stayed above this for
+    /// mppi.regrasp_after control steps), mppi.regrasp_lift (0–1, how far the fingers lift toward the open
+    /// posture on the way), mppi.regrasp_far_side (m, the new grasp's preference for contacts away from the palm
+    /// centre), episode.steps (0.02 s each), threads,
     /// plan.dt, plan.iterations, plan.ls_iterations (the controllers' planning model), reward.w_* (weights of
     /// eq. 1, w_goal of the moving yaw goal), reward.twist_cap (rad/s), reward.goal_max_lead (rad),
     /// reward.omega_target (rad/s about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC

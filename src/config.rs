@@ -131,6 +131,10 @@ pub const SETTING_KEYS: &[&str] = &[
     "mppi.interpolation",
     "mppi.control_cost",
     "mppi.home_tail",
+    "mppi.regrasp_gap",
+    "mppi.regrasp_after",
+    "mppi.regrasp_lift",
+    "mppi.regrasp_far_side",
     "dial.samples",
     "dial.horizon",
     "dial.nodes",
@@ -180,6 +184,10 @@ impl Settings {
             }
             "mppi.control_cost" => self.mppi.control_cost = real(key, v, 0.0, 1e6)?,
             "mppi.home_tail" => self.mppi.home_tail = real(key, v, 0.0, 1.0)?,
+            "mppi.regrasp_gap" => self.mppi.regrasp_gap = real(key, v, 0.0, 0.1)?,
+            "mppi.regrasp_after" => self.mppi.regrasp_after = int(key, v, 1, 100_000)?,
+            "mppi.regrasp_lift" => self.mppi.regrasp_lift = real(key, v, 0.0, 1.0)?,
+            "mppi.regrasp_far_side" => self.mppi.regrasp_far_side = real(key, v, 0.0, 0.1)?,
             "dial.samples" => self.dial.samples = int(key, v, 1, 1_000_000)?,
             "dial.horizon" => self.dial.horizon = int(key, v, 1, 2000)?,
             "dial.nodes" => self.dial.nodes = int(key, v, 1, 2000)?,
@@ -236,6 +244,10 @@ pub const LIMITS: &[(&str, f64, f64)] = &[
     ("mppi.knots", 0.0, 2000.0),
     ("mppi.control_cost", 0.0, 1e6),
     ("mppi.home_tail", 0.0, 1.0),
+    ("mppi.regrasp_gap", 0.0, 0.1),
+    ("mppi.regrasp_after", 1.0, 100_000.0),
+    ("mppi.regrasp_lift", 0.0, 1.0),
+    ("mppi.regrasp_far_side", 0.0, 0.1),
     ("dial.samples", 1.0, 1_000_000.0),
     ("dial.horizon", 1.0, 2000.0),
     ("dial.nodes", 1.0, 2000.0),
@@ -320,6 +332,10 @@ pub fn check_mppi(m: &MppiConfig, at: &str) -> Result<(), SettingError> {
             ("knots", m.knots as f64),
             ("control_cost", m.control_cost),
             ("home_tail", m.home_tail),
+            ("regrasp_gap", m.regrasp_gap),
+            ("regrasp_after", m.regrasp_after as f64),
+            ("regrasp_lift", m.regrasp_lift),
+            ("regrasp_far_side", m.regrasp_far_side),
         ],
     )
 }
@@ -515,6 +531,8 @@ mod tests {
             let value = match *key {
                 "mppi.interpolation" => "cubic",
                 "plan.dt" => "0.01",
+                "mppi.regrasp_after" => "10",
+                k if k.starts_with("mppi.regrasp") => "0.05",
                 k if k.starts_with("reward.w_") || k == "mppi.control_cost" => "0.5",
                 k if k.contains("sigma")
                     || k.contains("temperature")

@@ -727,10 +727,18 @@ const TOUCH_DEPTH: f64 = 0.0005;
 /// resting at the palm centre, so that rotation starts from contact whatever the object's size or the fingers'
 /// lengths.
 pub fn home_posture(model: &Model, ids: &SceneIds, object: &ObjectSpec) -> [f64; 16] {
-    let mut sim = Sim::new(model);
     let h = object.shape.half_height();
+    grasp_posture(model, ids, &[0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0])
+}
+
+/// The grasp of the object at `pose` (its free joint's qpos: position, then orientation w, x, y, z): the closure of
+/// [`home_posture`] for an object wherever it lies, e.g. where the fingers pushed it. A finger that cannot touch
+/// the object on its way from the open posture closes fully ([`hand::MAX_CLOSURE`]). `pose` must be finite (a
+/// state the simulation reached).
+pub fn grasp_posture(model: &Model, ids: &SceneIds, pose: &[f64; 7]) -> [f64; 16] {
+    let mut sim = Sim::new(model);
     let q = ids.object_qpos;
-    sim.qpos_mut()[q..q + 7].copy_from_slice(&[0.0, 0.0, h, 1.0, 0.0, 0.0, 0.0]);
+    sim.qpos_mut()[q..q + 7].copy_from_slice(pose);
     let ranges = model.jnt_range().to_vec();
     let mut posture = [0.0; 16];
     // The geoms that move as a finger closes: link k moves when any of joints 0..=k changes between the open
@@ -787,6 +795,139 @@ pub fn home_posture(model: &Model, ids: &SceneIds, object: &ObjectSpec) -> [f64;
         posture[4 * f..4 * f + 4].copy_from_slice(&at(lo));
         // Leave this finger at its posture while the next ones are placed, so fingers do not close into each other.
         for (k, v) in at(lo).iter().enumerate() {
+            sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
+        }
+    }
+    posture
+}
+
+/// The distance (m, 0 when touching) from fingertip `f`'s surface (a sphere of `tip_radius` at its site) to the
+/// object's surface, in a simulation whose kinematics are current.
+pub fn tip_gap(sim: &Sim, ids: &SceneIds, shape: Shape, f: usize, tip_radius: f64) -> f64 {
+    let tip = sim.site_pos(ids.tip_sites[f]);
+    let r = sim.body_mat(ids.object_body);
+    let o = sim.body_pos(ids.object_body);
+    let d = [tip[0] - o[0], tip[1] - o[1], tip[2] - o[2]];
+    // Into the object frame: Rᵀ·d.
+    let local = [
+        r[0] * d[0] + r[3] * d[1] + r[6] * d[2],
+        r[1] * d[0] + r[4] * d[1] + r[7] * d[2],
+        r[2] * d[0] + r[5] * d[1] + r[8] * d[2],
+    ];
+    (shape.distance_outside(local) - tip_radius).max(0.0)
+}
+
+/// Values per joint of [`reach_posture`]'s grid search (5⁴ = 625 postures per finger).
+const REACH_GRID: usize = 5;
+
+/// A fingertip closer than this to the object's surface (m) counts as touching it for [`reach_posture`].
+const REACH_TOUCH: f64 = 0.002;
+
+/// The grasp of the object at `pose` for fingers that may leave the closure path: [`grasp_posture`] first; each
+/// finger whose tip stays more than 2 mm from the object there (the object was pushed beyond the closure's reach,
+/// e.g. toward the wrist) instead takes the posture of a grid over its four joints' ranges (forward kinematics
+/// only) that brings its tip nearest the object's surface without any of its links pushing into the object, ties
+/// going to the posture nearest the closure's. This is where a finger is re-placed when the object has moved.
+///
+/// `far_side` (m, 0 for none): with the object off the palm centre, every finger is placed by the grid, and a
+/// contact on the object's near side (between it and the palm centre, where pressing pushes it farther away) costs
+/// up to this much extra gap, so fingers prefer the top and the far side, from where they can bring it back.
+pub fn reach_posture(
+    model: &Model,
+    ids: &SceneIds,
+    object: &ObjectSpec,
+    pose: &[f64; 7],
+    far_side: f64,
+) -> [f64; 16] {
+    let mut posture = grasp_posture(model, ids, pose);
+    let mut sim = Sim::new(model);
+    let q = ids.object_qpos;
+    sim.qpos_mut()[q..q + 7].copy_from_slice(pose);
+    let ranges = model.jnt_range().to_vec();
+    let sizes = model.geom_size().to_vec();
+    let shape = object.shape;
+    let centre = {
+        sim.forward();
+        sim.site_pos(ids.palm_site)
+    };
+    // Unit vector (horizontal) from the object toward the palm centre, weighted up to 1 at 2 cm off centre.
+    let toward = [centre[0] - pose[0], centre[1] - pose[1]];
+    let off = toward[0].hypot(toward[1]);
+    let side = if off > 1e-6 {
+        far_side * (off / 0.02).min(1.0)
+    } else {
+        0.0
+    };
+    let toward = if off > 1e-6 {
+        [toward[0] / off, toward[1] / off]
+    } else {
+        [0.0, 0.0]
+    };
+    for f in 0..4 {
+        let tip_radius = sizes[3 * ids.tip_geoms[f]];
+        let finger: Vec<usize> = (0..5).map(|k| ids.hand_geoms[1 + 5 * f + k]).collect();
+        // (tip distance to the surface, or ∞ if a link pushes into the object) at finger posture `p`.
+        let mut gap = |p: &[f64; 4]| -> f64 {
+            for (k, v) in p.iter().enumerate() {
+                sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
+            }
+            sim.forward();
+            let og = ids.object_geom;
+            let pushes = sim.contacts().any(|c| {
+                let other = if c.geom1 == og {
+                    c.geom2
+                } else if c.geom2 == og {
+                    c.geom1
+                } else {
+                    return false;
+                };
+                finger.contains(&other) && c.dist < -TOUCH_DEPTH
+            });
+            if pushes {
+                return f64::INFINITY;
+            }
+            let g = tip_gap(&sim, ids, shape, f, tip_radius);
+            if side > 0.0 {
+                let tip = sim.site_pos(ids.tip_sites[f]);
+                let c = [tip[0] - pose[0], tip[1] - pose[1]];
+                let n = c[0].hypot(c[1]).max(1e-9);
+                let near = ((c[0] * toward[0] + c[1] * toward[1]) / n).max(0.0);
+                g + side * near
+            } else {
+                g
+            }
+        };
+        let closure: [f64; 4] = std::array::from_fn(|k| posture[4 * f + k]);
+        if side == 0.0 && gap(&closure) <= REACH_TOUCH {
+            continue;
+        }
+        let mut best = (f64::INFINITY, closure);
+        let axis = |k: usize, i: usize| {
+            let jid = ids.hand_joint[4 * f + k];
+            let (lo, hi) = (ranges[2 * jid], ranges[2 * jid + 1]);
+            lo + (hi - lo) * i as f64 / (REACH_GRID - 1) as f64
+        };
+        for n in 0..REACH_GRID.pow(4) {
+            let p: [f64; 4] =
+                std::array::from_fn(|k| axis(k, n / REACH_GRID.pow(k as u32) % REACH_GRID));
+            let g = gap(&p);
+            if !g.is_finite() {
+                continue;
+            }
+            // Within the touch tolerance every posture is as good; then the one nearest the closure wins.
+            let moved: f64 = p
+                .iter()
+                .zip(&closure)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            let score = g.max(REACH_TOUCH) + 1e-3 * moved;
+            if score < best.0 {
+                best = (score, p);
+            }
+        }
+        posture[4 * f..4 * f + 4].copy_from_slice(&best.1);
+        for (k, v) in best.1.iter().enumerate() {
             sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
         }
     }

@@ -534,3 +534,101 @@ fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
         "without the pull the plan's end moved only {held}"
     );
 }
+
+/// The re-grasp posture reaches an object the fingers pushed toward the wrist and away from the thumb (3 cm each
+/// way, the corner the cube stalls in): every fingertip ends within 5 mm of its surface, where the home grasp's
+/// closure leaves them 2–4 cm away.
+#[test]
+fn the_regrasp_posture_touches_an_object_pushed_out_of_the_home_grasps_reach() {
+    let scene = cube_scene();
+    let task = Task::new(&scene, TaskConfig::default());
+    let q = scene.ids.object_qpos;
+    let mut pose: [f64; 7] = std::array::from_fn(|k| scene.home.qpos[q + k]);
+    pose[0] += 0.03;
+    pose[1] -= 0.03;
+    let tips = |posture: &[f64]| {
+        let mut sim = scene.sim_at_home();
+        for (j, v) in posture.iter().take(16).enumerate() {
+            sim.qpos_mut()[scene.ids.hand_qpos[j]] = *v;
+        }
+        sim.qpos_mut()[q..q + 7].copy_from_slice(&pose);
+        sim.forward();
+        task.observe(&sim).tip_distance
+    };
+    let home = tips(&scene.home.ctrl);
+    let closure = tips(&dexco::scene::grasp_posture(
+        &scene.model,
+        &scene.ids,
+        &pose,
+    ));
+    let reach = tips(&dexco::scene::reach_posture(
+        &scene.model,
+        &scene.ids,
+        &scene.object,
+        &pose,
+        0.0,
+    ));
+    assert!(
+        home.iter().all(|d| *d > 0.02) && closure.iter().all(|d| *d > 0.02),
+        "home {home:?}, closure {closure:?}"
+    );
+    assert!(reach.iter().all(|d| *d < 0.005), "re-grasp tips {reach:?}");
+    // At the palm centre the re-grasp is the home grasp itself.
+    let centre: [f64; 7] = std::array::from_fn(|k| scene.home.qpos[q + k]);
+    let at_home =
+        dexco::scene::reach_posture(&scene.model, &scene.ids, &scene.object, &centre, 0.0);
+    let gap: f64 = at_home
+        .iter()
+        .zip(&scene.home.ctrl)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(gap < 0.05, "re-grasp at home differs by {gap} rad");
+}
+
+/// With `mppi.regrasp_gap` set, MPPI facing an object out of its fingers' reach (pushed 3 cm toward the wrist and
+/// 3 cm away from the thumb) re-grasps it: after 16 control steps the fingertips' mean gap to it is less than half
+/// what the same controller leaves without the re-grasp (measured: 14 mm against 36 mm; the posture it moves to
+/// is within 3 mm kinematically, the rest is the position servo's lag and the push of the closing fingers). Off by
+/// default.
+#[test]
+fn mppi_regrasps_an_object_out_of_reach() {
+    let scene = cube_scene();
+    let task = Task::new(&scene, TaskConfig::default());
+    let engine = RolloutEngine::new(&scene, &task, 2);
+    assert_eq!(MppiConfig::default().regrasp_gap, 0.0);
+    let run = |regrasp_gap: f64| {
+        let mut mppi = Mppi::new(
+            MppiConfig {
+                samples: 4,
+                regrasp_gap,
+                regrasp_after: 1,
+                ..MppiConfig::default()
+            },
+            16,
+        );
+        mppi.reset(&scene.home.ctrl, 5);
+        let mut sim = scene.sim_at_home();
+        let q = scene.ids.object_qpos;
+        sim.qpos_mut()[q] += 0.03;
+        sim.qpos_mut()[q + 1] -= 0.03;
+        sim.forward();
+        let mut state = Vec::new();
+        let mut u_prev = scene.home.ctrl.clone();
+        for _ in 0..16 {
+            sim.save_state(&mut state);
+            let u = mppi.act(&engine, &state, &u_prev);
+            sim.ctrl_mut().copy_from_slice(&u);
+            sim.step_n(4);
+            u_prev = u;
+        }
+        let gaps = task.observe(&sim).tip_distance;
+        (gaps.iter().sum::<f64>() / 4.0, mppi.regrasps)
+    };
+    let (with, regrasps) = run(0.015);
+    let (without, none) = run(0.0);
+    assert!(regrasps >= 1 && none == 0, "{regrasps} re-grasps, {none}");
+    assert!(
+        with < 0.5 * without,
+        "after the re-grasp the tips are {with} m off, without it {without} m"
+    );
+}

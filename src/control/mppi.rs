@@ -6,6 +6,18 @@
 //! itself (ε = 0), so an update never loses a plan that was already the best. After N iterations u[0] is applied
 //! and the plan shifts by one control step (the last step repeats, or with `home_tail` moves toward the home
 //! controls).
+//!
+//! Re-grasp (`regrasp_gap` > 0, off by default): the home grasp is made for the object at the palm centre; once
+//! the fingers have pushed the object away or wandered off it, no sample reaches it and MPPI stalls. When the
+//! fingertips' mean distance to the object has stayed above `regrasp_gap` for `regrasp_after` control steps,
+//! the controller recomputes the grasp for the object where it lies ([`crate::scene::reach_posture`]: the home
+//! grasp's closure, or for a finger that no longer reaches the object that way, the posture of its joints that
+//! puts its tip on the object) and rewrites its plan to go there, optionally lifting the fingers toward the open
+//! posture on the way (`regrasp_lift`); it follows that plan without sampling until the fingers arrive (one knot
+//! interval, two after a lift: the noise would scatter them on the way), and MPPI resumes from a posture that
+//! touches the object again. Palm up, the object rests on the palm meanwhile. `regrasp_far_side` makes the new
+//! grasp prefer contacts away from the palm centre. Measured in docs/rotation-log.md ("Issue 10, fourth session"):
+//! it does not help, so it is off.
 
 use super::spline::{Interpolation, Spline};
 use super::{Controller, control_ranges, mppi_weights, usable};
@@ -41,6 +53,19 @@ pub struct MppiConfig {
     /// turned out of the fingers' reach) the update averages to ~0 and the plan drifts back to the home grasp,
     /// re-placing the fingers on the object; while turning pays, the samples hold the fingers where they push.
     pub home_tail: f64,
+    /// Re-grasp gap (m; 0, the default: off): when the fingertips' mean distance to the object's surface has
+    /// stayed above this for `regrasp_after` control steps, the plan is rewritten to the grasp of the object
+    /// where it lies, which also becomes the home that `home_tail` pulls toward.
+    pub regrasp_gap: f64,
+    /// Control steps the fingertips must stay beyond `regrasp_gap` before a re-grasp (and between re-grasps).
+    pub regrasp_after: usize,
+    /// Re-grasp lift (0–1): the rewritten plan's second knot lies this fraction of the way from the new grasp to
+    /// the open posture (the fingers lift, then close on the object); 0 goes straight to the new grasp.
+    pub regrasp_lift: f64,
+    /// Re-grasp far-side preference (m; 0, the default: the nearest contacts): with the object off the palm
+    /// centre, a fingertip contact on its near side (where pressing pushes it farther off) counts as this much
+    /// extra gap when the new grasp is chosen ([`crate::scene::reach_posture`]).
+    pub regrasp_far_side: f64,
 }
 
 impl Default for MppiConfig {
@@ -55,6 +80,10 @@ impl Default for MppiConfig {
             interpolation: Interpolation::Cubic,
             control_cost: 0.0,
             home_tail: 0.0,
+            regrasp_gap: 0.0,
+            regrasp_after: 10,
+            regrasp_lift: 0.0,
+            regrasp_far_side: 0.0,
         }
     }
 }
@@ -80,6 +109,12 @@ pub struct Mppi {
     home: Vec<f64>,
     controls: Vec<f64>,
     rollouts: Vec<Rollout>,
+    /// Control steps in a row the fingertips have been beyond `regrasp_gap`.
+    far_steps: usize,
+    /// Control steps left of a re-grasp's move, during which the plan is followed without sampling.
+    gait_left: usize,
+    /// Re-grasps in this episode.
+    pub regrasps: usize,
     pub stats: MppiStats,
 }
 
@@ -102,6 +137,9 @@ impl Mppi {
             home: Vec::new(),
             controls: Vec::new(),
             rollouts: Vec::new(),
+            far_steps: 0,
+            gait_left: 0,
+            regrasps: 0,
             stats: MppiStats::default(),
             config,
         }
@@ -115,6 +153,73 @@ impl Mppi {
             clip(&mut out, &self.ranges);
         }
         out
+    }
+}
+
+impl Mppi {
+    /// The re-grasp check before planning: if the fingertips in `state` have been `regrasp_gap` or more (mean)
+    /// from the object for `regrasp_after` control steps, the plan is rewritten to the grasp of the object where
+    /// it is (knot 0, the control being applied, stays; with `regrasp_lift` knot 1 lifts toward the open posture).
+    fn maybe_regrasp(&mut self, engine: &RolloutEngine, state: &[f64], ranges: &[(f64, f64)]) {
+        let scene = engine.scene();
+        let nu = self.nu;
+        if nu != 16 || ranges.len() != nu {
+            return;
+        }
+        let mut sim = crate::sim::Sim::new(&scene.model);
+        if sim.restore_state(state).is_err() {
+            return;
+        }
+        let q = scene.ids.object_qpos;
+        let pose: [f64; 7] = std::array::from_fn(|k| sim.qpos()[q + k]);
+        if pose.iter().any(|v| !v.is_finite()) {
+            return;
+        }
+        sim.forward();
+        let sizes = scene.model.geom_size();
+        let gap = (0..4)
+            .map(|f| {
+                let radius = sizes[3 * scene.ids.tip_geoms[f]];
+                crate::scene::tip_gap(&sim, &scene.ids, scene.object.shape, f, radius)
+            })
+            .sum::<f64>()
+            / 4.0;
+        if gap < self.config.regrasp_gap {
+            self.far_steps = 0;
+            return;
+        }
+        self.far_steps += 1;
+        if self.far_steps < self.config.regrasp_after.max(1) {
+            return;
+        }
+        let grasp = crate::scene::reach_posture(
+            &scene.model,
+            &scene.ids,
+            &scene.object,
+            &pose,
+            self.config.regrasp_far_side,
+        );
+        let lift = self.config.regrasp_lift;
+        let nk = self.spline.knots;
+        for k in 1.min(nk - 1)..nk {
+            let knot = &mut self.plan[k * nu..(k + 1) * nu];
+            for (j, v) in knot.iter_mut().enumerate() {
+                *v = if k == 1 && nk > 2 {
+                    grasp[j] + lift * (crate::hand::OPEN_POSTURE[j] - grasp[j])
+                } else {
+                    grasp[j]
+                };
+            }
+        }
+        clip(&mut self.plan, ranges);
+        self.home = grasp.to_vec();
+        clip(&mut self.home, ranges);
+        self.far_steps = 0;
+        // Until the plan reaches the grasp knot (knot 1, or knot 2 after a lift), one knot interval each.
+        let interval = (self.config.horizon.max(2) - 1) as f64 / (nk.max(2) - 1) as f64;
+        let reach = if lift > 0.0 && nk > 2 { 2.0 } else { 1.0 };
+        self.gait_left = (reach * interval).ceil() as usize;
+        self.regrasps += 1;
     }
 }
 
@@ -135,6 +240,9 @@ impl Controller for Mppi {
         self.plan = home_ctrl.repeat(self.spline.knots);
         self.home = home_ctrl.to_vec();
         self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.far_steps = 0;
+        self.gait_left = 0;
+        self.regrasps = 0;
     }
 
     fn act(&mut self, engine: &RolloutEngine, state: &[f64], u_prev: &[f64]) -> Vec<f64> {
@@ -146,6 +254,20 @@ impl Controller for Mppi {
         );
         let ranges = control_ranges(engine);
         self.ranges.clone_from(&ranges);
+        if self.config.regrasp_gap > 0.0 && self.gait_left == 0 {
+            self.maybe_regrasp(engine, state, &ranges);
+        }
+        if self.gait_left > 0 {
+            // A re-grasp's move: the fingers follow the rewritten plan to the new grasp; no sample would turn the
+            // object meanwhile, and the noise would scatter the fingers before they arrive.
+            self.gait_left -= 1;
+            let mut full = vec![0.0; h * nu];
+            self.spline.expand(&self.plan, nu, &mut full);
+            let mut first = full[..nu].to_vec();
+            clip(&mut first, &ranges);
+            self.plan = self.spline.shifted(&self.plan, nu, 1.0);
+            return first;
+        }
         let width = nk * nu;
         self.noise.resize(k_samples * width, 0.0);
         self.controls.resize(k_samples * h * nu, 0.0);
