@@ -20,10 +20,18 @@ const TINY: Tiny = Tiny {
     fingertips: &[],
 };
 
+/// TINY's config with one confirmation object: on one pair a pick's 95 % interval is its one difference, so
+/// every pick that beat the baseline there by δ is active — all three (checked below), a friction parameter and
+/// two others.
+fn tiny_toml() -> String {
+    format!("{}[confirm]\nobjects = [\"set10:3\"]\n", TINY.toml())
+}
+
 /// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
 /// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
-/// quick preset's top 2) + 1 confirmed stage-1 pick (TINY's one active parameter, checked below) + 4 grid +
-/// 3 hands × 2 controllers × 1 held-out pair.
+/// quick preset's top 2) + 1 confirmed stage-1 pick + 4 grid + 3 hands × 2 controllers × 1 held-out pair. Of the
+/// three active parameters' picks only tip_friction's is evaluated again (its stage-1 confirmation ran on the
+/// friction objects); kp's and joint_damping's stage-1 confirmation rows are the same evaluation and stand in.
 const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 1 + 4 + 6;
 
 type Row = (
@@ -85,7 +93,7 @@ fn run_to_end(config: &Path, out: &Path) {
 fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("tiny.toml");
-    std::fs::write(&config, TINY.toml()).unwrap();
+    std::fs::write(&config, tiny_toml()).unwrap();
     let killed = tmp.path().join("killed");
     let mut child = dexco()
         .args(["codesign", "--config"])
@@ -198,7 +206,11 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .filter(|r| r["active"] == true)
         .map(|r| r["param"].as_str().unwrap())
         .collect();
-    assert_eq!(active.len(), 1, "TINY_ROWS counts one active parameter");
+    assert_eq!(
+        active,
+        ["kp", "tip_friction", "joint_damping"],
+        "TINY_ROWS counts these active parameters"
+    );
     // The active parameter's stage-1 pick was confirmed beside stage 2's top designs, as a candidate.
     let choice: String = conn
         .query_row("SELECT value FROM meta WHERE key = 'choice'", [], |r| {
@@ -212,7 +224,30 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .iter()
         .filter_map(|c| c["source"].as_str())
         .collect();
-    assert_eq!(sources, [format!("stage1/{}", active[0])], "{choice}");
+    let expected: Vec<String> = active.iter().map(|p| format!("stage1/{p}")).collect();
+    assert_eq!(sources, expected, "{choice}");
+    // Each pick's confirmed mean is a stored evaluation on the confirmation pair: tip_friction's own
+    // `confirm2/stage1-pick` row, the others' `confirm1/<param>` rows (not run again).
+    let stored = |search: &str, step: usize| -> Option<(f64, String)> {
+        conn.query_row(
+            "SELECT score, objects FROM evaluations WHERE search = ?1 AND step = ?2",
+            rusqlite::params![search, step as i64],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .ok()
+    };
+    let picks = &choice["candidates"].as_array().unwrap()[2..];
+    for (k, (pick, param)) in picks.iter().zip(&active).enumerate() {
+        let own = stored("confirm2/stage1-pick", k);
+        let (mean, objects) = if *param == "tip_friction" {
+            own.expect("the friction pick is evaluated on the confirmation pairs")
+        } else {
+            assert_eq!(own, None, "{param}'s pick was evaluated again");
+            stored(&format!("confirm1/{param}"), 0).unwrap()
+        };
+        assert_eq!(pick["confirmed_mean"].as_f64(), Some(mean), "{choice}");
+        assert_eq!(objects, r#"["set10:3"]"#);
+    }
     assert!(stage1[0].get("improvement").is_some() && stage1[0].get("active").is_some());
     assert!(stage1[0]["confirmed"]["ci_lo"].is_number(), "{stage1}");
     // Every completed evaluation keeps its per-pair values (both objectives), mean and standard error: a

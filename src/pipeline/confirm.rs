@@ -1,7 +1,7 @@
 //! Confirmation: designs a search picked, re-evaluated with the baseline on fresh (object, seed) pairs that no
 //! search used, so that a pick is judged on pairs it was not chosen on.
 
-use super::search::{run_fixed, run_pair};
+use super::search::{Fixed, run_pair};
 use super::{Ctx, PipelineError};
 use crate::config::{ControllerKind, Settings};
 use crate::design::{Design, Param};
@@ -31,29 +31,25 @@ pub(super) fn stage1_pick(
     on_fresh_pairs(
         ctx,
         &format!("confirm1/{}", p.name()),
-        0,
         &chosen,
         objects,
         settings,
     )
+    .run(ctx.store, 0)
     .map(|_| ())
 }
 
-/// Evaluates `design` as step `step` of confirmation search `name`, with MPPI, on `objects` × the
-/// confirmation seeds.
-fn on_fresh_pairs(
-    ctx: &Ctx,
+/// `design` as a row of confirmation search `name`, with MPPI, on `objects` × the confirmation seeds.
+fn on_fresh_pairs<'c>(
+    ctx: &'c Ctx,
     name: &str,
-    step: i64,
     design: &Design,
-    objects: &[String],
+    objects: &'c [String],
     settings: &Settings,
-) -> Result<Evaluation, PipelineError> {
-    run_fixed(
-        ctx.store,
+) -> Fixed<'c> {
+    Fixed::new(
         name,
         5,
-        step,
         design,
         &ctx.base,
         objects,
@@ -81,30 +77,31 @@ pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), Pip
             on_fresh_pairs(
                 ctx,
                 "confirm1/baseline",
-                0,
                 &ctx.base,
                 &cfg.confirm.objects,
                 settings,
             )
+            .run(ctx.store, 0)
         },
         || {
             on_fresh_pairs(
                 ctx,
                 "confirm1/baseline-friction",
-                0,
                 &ctx.base,
                 &cfg.friction_objects,
                 settings,
             )
+            .run(ctx.store, 0)
         },
     )?;
     Ok(())
 }
 
 /// Chooses the best design: the top `confirm.top` designs of stage 2 by posterior mean and each active
-/// parameter's stage-1 pick, each re-evaluated with the baseline on the confirmation pairs; the best confirmed
-/// mean wins (the baseline when none ran). The stage-1 picks are candidates because a short, noisy joint
-/// search can drop what stage 1 confirmed: the third `study` run's stage 2 ranked joint damping 0.25 first
+/// parameter's stage-1 pick, each re-evaluated with the baseline on the confirmation pairs (a pick's stage-1
+/// confirmation row stands in where it is the same evaluation: [`confirmed_pick`]); the best confirmed mean
+/// wins (the baseline when none ran). The stage-1 picks are candidates because a short, noisy joint search can
+/// drop what stage 1 confirmed: the third `study` run's stage 2 ranked joint damping 0.25 first
 /// (posterior means 1.004–1.010 across its top three) while stage 1's pick, damping 0.57, had confirmed +0.357
 /// rad [+0.090, +0.612] on the same pairs. The choice is kept with the run as meta `choice`.
 pub(super) fn choose(
@@ -115,7 +112,7 @@ pub(super) fn choose(
 ) -> Result<(Choice, Design), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
     let fixed = |name: &str, step: i64, design: &Design| {
-        on_fresh_pairs(ctx, name, step, design, &cfg.confirm.objects, settings)
+        on_fresh_pairs(ctx, name, design, &cfg.confirm.objects, settings).run(store, step)
     };
     let ranked = ranked_by_posterior(rows2);
     let mut candidates = Vec::new();
@@ -134,7 +131,7 @@ pub(super) fn choose(
         });
     }
     for (k, (r, design)) in stage1_picks(results, base)?.into_iter().enumerate() {
-        let row = fixed("confirm2/stage1-pick", k as i64, &design)?;
+        let row = confirmed_pick(ctx, &r.param, k as i64, &design, settings)?;
         candidates.push(Candidate {
             search_step: -1,
             source: format!("stage1/{}", r.param),
@@ -176,6 +173,40 @@ pub(super) fn choose(
     Ok((choice, best))
 }
 
+/// Stage-1 pick `design` (of parameter `param`) on the confirmation pairs: its `confirm1/<param>` row when that
+/// row is the very evaluation this would make, else evaluated as step `k` of `confirm2/stage1-pick` (`k` is the
+/// pick's place among the active parameters, so a store written before picks were reused resumes at its steps).
+///
+/// For a parameter other than friction the confirm1 row is that evaluation whenever stage 1 and stage 2 drive
+/// the hand alike (MPPI settings and episode length; the `quick` and `study` presets do, `paper` gives stage 2
+/// other MPPI settings): the pick is the design that row evaluated, on the same pairs (`confirm.objects` ×
+/// `confirm.seeds`); re-running it would spend `confirm.objects.len() × confirm.seeds.len()` episodes on the
+/// same numbers. A friction parameter's confirm1 row ran on the `friction_objects` instead (beside
+/// `confirm1/baseline-friction`): fingertip friction acts through the object's own friction (hand–object
+/// contacts use their geometric mean), so stage 1 searches and judges it over objects whose friction varies,
+/// as the paper's friction study does, while the candidates here are compared with each other and with
+/// `confirm2/baseline` on the confirmation objects. [`Fixed::is_done_as`] checks the stored row rather than
+/// these reasons, so any difference (pairs, settings, design) means a new evaluation.
+fn confirmed_pick(
+    ctx: &Ctx,
+    param: &str,
+    k: i64,
+    design: &Design,
+    settings: &Settings,
+) -> Result<Evaluation, PipelineError> {
+    let pick = on_fresh_pairs(
+        ctx,
+        "confirm2/stage1-pick",
+        design,
+        &ctx.cfg.confirm.objects,
+        settings,
+    );
+    match ctx.store.get(&format!("confirm1/{param}"), 0)? {
+        Some(row) if pick.is_done_as(&row)? => Ok(row),
+        _ => pick.run(ctx.store, k),
+    }
+}
+
 /// Each active parameter's stage-1 pick as a design: the baseline with that one parameter at its chosen value.
 fn stage1_picks<'a>(
     results: &'a [ParamResult],
@@ -196,6 +227,105 @@ fn stage1_picks<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run::config::CodesignConfig;
+    use crate::store::Store;
+
+    /// The quick preset on one confirmation pair and one friction object, and MPPI settings small enough that a
+    /// real evaluation takes a moment (4 sampled sequences over 4 steps, 5 control steps, one rollout thread).
+    fn small() -> (CodesignConfig, Settings) {
+        let mut cfg = CodesignConfig::preset("quick").unwrap();
+        cfg.confirm.objects = vec!["set10:3".into()];
+        cfg.confirm.seeds = vec![500];
+        cfg.friction_objects = vec!["set10:0".into()];
+        let mut mppi = cfg.stage1.mppi.clone();
+        (mppi.samples, mppi.horizon, mppi.knots) = (4, 4, 2);
+        let settings = super::super::search::settings_for(&cfg, &mppi, 5, 1);
+        (cfg, settings)
+    }
+
+    #[test]
+    fn a_stage_one_pick_reuses_its_confirm1_evaluation_when_it_is_the_same() {
+        let (cfg, settings) = small();
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let ctx = Ctx {
+            cfg: &cfg,
+            store: &store,
+            base: cfg.evaluator.hand(),
+        };
+        let design = ctx.base.with(Param::JointDamping, 0.57).unwrap();
+        let confirm1 = on_fresh_pairs(
+            &ctx,
+            "confirm1/joint_damping",
+            &design,
+            &cfg.confirm.objects,
+            &settings,
+        )
+        .run(&store, 0)
+        .unwrap();
+        assert!(confirm1.score.is_some(), "{confirm1:?}");
+        // Stage 2's settings with other rollout threads: the same evaluation (threads do not change results).
+        let mut stage2 = settings.clone();
+        stage2.threads = 2;
+        let pick = confirmed_pick(&ctx, "joint_damping", 0, &design, &stage2).unwrap();
+        assert_eq!(pick.search, "confirm1/joint_damping");
+        assert_eq!(
+            (pick.score, pick.score_se, &pick.pair_values),
+            (confirm1.score, confirm1.score_se, &confirm1.pair_values)
+        );
+        assert_eq!(store.all().unwrap().len(), 1, "no new evaluation");
+    }
+
+    #[test]
+    fn a_stage_one_pick_is_evaluated_again_on_other_pairs_or_settings() {
+        let (cfg, settings) = small();
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let ctx = Ctx {
+            cfg: &cfg,
+            store: &store,
+            base: cfg.evaluator.hand(),
+        };
+        // A friction parameter's confirm1 row ran on the friction objects, the candidates on the confirmation
+        // objects.
+        let friction = ctx.base.with(Param::TipFriction, 0.7).unwrap();
+        on_fresh_pairs(
+            &ctx,
+            "confirm1/tip_friction",
+            &friction,
+            &cfg.friction_objects,
+            &settings,
+        )
+        .run(&store, 0)
+        .unwrap();
+        let pick = confirmed_pick(&ctx, "tip_friction", 0, &friction, &settings).unwrap();
+        assert_eq!(
+            (pick.search.as_str(), pick.step),
+            ("confirm2/stage1-pick", 0)
+        );
+        assert_eq!(pick.objects, cfg.confirm.objects);
+        assert!(pick.score.is_some(), "{pick:?}");
+        // Another stage-2 controller (the paper preset's stage 2 samples fewer sequences than its stage 1).
+        let damping = ctx.base.with(Param::JointDamping, 0.57).unwrap();
+        on_fresh_pairs(
+            &ctx,
+            "confirm1/joint_damping",
+            &damping,
+            &cfg.confirm.objects,
+            &settings,
+        )
+        .run(&store, 0)
+        .unwrap();
+        let mut stage2 = settings.clone();
+        stage2.mppi.samples = 3;
+        let pick = confirmed_pick(&ctx, "joint_damping", 1, &damping, &stage2).unwrap();
+        assert_eq!(
+            (pick.search.as_str(), pick.step),
+            ("confirm2/stage1-pick", 1)
+        );
+        assert_eq!(pick.controller["settings"]["samples"], 3);
+        assert_eq!(store.all().unwrap().len(), 4);
+    }
 
     #[test]
     fn only_active_parameters_stage_one_picks_are_candidates() {

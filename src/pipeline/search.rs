@@ -55,24 +55,35 @@ pub(super) fn ensure_row(
         Some(_) => {}
         None => {
             let (x, proposal) = store.with_proposal_lock(choose)?;
-            let design = search::design_at(base, &spec.dims, &x)
-                .map_err(|e| PipelineError::Config(e.to_string()))?;
-            store.insert_pending(&Evaluation {
-                search: spec.name.clone(),
-                step,
-                stage: spec.stage,
-                design: serde_json::to_value(design.to_map()).unwrap_or_default(),
-                x,
-                seeds: spec.seeds.to_vec(),
-                objects: spec.objects.to_vec(),
-                controller: crate::worker::controller_json(spec.kind, &spec.settings),
-                objective: spec.objective.name().into(),
-                proposal,
-                ..Evaluation::default()
-            })?;
+            store.insert_pending(&pending_row(spec, base, step, x, proposal)?)?;
         }
     }
     Ok(None)
+}
+
+/// The row step `step` of a search stores, pending, at coordinates `x`: everything an evaluator needs.
+fn pending_row(
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    x: Vec<f64>,
+    proposal: Option<serde_json::Value>,
+) -> Result<Evaluation, PipelineError> {
+    let design = search::design_at(base, &spec.dims, &x)
+        .map_err(|e| PipelineError::Config(e.to_string()))?;
+    Ok(Evaluation {
+        search: spec.name.clone(),
+        step,
+        stage: spec.stage,
+        design: serde_json::to_value(design.to_map()).unwrap_or_default(),
+        x,
+        seeds: spec.seeds.to_vec(),
+        objects: spec.objects.to_vec(),
+        controller: crate::worker::controller_json(spec.kind, &spec.settings),
+        objective: spec.objective.name().into(),
+        proposal,
+        ..Evaluation::default()
+    })
 }
 
 /// Waits until evaluation (`search`, `step`) is done, evaluating it here (with `threads` rollout threads)
@@ -252,34 +263,62 @@ pub(super) fn coords_of(design: &Design, dims: &[Dimension]) -> Vec<f64> {
         .collect()
 }
 
-/// Evaluates a fixed design as step `step` of search `name` (a confirmation or a stage-3 cell).
-#[allow(clippy::too_many_arguments)]
-pub(super) fn run_fixed(
-    store: &Store,
-    name: &str,
-    stage: i64,
-    step: i64,
-    design: &Design,
-    base: &Design,
-    objects: &[String],
-    seeds: &[u64],
-    kind: ControllerKind,
-    settings: &Settings,
-    objective: Objective,
-) -> Result<Evaluation, PipelineError> {
-    let dims = fixed_dims(design, base);
-    let x = coords_of(design, &dims);
-    let spec = SearchSpec {
-        name: name.into(),
-        stage,
-        dims,
-        objects,
-        seeds,
-        kind,
-        settings: settings.clone(),
-        objective,
-    };
-    run_step(store, &spec, base, step, &mut || x.clone())
+/// A fixed design's evaluation (a confirmation or a stage-3 cell): its search and the coordinates that pin the
+/// design over that search's dimensions ([`fixed_dims`]).
+pub(super) struct Fixed<'a> {
+    spec: SearchSpec<'a>,
+    x: Vec<f64>,
+    base: &'a Design,
+}
+
+impl<'a> Fixed<'a> {
+    /// `design` (on the run's baseline `base`) as a row of search `name` of stage `stage`, evaluated on
+    /// `objects` × `seeds` with controller `kind` and `settings`, scored by `objective`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn new(
+        name: &str,
+        stage: i64,
+        design: &Design,
+        base: &'a Design,
+        objects: &'a [String],
+        seeds: &'a [u64],
+        kind: ControllerKind,
+        settings: &Settings,
+        objective: Objective,
+    ) -> Fixed<'a> {
+        let dims = fixed_dims(design, base);
+        let x = coords_of(design, &dims);
+        let spec = SearchSpec {
+            name: name.into(),
+            stage,
+            dims,
+            objects,
+            seeds,
+            kind,
+            settings: settings.clone(),
+            objective,
+        };
+        Fixed { spec, x, base }
+    }
+
+    /// Runs (or resumes) it as step `step` of its search.
+    pub(super) fn run(&self, store: &Store, step: i64) -> Result<Evaluation, PipelineError> {
+        run_step(store, &self.spec, self.base, step, &mut || self.x.clone())
+    }
+
+    /// Whether stored row `row` (of any search) is this very evaluation, done: the same stored design, objects,
+    /// seeds, controller settings and objective. The rollout threads are not part of the stored settings
+    /// (they do not change results, SPEC §10) and the simulation is deterministic, so such a row's results
+    /// are what running this would give.
+    pub(super) fn is_done_as(&self, row: &Evaluation) -> Result<bool, PipelineError> {
+        let would = pending_row(&self.spec, self.base, row.step, self.x.clone(), None)?;
+        Ok(row.status.is_done()
+            && row.design == would.design
+            && row.objects == would.objects
+            && row.seeds == would.seeds
+            && row.controller == would.controller
+            && row.objective == would.objective)
+    }
 }
 
 /// The baseline design's evaluation at the stage-1 settings, on `objects`.

@@ -1,7 +1,7 @@
 //! Stage 3: MPPI, then DIAL-MPC, on the best design, the baseline and (as a reference) the paper's best hand,
 //! one row per held-out (object, seed) pair.
 
-use super::search::{run_fixed, settings_for};
+use super::search::{Fixed, settings_for};
 use super::{Ctx, PipelineError};
 use crate::config::ControllerKind;
 use crate::design::{Design, Param};
@@ -86,11 +86,9 @@ pub(super) fn run(
         let mut settings = settings_for(cfg, &f.mppi, f.steps, cfg.threads);
         settings.dial = f.dial.clone();
         for (step, (o, s)) in cell.pairs.iter().enumerate() {
-            let row = run_fixed(
-                ctx.store,
+            let row = Fixed::new(
                 &cell.name,
                 3,
-                step as i64,
                 &cell.design,
                 &ctx.base,
                 std::slice::from_ref(o),
@@ -98,7 +96,8 @@ pub(super) fn run(
                 cell.kind,
                 &settings,
                 cfg.objective,
-            )?;
+            )
+            .run(ctx.store, step as i64)?;
             tick(&row);
         }
     }
