@@ -666,12 +666,22 @@ fn sobol_bars<DB: DrawingBackend>(
             )
             .map_err(e)?;
     }
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 12)
+}
+
+/// Draws a chart's legend (its series' labels) at `position`: `size`-point labels on a white box that lets the
+/// data behind it show faintly, with a black border.
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    size: u32,
+) -> R {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font(("sans-serif", 12))
+        .label_font(("sans-serif", size))
         .draw()
         .map_err(e)
 }
@@ -952,14 +962,7 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
             .map_err(e)?;
     }
     if !series.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft, 13)?;
     }
     let shapes: std::collections::BTreeSet<&str> = series.iter().map(|s| s.1).collect();
     let points = series.first().map(|s| s.3.len()).unwrap_or(0);
