@@ -709,12 +709,7 @@ fn length_scales<DB: DrawingBackend>(
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
-    chart
-        .draw_series(LineSeries::new(
-            [(1.0, -0.5), (1.0, n as f64 - 0.5)],
-            super::GREY_LINE.stroke_width(2),
-        ))
-        .map_err(e)?;
+    super::vertical_reference(&mut chart, 1.0, n)?;
     chart
         .draw_series(
             s.length_scale

@@ -44,6 +44,22 @@ type Chart<'a, DB> = ChartContext<
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
+/// A grey vertical reference line at `x` (stage 3's zero difference; a GP length-scale of the whole searched
+/// range) across a chart of `rows` rows at y = 0 … rows − 1, whose y axis runs from −0.5 to rows − 0.5.
+fn vertical_reference<'a, DB: DrawingBackend + 'a, CT: CoordTranslate<From = (f64, f64)>>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    x: f64,
+    rows: usize,
+) -> R {
+    chart
+        .draw_series(LineSeries::new(
+            [(x, -0.5), (x, rows as f64 - 0.5)],
+            GREY_LINE.stroke_width(2),
+        ))
+        .map_err(e)?;
+    Ok(())
+}
+
 /// Failed evaluations as red crosses at their parameter value `x`, on the bottom of the axis (`y`).
 fn failed_marks<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, xs: &[f64], y: f64) -> R {
     chart
@@ -758,12 +774,7 @@ fn stage3_differences<DB: DrawingBackend>(
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(e)?;
-        chart
-            .draw_series(LineSeries::new(
-                [(0.0, -0.5), (0.0, n as f64 - 0.5)],
-                GREY_LINE.stroke_width(2),
-            ))
-            .map_err(e)?;
+        vertical_reference(&mut chart, 0.0, n)?;
         for (i, t) in rows.iter().enumerate() {
             let y = i as f64;
             let colour = match t.diff.verdict {
