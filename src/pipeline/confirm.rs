@@ -230,9 +230,10 @@ mod tests {
     use crate::run::config::CodesignConfig;
     use crate::store::Store;
 
-    /// The quick preset on one confirmation pair and one friction object, and MPPI settings small enough that a
-    /// real evaluation takes a moment (4 sampled sequences over 4 steps, 5 control steps, one rollout thread).
-    fn small() -> (CodesignConfig, Settings) {
+    /// Runs `test` on a fresh store with the quick preset on one confirmation pair and one friction object, and
+    /// MPPI settings small enough that a real evaluation takes a moment (4 sampled sequences over 4 steps, 5
+    /// control steps, one rollout thread).
+    fn on_small_run(test: impl FnOnce(&Ctx, &Settings)) {
         let mut cfg = CodesignConfig::preset("quick").unwrap();
         cfg.confirm.objects = vec!["set10:3".into()];
         cfg.confirm.seeds = vec![500];
@@ -240,91 +241,97 @@ mod tests {
         let mut mppi = cfg.stage1.mppi.clone();
         (mppi.samples, mppi.horizon, mppi.knots) = (4, 4, 2);
         let settings = super::super::search::settings_for(&cfg, &mppi, 5, 1);
-        (cfg, settings)
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let ctx = Ctx {
+            cfg: &cfg,
+            store: &store,
+            base: cfg.evaluator.hand(),
+        };
+        test(&ctx, &settings);
+    }
+
+    /// `design` evaluated as parameter `param`'s stage-1 confirmation (`confirm1/<param>`), on `objects`.
+    fn confirm1(
+        ctx: &Ctx,
+        param: &str,
+        design: &Design,
+        objects: &[String],
+        settings: &Settings,
+    ) -> Evaluation {
+        let name = format!("confirm1/{param}");
+        let row = on_fresh_pairs(ctx, &name, design, objects, settings)
+            .run(ctx.store, 0)
+            .unwrap();
+        assert!(row.score.is_some(), "{row:?}");
+        row
     }
 
     #[test]
     fn a_stage_one_pick_reuses_its_confirm1_evaluation_when_it_is_the_same() {
-        let (cfg, settings) = small();
-        let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(dir.path()).unwrap();
-        let ctx = Ctx {
-            cfg: &cfg,
-            store: &store,
-            base: cfg.evaluator.hand(),
-        };
-        let design = ctx.base.with(Param::JointDamping, 0.57).unwrap();
-        let confirm1 = on_fresh_pairs(
-            &ctx,
-            "confirm1/joint_damping",
-            &design,
-            &cfg.confirm.objects,
-            &settings,
-        )
-        .run(&store, 0)
-        .unwrap();
-        assert!(confirm1.score.is_some(), "{confirm1:?}");
-        // Stage 2's settings with other rollout threads: the same evaluation (threads do not change results).
-        let mut stage2 = settings.clone();
-        stage2.threads = 2;
-        let pick = confirmed_pick(&ctx, "joint_damping", 0, &design, &stage2).unwrap();
-        assert_eq!(pick.search, "confirm1/joint_damping");
-        assert_eq!(
-            (pick.score, pick.score_se, &pick.pair_values),
-            (confirm1.score, confirm1.score_se, &confirm1.pair_values)
-        );
-        assert_eq!(store.all().unwrap().len(), 1, "no new evaluation");
+        on_small_run(|ctx, settings| {
+            let design = ctx.base.with(Param::JointDamping, 0.57).unwrap();
+            let first = confirm1(
+                ctx,
+                "joint_damping",
+                &design,
+                &ctx.cfg.confirm.objects,
+                settings,
+            );
+            // Stage 2's settings with other rollout threads: the same evaluation (threads do not change
+            // results).
+            let mut stage2 = settings.clone();
+            stage2.threads = 2;
+            let pick = confirmed_pick(ctx, "joint_damping", 0, &design, &stage2).unwrap();
+            assert_eq!(pick.search, "confirm1/joint_damping");
+            assert_eq!(
+                (pick.score, pick.score_se, &pick.pair_values),
+                (first.score, first.score_se, &first.pair_values)
+            );
+            assert_eq!(ctx.store.all().unwrap().len(), 1, "no new evaluation");
+        });
     }
 
     #[test]
     fn a_stage_one_pick_is_evaluated_again_on_other_pairs_or_settings() {
-        let (cfg, settings) = small();
-        let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(dir.path()).unwrap();
-        let ctx = Ctx {
-            cfg: &cfg,
-            store: &store,
-            base: cfg.evaluator.hand(),
-        };
-        // A friction parameter's confirm1 row ran on the friction objects, the candidates on the confirmation
-        // objects.
-        let friction = ctx.base.with(Param::TipFriction, 0.7).unwrap();
-        on_fresh_pairs(
-            &ctx,
-            "confirm1/tip_friction",
-            &friction,
-            &cfg.friction_objects,
-            &settings,
-        )
-        .run(&store, 0)
-        .unwrap();
-        let pick = confirmed_pick(&ctx, "tip_friction", 0, &friction, &settings).unwrap();
-        assert_eq!(
-            (pick.search.as_str(), pick.step),
-            ("confirm2/stage1-pick", 0)
-        );
-        assert_eq!(pick.objects, cfg.confirm.objects);
-        assert!(pick.score.is_some(), "{pick:?}");
-        // Another stage-2 controller (the paper preset's stage 2 samples fewer sequences than its stage 1).
-        let damping = ctx.base.with(Param::JointDamping, 0.57).unwrap();
-        on_fresh_pairs(
-            &ctx,
-            "confirm1/joint_damping",
-            &damping,
-            &cfg.confirm.objects,
-            &settings,
-        )
-        .run(&store, 0)
-        .unwrap();
-        let mut stage2 = settings.clone();
-        stage2.mppi.samples = 3;
-        let pick = confirmed_pick(&ctx, "joint_damping", 1, &damping, &stage2).unwrap();
-        assert_eq!(
-            (pick.search.as_str(), pick.step),
-            ("confirm2/stage1-pick", 1)
-        );
-        assert_eq!(pick.controller["settings"]["samples"], 3);
-        assert_eq!(store.all().unwrap().len(), 4);
+        on_small_run(|ctx, settings| {
+            let cfg = ctx.cfg;
+            // A friction parameter's confirm1 row ran on the friction objects, the candidates run on the
+            // confirmation objects.
+            let friction = ctx.base.with(Param::TipFriction, 0.7).unwrap();
+            confirm1(
+                ctx,
+                "tip_friction",
+                &friction,
+                &cfg.friction_objects,
+                settings,
+            );
+            let pick = confirmed_pick(ctx, "tip_friction", 0, &friction, settings).unwrap();
+            assert_eq!(
+                (pick.search.as_str(), pick.step),
+                ("confirm2/stage1-pick", 0)
+            );
+            assert_eq!(pick.objects, cfg.confirm.objects);
+            assert!(pick.score.is_some(), "{pick:?}");
+            // Another stage-2 controller (the paper preset's stage 2 samples fewer sequences than its stage 1).
+            let damping = ctx.base.with(Param::JointDamping, 0.57).unwrap();
+            confirm1(
+                ctx,
+                "joint_damping",
+                &damping,
+                &cfg.confirm.objects,
+                settings,
+            );
+            let mut stage2 = settings.clone();
+            stage2.mppi.samples = 3;
+            let pick = confirmed_pick(ctx, "joint_damping", 1, &damping, &stage2).unwrap();
+            assert_eq!(
+                (pick.search.as_str(), pick.step),
+                ("confirm2/stage1-pick", 1)
+            );
+            assert_eq!(pick.controller["settings"]["samples"], 3);
+            assert_eq!(ctx.store.all().unwrap().len(), 4);
+        });
     }
 
     #[test]
