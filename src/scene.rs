@@ -722,6 +722,32 @@ fn current_mass_scale(model: &Model, ids: &SceneIds) -> f64 {
 /// Penetration (m) beyond which a finger is judged to push into the object rather than touch it.
 const TOUCH_DEPTH: f64 = 0.0005;
 
+/// Puts finger `f` at joint values `joints` (forward kinematics only) and says whether any of `finger_geoms`
+/// then pushes into the object deeper than [`TOUCH_DEPTH`].
+fn finger_pushes_at(
+    sim: &mut Sim,
+    ids: &SceneIds,
+    f: usize,
+    joints: &[f64; 4],
+    finger_geoms: &[usize],
+) -> bool {
+    for (k, v) in joints.iter().enumerate() {
+        sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
+    }
+    sim.forward();
+    let object = ids.object_geom;
+    sim.contacts().any(|c| {
+        let other = if c.geom1 == object {
+            c.geom2
+        } else if c.geom2 == object {
+            c.geom1
+        } else {
+            return false;
+        };
+        finger_geoms.contains(&other) && c.dist < -TOUCH_DEPTH
+    })
+}
+
 /// The home posture for this scene: each finger closes from [`hand::OPEN_POSTURE`] toward
 /// [`hand::GRASP_POSTURE`] (bisection on the closure, forward kinematics only) until it touches the object
 /// resting at the palm centre, so that rotation starts from contact whatever the object's size or the fingers'
@@ -766,23 +792,7 @@ pub fn grasp_posture(model: &Model, ids: &SceneIds, pose: &[f64; 7]) -> [f64; 16
                 v.clamp(ranges[2 * jid], ranges[2 * jid + 1])
             })
         };
-        let mut pushes = |c: f64| {
-            for (k, v) in at(c).iter().enumerate() {
-                sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
-            }
-            sim.forward();
-            let object = ids.object_geom;
-            sim.contacts().any(|c| {
-                let other = if c.geom1 == object {
-                    c.geom2
-                } else if c.geom2 == object {
-                    c.geom1
-                } else {
-                    return false;
-                };
-                finger_geoms[f].contains(&other) && c.dist < -TOUCH_DEPTH
-            })
-        };
+        let mut pushes = |c: f64| finger_pushes_at(&mut sim, ids, f, &at(c), &finger_geoms[f]);
         let (mut lo, mut hi) = (0.0, hand::MAX_CLOSURE);
         if !pushes(hi) {
             lo = hi;
@@ -868,22 +878,7 @@ pub fn reach_posture(
         let finger: Vec<usize> = (0..5).map(|k| ids.hand_geoms[1 + 5 * f + k]).collect();
         // (tip distance to the surface, or ∞ if a link pushes into the object) at finger posture `p`.
         let mut gap = |p: &[f64; 4]| -> f64 {
-            for (k, v) in p.iter().enumerate() {
-                sim.qpos_mut()[ids.hand_qpos[4 * f + k]] = *v;
-            }
-            sim.forward();
-            let og = ids.object_geom;
-            let pushes = sim.contacts().any(|c| {
-                let other = if c.geom1 == og {
-                    c.geom2
-                } else if c.geom2 == og {
-                    c.geom1
-                } else {
-                    return false;
-                };
-                finger.contains(&other) && c.dist < -TOUCH_DEPTH
-            });
-            if pushes {
+            if finger_pushes_at(&mut sim, ids, f, p, &finger) {
                 return f64::INFINITY;
             }
             let g = tip_gap(&sim, ids, shape, f, tip_radius);
