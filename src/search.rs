@@ -909,44 +909,22 @@ mod large_tests {
         let p = Proposer::default();
         let searched = |p: &Proposer| p.kept.lock().unwrap().as_ref().map(|k| k.searched_at);
         let pending = vec![vec![0.7, 0.3]];
-        let cold = p.propose(
-            &xs[..1000],
-            &ys[..1000],
-            &ses[..1000],
-            &pending,
-            Draw::new(2, 8, 5),
-        );
+        // The proposer's proposal on the first `n` evaluations.
+        let on_first =
+            |n: usize| p.propose(&xs[..n], &ys[..n], &ses[..n], &pending, Draw::new(2, 8, 5));
+        let cold = on_first(1000);
         assert_eq!(searched(&p), Some(1000));
         // The same data with the kept hyper-parameters is the same GP: the same proposal.
-        let warm = p.propose(
-            &xs[..1000],
-            &ys[..1000],
-            &ses[..1000],
-            &pending,
-            Draw::new(2, 8, 5),
-        );
+        let warm = on_first(1000);
         assert_eq!(cold, warm);
         assert_eq!(cold.1, PendingStrategy::KrigingBeliever);
-        p.propose(
-            &xs[..1099],
-            &ys[..1099],
-            &ses[..1099],
-            &pending,
-            Draw::new(2, 8, 5),
-        );
+        on_first(1099);
         assert_eq!(searched(&p), Some(1000));
-        p.propose(&xs, &ys, &ses, &pending, Draw::new(2, 8, 5));
+        on_first(1100);
         assert_eq!(searched(&p), Some(1100));
         // Small data: exactly `propose`.
-        let small = p.propose(
-            &xs[..50],
-            &ys[..50],
-            &ses[..50],
-            &pending,
-            Draw::new(2, 8, 5),
-        );
         assert_eq!(
-            small,
+            on_first(50),
             propose(
                 &xs[..50],
                 &ys[..50],
