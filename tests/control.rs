@@ -6,8 +6,7 @@ use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::mppi::{Mppi, MppiConfig};
 use dexco::design::Design;
-use dexco::episode::Status;
-use dexco::episode::run_episode;
+use dexco::episode::{EpisodeConfig, Status, run_episode};
 use dexco::evaluate;
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
@@ -509,17 +508,16 @@ fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
             },
             16,
         );
-        mppi.reset(home, 3);
-        let mut sim = scene.sim_at_home();
-        let mut state = Vec::new();
-        let mut u_prev = home.clone();
-        for _ in 0..3 {
-            sim.save_state(&mut state);
-            let u = mppi.act(&engine, &state, &u_prev);
-            sim.ctrl_mut().copy_from_slice(&u);
-            sim.step_n(4);
-            u_prev = u;
-        }
+        // Three control steps from home with seed 3 (the episode resets the controller to home and the seed).
+        run_episode(
+            &scene,
+            &task,
+            &engine,
+            &mut mppi,
+            &EpisodeConfig { steps: 3 },
+            3,
+            &mut |_| {},
+        );
         let plan = mppi.nominal_controls();
         plan[plan.len() - 16..]
             .iter()
@@ -612,15 +610,7 @@ fn mppi_regrasps_an_object_out_of_reach() {
         sim.qpos_mut()[q] += 0.03;
         sim.qpos_mut()[q + 1] -= 0.03;
         sim.forward();
-        let mut state = Vec::new();
-        let mut u_prev = scene.home.ctrl.clone();
-        for _ in 0..16 {
-            sim.save_state(&mut state);
-            let u = mppi.act(&engine, &state, &u_prev);
-            sim.ctrl_mut().copy_from_slice(&u);
-            sim.step_n(4);
-            u_prev = u;
-        }
+        common::closed_loop(&mut sim, &mut mppi, &engine, &scene.home.ctrl, 16);
         let gaps = task.observe(&sim).tip_distance;
         (gaps.iter().sum::<f64>() / 4.0, mppi.regrasps)
     };

@@ -178,14 +178,7 @@ fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
     );
     dial.reset(&scene.home.ctrl, 0);
     let mut sim = scene.sim_at_home();
-    let (mut state, mut u_prev) = (Vec::new(), scene.home.ctrl.clone());
-    for _ in 0..40 {
-        sim.save_state(&mut state);
-        let u = dial.act(&engine, &state, &u_prev);
-        sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(4);
-        u_prev = u;
-    }
-    let cost = -objective.step_reward(&sim, &u_prev, &u_prev).0;
+    let u = common::closed_loop(&mut sim, &mut dial, &engine, &scene.home.ctrl, 40);
+    let cost = -objective.step_reward(&sim, &u, &u).0;
     assert!(cost < 2.5, "cost {cost} (250 at the start)");
 }

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use dexco::control::Controller;
-use dexco::rollout::{Objective, RolloutEngine};
+use dexco::rollout::{Objective, RolloutEngine, substeps_for};
 use dexco::scene::Scene;
 use dexco::sim::Sim;
 use std::process::Command;
@@ -18,6 +18,29 @@ pub fn dexco(args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stdout).into(),
         String::from_utf8_lossy(&out.stderr).into(),
     )
+}
+
+/// Runs `steps` control steps of `controller` in closed loop on `sim`, as an episode does: each step the
+/// controller plans from the saved state (`u_prev` the control applied before the first) and its control is held
+/// for the world's physics steps of one control period. Returns the last control applied (`u_prev` if none).
+pub fn closed_loop(
+    sim: &mut Sim,
+    controller: &mut dyn Controller,
+    engine: &RolloutEngine,
+    u_prev: &[f64],
+    steps: usize,
+) -> Vec<f64> {
+    let substeps = substeps_for(sim.model().timestep());
+    let mut state = Vec::new();
+    let mut u_prev = u_prev.to_vec();
+    for _ in 0..steps {
+        sim.save_state(&mut state);
+        let u = controller.act(engine, &state, &u_prev);
+        sim.ctrl_mut().copy_from_slice(&u);
+        sim.step_n(substeps);
+        u_prev = u;
+    }
+    u_prev
 }
 
 /// A small problem: drive one joint to a target; reward −1000·(q − target)² per control step.
@@ -47,17 +70,9 @@ pub fn drive_joint(scene: &Scene, controller: &mut dyn Controller) -> f64 {
     let engine = RolloutEngine::new(scene, &objective, 2);
     controller.reset(&scene.home.ctrl, 0);
     let mut sim = scene.sim_at_home();
-    let mut state = Vec::new();
-    let mut u_prev = scene.home.ctrl.clone();
-    let mut cost = 0.0;
-    for _ in 0..40 {
-        sim.save_state(&mut state);
-        let u = controller.act(&engine, &state, &u_prev);
-        sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(4);
-        cost = -objective.step_reward(&sim, &u, &u_prev).0;
-        u_prev = u;
-    }
+    let u = closed_loop(&mut sim, controller, &engine, &scene.home.ctrl, 40);
+    // The cost reads only the joint's position, not the controls.
+    let cost = -objective.step_reward(&sim, &u, &u).0;
     eprintln!("joint-target cost: start 250, after 40 steps {cost}");
     cost
 }
