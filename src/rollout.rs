@@ -17,8 +17,8 @@ pub trait Objective: Sync {
     /// the episode ends.
     fn step_reward(&self, sim: &Sim, u: &[f64], u_prev: &[f64]) -> (f64, bool);
 }
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
 
 /// Physics steps per control step (0.02 s control at 0.005 s physics, zero-order hold).
 pub const DEFAULT_SUBSTEPS: usize = 4;
@@ -117,6 +117,9 @@ pub struct RolloutEngine<'s> {
     task: &'s dyn Objective,
     pool: rayon::ThreadPool,
     sims: Vec<Mutex<Sim<'s>>>,
+    /// A simulation of the world model for controllers to look at a state in ([`RolloutEngine::with_world_sim`]),
+    /// made at its first use.
+    world: OnceLock<Mutex<Sim<'s>>>,
     /// Physics steps per control step on the model the rollouts run on.
     substeps: usize,
     physics_steps: AtomicU64,
@@ -169,6 +172,7 @@ impl<'s> RolloutEngine<'s> {
             task,
             pool,
             sims,
+            world: OnceLock::new(),
             substeps,
             physics_steps: AtomicU64::new(0),
         }
@@ -182,6 +186,20 @@ impl<'s> RolloutEngine<'s> {
     /// The scene the engine simulates.
     pub fn scene(&self) -> &'s Scene {
         self.scene
+    }
+
+    /// Runs `f` on the engine's scratch simulation of the world model (the scene's, not the planning model): made
+    /// at the first call and kept for the engine's life, so a controller that inspects each state in the world (the
+    /// MPPI re-grasp check reads the fingertips' gaps) does not allocate an `mjData` every control step. The
+    /// controllers do not hold it themselves because a [`Sim`] borrows its model, which a controller never sees
+    /// outside `act`. Callers share it in turn (a lock) and find whatever state the last one left: restore a state
+    /// before reading it.
+    pub fn with_world_sim<T>(&self, f: impl FnOnce(&mut Sim<'s>) -> T) -> T {
+        let world = self
+            .world
+            .get_or_init(|| Mutex::new(Sim::new(&self.scene.model)));
+        let mut sim = world.lock().unwrap_or_else(|e| e.into_inner());
+        f(&mut sim)
     }
 
     /// The objective the rollouts score.

@@ -622,3 +622,29 @@ fn mppi_regrasps_an_object_out_of_reach() {
         "after the re-grasp the tips are {with} m off, without it {without} m"
     );
 }
+
+/// The engine's scratch world simulation (the re-grasp check reads every control step's fingertip gaps in it) is
+/// the world model's even when the rollouts plan on the coarser planning model, and it is made once: what one
+/// control step leaves in it, the next finds, so no step allocates an `mjData` of its own.
+#[test]
+fn the_engines_world_simulation_is_the_worlds_and_is_kept_between_steps() {
+    let scene = cube_scene();
+    let task = Task::new(&scene, TaskConfig::default());
+    let plan = PlanModel::new(
+        &scene.model,
+        &PlanConfig {
+            dt: 0.01,
+            ..PlanConfig::world()
+        },
+    )
+    .unwrap();
+    let engine = RolloutEngine::with_plan(&scene, &plan, &task, 1);
+    engine.with_world_sim(|sim| {
+        assert!(
+            std::ptr::eq(sim.model(), &scene.model),
+            "not the world model"
+        );
+        sim.qpos_mut()[0] = 0.123;
+    });
+    assert_eq!(engine.with_world_sim(|sim| sim.qpos()[0]), 0.123);
+}

@@ -166,24 +166,28 @@ impl Mppi {
         if nu != 16 || ranges.len() != nu {
             return;
         }
-        let mut sim = crate::sim::Sim::new(&scene.model);
-        if sim.restore_state(state).is_err() {
+        // The gaps are read in the world model's state (the engine's scratch simulation, reused every step).
+        let looked = engine.with_world_sim(|sim| {
+            sim.restore_state(state).ok()?;
+            let q = scene.ids.object_qpos;
+            let pose: [f64; 7] = std::array::from_fn(|k| sim.qpos()[q + k]);
+            if pose.iter().any(|v| !v.is_finite()) {
+                return None;
+            }
+            sim.forward();
+            let sizes = scene.model.geom_size();
+            let gap = (0..4)
+                .map(|f| {
+                    let radius = sizes[3 * scene.ids.tip_geoms[f]];
+                    crate::scene::tip_gap(sim, &scene.ids, scene.object.shape, f, radius)
+                })
+                .sum::<f64>()
+                / 4.0;
+            Some((pose, gap))
+        });
+        let Some((pose, gap)) = looked else {
             return;
-        }
-        let q = scene.ids.object_qpos;
-        let pose: [f64; 7] = std::array::from_fn(|k| sim.qpos()[q + k]);
-        if pose.iter().any(|v| !v.is_finite()) {
-            return;
-        }
-        sim.forward();
-        let sizes = scene.model.geom_size();
-        let gap = (0..4)
-            .map(|f| {
-                let radius = sizes[3 * scene.ids.tip_geoms[f]];
-                crate::scene::tip_gap(&sim, &scene.ids, scene.object.shape, f, radius)
-            })
-            .sum::<f64>()
-            / 4.0;
+        };
         if gap < self.config.regrasp_gap {
             self.far_steps = 0;
             return;
