@@ -666,20 +666,22 @@ fn sobol_bars<DB: DrawingBackend>(
             )
             .map_err(e)?;
     }
-    legend(&mut chart, SeriesLabelPosition::LowerRight, 12)
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 12, 0.85)
 }
 
-/// Draws a chart's legend (its series' labels) at `position`: `size`-point labels on a white box that lets the
-/// data behind it show faintly, with a black border.
-fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+/// Draws a chart's legend (its series' labels) at `position`: `size`-point labels on a white box of opacity
+/// `opacity` that lets the data behind it show faintly, with a black border. The paper's figures use 0.85; the
+/// convergence figure, drawn before this was shared, 0.8 (kept so that its pixels did not change).
+pub(super) fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
     position: SeriesLabelPosition,
     size: u32,
+    opacity: f64,
 ) -> R {
     chart
         .configure_series_labels()
         .position(position)
-        .background_style(WHITE.mix(0.85))
+        .background_style(WHITE.mix(opacity))
         .border_style(BLACK)
         .label_font(("sans-serif", size))
         .draw()
@@ -957,7 +959,7 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
             .map_err(e)?;
     }
     if !series.is_empty() {
-        legend(&mut chart, SeriesLabelPosition::UpperLeft, 13)?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft, 13, 0.85)?;
     }
     let shapes: std::collections::BTreeSet<&str> = series.iter().map(|s| s.1).collect();
     let points = series.first().map(|s| s.3.len()).unwrap_or(0);

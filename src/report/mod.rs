@@ -260,13 +260,8 @@ fn convergence<DB: DrawingBackend>(
             .label("baseline hand")
             .legend(|(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], GREY_LINE));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)
+    // plotters' default label font is 12-point sans-serif.
+    figures::legend(&mut chart, SeriesLabelPosition::LowerRight, 12, 0.8)
 }
 
 /// One stage-3 cell: label, returns, rotations, drops, episodes.
