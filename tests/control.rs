@@ -437,11 +437,7 @@ fn design_edits_reach_the_planning_model() {
 #[test]
 fn the_coarse_planning_model_tracks_the_world_at_rest() {
     let scene = cube_scene();
-    let cfg = PlanConfig {
-        dt: 0.01,
-        ..PlanConfig::world()
-    };
-    let plan = PlanModel::new(&scene.model, &cfg).unwrap();
+    let plan = common::coarse_plan(&scene.model);
     let mut world = scene.sim_at_home();
     let mut coarse = dexco::sim::Sim::new(&plan.model);
     let mut state = Vec::new();
@@ -630,14 +626,7 @@ fn mppi_regrasps_an_object_out_of_reach() {
 fn the_engines_world_simulation_is_the_worlds_and_is_kept_between_steps() {
     let scene = cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
-    let plan = PlanModel::new(
-        &scene.model,
-        &PlanConfig {
-            dt: 0.01,
-            ..PlanConfig::world()
-        },
-    )
-    .unwrap();
+    let plan = common::coarse_plan(&scene.model);
     let engine = RolloutEngine::with_plan(&scene, &plan, &task, 1);
     engine.with_world_sim(|sim| {
         assert!(

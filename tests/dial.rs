@@ -4,7 +4,7 @@ mod common;
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
 use dexco::design::Design;
-use dexco::rollout::{Objective, PlanConfig, PlanModel, RolloutEngine};
+use dexco::rollout::{Objective, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
 use std::process::Command;
@@ -151,14 +151,7 @@ fn evaluate_runs_dial_and_names_it() {
 #[test]
 fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
     let scene = cube();
-    let plan = PlanModel::new(
-        &scene.model,
-        &PlanConfig {
-            dt: 0.01,
-            ..PlanConfig::world()
-        },
-    )
-    .unwrap();
+    let plan = common::coarse_plan(&scene.model);
     let j = scene.ids.hand_qpos[5];
     let objective = common::JointTarget {
         qpos: j,

@@ -2,10 +2,21 @@
 #![allow(dead_code)]
 
 use dexco::control::Controller;
-use dexco::rollout::{Objective, RolloutEngine, substeps_for};
+use dexco::rollout::{Objective, PlanConfig, PlanModel, RolloutEngine, substeps_for};
 use dexco::scene::Scene;
-use dexco::sim::Sim;
+use dexco::sim::{Model, Sim};
 use std::process::Command;
+
+/// The coarse planning model the tests plan on: `model` stepped at dt 0.01 (2 physics steps per control step), its
+/// solver limits the world's. Spelled out rather than `PlanConfig::default()` so that the tests keep testing this
+/// model whatever the default becomes.
+pub fn coarse_plan(model: &Model) -> PlanModel {
+    let config = PlanConfig {
+        dt: 0.01,
+        ..PlanConfig::world()
+    };
+    PlanModel::new(model, &config).unwrap()
+}
 
 /// Runs the `dexco` binary: (exit code, stdout, stderr).
 pub fn dexco(args: &[&str]) -> (i32, String, String) {
