@@ -226,22 +226,9 @@ impl Task {
                 touching[i] = true;
             }
         }
-        let mut tip_distance = [0.0; 4];
-        for (i, &s) in ids.tip_sites.iter().enumerate() {
-            let p = sim.site_pos(s);
-            let d = [
-                p[0] - object_pos[0],
-                p[1] - object_pos[1],
-                p[2] - object_pos[2],
-            ];
-            // Into the object frame: Rᵀ·d.
-            let local = [
-                r[0] * d[0] + r[3] * d[1] + r[6] * d[2],
-                r[1] * d[0] + r[4] * d[1] + r[7] * d[2],
-                r[2] * d[0] + r[5] * d[1] + r[8] * d[2],
-            ];
-            tip_distance[i] = (self.shape.distance_outside(local) - self.tip_radius[i]).max(0.0);
-        }
+        let tip_distance: [f64; 4] = std::array::from_fn(|i| {
+            crate::scene::tip_gap(sim, ids, self.shape, i, self.tip_radius[i])
+        });
         Observation {
             object_pos,
             omega,
