@@ -118,8 +118,9 @@ pub enum Command {
     /// posture on the way), mppi.regrasp_far_side (m, the new grasp's preference for contacts away from the palm
     /// centre), episode.steps (0.02 s each), threads,
     /// plan.dt, plan.iterations, plan.ls_iterations (the controllers' planning model), reward.w_* (weights of
-    /// eq. 1, w_goal of the moving yaw goal), reward.twist_cap (rad/s), reward.goal_max_lead (rad),
-    /// reward.omega_target (rad/s about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC
+    /// eq. 1, w_goal of the moving yaw goal, w_offset of the linear centre term, w_slide of the object's
+    /// horizontal speed), reward.twist_cap (rad/s), reward.goal_max_lead (rad), reward.omega_target (rad/s
+    /// about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC
     /// dial.samples, dial.horizon, dial.nodes, dial.iterations, dial.iterations_init, dial.temperature,
     /// dial.horizon_factor, dial.trajectory_factor, dial.sigma.
     Evaluate {

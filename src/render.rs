@@ -118,7 +118,7 @@ enum Step {
     /// The state the controller is shown at the next control step.
     State(Vec<f64>),
     /// The episode is over.
-    End(EpisodeResult),
+    End(Box<EpisodeResult>),
 }
 
 /// Passes every call to the controller it wraps and sends the state shown at each step to the drawing thread:
@@ -356,7 +356,7 @@ impl Feed {
         while self.states.len() <= k && self.result.is_none() {
             match self.from.recv() {
                 Ok(Step::State(s)) => self.states.push(s),
-                Ok(Step::End(r)) => self.result = Some(r),
+                Ok(Step::End(r)) => self.result = Some(*r),
                 Err(_) => {
                     return Err(RenderFailure::Internal(
                         "an episode stopped before its end".into(),
@@ -884,7 +884,7 @@ fn render_unguarded(
                 job.seed,
                 &mut |_| {},
             );
-            let _ = rec.states.send(Step::End(result));
+            let _ = rec.states.send(Step::End(Box::new(result)));
         }
         let episode_end = Instant::now();
         joined(drawer).map(|d| (d, episode_end))

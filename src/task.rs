@@ -3,6 +3,10 @@
 //! r = −w_center·‖x_obj − x_palm‖² − w_ang·‖ω_obj − ω_target‖ − w_force·‖f_ext‖ − w_smooth·‖u_t − u_{t−1}‖
 //!     − w_finger·Σ_i max(0, d_i − δ_f) + w_contact·n_contact + w_twist·(ω_obj·ẑ)
 //!
+//! and two terms of dexco's own, 0 unless set: −w_offset·‖x_obj − x_palm‖ (the centre term's distance, not
+//! squared, so it is felt at a few millimetres) and −w_slide·‖v_obj,xy‖ (the object's horizontal speed: a push
+//! costs while it happens, not only once the object is off centre).
+//!
 //! f_ext is the unbalanced force on the object (all contact forces plus its weight), not the net contact force:
 //! read literally, the latter equals the gravity load whenever the object rests on the hand (SPEC §3, §12).
 
@@ -25,6 +29,10 @@ pub struct TaskConfig {
     /// Weight of the moving yaw goal: −w_goal·θ², θ the angle between the object's orientation and a goal that
     /// turns about z at ω_target_z from the start (0 in the paper's reward).
     pub w_goal: f64,
+    /// Weight of the linear centre term −w_offset·‖x_obj − x_palm‖ (m; 0 in the paper's reward).
+    pub w_offset: f64,
+    /// Weight of the slide term −w_slide·‖v_xy‖, the object's horizontal speed (m/s; 0 in the paper's reward).
+    pub w_slide: f64,
     /// The twist term rewards ω_z only up to this rate (rad/s): above it, spinning the object faster earns nothing
     /// more (∞ in the paper's reward).
     pub twist_cap: f64,
@@ -68,6 +76,8 @@ impl TaskConfig {
             w_contact: 50.0,
             w_twist: 50.0,
             w_goal: 0.0,
+            w_offset: 0.0,
+            w_slide: 0.0,
             twist_cap: f64::INFINITY,
             goal_max_lead: f64::INFINITY,
             omega_target: [0.0, 0.0, 0.5],
@@ -90,6 +100,12 @@ pub struct RewardTerms {
     /// The moving yaw goal's term (not in the paper's eq. 1; 0 unless `w_goal` is set).
     #[serde(default)]
     pub goal: f64,
+    /// The linear centre term (0 unless `w_offset` is set).
+    #[serde(default)]
+    pub offset: f64,
+    /// The slide term (0 unless `w_slide` is set).
+    #[serde(default)]
+    pub slide: f64,
 }
 
 impl RewardTerms {
@@ -103,6 +119,8 @@ impl RewardTerms {
             + self.contact
             + self.twist
             + self.goal
+            + self.offset
+            + self.slide
     }
 
     /// Adds another set of terms.
@@ -115,6 +133,8 @@ impl RewardTerms {
         self.contact += o.contact;
         self.twist += o.twist;
         self.goal += o.goal;
+        self.offset += o.offset;
+        self.slide += o.slide;
     }
 }
 
@@ -125,6 +145,8 @@ pub struct Observation {
     pub object_pos: [f64; 3],
     /// Object angular velocity (world, rad/s).
     pub omega: [f64; 3],
+    /// Object linear velocity (world, m/s).
+    pub velocity: [f64; 3],
     /// Unbalanced external force on the object (N).
     pub f_ext: [f64; 3],
     /// Distance from each fingertip's surface to the object's surface (m, 0 when touching).
@@ -200,6 +222,7 @@ impl Task {
         let ids = &self.ids;
         let object_pos = sim.body_pos(ids.object_body);
         let r = sim.body_mat(ids.object_body);
+        let v = &sim.qvel()[ids.object_dof..ids.object_dof + 3];
         let w = &sim.qvel()[ids.object_dof + 3..ids.object_dof + 6];
         // A free joint's angular velocity is in the body frame; rotate it into the world.
         let omega = [
@@ -232,6 +255,8 @@ impl Task {
         Observation {
             object_pos,
             omega,
+            // A free joint's linear velocity is in the world frame already.
+            velocity: [v[0], v[1], v[2]],
             f_ext,
             tip_distance,
             n_contact: touching.iter().filter(|t| **t).count(),
@@ -272,6 +297,16 @@ impl Task {
             twist: c.w_twist * obs.omega[2].min(c.twist_cap),
             goal: if c.w_goal != 0.0 {
                 -c.w_goal * self.goal_angle(obs).powi(2)
+            } else {
+                0.0
+            },
+            offset: if c.w_offset != 0.0 {
+                -c.w_offset * d2.sqrt()
+            } else {
+                0.0
+            },
+            slide: if c.w_slide != 0.0 {
+                -c.w_slide * obs.velocity[0].hypot(obs.velocity[1])
             } else {
                 0.0
             },

@@ -1,5 +1,5 @@
 //! The default evaluator's own reward terms, one at a time on hand-made observations: the yaw goal −w_goal·θ²,
-//! the twist cap, and the goal's maximum lead. Every headline result rests on them.
+//! the twist cap, the goal's maximum lead, and the offset and slide terms. Every headline result rests on them.
 
 use dexco::design::Design;
 use dexco::scene::{ObjectSpec, Scene};
@@ -127,4 +127,45 @@ fn the_goal_never_leads_the_object_by_more_than_goal_max_lead() {
     });
     free.pace_goal(0.0, 3.0);
     close(free.goal_yaw(3.0), 1.5, "no lead limit");
+}
+
+#[test]
+fn offset_and_slide_terms_cost_the_distance_and_the_horizontal_speed_and_are_off_by_default() {
+    let (task, home) = task(TaskConfig::default());
+    let u = vec![0.0; 16];
+    let moved = Observation {
+        object_pos: [
+            home.object_pos[0] + 0.03,
+            home.object_pos[1] - 0.04,
+            home.object_pos[2],
+        ],
+        velocity: [0.06, -0.08, 5.0],
+        ..home
+    };
+    let off = task.reward(&moved, &u, &u);
+    assert_eq!((off.offset, off.slide), (0.0, 0.0), "off by default");
+    let config = TaskConfig {
+        w_offset: 1000.0,
+        w_slide: 200.0,
+        ..TaskConfig::default()
+    };
+    let (on_task, _) = self::task(config);
+    let terms = on_task.reward(&moved, &u, &u);
+    // 5 cm from x_palm (the task's home observation sits there up to the settled pose's few mm).
+    let d0 = (0..3)
+        .map(|k| (home.object_pos[k] - on_task.palm_target[k]).powi(2))
+        .sum::<f64>();
+    let d = (0..3)
+        .map(|k| (moved.object_pos[k] - on_task.palm_target[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(d0.sqrt() < 0.01, "home is near the palm target");
+    close(terms.offset, -1000.0 * d, "offset: −w_offset·distance");
+    // The vertical speed is not a slide: 0.1 m/s horizontally.
+    close(terms.slide, -20.0, "slide: −w_slide·‖v_xy‖");
+    close(
+        terms.total() - off.total(),
+        terms.offset + terms.slide,
+        "the two terms add to the reward",
+    );
 }
