@@ -49,11 +49,14 @@ pub struct TaskConfig {
 
 impl Default for TaskConfig {
     /// dexco's default reward: the paper's terms with a moving yaw goal (weight 200), the angular-velocity weight
-    /// cut from 100 to 10, the twist term capped at 2 rad/s, the goal's lead held to 0.5 rad, and the fingertip
-    /// term raised from 20 to 500 so that keeping the tips on the object pays (README, "Presets";
-    /// docs/rotation-log.md: with σ 0.1 it turned 27 held-out 10 s episodes +1.68 rad further, paired).
+    /// cut from 100 to 10, the twist term capped at 2 rad/s, the goal's lead held to 0.5 rad, the fingertip
+    /// term raised from 20 to 500 so that keeping the tips on the object pays (docs/rotation-log.md: with σ 0.1
+    /// it turned 27 held-out 10 s episodes +1.68 rad further, paired), and the centre term raised from 100 to
+    /// 10⁵ so that a rollout which pushes the object off the palm centre costs before the object is out of reach
+    /// (18 held-out episodes of 10 s: +0.96 rad paired, all 18 ≥ 2.5 rad against 10; README, "Presets").
     fn default() -> Self {
         TaskConfig {
+            w_center: 1e5,
             w_goal: 200.0,
             w_ang: 10.0,
             twist_cap: 2.0,
