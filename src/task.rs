@@ -52,11 +52,14 @@ impl Default for TaskConfig {
     /// cut from 100 to 10, the twist term capped at 2 rad/s, the goal's lead held to 0.5 rad, the fingertip
     /// term raised from 20 to 500 so that keeping the tips on the object pays (docs/rotation-log.md: with σ 0.1
     /// it turned 27 held-out 10 s episodes +1.68 rad further, paired), and the centre term raised from 100 to
-    /// 10⁵ so that a rollout which pushes the object off the palm centre costs before the object is out of reach
-    /// (18 held-out episodes of 10 s: +0.96 rad paired, all 18 ≥ 2.5 rad against 10; README, "Presets").
+    /// 10⁵ so that a rollout which pushes the object off the palm centre costs before the object is out of reach,
+    /// with the target rate (and the goal's pace) raised from 0.5 to 0.7 rad/s so that the held object is turned
+    /// at the paper's 0.5 rad/s or faster (docs/rotation-log.md, "Issue 10, sixth session": on 27 held-out 10 s
+    /// episodes every one ≥ 2.5 rad without a drop; README, "Presets").
     fn default() -> Self {
         TaskConfig {
             w_center: 1e5,
+            omega_target: [0.0, 0.0, 0.7],
             w_goal: 200.0,
             w_ang: 10.0,
             twist_cap: 2.0,

@@ -33,28 +33,24 @@ fn close(a: f64, b: f64, what: &str) {
 #[test]
 fn yaw_goal_costs_w_goal_times_the_squared_angle_to_a_goal_turning_at_omega_target() {
     let config = TaskConfig::default();
-    assert_eq!((config.w_goal, config.omega_target[2]), (200.0, 0.5));
+    assert_eq!((config.w_goal, config.omega_target[2]), (200.0, 0.7));
     let (task, home) = task(config);
     let u = vec![0.0; 16];
     let goal = |obs: &Observation| task.reward(obs, &u, &u).goal;
     // At the start the goal is the start orientation.
     let mut obs = Observation { time: 0.0, ..home };
     close(goal(&obs), 0.0, "t = 0, at home");
-    // One second later the goal has turned 0.5 rad; an object that stayed put is 0.5 rad off: −200·0.25.
+    // One second later the goal has turned 0.7 rad; an object that stayed put is 0.7 rad off: −200·0.49.
     obs.time = 1.0;
-    close(task.goal_yaw(1.0), 0.5, "goal yaw after 1 s");
-    close(goal(&obs), -200.0 * 0.25, "t = 1, object at home");
+    close(task.goal_yaw(1.0), 0.7, "goal yaw after 1 s");
+    close(goal(&obs), -200.0 * 0.49, "t = 1, object at home");
     // An object that turned with the goal pays nothing; one turned the wrong way pays for the whole angle.
-    obs.object_quat = yawed(home.object_quat, 0.5);
-    close(goal(&obs), 0.0, "t = 1, object turned 0.5 rad");
+    obs.object_quat = yawed(home.object_quat, 0.7);
+    close(goal(&obs), 0.0, "t = 1, object turned 0.7 rad");
     obs.object_quat = yawed(home.object_quat, -0.3);
-    close(
-        goal(&obs),
-        -200.0 * 0.8f64.powi(2),
-        "t = 1, object turned −0.3 rad",
-    );
+    close(goal(&obs), -200.0, "t = 1, object turned −0.3 rad: 1 rad off");
     // θ is the angle of the rotation between them (0..π), not the yaw difference unwrapped.
-    obs.time = 2.0 * std::f64::consts::PI; // the goal has turned π
+    obs.time = std::f64::consts::PI / 0.7; // the goal has turned π
     obs.object_quat = home.object_quat;
     close(
         goal(&obs),
@@ -75,7 +71,9 @@ fn yaw_goal_costs_w_goal_times_the_squared_angle_to_a_goal_turning_at_omega_targ
             + terms.finger
             + terms.contact
             + terms.twist
-            + terms.goal,
+            + terms.goal
+            + terms.offset
+            + terms.slide,
         "total",
     );
 }
@@ -109,17 +107,17 @@ fn twist_term_rewards_omega_z_only_up_to_the_cap() {
 fn the_goal_never_leads_the_object_by_more_than_goal_max_lead() {
     let (task, _) = task(TaskConfig::default());
     assert_eq!(task.config.goal_max_lead, 0.5);
-    // The object turned 0.2 rad in 3 s while the clock's goal is at 1.5 rad: the goal waits at 0.2 + 0.5 ...
+    // The object turned 0.2 rad in 3 s while the clock's goal is at 2.1 rad: the goal waits at 0.2 + 0.5 ...
     task.pace_goal(0.2, 3.0);
     close(task.goal_yaw(3.0), 0.7, "held at the lead");
-    // ... and turns on at ω_target from there.
-    close(task.goal_yaw(4.0), 1.2, "one second later");
+    // ... and turns on at ω_target (0.7 rad/s) from there.
+    close(task.goal_yaw(4.0), 1.4, "one second later");
     // An object within the lead does not move the goal.
-    task.pace_goal(0.9, 4.0);
-    close(task.goal_yaw(4.0), 1.2, "lead 0.3 < 0.5: unchanged");
+    task.pace_goal(1.1, 4.0);
+    close(task.goal_yaw(4.0), 1.4, "lead 0.3 < 0.5: unchanged");
     // A new episode starts the goal again from the start.
     task.reset_goal();
-    close(task.goal_yaw(1.0), 0.5, "after reset");
+    close(task.goal_yaw(1.0), 0.7, "after reset");
     // With an infinite lead (the paper's reward) the goal only follows the clock.
     let (free, _) = self::task(TaskConfig {
         w_goal: 200.0,

@@ -29,7 +29,10 @@ fn list(items: &[&str]) -> String {
 }
 
 impl Tiny<'_> {
-    /// The config file's text (merged over the quick preset by `dexco codesign --config`).
+    /// The config file's text (merged over the quick preset by `dexco codesign --config`). It keeps the centre
+    /// weight of the default before 2026-12-16 (100, now 10⁵): the tests count the rows of a run whose stage 1
+    /// finds all its parameters active, which on 0.6 s episodes rests on that weight; the pipeline's paths, not
+    /// the evaluator's verdicts, are what they check.
     pub fn toml(&self) -> String {
         let mppi = "mppi = { samples = 6, horizon = 8, knots = 3 }";
         let search = format!(
@@ -41,7 +44,8 @@ impl Tiny<'_> {
              [stage1]\nparams = {}\n{search}\n[stage2]\n{search}\n[grid]\npoints = 2\n\
              [fingertips]\nvalues = {:?}\n\
              [stage3]\nobjects = [\"heldout10:0\"]\nseeds = [1000]\nsteps = {}\n\
-             dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n",
+             dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n\
+             [reward]\nw_center = 100.0\n",
             self.threads,
             self.parallel_designs,
             list(self.friction_objects),
