@@ -53,7 +53,8 @@ fn the_thumb_closes_on_objects_wider_than_the_cube() {
 /// Issue 10, item 1: cube, cylinder and prism, 3 verdict seeds each (40–42, never tuned on), 10 s: each ≥ 2.5 rad
 /// without a drop and the mean ≥ 4 rad, the issue's target as written. About 4–10 minutes on two cores:
 /// `cargo test --release --test rotation every_shape -- --ignored --nocapture`. On the default of 2026-12-15
-/// (σ 0.1, w_finger 500) it fails, 5/9 and a mean of 2.61 rad (docs/rotation-log.md, third session).
+/// (σ 0.1, w_finger 500, w_center 100) it failed, 5/9 and a mean of 2.61 rad; on the default of 2026-12-16
+/// (w_center 10⁵, ω_target 0.7) it passes, 9/9 and 5.40 rad (docs/rotation-log.md, sixth session).
 #[test]
 #[ignore]
 fn every_shape_turns_for_ten_seconds() {
