@@ -55,7 +55,7 @@ impl Default for TaskConfig {
     /// 10⁵ so that a rollout which pushes the object off the palm centre costs before the object is out of reach,
     /// with the target rate (and the goal's pace) raised from 0.5 to 0.7 rad/s so that the held object is turned
     /// at the paper's 0.5 rad/s or faster (docs/rotation-log.md, "Issue 10, sixth session": on 27 held-out 10 s
-    /// episodes every one ≥ 2.5 rad without a drop; README, "Presets").
+    /// episodes 26 turned ≥ 2.5 rad without a drop, against 17, paired +2.07 rad; README, "Presets").
     fn default() -> Self {
         TaskConfig {
             w_center: 1e5,
