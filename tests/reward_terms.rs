@@ -48,7 +48,11 @@ fn yaw_goal_costs_w_goal_times_the_squared_angle_to_a_goal_turning_at_omega_targ
     obs.object_quat = yawed(home.object_quat, 0.7);
     close(goal(&obs), 0.0, "t = 1, object turned 0.7 rad");
     obs.object_quat = yawed(home.object_quat, -0.3);
-    close(goal(&obs), -200.0, "t = 1, object turned −0.3 rad: 1 rad off");
+    close(
+        goal(&obs),
+        -200.0,
+        "t = 1, object turned −0.3 rad: 1 rad off",
+    );
     // θ is the angle of the rotation between them (0..π), not the yaw difference unwrapped.
     obs.time = std::f64::consts::PI / 0.7; // the goal has turned π
     obs.object_quat = home.object_quat;

@@ -29,10 +29,10 @@ fn list(items: &[&str]) -> String {
 }
 
 impl Tiny<'_> {
-    /// The config file's text (merged over the quick preset by `dexco codesign --config`). It keeps the centre
-    /// weight of the default before 2026-12-16 (100, now 10⁵): the tests count the rows of a run whose stage 1
-    /// finds all its parameters active, which on 0.6 s episodes rests on that weight; the pipeline's paths, not
-    /// the evaluator's verdicts, are what they check.
+    /// The config file's text (merged over the quick preset by `dexco codesign --config`). It keeps the reward
+    /// of the default before 2026-12-16 (centre weight 100 and ω_target 0.5 rad/s, now 10⁵ and 0.7): the tests
+    /// count the rows of a run whose stage 1 finds all its parameters active, which on 0.6 s episodes rests on
+    /// that reward; the pipeline's paths, not the evaluator's verdicts, are what they check.
     pub fn toml(&self) -> String {
         let mppi = "mppi = { samples = 6, horizon = 8, knots = 3 }";
         let search = format!(
@@ -45,7 +45,7 @@ impl Tiny<'_> {
              [fingertips]\nvalues = {:?}\n\
              [stage3]\nobjects = [\"heldout10:0\"]\nseeds = [1000]\nsteps = {}\n\
              dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n\
-             [reward]\nw_center = 100.0\n",
+             [reward]\nw_center = 100.0\nomega_target = [0.0, 0.0, 0.5]\n",
             self.threads,
             self.parallel_designs,
             list(self.friction_objects),
