@@ -301,21 +301,9 @@ impl Task {
             finger: -c.w_finger * finger,
             contact: c.w_contact * obs.n_contact as f64,
             twist: c.w_twist * obs.omega[2].min(c.twist_cap),
-            goal: if c.w_goal != 0.0 {
-                -c.w_goal * self.goal_angle(obs).powi(2)
-            } else {
-                0.0
-            },
-            offset: if c.w_offset != 0.0 {
-                -c.w_offset * d2.sqrt()
-            } else {
-                0.0
-            },
-            slide: if c.w_slide != 0.0 {
-                -c.w_slide * obs.velocity[0].hypot(obs.velocity[1])
-            } else {
-                0.0
-            },
+            goal: cost(c.w_goal, || self.goal_angle(obs).powi(2)),
+            offset: cost(c.w_offset, || d2.sqrt()),
+            slide: cost(c.w_slide, || obs.velocity[0].hypot(obs.velocity[1])),
         }
     }
 
@@ -371,6 +359,11 @@ impl Task {
         let horizontal = (p[0] - self.palm_target[0]).hypot(p[1] - self.palm_target[1]);
         p[2] < self.palm_surface_z - self.half_height || horizontal > self.config.drop_radius
     }
+}
+
+/// −w·value for a term of dexco's own, computed only when its weight is set (0, and no work, otherwise).
+fn cost(w: f64, value: impl FnOnce() -> f64) -> f64 {
+    if w != 0.0 { -w * value() } else { 0.0 }
 }
 
 fn norm(v: &[f64; 3]) -> f64 {

@@ -154,15 +154,21 @@ fn offset_and_slide_terms_cost_the_distance_and_the_horizontal_speed_and_are_off
     let (on_task, _) = self::task(config);
     let terms = on_task.reward(&moved, &u, &u);
     // 5 cm from x_palm (the task's home observation sits there up to the settled pose's few mm).
-    let d0 = (0..3)
-        .map(|k| (home.object_pos[k] - on_task.palm_target[k]).powi(2))
-        .sum::<f64>();
-    let d = (0..3)
-        .map(|k| (moved.object_pos[k] - on_task.palm_target[k]).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    assert!(d0.sqrt() < 0.01, "home is near the palm target");
-    close(terms.offset, -1000.0 * d, "offset: −w_offset·distance");
+    let from_target = |p: [f64; 3]| {
+        (0..3)
+            .map(|k| (p[k] - on_task.palm_target[k]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    assert!(
+        from_target(home.object_pos) < 0.01,
+        "home is near the palm target"
+    );
+    close(
+        terms.offset,
+        -1000.0 * from_target(moved.object_pos),
+        "offset: −w_offset·distance",
+    );
     // The vertical speed is not a slide: 0.1 m/s horizontally.
     close(terms.slide, -20.0, "slide: −w_slide·‖v_xy‖");
     close(
