@@ -1,9 +1,11 @@
 //! DIAL-MPC: the annealing schedule, the frozen first node, the normalised weights, and control of a small problem.
 
 mod common;
+use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
 use dexco::design::Design;
+use dexco::evaluate;
 use dexco::rollout::{Objective, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
@@ -174,4 +176,33 @@ fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
     let u = common::closed_loop(&mut sim, &mut dial, &engine, &scene.home.ctrl, 40);
     let cost = -objective.step_reward(&sim, &u, &u).0;
     assert!(cost < 2.5, "cost {cost} (250 at the start)");
+}
+
+/// DIAL-MPC draws all its samples' noise from one seeded generator before the rollouts run, so an episode does not
+/// depend on how many threads share the rollouts: long studies run one process per core (`--set threads=1`) and must
+/// compare with runs at the default thread count.
+#[test]
+fn dial_results_are_identical_whatever_the_thread_count() {
+    let scene = cube();
+    let mut s1 = Settings {
+        dial: DialConfig {
+            samples: 16,
+            horizon: 8,
+            iterations_init: 2,
+            ..DialConfig::default()
+        },
+        ..Settings::default()
+    };
+    s1.episode.steps = 6;
+    s1.threads = 1;
+    let mut s2 = s1.clone();
+    s2.threads = 2;
+    let a = evaluate::episode_on(&scene, ControllerKind::Dial, &s1, 3, &mut |_| {});
+    let b = evaluate::episode_on(&scene, ControllerKind::Dial, &s2, 3, &mut |_| {});
+    assert_eq!(a.return_, b.return_);
+    assert_eq!(a.rotation_z_rad, b.rotation_z_rad);
+    assert_eq!(a.terms, b.terms);
+    assert_eq!(a.sim_steps, b.sim_steps);
+    let c = evaluate::episode_on(&scene, ControllerKind::Dial, &s1, 4, &mut |_| {});
+    assert_ne!(a.return_, c.return_, "another seed samples other noise");
 }
