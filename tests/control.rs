@@ -114,19 +114,7 @@ fn small_settings() -> Settings {
 
 #[test]
 fn results_are_identical_whatever_the_thread_count() {
-    let scene = cube_scene();
-    let mut s1 = small_settings();
-    s1.threads = 1;
-    let mut s2 = s1.clone();
-    s2.threads = 2;
-    let a = evaluate::episode_on(&scene, ControllerKind::Mppi, &s1, 3, &mut |_| {});
-    let b = evaluate::episode_on(&scene, ControllerKind::Mppi, &s2, 3, &mut |_| {});
-    assert_eq!(a.return_, b.return_);
-    assert_eq!(a.rotation_z_rad, b.rotation_z_rad);
-    assert_eq!(a.terms, b.terms);
-    assert_eq!(a.sim_steps, b.sim_steps);
-    let c = evaluate::episode_on(&scene, ControllerKind::Mppi, &s1, 4, &mut |_| {});
-    assert_ne!(a.return_, c.return_, "another seed samples other noise");
+    common::assert_thread_count_independent(&cube_scene(), ControllerKind::Mppi, &small_settings());
 }
 
 #[test]

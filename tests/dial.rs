@@ -5,7 +5,6 @@ use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
 use dexco::design::Design;
-use dexco::evaluate;
 use dexco::rollout::{Objective, RolloutEngine};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
@@ -183,8 +182,7 @@ fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
 /// compare with runs at the default thread count.
 #[test]
 fn dial_results_are_identical_whatever_the_thread_count() {
-    let scene = cube();
-    let mut s1 = Settings {
+    let mut settings = Settings {
         dial: DialConfig {
             samples: 16,
             horizon: 8,
@@ -193,16 +191,6 @@ fn dial_results_are_identical_whatever_the_thread_count() {
         },
         ..Settings::default()
     };
-    s1.episode.steps = 6;
-    s1.threads = 1;
-    let mut s2 = s1.clone();
-    s2.threads = 2;
-    let a = evaluate::episode_on(&scene, ControllerKind::Dial, &s1, 3, &mut |_| {});
-    let b = evaluate::episode_on(&scene, ControllerKind::Dial, &s2, 3, &mut |_| {});
-    assert_eq!(a.return_, b.return_);
-    assert_eq!(a.rotation_z_rad, b.rotation_z_rad);
-    assert_eq!(a.terms, b.terms);
-    assert_eq!(a.sim_steps, b.sim_steps);
-    let c = evaluate::episode_on(&scene, ControllerKind::Dial, &s1, 4, &mut |_| {});
-    assert_ne!(a.return_, c.return_, "another seed samples other noise");
+    settings.episode.steps = 6;
+    common::assert_thread_count_independent(&cube(), ControllerKind::Dial, &settings);
 }

@@ -87,3 +87,24 @@ pub fn drive_joint(scene: &Scene, controller: &mut dyn Controller) -> f64 {
     eprintln!("joint-target cost: start 250, after 40 steps {cost}");
     cost
 }
+
+/// Checks that a controller gives one episode whatever the thread count: the same episode at 1 and 2 threads has
+/// the same return, rotation, terms and physics steps, and another seed samples other noise.
+pub fn assert_thread_count_independent(
+    scene: &Scene,
+    kind: dexco::config::ControllerKind,
+    settings: &dexco::config::Settings,
+) {
+    let episode = |threads: usize, seed: u64| {
+        let mut s = settings.clone();
+        s.threads = threads;
+        dexco::evaluate::episode_on(scene, kind, &s, seed, &mut |_| {})
+    };
+    let (a, b) = (episode(1, 3), episode(2, 3));
+    assert_eq!(a.return_, b.return_);
+    assert_eq!(a.rotation_z_rad, b.rotation_z_rad);
+    assert_eq!(a.terms, b.terms);
+    assert_eq!(a.sim_steps, b.sim_steps);
+    let c = episode(1, 4);
+    assert_ne!(a.return_, c.return_, "another seed samples other noise");
+}
