@@ -1,4 +1,5 @@
-//! The evaluator turns every shape: MPPI at the stage-2 settings on the baseline hand, `default` preset.
+//! The evaluator turns every shape: MPPI at the stage-2 settings (and DIAL-MPC at its defaults) on the baseline
+//! hand, `default` preset.
 
 use dexco::config::{ControllerKind, Preset};
 use dexco::episode::EpisodeResult;
@@ -7,16 +8,28 @@ use dexco::scene::{ObjectSpec, Scene};
 use dexco::stats::paired_t;
 use dexco::task::Task;
 
+/// One episode of MPPI on the baseline hand.
 fn episode(object: &str, steps: usize, seed: u64, set: &[&str]) -> EpisodeResult {
+    episode_of(ControllerKind::Mppi, object, steps, seed, set)
+}
+
+/// One episode of `controller` on the baseline hand, the `default` preset with `set` on top.
+fn episode_of(
+    controller: ControllerKind,
+    object: &str,
+    steps: usize,
+    seed: u64,
+    set: &[&str],
+) -> EpisodeResult {
     let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::named(object).unwrap()).unwrap();
     let mut settings = Preset::Default.settings();
     settings.episode.steps = steps;
     for s in set {
         settings.set(s).unwrap();
     }
-    let r = evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, seed, &mut |_| {});
+    let r = evaluate::episode_on(&scene, controller, &settings, seed, &mut |_| {});
     eprintln!(
-        "{object} seed {seed}, {steps} steps {set:?}: rotation_z {:+.2} rad, dropped {}, contacts {:.2}, {:.0} s",
+        "{controller:?} {object} seed {seed}, {steps} steps {set:?}: rotation_z {:+.2} rad, dropped {}, contacts {:.2}, {:.0} s",
         r.rotation_z_rad, r.dropped, r.mean_contacts, r.wall_s
     );
     r
@@ -58,10 +71,27 @@ fn the_thumb_closes_on_objects_wider_than_the_cube() {
 #[test]
 #[ignore]
 fn every_shape_turns_for_ten_seconds() {
+    assert_every_shape_turns(ControllerKind::Mppi);
+}
+
+/// Issue 10, item 3: DIAL-MPC at its SPEC defaults (2048 samples, σ 1.0, on the planning model) held to item 1 on
+/// the same 9 episodes. About 7 hours on two cores (each episode ~83 M physics steps):
+/// `cargo test --release --test rotation dial_turns -- --ignored --nocapture`. On the default of 2026-12-16 it
+/// fails: the cube and the prism stall below 1.4 rad on all six of their episodes (docs/rotation-log.md, seventh to
+/// ninth sessions), while the cylinder turns further than under MPPI.
+#[test]
+#[ignore]
+fn dial_turns_cube_cylinder_and_prism_for_ten_seconds() {
+    assert_every_shape_turns(ControllerKind::Dial);
+}
+
+/// Item 1's verdict for `controller`: cube, cylinder and prism × seeds 40–42, 10 s each, every episode ≥ 2.5 rad
+/// without a drop and the mean ≥ 4 rad.
+fn assert_every_shape_turns(controller: ControllerKind) {
     let mut results = Vec::new();
     for object in ["cube", "cylinder", "prism"] {
         for seed in 40..43 {
-            results.push(episode(object, 500, seed, &[]));
+            results.push(episode_of(controller, object, 500, seed, &[]));
         }
     }
     let mean = results.iter().map(|r| r.rotation_z_rad).sum::<f64>() / results.len() as f64;
@@ -71,7 +101,7 @@ fn every_shape_turns_for_ten_seconds() {
         .count();
     assert!(
         passes == results.len() && mean >= 4.0,
-        "{passes}/9 episodes turned ≥ 2.5 rad without a drop; mean {mean:.2} rad"
+        "{controller:?}: {passes}/9 episodes turned ≥ 2.5 rad without a drop; mean {mean:.2} rad"
     );
 }
 
