@@ -152,9 +152,20 @@ pub enum Command {
         /// Controller and episode settings: `--set mppi.samples=40 --set episode.steps=500`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Where to write the JSON of the metrics.
+        /// Where to write the JSON of the metrics. While the episodes run, FILE.checkpoint.json (FILE with that
+        /// extension) keeps the finished episodes and the one under way; the same command run again after a kill
+        /// or crash goes on from it, to the same results. It is removed once FILE is written.
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
+        /// Seconds of work between checkpoints of the episode under way (0: after every control step). Finished
+        /// episodes are always kept.
+        #[arg(
+            long,
+            value_name = "SECONDS",
+            default_value_t = 60.0,
+            allow_negative_numbers = true
+        )]
+        checkpoint_every: f64,
     },
     /// Render an episode: run it as `evaluate` does and write DIR/rollout.mp4 (H.264, one frame per control
     /// step, 50 fps), DIR/strip.png (six frames at even times) and DIR/episode.json (evaluate's metrics).
@@ -301,10 +312,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             seed,
             set,
             out,
+            checkpoint_every,
         } => {
             if !(1..=MAX_EPISODES).contains(&episodes) {
                 return Err(Failure::input(format!(
                     "--episodes {episodes} is out of range [1, {MAX_EPISODES}]"
+                )));
+            }
+            if !(checkpoint_every.is_finite() && checkpoint_every >= 0.0) {
+                return Err(Failure::input(format!(
+                    "--checkpoint-every {checkpoint_every}: must be a number of seconds ≥ 0"
                 )));
             }
             let design = load_design(design.as_deref(), &params, &preset.hand())?;
@@ -325,7 +342,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 &objects,
                 (episodes, seed),
                 &settings,
-                out.as_deref(),
+                (out.as_deref(), checkpoint_every),
             )
         }
         Command::Codesign {
@@ -569,9 +586,58 @@ fn evaluate_command(
     objects: &[ObjectSpec],
     (episodes, seed): (usize, u64),
     settings: &Settings,
-    out: Option<&Path>,
+    (out, checkpoint_every): (Option<&Path>, f64),
 ) -> Result<(), Failure> {
-    let total = (objects.len() * episodes * settings.episode.steps) as u64;
+    use crate::evaluate::{EvaluationCheckpoint, checkpoint_path, request_json};
+    let request = request_json(
+        preset,
+        design,
+        controller,
+        settings,
+        objects,
+        (episodes, seed),
+    );
+    let checkpoint_file = out.map(checkpoint_path);
+    let mut saved = EvaluationCheckpoint {
+        request: request.clone(),
+        done: Vec::new(),
+        current: None,
+    };
+    if let Some(path) = &checkpoint_file
+        && let Some(found) = EvaluationCheckpoint::read(path).map_err(Failure::input)?
+    {
+        if let Some(key) = found.mismatch(&request) {
+            return Err(Failure::input(format!(
+                "the checkpoint {} is of another evaluation (its {key} differs); delete it to start over",
+                path.display()
+            )));
+        }
+        saved = found;
+        let at = saved
+            .current
+            .as_ref()
+            .map(|c| format!(", {} seed {} at control step {}", c.object, c.seed, c.steps))
+            .unwrap_or_default();
+        println!(
+            "resuming from {}: {} of {} episodes done{at}",
+            path.display(),
+            saved.done.len(),
+            objects.len() * episodes
+        );
+    }
+    let write_checkpoint = |c: &EvaluationCheckpoint| -> Result<(), Failure> {
+        match &checkpoint_file {
+            Some(path) => c.write(path).map_err(|e| {
+                Failure::input(format!(
+                    "cannot write the checkpoint {}: {e}",
+                    path.display()
+                ))
+            }),
+            None => Ok(()),
+        }
+    };
+    let steps = settings.episode.steps as u64;
+    let total = (objects.len() * episodes) as u64 * steps;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -581,20 +647,73 @@ fn evaluate_command(
         .progress_chars("=> "),
     );
     let mut results = Vec::new();
+    let mut index = 0;
     for object in objects {
         for e in 0..episodes as u64 {
-            bar.set_message(format!("{} seed {}", object.name, seed + e));
-            let base = bar.position();
-            let r = crate::evaluate::episode(
+            let episode_seed = seed + e;
+            let base = index as u64 * steps;
+            index += 1;
+            if let Some(done) = saved.done.get(results.len()) {
+                if done.object != object.name || done.seed != episode_seed {
+                    return Err(Failure::input(format!(
+                        "the checkpoint {} lists {} seed {} where {} seed {episode_seed} belongs; delete it to start over",
+                        checkpoint_file
+                            .as_deref()
+                            .unwrap_or(Path::new(""))
+                            .display(),
+                        done.object,
+                        done.seed,
+                        object.name
+                    )));
+                }
+                results.push(done.clone());
+                bar.set_position(base + steps);
+                continue;
+            }
+            bar.set_message(format!("{} seed {episode_seed}", object.name));
+            let resume = saved
+                .current
+                .take()
+                .filter(|c| c.object == object.name && c.seed == episode_seed);
+            if let Some(c) = &resume {
+                bar.set_position(base + c.steps as u64);
+            }
+            let mut last_write = std::time::Instant::now();
+            let mut write_error = None;
+            let r = crate::evaluate::episode_from(
                 design,
                 object,
                 controller,
                 settings,
-                seed + e,
+                episode_seed,
+                resume.as_ref(),
                 &mut |t| bar.set_position(base + t as u64),
+                &mut |make| {
+                    if checkpoint_file.is_none()
+                        || write_error.is_some()
+                        || last_write.elapsed().as_secs_f64() < checkpoint_every
+                    {
+                        return;
+                    }
+                    let c = EvaluationCheckpoint {
+                        request: request.clone(),
+                        done: results.clone(),
+                        current: Some(make()),
+                    };
+                    write_error = write_checkpoint(&c).err();
+                    last_write = std::time::Instant::now();
+                },
             );
-            bar.set_position(base + settings.episode.steps as u64);
+            if let Some(e) = write_error {
+                return Err(e);
+            }
+            bar.set_position(base + steps);
             results.push(r);
+            write_checkpoint(&EvaluationCheckpoint {
+                request: request.clone(),
+                done: results.clone(),
+                current: None,
+            })?;
         }
     }
     bar.finish_and_clear();
@@ -608,6 +727,10 @@ fn evaluate_command(
             &serde_json::to_string_pretty(&json).map_err(Failure::internal)?,
         )?;
         println!("wrote {}", path.display());
+    }
+    if let Some(path) = &checkpoint_file {
+        // The results are in `out` now; a checkpoint left behind would resume a finished evaluation.
+        let _ = std::fs::remove_file(path);
     }
     Ok(())
 }

@@ -92,6 +92,38 @@ impl EpisodeResult {
     }
 }
 
+/// An episode stopped between two control steps: what [`run_episode_from`] needs to go on from there as if it
+/// had not stopped. `dexco evaluate --out` writes one now and then, so that a killed evaluation loses minutes, not
+/// an hour-long DIAL-MPC episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeCheckpoint {
+    pub object: String,
+    pub seed: u64,
+    /// Control steps done.
+    pub steps: usize,
+    /// The world's simulation state (MuJoCo's integration state, `mjSTATE_INTEGRATION`).
+    pub sim_state: Vec<f64>,
+    /// The control applied at the last step done.
+    pub u_prev: Vec<f64>,
+    /// The controller's [`Controller::save`].
+    pub controller: serde_json::Value,
+    /// The yaw goal's anchor ([`Task::goal_anchor`]).
+    pub goal: (f64, f64),
+    pub terms: RewardTerms,
+    /// Σ r so far.
+    pub total: f64,
+    /// The worst step reward so far (what a drop's remaining steps would be counted at).
+    pub worst: f64,
+    /// ∫ ω_z dt so far (rad).
+    pub rotation: f64,
+    /// Σ fingertip contacts over the steps done.
+    pub contacts: f64,
+    /// Physics steps so far, the rollouts' included.
+    pub sim_steps: u64,
+    /// Wall time so far (s).
+    pub wall_s: f64,
+}
+
 /// Runs one closed-loop episode from the scene's settled state. `progress` is called after each control step.
 pub fn run_episode(
     scene: &Scene,
@@ -101,6 +133,35 @@ pub fn run_episode(
     config: &EpisodeConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize),
+) -> EpisodeResult {
+    run_episode_from(
+        scene,
+        task,
+        engine,
+        controller,
+        config,
+        seed,
+        None,
+        progress,
+        &mut |_| {},
+    )
+}
+
+/// [`run_episode`] that goes on from `resume` (a checkpoint of the same episode) if given, and offers a
+/// checkpoint after each control step that does not end the episode: `checkpoint` gets a function that makes one
+/// and calls it when it wants one (making one copies the simulation and controller state). The result is the one
+/// an uninterrupted episode gives, to the bit, but for the wall time.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode_from(
+    scene: &Scene,
+    task: &Task,
+    engine: &RolloutEngine,
+    controller: &mut dyn Controller,
+    config: &EpisodeConfig,
+    seed: u64,
+    resume: Option<&EpisodeCheckpoint>,
+    progress: &mut dyn FnMut(usize),
+    checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
 ) -> EpisodeResult {
     let started = Instant::now();
     let physics_before = engine.physics_steps();
@@ -114,10 +175,39 @@ pub fn run_episode(
     let mut state = Vec::new();
     let (mut terms, mut total, mut worst) = (RewardTerms::default(), 0.0, f64::INFINITY);
     let (mut rotation, mut contacts, mut steps) = (0.0, 0.0, 0);
+    let (mut sim_steps_before, mut wall_before) = (0, 0.0);
+    if let Some(c) = resume {
+        let fail =
+            |e: String| EpisodeResult::failed(&scene.object.name, seed, format!("checkpoint: {e}"));
+        if c.object != scene.object.name || c.seed != seed || c.steps > config.steps {
+            return fail(format!(
+                "it is of {} seed {} at control step {}, not of this episode ({} seed {seed}, {} steps)",
+                c.object, c.seed, c.steps, scene.object.name, config.steps
+            ));
+        }
+        if c.u_prev.len() != u_prev.len() || c.u_prev.iter().any(|v| !v.is_finite()) {
+            return fail(format!("u_prev must be {} finite controls", u_prev.len()));
+        }
+        if c.sim_state.iter().any(|v| !v.is_finite()) {
+            return fail("the simulation state has a non-finite value".into());
+        }
+        if let Err(e) = sim.restore_state(&c.sim_state) {
+            return fail(e.to_string());
+        }
+        if let Err(e) = controller.load(&c.controller) {
+            return fail(e);
+        }
+        task.set_goal_anchor(c.goal);
+        u_prev.clone_from(&c.u_prev);
+        (terms, total, worst) = (c.terms, c.total, c.worst);
+        (rotation, contacts, steps) = (c.rotation, c.contacts, c.steps);
+        (sim_steps_before, wall_before) = (c.sim_steps, c.wall_s);
+    }
+    let first = steps;
     let mut status = Status::Ok;
     let mut error = None;
     let mut dropped_at = None;
-    for t in 0..config.steps {
+    for t in first..config.steps {
         sim.save_state(&mut state);
         let u = controller.act(engine, &state, &u_prev);
         sim.ctrl_mut().copy_from_slice(&u);
@@ -144,6 +234,31 @@ pub fn run_episode(
             dropped_at = Some(steps as f64 * dt);
             break;
         }
+        if steps < config.steps {
+            checkpoint(&|| {
+                let mut sim_state = Vec::new();
+                sim.save_state(&mut sim_state);
+                EpisodeCheckpoint {
+                    object: scene.object.name.clone(),
+                    seed,
+                    steps,
+                    sim_state,
+                    u_prev: u_prev.clone(),
+                    controller: controller.save(),
+                    goal: task.goal_anchor(),
+                    terms,
+                    total,
+                    worst,
+                    rotation,
+                    contacts,
+                    sim_steps: sim_steps_before
+                        + ((steps - first) * world_substeps) as u64
+                        + engine.physics_steps()
+                        - physics_before,
+                    wall_s: wall_before + started.elapsed().as_secs_f64(),
+                }
+            });
+        }
     }
     let drop_fill = if dropped_at.is_some() {
         worst * (config.steps - steps) as f64
@@ -164,8 +279,11 @@ pub fn run_episode(
         time_to_drop_s: dropped_at,
         mean_contacts: contacts / steps.max(1) as f64,
         steps,
-        sim_steps: (steps * world_substeps) as u64 + engine.physics_steps() - physics_before,
-        wall_s: started.elapsed().as_secs_f64(),
+        sim_steps: sim_steps_before
+            + ((steps - first) * world_substeps) as u64
+            + engine.physics_steps()
+            - physics_before,
+        wall_s: wall_before + started.elapsed().as_secs_f64(),
         terms,
         drop_fill,
         error,

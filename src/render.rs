@@ -140,6 +140,12 @@ impl Controller for Recording<'_> {
         let _ = self.states.send(Step::State(state.to_vec()));
         self.inner.act(engine, state, u_prev)
     }
+    fn save(&self) -> serde_json::Value {
+        self.inner.save()
+    }
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+        self.inner.load(state)
+    }
 }
 
 /// Checks that `ffmpeg` runs and has the H.264 encoder; the error names the package to install.

@@ -316,8 +316,21 @@ impl Task {
 
     /// Starts the goal at the start orientation at time 0 (each episode calls this first).
     pub fn reset_goal(&self) {
-        self.goal.angle.store(0f64.to_bits(), Ordering::Relaxed);
-        self.goal.time.store(0f64.to_bits(), Ordering::Relaxed);
+        self.set_goal_anchor((0.0, 0.0));
+    }
+
+    /// Where the goal stands: (angle, rad; the simulation time it stood there, s). An episode checkpoint keeps it.
+    pub fn goal_anchor(&self) -> (f64, f64) {
+        (
+            f64::from_bits(self.goal.angle.load(Ordering::Relaxed)),
+            f64::from_bits(self.goal.time.load(Ordering::Relaxed)),
+        )
+    }
+
+    /// Puts the goal back where [`Task::goal_anchor`] read it.
+    pub fn set_goal_anchor(&self, (angle, time): (f64, f64)) {
+        self.goal.angle.store(angle.to_bits(), Ordering::Relaxed);
+        self.goal.time.store(time.to_bits(), Ordering::Relaxed);
     }
 
     /// Between control steps: if the goal leads the object's rotation so far (`rotation`, rad) by more than

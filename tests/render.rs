@@ -263,6 +263,12 @@ impl Controller for Keep<'_> {
         self.states.push(state.to_vec());
         self.inner.act(engine, state, u_prev)
     }
+    fn save(&self) -> serde_json::Value {
+        self.inner.save()
+    }
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+        self.inner.load(state)
+    }
 }
 
 /// Mean absolute difference of two RGB frames below the caption band (the top 60 rows).

@@ -97,6 +97,14 @@ pub fn normalized_weights(rewards: &[f64], temp: f64) -> Vec<f64> {
     w
 }
 
+/// What DIAL-MPC carries between control steps (the rest of [`Dial`] is scratch or settings).
+#[derive(Serialize, Deserialize)]
+struct DialState {
+    plan: Vec<f64>,
+    rng: super::RngState,
+    first_step: bool,
+}
+
 /// The DIAL-MPC controller's state.
 pub struct Dial {
     pub config: DialConfig,
@@ -263,5 +271,27 @@ impl Controller for Dial {
         let u = self.to_control(&self.plan[..self.nu], &ranges);
         self.plan = self.spline.shifted(&self.plan, self.nu, 1.0);
         u
+    }
+
+    fn save(&self) -> serde_json::Value {
+        serde_json::to_value(DialState {
+            plan: self.plan.clone(),
+            rng: super::RngState::of(&self.rng),
+            first_step: self.first_step,
+        })
+        .unwrap_or_default()
+    }
+
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+        let s: DialState = super::parse_state(
+            "dial",
+            state,
+            |s: &DialState| &s.plan,
+            self.spline.knots * self.nu,
+        )?;
+        self.rng = s.rng.to_rng()?;
+        self.plan = s.plan;
+        self.first_step = s.first_step;
+        Ok(())
     }
 }

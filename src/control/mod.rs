@@ -9,6 +9,9 @@ pub mod mppi;
 pub mod spline;
 
 use crate::rollout::RolloutEngine;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 /// A receding-horizon controller.
 pub trait Controller {
@@ -18,6 +21,67 @@ pub trait Controller {
     fn reset(&mut self, home_ctrl: &[f64], seed: u64);
     /// Plans from `state` and returns the control to apply now.
     fn act(&mut self, engine: &RolloutEngine, state: &[f64], u_prev: &[f64]) -> Vec<f64>;
+    /// What the controller carries from one control step to the next (its plan, random stream and counters), for
+    /// an episode checkpoint: [`Controller::load`] of it continues the episode as if it had not stopped.
+    fn save(&self) -> serde_json::Value;
+    /// Takes up the state [`Controller::save`] wrote, after [`Controller::reset`] for the same episode.
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), String>;
+}
+
+/// A ChaCha8 random stream's position, exactly: the stream continues from it bit for bit. The word position is a
+/// string because JSON numbers stop at 2⁵³.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RngState {
+    pub seed: [u8; 32],
+    pub stream: u64,
+    pub word_pos: String,
+}
+
+impl RngState {
+    /// Where `rng` stands.
+    pub fn of(rng: &ChaCha8Rng) -> RngState {
+        RngState {
+            seed: rng.get_seed(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos().to_string(),
+        }
+    }
+
+    /// The stream at this position.
+    pub fn to_rng(&self) -> Result<ChaCha8Rng, String> {
+        let pos: u128 = self
+            .word_pos
+            .parse()
+            .map_err(|_| format!("random stream position {:?} is not a number", self.word_pos))?;
+        let mut rng = ChaCha8Rng::from_seed(self.seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(pos);
+        Ok(rng)
+    }
+}
+
+/// Reads a controller's saved state, checking that its plan has `plan_len` finite values.
+pub fn parse_state<T: for<'de> Deserialize<'de>>(
+    controller: &str,
+    state: &serde_json::Value,
+    plan: impl Fn(&T) -> &[f64],
+    plan_len: usize,
+) -> Result<T, String> {
+    let parsed: T =
+        serde_json::from_value(state.clone()).map_err(|e| format!("{controller} state: {e}"))?;
+    let p = plan(&parsed);
+    if p.len() != plan_len {
+        return Err(format!(
+            "{controller} state: the plan has {} values, this controller's has {plan_len}",
+            p.len()
+        ));
+    }
+    if p.iter().any(|v| !v.is_finite()) {
+        return Err(format!(
+            "{controller} state: the plan has a non-finite value"
+        ));
+    }
+    Ok(parsed)
 }
 
 /// The actuators' control ranges as (lo, hi) per actuator.
@@ -89,6 +153,24 @@ pub fn std_dev(values: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_saved_random_stream_continues_bit_for_bit() {
+        use rand::RngCore;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // Stop mid-block, at an odd word, so that the next u64 straddles two words of the buffer.
+        for _ in 0..37 {
+            rng.next_u32();
+        }
+        let saved = serde_json::to_value(RngState::of(&rng)).unwrap();
+        let mut resumed = serde_json::from_value::<RngState>(saved)
+            .unwrap()
+            .to_rng()
+            .unwrap();
+        for _ in 0..200 {
+            assert_eq!(rng.next_u64(), resumed.next_u64());
+        }
+    }
 
     #[test]
     fn weights_of_known_costs_equal_the_softmax_by_hand() {

@@ -95,6 +95,17 @@ pub struct MppiStats {
     pub mean_cost: f64,
 }
 
+/// What MPPI carries between control steps (the rest of [`Mppi`] is scratch, settings or statistics).
+#[derive(Serialize, Deserialize)]
+struct MppiState {
+    plan: Vec<f64>,
+    home: Vec<f64>,
+    rng: super::RngState,
+    far_steps: usize,
+    gait_left: usize,
+    regrasps: usize,
+}
+
 /// The MPPI controller's state: its plan (knots), its random stream and reusable buffers.
 pub struct Mppi {
     pub config: MppiConfig,
@@ -347,5 +358,35 @@ impl Controller for Mppi {
             }
         }
         first
+    }
+    fn save(&self) -> serde_json::Value {
+        serde_json::to_value(MppiState {
+            plan: self.plan.clone(),
+            home: self.home.clone(),
+            rng: super::RngState::of(&self.rng),
+            far_steps: self.far_steps,
+            gait_left: self.gait_left,
+            regrasps: self.regrasps,
+        })
+        .unwrap_or_default()
+    }
+
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+        let s: MppiState = super::parse_state(
+            "mppi",
+            state,
+            |s: &MppiState| &s.plan,
+            self.spline.knots * self.nu,
+        )?;
+        if s.home.len() != self.nu || s.home.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "mppi state: the home controls must be {} finite values",
+                self.nu
+            ));
+        }
+        self.rng = s.rng.to_rng()?;
+        (self.plan, self.home) = (s.plan, s.home);
+        (self.far_steps, self.gait_left, self.regrasps) = (s.far_steps, s.gait_left, s.regrasps);
+        Ok(())
     }
 }

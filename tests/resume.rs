@@ -1,0 +1,304 @@
+//! An evaluation stopped part-way goes on from its checkpoint to the results it would have given unstopped: in the
+//! library (an episode resumed from a mid-episode checkpoint) and at the command line (`dexco evaluate --out`
+//! killed with SIGKILL and run again).
+
+mod common;
+use common::dexco;
+use dexco::config::{ControllerKind, Preset, Settings};
+use dexco::episode::{EpisodeCheckpoint, EpisodeResult};
+use dexco::evaluate::episode_from;
+use dexco::scene::ObjectSpec;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The default evaluator, small: few samples and 40 control steps, so an episode takes seconds.
+fn small(kind: ControllerKind) -> Settings {
+    let mut s = Preset::Default.settings();
+    for kv in [
+        "episode.steps=40",
+        "mppi.samples=8",
+        "dial.samples=16",
+        "dial.iterations_init=3",
+        "threads=2",
+    ] {
+        s.set(kv).unwrap();
+    }
+    if kind == ControllerKind::Mppi {
+        // Re-grasps on: their counters and the home they rewrite are controller state a checkpoint must keep.
+        for kv in ["mppi.regrasp_gap=0.004", "mppi.regrasp_after=2"] {
+            s.set(kv).unwrap();
+        }
+    }
+    s
+}
+
+/// An episode's result with its wall time (the one thing a resumed episode may change) zeroed.
+fn timeless(mut r: EpisodeResult) -> EpisodeResult {
+    r.wall_s = 0.0;
+    r
+}
+
+fn resumes_to_the_same_result(kind: ControllerKind) {
+    let settings = small(kind);
+    let (design, object) = (Preset::Default.hand(), ObjectSpec::named("prism").unwrap());
+    let mut checkpoints: Vec<EpisodeCheckpoint> = Vec::new();
+    let straight = episode_from(
+        &design,
+        &object,
+        kind,
+        &settings,
+        5,
+        None,
+        &mut |_| {},
+        &mut |make| checkpoints.push(make()),
+    );
+    assert_eq!(straight.status, dexco::episode::Status::Ok, "{straight:?}");
+    assert_eq!(straight.steps, 40, "the episode ended early: {straight:?}");
+    // A checkpoint is offered after every step but the last.
+    assert_eq!(checkpoints.len(), 39);
+    for at in [1, 8, 23, 38] {
+        // Through JSON, as the checkpoint file carries it.
+        let text = serde_json::to_string(&checkpoints[at]).unwrap();
+        let checkpoint: EpisodeCheckpoint = serde_json::from_str(&text).unwrap();
+        assert_eq!(checkpoint, checkpoints[at]);
+        assert_eq!(checkpoint.steps, at + 1);
+        let mut seen = Vec::new();
+        let resumed = episode_from(
+            &design,
+            &object,
+            kind,
+            &settings,
+            5,
+            Some(&checkpoint),
+            &mut |t| seen.push(t),
+            &mut |_| {},
+        );
+        assert_eq!(
+            seen.first(),
+            Some(&(at + 2)),
+            "it did not go on from the checkpoint"
+        );
+        assert_eq!(
+            timeless(resumed),
+            timeless(straight.clone()),
+            "{kind:?} resumed after control step {} differs from the uninterrupted episode",
+            at + 1
+        );
+    }
+}
+
+#[test]
+fn an_mppi_episode_resumed_from_a_checkpoint_ends_as_the_uninterrupted_one() {
+    resumes_to_the_same_result(ControllerKind::Mppi);
+}
+
+#[test]
+fn a_dial_episode_resumed_from_a_checkpoint_ends_as_the_uninterrupted_one() {
+    resumes_to_the_same_result(ControllerKind::Dial);
+}
+
+#[test]
+fn a_checkpoint_of_another_episode_is_refused() {
+    let settings = small(ControllerKind::Dial);
+    let (design, cube) = (Preset::Default.hand(), ObjectSpec::cube());
+    let mut first = None;
+    episode_from(
+        &design,
+        &cube,
+        ControllerKind::Dial,
+        &settings,
+        1,
+        None,
+        &mut |_| {},
+        &mut |make| {
+            first.get_or_insert_with(make);
+        },
+    );
+    let checkpoint = first.unwrap();
+    let other_seed = episode_from(
+        &design,
+        &cube,
+        ControllerKind::Dial,
+        &settings,
+        2,
+        Some(&checkpoint),
+        &mut |_| {},
+        &mut |_| {},
+    );
+    assert_eq!(other_seed.status, dexco::episode::Status::Failed);
+    assert!(
+        other_seed
+            .error
+            .as_deref()
+            .unwrap_or("")
+            .contains("not of this episode"),
+        "{other_seed:?}"
+    );
+    // An MPPI episode cannot take up DIAL-MPC's state.
+    let other_controller = episode_from(
+        &design,
+        &cube,
+        ControllerKind::Mppi,
+        &settings,
+        1,
+        Some(&checkpoint),
+        &mut |_| {},
+        &mut |_| {},
+    );
+    assert_eq!(other_controller.status, dexco::episode::Status::Failed);
+    assert!(
+        other_controller
+            .error
+            .as_deref()
+            .unwrap_or("")
+            .contains("mppi state"),
+        "{other_controller:?}"
+    );
+}
+
+const EVALUATE: &[&str] = &[
+    "evaluate",
+    "--controller",
+    "dial",
+    "--object",
+    "cube",
+    "--episodes",
+    "2",
+    "--seed",
+    "3",
+    "--set",
+    "episode.steps=60",
+    "--set",
+    "dial.samples=16",
+    "--set",
+    "dial.iterations_init=3",
+];
+
+fn episodes_of(out: &Path) -> Vec<serde_json::Value> {
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap();
+    let mut episodes = doc["episodes"].as_array().unwrap().clone();
+    for e in &mut episodes {
+        e["wall_s"] = 0.0.into();
+    }
+    episodes
+}
+
+fn current_steps(checkpoint: &Path) -> Option<(usize, u64)> {
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(checkpoint).ok()?).ok()?;
+    let done = doc["done"].as_array()?.len();
+    Some((done, doc["current"]["steps"].as_u64().unwrap_or(0)))
+}
+
+#[test]
+fn a_killed_evaluation_resumes_to_the_results_of_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let straight = tmp.path().join("straight.json");
+    let (code, _, err) = dexco(&[EVALUATE, &["--out", straight.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        !dexco::evaluate::checkpoint_path(&straight).exists(),
+        "a finished evaluation left its checkpoint"
+    );
+
+    let killed = tmp.path().join("killed.json");
+    let checkpoint = dexco::evaluate::checkpoint_path(&killed);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dexco"))
+        .args(EVALUATE)
+        .args(["--out", killed.to_str().unwrap(), "--checkpoint-every", "0"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Killed in the second episode, part-way: the first is finished, the second under way.
+    let began = Instant::now();
+    loop {
+        if let Some((1, steps)) = current_steps(&checkpoint)
+            && steps >= 10
+        {
+            break;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the evaluation ended before it could be killed"
+        );
+        assert!(began.elapsed() < Duration::from_secs(300), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let (done, at) = current_steps(&checkpoint).unwrap();
+    assert!(
+        done == 1 && (10..60).contains(&at),
+        "killed at {done} done, step {at}"
+    );
+
+    let (code, stdout, err) = dexco(&[EVALUATE, &["--out", killed.to_str().unwrap()]].concat());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains("resuming from") && stdout.contains("1 of 2 episodes done"),
+        "{stdout}"
+    );
+    assert_eq!(episodes_of(&killed), episodes_of(&straight));
+    assert!(
+        !checkpoint.exists(),
+        "the resumed evaluation left its checkpoint"
+    );
+}
+
+#[test]
+fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("e.json");
+    let checkpoint = dexco::evaluate::checkpoint_path(&out);
+    let out_s = out.to_str().unwrap();
+    std::fs::write(&checkpoint, "{\"request\": 1, \"done\": [").unwrap();
+    let (code, _, err) = dexco(&[EVALUATE, &["--out", out_s]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("is not one dexco wrote") && err.contains("e.checkpoint.json"),
+        "{err}"
+    );
+
+    // A checkpoint of the same command with another sample count: the setting is named, the file kept.
+    let mut settings = Preset::Default.settings();
+    for kv in [
+        "episode.steps=60",
+        "dial.samples=32",
+        "dial.iterations_init=3",
+    ] {
+        settings.set(kv).unwrap();
+    }
+    let request = dexco::evaluate::request_json(
+        Preset::Default,
+        &Preset::Default.hand(),
+        ControllerKind::Dial,
+        &settings,
+        &[ObjectSpec::cube()],
+        (2, 3),
+    );
+    let other = dexco::evaluate::EvaluationCheckpoint {
+        request,
+        done: Vec::new(),
+        current: None,
+    };
+    other.write(&checkpoint).unwrap();
+    let (code, _, err) = dexco(&[EVALUATE, &["--out", out_s]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("of another evaluation") && err.contains("controller"),
+        "{err}"
+    );
+    assert!(
+        checkpoint.exists(),
+        "a checkpoint that was refused was deleted"
+    );
+
+    let (code, _, err) = dexco(&[EVALUATE, &["--out", out_s, "--checkpoint-every", "-1"]].concat());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--checkpoint-every"), "{err}");
+}
