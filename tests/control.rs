@@ -9,16 +9,11 @@ use dexco::design::Design;
 use dexco::episode::{EpisodeConfig, Status, run_episode};
 use dexco::evaluate;
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
-use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
-
-fn cube_scene() -> Scene {
-    Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap()
-}
 
 #[test]
 fn object_at_rest_on_the_palm_scores_only_the_velocity_gap() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::paper());
     let sim = scene.sim_at_home();
     let obs = task.observe(&sim);
@@ -42,7 +37,7 @@ fn object_at_rest_on_the_palm_scores_only_the_velocity_gap() {
 
 #[test]
 fn a_spinning_object_earns_the_twist_and_pays_the_gap() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::paper());
     let mut sim = scene.sim_at_home();
     let d = scene.ids.object_dof;
@@ -66,7 +61,7 @@ fn a_spinning_object_earns_the_twist_and_pays_the_gap() {
 
 #[test]
 fn fingertips_touching_count_and_far_fingertips_pay() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::paper());
     let mut sim = scene.sim_at_home();
     // Put the cube against the first finger's tip: its −x face 1 mm into the tip capsule.
@@ -114,12 +109,16 @@ fn small_settings() -> Settings {
 
 #[test]
 fn results_are_identical_whatever_the_thread_count() {
-    common::assert_thread_count_independent(&cube_scene(), ControllerKind::Mppi, &small_settings());
+    common::assert_thread_count_independent(
+        &common::cube_scene(),
+        ControllerKind::Mppi,
+        &small_settings(),
+    );
 }
 
 #[test]
 fn controls_stay_in_the_control_range_even_with_wild_noise() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
     let engine = RolloutEngine::new(&scene, &task, 2);
     for knots in [0, 4] {
@@ -160,7 +159,7 @@ fn controls_stay_in_the_control_range_even_with_wild_noise() {
 
 #[test]
 fn mppi_drives_one_joint_to_its_target() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let config = MppiConfig {
         samples: 16,
         horizon: 15,
@@ -292,7 +291,7 @@ fn bad_settings_get_one_line_and_exit_code_2() {
 
 #[test]
 fn status_of_a_normal_episode_is_ok() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let r = evaluate::episode_on(
         &scene,
         ControllerKind::Mppi,
@@ -310,7 +309,7 @@ fn status_of_a_normal_episode_is_ok() {
 /// episode to the last bit. (So any difference a coarser planning model makes is the options', not the copy's.)
 #[test]
 fn a_planning_model_with_the_world_options_plans_exactly_as_the_world() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let mut s = small_settings();
     s.plan = PlanConfig::world();
     let via_plan = evaluate::episode_on(&scene, ControllerKind::Mppi, &s, 5, &mut |_| {});
@@ -335,7 +334,7 @@ fn a_planning_model_with_the_world_options_plans_exactly_as_the_world() {
 /// episode stays deterministic whatever the thread count, and differs from planning on the world model.
 #[test]
 fn a_coarse_planning_model_halves_the_rollout_steps_and_stays_deterministic() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let mut s1 = small_settings();
     s1.set("plan.dt=0.01").unwrap();
     s1.threads = 1;
@@ -393,7 +392,7 @@ fn a_coarse_planning_model_halves_the_rollout_steps_and_stays_deterministic() {
 /// A design's in-place edits reach the planning model: it is copied from the edited world model.
 #[test]
 fn design_edits_reach_the_planning_model() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let mut design = Design::baseline();
     design.kp = 20.0;
     design.tip_friction = 0.7;
@@ -424,7 +423,7 @@ fn design_edits_reach_the_planning_model() {
 /// ends within 2 mm of where the world puts it, though the planning model steps twice as coarsely.
 #[test]
 fn the_coarse_planning_model_tracks_the_world_at_rest() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let plan = common::coarse_plan(&scene.model);
     let mut world = scene.sim_at_home();
     let mut coarse = dexco::sim::Sim::new(&plan.model);
@@ -476,7 +475,7 @@ fn evaluate_writes_the_planning_model_and_refuses_a_bad_time_step() {
 /// the samples left it.
 #[test]
 fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
     let engine = RolloutEngine::new(&scene, &task, 2);
     let home = &scene.home.ctrl;
@@ -522,7 +521,7 @@ fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
 /// closure leaves them 2–4 cm away.
 #[test]
 fn the_regrasp_posture_touches_an_object_pushed_out_of_the_home_grasps_reach() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
     let q = scene.ids.object_qpos;
     let mut pose: [f64; 7] = std::array::from_fn(|k| scene.home.qpos[q + k]);
@@ -575,7 +574,7 @@ fn the_regrasp_posture_touches_an_object_pushed_out_of_the_home_grasps_reach() {
 /// today's centre weight 10⁵ MPPI alone pulls the fingers back to 18 mm (re-grasp 14 mm).
 #[test]
 fn mppi_regrasps_an_object_out_of_reach() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let reward = TaskConfig {
         w_center: 100.0,
         omega_target: [0.0, 0.0, 0.5],
@@ -618,7 +617,7 @@ fn mppi_regrasps_an_object_out_of_reach() {
 /// control step leaves in it, the next finds, so no step allocates an `mjData` of its own.
 #[test]
 fn the_engines_world_simulation_is_the_worlds_and_is_kept_between_steps() {
-    let scene = cube_scene();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
     let plan = common::coarse_plan(&scene.model);
     let engine = RolloutEngine::with_plan(&scene, &plan, &task, 1);

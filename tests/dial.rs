@@ -4,9 +4,7 @@ mod common;
 use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
-use dexco::design::Design;
 use dexco::rollout::{Objective, RolloutEngine};
-use dexco::scene::{ObjectSpec, Scene};
 use dexco::task::{Task, TaskConfig};
 use std::process::Command;
 
@@ -64,13 +62,9 @@ fn a_diverged_sample_is_left_out_of_dials_normalisation() {
     assert_eq!(normalized_weights(&[f64::NAN; 2], 0.5), vec![0.0, 0.0]);
 }
 
-fn cube() -> Scene {
-    Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap()
-}
-
 #[test]
 fn node_zero_is_unchanged_by_an_update_and_controls_stay_in_range() {
-    let scene = cube();
+    let scene = common::cube_scene();
     let task = Task::new(&scene, TaskConfig::default());
     let engine = RolloutEngine::new(&scene, &task, 2);
     let mut dial = Dial::new(
@@ -107,7 +101,7 @@ fn node_zero_is_unchanged_by_an_update_and_controls_stay_in_range() {
 
 #[test]
 fn dial_drives_one_joint_to_its_target() {
-    let scene = cube();
+    let scene = common::cube_scene();
     let config = DialConfig {
         samples: 32,
         horizon: 10,
@@ -151,7 +145,7 @@ fn evaluate_runs_dial_and_names_it() {
 /// world (dt 0.005): it drives one joint 0.5 rad to its target, as on the world model.
 #[test]
 fn dial_on_the_planning_model_drives_the_world_joint_to_its_target() {
-    let scene = cube();
+    let scene = common::cube_scene();
     let plan = common::coarse_plan(&scene.model);
     let j = scene.ids.hand_qpos[5];
     let objective = common::JointTarget {
@@ -192,5 +186,5 @@ fn dial_results_are_identical_whatever_the_thread_count() {
         ..Settings::default()
     };
     settings.episode.steps = 6;
-    common::assert_thread_count_independent(&cube(), ControllerKind::Dial, &settings);
+    common::assert_thread_count_independent(&common::cube_scene(), ControllerKind::Dial, &settings);
 }

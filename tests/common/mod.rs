@@ -18,6 +18,15 @@ pub fn coarse_plan(model: &Model) -> PlanModel {
     PlanModel::new(model, &config).unwrap()
 }
 
+/// The baseline hand holding the 5 cm cube: the scene most tests start from.
+pub fn cube_scene() -> Scene {
+    Scene::build(
+        &dexco::design::Design::baseline(),
+        &dexco::scene::ObjectSpec::cube(),
+    )
+    .unwrap()
+}
+
 /// Runs the `dexco` binary: (exit code, stdout, stderr).
 pub fn dexco(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_dexco"))
