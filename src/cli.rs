@@ -678,6 +678,8 @@ fn evaluate_command(
             if let Some(c) = &resume {
                 bar.set_position(base + c.steps as u64);
             }
+            // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
+            bar.reset_eta();
             let mut last_write = std::time::Instant::now();
             let mut write_error = None;
             let r = crate::evaluate::episode_from(
