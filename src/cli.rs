@@ -598,6 +598,11 @@ fn evaluate_command(
         (episodes, seed),
     );
     let checkpoint_file = out.map(checkpoint_path);
+    // Object by object, seed by seed: the order of the results and of a checkpoint's finished episodes.
+    let pairs: Vec<(&ObjectSpec, u64)> = objects
+        .iter()
+        .flat_map(|o| (0..episodes as u64).map(move |e| (o, seed + e)))
+        .collect();
     let mut saved = EvaluationCheckpoint {
         request: request.clone(),
         done: Vec::new(),
@@ -612,6 +617,19 @@ fn evaluate_command(
                 path.display()
             )));
         }
+        // The same request lists the same episodes, so the finished ones are a prefix of `pairs`.
+        let fits = found.done.len() <= pairs.len()
+            && found
+                .done
+                .iter()
+                .zip(&pairs)
+                .all(|(d, (o, s))| d.object == o.name && d.seed == *s);
+        if !fits {
+            return Err(Failure::input(format!(
+                "the checkpoint {} lists episodes this evaluation does not run in that order; delete it to start over",
+                path.display()
+            )));
+        }
         saved = found;
         let at = saved
             .current
@@ -622,7 +640,7 @@ fn evaluate_command(
             "resuming from {}: {} of {} episodes done{at}",
             path.display(),
             saved.done.len(),
-            objects.len() * episodes
+            pairs.len()
         );
     }
     let write_checkpoint = |c: &EvaluationCheckpoint| -> Result<(), Failure> {
@@ -637,7 +655,7 @@ fn evaluate_command(
         }
     };
     let steps = settings.episode.steps as u64;
-    let total = (objects.len() * episodes) as u64 * steps;
+    let total = pairs.len() as u64 * steps;
     let bar = indicatif::ProgressBar::new(total);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -646,77 +664,53 @@ fn evaluate_command(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    let mut results = Vec::new();
-    let mut index = 0;
-    for object in objects {
-        for e in 0..episodes as u64 {
-            let episode_seed = seed + e;
-            let base = index as u64 * steps;
-            index += 1;
-            if let Some(done) = saved.done.get(results.len()) {
-                if done.object != object.name || done.seed != episode_seed {
-                    return Err(Failure::input(format!(
-                        "the checkpoint {} lists {} seed {} where {} seed {episode_seed} belongs; delete it to start over",
-                        checkpoint_file
-                            .as_deref()
-                            .unwrap_or(Path::new(""))
-                            .display(),
-                        done.object,
-                        done.seed,
-                        object.name
-                    )));
+    let mut results = saved.done.clone();
+    for (i, &(object, episode_seed)) in pairs.iter().enumerate().skip(results.len()) {
+        let base = i as u64 * steps;
+        bar.set_message(format!("{} seed {episode_seed}", object.name));
+        let resume = saved
+            .current
+            .take()
+            .filter(|c| c.object == object.name && c.seed == episode_seed);
+        bar.set_position(base + resume.as_ref().map_or(0, |c| c.steps as u64));
+        // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
+        bar.reset_eta();
+        let mut last_write = std::time::Instant::now();
+        let mut write_error = None;
+        let r = crate::evaluate::episode_from(
+            design,
+            object,
+            controller,
+            settings,
+            episode_seed,
+            resume.as_ref(),
+            &mut |t| bar.set_position(base + t as u64),
+            &mut |make| {
+                if checkpoint_file.is_none()
+                    || write_error.is_some()
+                    || last_write.elapsed().as_secs_f64() < checkpoint_every
+                {
+                    return;
                 }
-                results.push(done.clone());
-                bar.set_position(base + steps);
-                continue;
-            }
-            bar.set_message(format!("{} seed {episode_seed}", object.name));
-            let resume = saved
-                .current
-                .take()
-                .filter(|c| c.object == object.name && c.seed == episode_seed);
-            if let Some(c) = &resume {
-                bar.set_position(base + c.steps as u64);
-            }
-            // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
-            bar.reset_eta();
-            let mut last_write = std::time::Instant::now();
-            let mut write_error = None;
-            let r = crate::evaluate::episode_from(
-                design,
-                object,
-                controller,
-                settings,
-                episode_seed,
-                resume.as_ref(),
-                &mut |t| bar.set_position(base + t as u64),
-                &mut |make| {
-                    if checkpoint_file.is_none()
-                        || write_error.is_some()
-                        || last_write.elapsed().as_secs_f64() < checkpoint_every
-                    {
-                        return;
-                    }
-                    let c = EvaluationCheckpoint {
-                        request: request.clone(),
-                        done: results.clone(),
-                        current: Some(make()),
-                    };
-                    write_error = write_checkpoint(&c).err();
-                    last_write = std::time::Instant::now();
-                },
-            );
-            if let Some(e) = write_error {
-                return Err(e);
-            }
-            bar.set_position(base + steps);
-            results.push(r);
-            write_checkpoint(&EvaluationCheckpoint {
-                request: request.clone(),
-                done: results.clone(),
-                current: None,
-            })?;
+                let c = EvaluationCheckpoint {
+                    request: request.clone(),
+                    done: results.clone(),
+                    current: Some(make()),
+                };
+                write_error = write_checkpoint(&c).err();
+                last_write = std::time::Instant::now();
+            },
+        );
+        if let Some(e) = write_error {
+            return Err(e);
         }
+        bar.set_position(base + steps);
+        results.push(r);
+        write_checkpoint(&EvaluationCheckpoint {
+            request: request.clone(),
+            done: results.clone(),
+            current: None,
+        })?;
     }
     bar.finish_and_clear();
     let summary = Summary::of(&results);
