@@ -204,6 +204,13 @@ pub fn run_episode_from(
         (sim_steps_before, wall_before) = (c.sim_steps, c.wall_s);
     }
     let first = steps;
+    // Physics steps and wall time of the whole episode after `steps` control steps, the part before a resume
+    // included.
+    let physics_so_far = |steps: usize| {
+        sim_steps_before + ((steps - first) * world_substeps) as u64 + engine.physics_steps()
+            - physics_before
+    };
+    let wall_so_far = || wall_before + started.elapsed().as_secs_f64();
     let mut status = Status::Ok;
     let mut error = None;
     let mut dropped_at = None;
@@ -251,11 +258,8 @@ pub fn run_episode_from(
                     worst,
                     rotation,
                     contacts,
-                    sim_steps: sim_steps_before
-                        + ((steps - first) * world_substeps) as u64
-                        + engine.physics_steps()
-                        - physics_before,
-                    wall_s: wall_before + started.elapsed().as_secs_f64(),
+                    sim_steps: physics_so_far(steps),
+                    wall_s: wall_so_far(),
                 }
             });
         }
@@ -279,11 +283,8 @@ pub fn run_episode_from(
         time_to_drop_s: dropped_at,
         mean_contacts: contacts / steps.max(1) as f64,
         steps,
-        sim_steps: sim_steps_before
-            + ((steps - first) * world_substeps) as u64
-            + engine.physics_steps()
-            - physics_before,
-        wall_s: wall_before + started.elapsed().as_secs_f64(),
+        sim_steps: physics_so_far(steps),
+        wall_s: wall_so_far(),
         terms,
         drop_fill,
         error,
