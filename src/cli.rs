@@ -158,7 +158,8 @@ pub enum Command {
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
         /// Seconds of work between checkpoints of the episode under way (0: after every control step). Finished
-        /// episodes are always kept.
+        /// episodes are always kept. Off a terminal, where there is no progress bar, a progress line goes to
+        /// stderr as often.
         #[arg(
             long,
             value_name = "SECONDS",
@@ -676,6 +677,7 @@ fn evaluate_command(
         // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
         bar.reset_eta();
         let mut last_write = std::time::Instant::now();
+        let mut last_line = std::time::Instant::now();
         let mut write_error = None;
         let r = crate::evaluate::episode_from(
             design,
@@ -684,7 +686,19 @@ fn evaluate_command(
             settings,
             episode_seed,
             resume.as_ref(),
-            &mut |t| bar.set_position(base + t as u64),
+            &mut |t| {
+                bar.set_position(base + t as u64);
+                // No bar off a terminal (a batch job's log): a line as often as a checkpoint instead.
+                if bar.is_hidden() && last_line.elapsed().as_secs_f64() >= checkpoint_every {
+                    eprintln!(
+                        "{} seed {episode_seed}: control step {t}/{steps} (episode {} of {})",
+                        object.name,
+                        i + 1,
+                        pairs.len()
+                    );
+                    last_line = std::time::Instant::now();
+                }
+            },
             &mut |make| {
                 if checkpoint_file.is_none()
                     || write_error.is_some()

@@ -302,3 +302,42 @@ fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--checkpoint-every"), "{err}");
 }
+
+#[test]
+fn off_a_terminal_progress_lines_go_to_stderr_as_often_as_checkpoints() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("e.json");
+    let args = [
+        "evaluate",
+        "--object",
+        "cube",
+        "--set",
+        "episode.steps=5",
+        "--set",
+        "mppi.samples=4",
+        "--checkpoint-every",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let (code, _, err) = dexco(&args);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains("control step")).collect();
+    assert_eq!(
+        lines,
+        (1..=5)
+            .map(|t| format!("cube seed 0: control step {t}/5 (episode 1 of 1)"))
+            .collect::<Vec<_>>(),
+        "{err}"
+    );
+    // At the default pace a short run prints none.
+    let (code, _, err) = dexco(
+        &args[..args.len() - 4]
+            .iter()
+            .chain(&args[args.len() - 2..])
+            .copied()
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(!err.contains("control step"), "{err}");
+}
