@@ -116,44 +116,28 @@ fn a_checkpoint_of_another_episode_is_refused() {
         },
     );
     let checkpoint = first.unwrap();
-    let other_seed = episode_from(
-        &design,
-        &cube,
-        ControllerKind::Dial,
-        &settings,
-        2,
-        Some(&checkpoint),
-        &mut |_| {},
-        &mut |_| {},
-    );
-    assert_eq!(other_seed.status, dexco::episode::Status::Failed);
-    assert!(
-        other_seed
-            .error
-            .as_deref()
-            .unwrap_or("")
-            .contains("not of this episode"),
-        "{other_seed:?}"
-    );
+    // The checkpoint taken up by another episode: it fails, and says why.
+    let refusal = |kind, seed| {
+        let r = episode_from(
+            &design,
+            &cube,
+            kind,
+            &settings,
+            seed,
+            Some(&checkpoint),
+            &mut |_| {},
+            &mut |_| {},
+        );
+        assert_eq!(r.status, dexco::episode::Status::Failed, "{r:?}");
+        r.error.unwrap_or_default()
+    };
+    let other_seed = refusal(ControllerKind::Dial, 2);
+    assert!(other_seed.contains("not of this episode"), "{other_seed}");
     // An MPPI episode cannot take up DIAL-MPC's state.
-    let other_controller = episode_from(
-        &design,
-        &cube,
-        ControllerKind::Mppi,
-        &settings,
-        1,
-        Some(&checkpoint),
-        &mut |_| {},
-        &mut |_| {},
-    );
-    assert_eq!(other_controller.status, dexco::episode::Status::Failed);
+    let other_controller = refusal(ControllerKind::Mppi, 1);
     assert!(
-        other_controller
-            .error
-            .as_deref()
-            .unwrap_or("")
-            .contains("mppi state"),
-        "{other_controller:?}"
+        other_controller.contains("mppi state"),
+        "{other_controller}"
     );
 }
 
