@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Issue 10, item 3's "before" table: DIAL-MPC at its defaults (2048 samples, σ 1.0) planning on the world model
+# (dt 0.005, 100/50 solver iterations), baseline hand, 10 s, the nine episodes of `every_shape` (seeds 40-42).
+# Each episode is ~168 M physics steps: ~50 min of two cores on a fast machine, 2 h on a slow one.
+# Resumable: `evaluate --out` keeps O_S.checkpoint.json beside O_S.json; run this again and it goes on from there,
+# bit for bit. Finished episodes are skipped. Needs `cargo build --release` first. Cube 40 ran in the tenth session
+# (+4.65 rad, docs/rotation-log.md) on a machine whose files were lost, so it is not in the default list.
+#   results/dial-before/run.sh            # all that are left, one after another, on both cores
+#   JOBS="prism_41" results/dial-before/run.sh
+set -u
+here="$(cd "$(dirname "$0")" && pwd)"
+bin="${BIN:-$here/../../target/release/dexco}"
+for job in ${JOBS:-prism_40 cylinder_40 cube_41 prism_41 cylinder_41 cube_42 prism_42 cylinder_42}; do
+    object=${job%_*}
+    seed=${job#*_}
+    [ -s "$here/$job.json" ] && continue
+    echo "$job start $(date -u +%FT%TZ)" >> "$here/times.txt"
+    "$bin" evaluate --controller dial --object "$object" --episodes 1 --seed "$seed" \
+        --set episode.steps=500 --set threads="${THREADS:-2}" \
+        --set plan.dt=0.005 --set plan.iterations=100 --set plan.ls_iterations=50 \
+        --checkpoint-every 60 --out "$here/$job.json" 2> "$here/$job.log"
+    echo "$job end $(date -u +%FT%TZ) rc $?" >> "$here/times.txt"
+done
