@@ -18,6 +18,6 @@ for job in ${JOBS:-prism_40 cylinder_40 cube_41 prism_41 cylinder_41 cube_42 pri
     "$bin" evaluate --controller dial --object "$object" --episodes 1 --seed "$seed" \
         --set episode.steps=500 --set threads="${THREADS:-2}" \
         --set plan.dt=0.005 --set plan.iterations=100 --set plan.ls_iterations=50 \
-        --checkpoint-every 60 --out "$here/$job.json" 2> "$here/$job.log"
+        --out "$here/$job.json" 2> "$here/$job.log"
     echo "$job end $(date -u +%FT%TZ) rc $?" >> "$here/times.txt"
 done
