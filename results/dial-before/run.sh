@@ -19,5 +19,6 @@ for job in ${JOBS:-prism_40 cylinder_40 cube_41 prism_41 cylinder_41 cube_42 pri
         --set episode.steps=500 --set threads="${THREADS:-2}" \
         --set plan.dt=0.005 --set plan.iterations=100 --set plan.ls_iterations=50 \
         --out "$here/$job.json" 2> "$here/$job.log"
-    echo "$job end $(date -u +%FT%TZ) rc $?" >> "$here/times.txt"
+    rc=$?
+    echo "$job end $(date -u +%FT%TZ) rc $rc" >> "$here/times.txt"
 done
