@@ -328,8 +328,8 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             let design = load_design(design.as_deref(), &params, &preset.hand())?;
             let settings = load_settings(preset, &set)?;
             if let Some(path) = &out {
-                // Found out before the episodes run, not after.
-                write_file(path, "")?;
+                // Found out before the episodes run, not after; `out` itself appears only when they have.
+                check_writable(path)?;
             }
             let objects = match (object, objects) {
                 (_, Some(set)) => crate::scene::object_set(&set).map_err(Failure::input)?,
@@ -813,13 +813,29 @@ pub fn load_design(
     Ok(design)
 }
 
-/// Writes a file, creating its folder; an unwritable path is bad input.
+/// Writes a file whole (`evaluate::write_whole`), creating its folder; an unwritable path is bad input.
 pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
+    check_writable(path)?;
+    crate::evaluate::write_whole(path, text.as_bytes())
+        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Whether [`write_file`] could write `path`, found out without touching it: creates its folder and writes and
+/// removes the temporary file beside it. A folder at `path` is bad input.
+pub fn check_writable(path: &Path) -> Result<(), Failure> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::input(format!("cannot create {}: {e}", dir.display())))?;
     }
-    std::fs::write(path, text)
+    if path.is_dir() {
+        return Err(Failure::input(format!(
+            "cannot write {}: it is a folder",
+            path.display()
+        )));
+    }
+    let probe = crate::evaluate::temporary_path(path);
+    std::fs::write(&probe, b"")
+        .and_then(|()| std::fs::remove_file(&probe))
         .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
 }
 

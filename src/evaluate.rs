@@ -252,13 +252,23 @@ impl EvaluationCheckpoint {
         Some(key.unwrap_or_else(|| "request".into()))
     }
 
-    /// Writes the checkpoint whole or not at all: to a temporary file beside it, then renamed over it, so that a
-    /// kill mid-write leaves the last checkpoint.
+    /// Writes the checkpoint with [`write_whole`], so that a kill mid-write leaves the last checkpoint.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
-        let mut tmp = path.as_os_str().to_owned();
-        tmp.push(".tmp");
-        let tmp = PathBuf::from(tmp);
-        std::fs::write(&tmp, serde_json::to_vec(self)?)?;
-        std::fs::rename(&tmp, path)
+        write_whole(path, &serde_json::to_vec(self)?)
     }
+}
+
+/// The temporary file [`write_whole`] writes before renaming it: `path` with `.tmp` appended.
+pub fn temporary_path(path: &Path) -> PathBuf {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    PathBuf::from(tmp)
+}
+
+/// Writes a file whole or not at all: to [`temporary_path`] beside it, then renamed over it, so that a kill
+/// mid-write leaves the file as it was (or absent), never cut short or empty.
+pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let tmp = temporary_path(path);
+    std::fs::write(&tmp, bytes)?;
+    std::fs::rename(&tmp, path)
 }

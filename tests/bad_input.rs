@@ -288,6 +288,11 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
         ],
         "cannot create",
     );
+    let folder = t.to_str().unwrap();
+    case(
+        &["evaluate", "--out", folder, "--set", "episode.steps=1"],
+        "it is a folder",
+    );
     // codesign
     case(
         &["codesign", "--preset", "slow", "--out", &blocked],

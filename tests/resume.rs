@@ -218,6 +218,8 @@ fn a_killed_evaluation_resumes_to_the_results_of_an_uninterrupted_one() {
         done == 1 && (10..60).contains(&at),
         "killed at {done} done, step {at}"
     );
+    // Only a finished evaluation writes `--out`, so a file there means finished, not a stub from the start.
+    assert!(!killed.exists(), "a killed evaluation left its --out file");
 
     let (code, stdout, err) = dexco(&[EVALUATE, &["--out", killed.to_str().unwrap()]].concat());
     assert_eq!(code, 0, "{err}");
