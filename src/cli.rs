@@ -154,7 +154,8 @@ pub enum Command {
         set: Vec<String>,
         /// Where to write the JSON of the metrics. While the episodes run, FILE.checkpoint.json (FILE with that
         /// extension) keeps the finished episodes and the one under way; the same command run again after a kill
-        /// or crash goes on from it, to the same results. It is removed once FILE is written.
+        /// or crash goes on from it, to the same results. FILE appears only when the evaluation has finished; the
+        /// checkpoint is then removed.
         #[arg(long, value_name = "FILE.json")]
         out: Option<PathBuf>,
         /// Seconds of work between checkpoints of the episode under way (0: after every control step). Finished
