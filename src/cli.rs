@@ -816,14 +816,23 @@ pub fn load_design(
 
 /// Writes a file whole (`evaluate::write_whole`), creating its folder; an unwritable path is bad input.
 pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
-    check_writable(path)?;
+    prepare_to_write(path)?;
     crate::evaluate::write_whole(path, text.as_bytes())
         .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
 }
 
-/// Whether [`write_file`] could write `path`, found out without touching it: creates its folder and writes and
-/// removes the temporary file beside it. A folder at `path` is bad input.
+/// Whether [`write_file`] could write `path`, found out without touching it: [`prepare_to_write`], then writes and
+/// removes the temporary file beside it.
 pub fn check_writable(path: &Path) -> Result<(), Failure> {
+    prepare_to_write(path)?;
+    let probe = crate::evaluate::temporary_path(path);
+    std::fs::write(&probe, b"")
+        .and_then(|()| std::fs::remove_file(&probe))
+        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Creates the folder `path` goes in; a folder at `path` itself is bad input.
+fn prepare_to_write(path: &Path) -> Result<(), Failure> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::input(format!("cannot create {}: {e}", dir.display())))?;
@@ -834,10 +843,7 @@ pub fn check_writable(path: &Path) -> Result<(), Failure> {
             path.display()
         )));
     }
-    let probe = crate::evaluate::temporary_path(path);
-    std::fs::write(&probe, b"")
-        .and_then(|()| std::fs::remove_file(&probe))
-        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+    Ok(())
 }
 
 /// The design-space table (SPEC §6) as Markdown.
