@@ -268,36 +268,78 @@ pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String
         0.0,
     );
     if dial {
-        // Every timed step runs Ndiffuse iterations (the first step's extra ones are added to the episode figure).
-        let mut d = settings.dial.clone();
-        let extra =
-            d.iterations_init.saturating_sub(d.iterations) as f64 / d.iterations.max(1) as f64;
-        d.iterations_init = d.iterations;
-        let mut per_step = [Vec::new(), Vec::new()];
-        for r in 0..repeats {
-            for e in order(r) {
-                let mut dial = crate::control::dial::Dial::new(d.clone(), scene.model.nu());
-                dial.reset(&scene.home.ctrl, r as u64);
-                per_step[e].push(closed_loop(&scene, engines[e].1, &mut dial, 1));
-            }
-        }
-        print_steps(
-            &format!(
-                "DIAL-MPC N={} Hsample={} Hnode={} Ndiffuse={}",
-                d.samples, d.horizon, d.nodes, d.iterations
-            ),
-            &engines,
-            &mut per_step,
-            extra,
-        );
-        println!(
-            "peak resident memory {} MB",
-            peak_rss_mb()
-                .map(|m| format!("{m:.0}"))
-                .unwrap_or_else(|| "?".into())
-        );
+        dial_steps(&scene, &settings.dial, &engines, repeats);
     }
     Ok(())
+}
+
+/// DIAL-MPC's wall time per control step at the `dial.*` settings, on both models, and beside it the reference
+/// implementation's settings on the planning model, in the same repeats (order flipped every repeat): the ratio
+/// of the two is taken within each repeat. Peak resident memory is reset before each setting's first step, so
+/// each gets its own figure.
+fn dial_steps(
+    scene: &Scene,
+    configured: &crate::control::dial::DialConfig,
+    engines: &[(&str, &RolloutEngine); 2],
+    repeats: usize,
+) {
+    use crate::control::dial::{Dial, DialConfig};
+    // Every timed step runs Ndiffuse iterations (the first step's extra ones are added to the episode figure).
+    let steady = |c: &DialConfig| DialConfig {
+        iterations_init: c.iterations,
+        ..c.clone()
+    };
+    let extra = |c: &DialConfig| {
+        c.iterations_init.saturating_sub(c.iterations) as f64 / c.iterations.max(1) as f64
+    };
+    let (own, reference) = (steady(configured), steady(&DialConfig::reference()));
+    let step = |c: &DialConfig, engine: &RolloutEngine, r: usize| {
+        let mut dial = Dial::new(c.clone(), scene.model.nu());
+        dial.reset(&scene.home.ctrl, r as u64);
+        closed_loop(scene, engine, &mut dial, 1)
+    };
+    let mut per_step = [Vec::new(), Vec::new()];
+    let mut ref_step = Vec::new();
+    let (mut own_rss, mut ref_rss) = (0.0_f64, 0.0_f64);
+    for r in 0..repeats {
+        reset_peak_rss();
+        for e in order(r) {
+            per_step[e].push(step(&own, engines[e].1, r));
+        }
+        own_rss = own_rss.max(peak_rss_mb().unwrap_or(f64::NAN));
+        reset_peak_rss();
+        ref_step.push(step(&reference, engines[1].1, r));
+        ref_rss = ref_rss.max(peak_rss_mb().unwrap_or(f64::NAN));
+    }
+    let name = |c: &DialConfig| {
+        format!(
+            "DIAL-MPC N={} σ={} Hsample={} Hnode={} Ndiffuse={}",
+            c.samples, c.sigma, c.horizon, c.nodes, c.iterations
+        )
+    };
+    let ratio = Rates::ratio(&per_step[1], &ref_step);
+    print_steps(&name(&own), engines, &mut per_step, extra(configured));
+    let t_ref = median(&mut ref_step.clone());
+    println!(
+        "{} (the reference's settings) on the planning model: {:.1} ms per control step (median of {}); a 10 s episode ≈ {:.0} s",
+        name(&reference),
+        t_ref * 1e3,
+        ref_step.len(),
+        t_ref * (500.0 + extra(&DialConfig::reference()))
+    );
+    println!(
+        "DIAL-MPC at the dial.* settings / at the reference's, per control step on the planning model: {:.3}× ({:.3}–{:.3}×, per-repeat ratios)",
+        ratio.0, ratio.1, ratio.2
+    );
+    println!(
+        "peak resident memory: {own_rss:.0} MB at the dial.* settings, {ref_rss:.0} MB at the reference's"
+    );
+}
+
+/// Resets this process's peak resident set size to its current size (Linux: `clear_refs` 5), so that the next
+/// [`peak_rss_mb`] measures what came after. Where it cannot, the peak stays the process's.
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
 /// Which of the two models goes first in repeat `r`.

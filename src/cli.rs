@@ -78,6 +78,7 @@ impl SharedStore {
             evaluators,
             lease_s: self.lease,
             in_flight: None,
+            checkpoint_every_s: None,
         })
     }
 }
@@ -224,6 +225,10 @@ pub enum Command {
         /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
         #[arg(long, value_name = "Q")]
         in_flight: Option<usize>,
+        /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
+        /// step): a killed run goes on from the last one, inside the episode, bit for bit.
+        #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+        checkpoint_every: f64,
     },
     /// Join a running study in a PostgreSQL store: claim one pending evaluation at a time under a lease, keep
     /// the lease alive with a heartbeat, store the result while the lease holds; exit when the study is done.
@@ -243,6 +248,10 @@ pub enum Command {
         /// Stop after this many evaluations.
         #[arg(long, value_name = "N")]
         max_evaluations: Option<usize>,
+        /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
+        /// step): whoever claims it next goes on from the last one.
+        #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+        checkpoint_every: f64,
     },
     /// Write the figures, summary.md and index.html of a codesign run directory from its store (also done at
     /// the end of `codesign`).
@@ -272,6 +281,17 @@ pub enum Command {
         #[arg(long, value_name = "URL")]
         store: Option<String>,
     },
+}
+
+/// A number of seconds given on the command line: finite and ≥ 0, else bad input naming the flag.
+fn seconds_at_least_zero(flag: &str, s: f64) -> Result<f64, Failure> {
+    if s.is_finite() && s >= 0.0 {
+        Ok(s)
+    } else {
+        Err(Failure::input(format!(
+            "{flag} {s}: must be a number of seconds ≥ 0"
+        )))
+    }
 }
 
 /// The most episodes per object `evaluate` runs.
@@ -354,12 +374,17 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             shared,
             evaluators,
             in_flight,
+            checkpoint_every,
         } => {
             if in_flight == Some(0) {
                 return Err(Failure::input("--in-flight: must be at least 1"));
             }
             let mut opts = shared.options(evaluators)?;
             opts.in_flight = in_flight;
+            opts.checkpoint_every_s = Some(seconds_at_least_zero(
+                "--checkpoint-every",
+                checkpoint_every,
+            )?);
             let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
             crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
@@ -375,7 +400,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             threads,
             lease,
             max_evaluations,
+            checkpoint_every,
         } => {
+            let checkpoint_every = seconds_at_least_zero("--checkpoint-every", checkpoint_every)?;
             let shared = SharedStore {
                 store: Some(store.clone()),
                 study: None,
@@ -385,12 +412,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             if threads == 0 {
                 return Err(Failure::input("--threads: must be at least 1"));
             }
-            let s = crate::store::Store::connect(
+            let mut s = crate::store::Store::connect(
                 &store,
                 study.as_deref().unwrap_or(""),
                 std::time::Duration::from_secs(120),
             )
             .map_err(Failure::internal)?;
+            s.set_checkpoint_every(checkpoint_every);
             let opts = crate::worker::WorkerOptions {
                 threads,
                 lease_s: lease,

@@ -261,9 +261,99 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Option<PairedT> {
     })
 }
 
+/// Two samples' spreads over the same cases: each sample's standard deviation with its 95 % interval, and their
+/// ratio a/b with its 95 % interval, all from one percentile bootstrap that resamples the cases (so that the ratio's
+/// interval keeps the pairing).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpreadComparison {
+    pub n: usize,
+    pub sd_a: f64,
+    pub sd_a_ci: (f64, f64),
+    pub sd_b: f64,
+    pub sd_b_ci: (f64, f64),
+    /// sd_a / sd_b: below 1, a is steadier.
+    pub ratio: f64,
+    pub ratio_ci: (f64, f64),
+}
+
+/// Sample standard deviation (n − 1); NaN below two values.
+pub fn sample_sd(values: &[f64]) -> f64 {
+    let n = values.len();
+    if n < 2 {
+        return f64::NAN;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    (values.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+}
+
+/// The spreads of `a` and `b` over the same cases (cases where either is non-finite left out).
+pub fn spread_comparison(a: &[f64], b: &[f64], seed: u64) -> SpreadComparison {
+    let (xa, xb): (Vec<f64>, Vec<f64>) = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (*x, *y))
+        .unzip();
+    let n = xa.len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let (mut sa, mut sb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    if n >= 2 {
+        for _ in 0..BOOTSTRAP_RESAMPLES {
+            let idx: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
+            let (ra, rb): (Vec<f64>, Vec<f64>) = idx.iter().map(|&i| (xa[i], xb[i])).unzip();
+            let (da, db) = (sample_sd(&ra), sample_sd(&rb));
+            sa.push(da);
+            sb.push(db);
+            if db > 0.0 {
+                ratio.push(da / db);
+            }
+        }
+    }
+    let interval = |mut v: Vec<f64>| {
+        if v.is_empty() {
+            return (f64::NAN, f64::NAN);
+        }
+        v.sort_by(|x, y| x.total_cmp(y));
+        let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+        (at(0.025), at(0.975))
+    };
+    let (sd_a, sd_b) = (sample_sd(&xa), sample_sd(&xb));
+    SpreadComparison {
+        n,
+        sd_a,
+        sd_a_ci: interval(sa),
+        sd_b,
+        sd_b_ci: interval(sb),
+        ratio: sd_a / sd_b,
+        ratio_ci: interval(ratio),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spreads_by_hand_and_a_steadier_sample_has_a_ratio_below_one() {
+        assert!((sample_sd(&[1.0, 2.0, 3.0, 4.0]) - (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!(sample_sd(&[1.0]).is_nan());
+        // a varies a tenth as much as b over 30 cases: the ratio's whole interval lies below 1.
+        let b: Vec<f64> = (0..30).map(|i| ((i * 7919) % 13) as f64).collect();
+        let a: Vec<f64> = b.iter().map(|x| 5.0 + 0.1 * x).collect();
+        let c = spread_comparison(&a, &b, 3);
+        assert_eq!(c.n, 30);
+        assert!((c.ratio - 0.1).abs() < 1e-12, "{}", c.ratio);
+        assert!(c.ratio_ci.0 <= c.ratio && c.ratio <= c.ratio_ci.1);
+        assert!(c.ratio_ci.1 < 1.0);
+        assert!(c.sd_a_ci.0 <= c.sd_a && c.sd_a <= c.sd_a_ci.1);
+        // Equal spreads: the interval holds 1.
+        let same = spread_comparison(&b, &b.iter().rev().copied().collect::<Vec<_>>(), 3);
+        assert!(
+            same.ratio_ci.0 < 1.0 && 1.0 < same.ratio_ci.1,
+            "{:?}",
+            same.ratio_ci
+        );
+    }
 
     #[test]
     fn mean_and_standard_error_by_hand() {

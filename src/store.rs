@@ -243,8 +243,14 @@ struct Local {
     free: Mutex<usize>,
     lease_s: f64,
     in_flight: usize,
+    /// Seconds of work between two checkpoints of an evaluation under way.
+    checkpoint_every_s: f64,
     changes: Arc<Changes>,
 }
+
+/// How often an evaluation under way keeps its progress in the store, by default (s): a kill loses at most this
+/// much of an evaluation's work, and a checkpoint costs one small write.
+pub const CHECKPOINT_EVERY_S: f64 = 30.0;
 
 impl Default for Local {
     fn default() -> Self {
@@ -252,6 +258,7 @@ impl Default for Local {
             free: Mutex::new(usize::MAX),
             lease_s: 60.0,
             in_flight: 1,
+            checkpoint_every_s: CHECKPOINT_EVERY_S,
             changes: Arc::default(),
         }
     }
@@ -707,8 +714,25 @@ impl Store {
             free: Mutex::new(evaluators.max(1)),
             lease_s: lease_s.max(0.1),
             in_flight: in_flight.max(1),
+            checkpoint_every_s: self.local.checkpoint_every_s,
             changes: self.local.changes.clone(),
         };
+    }
+
+    /// Sets how many seconds of an evaluation's work pass between two of its checkpoints (0: after every control
+    /// step).
+    pub fn set_checkpoint_every(&mut self, seconds: f64) {
+        self.local.checkpoint_every_s = seconds.max(0.0);
+    }
+
+    /// Seconds of an evaluation's work between two of its checkpoints.
+    pub fn checkpoint_every(&self) -> f64 {
+        self.local.checkpoint_every_s
+    }
+
+    /// The meta key under which the evaluation `search#step` keeps its progress while it runs.
+    pub fn checkpoint_key(search: &str, step: i64) -> String {
+        format!("checkpoint {search}#{step}")
     }
 
     /// The count of changes seen so far, to pass to [`Store::wait_for_change`] after looking at the store. On

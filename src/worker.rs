@@ -6,7 +6,8 @@
 //! extends its lease every third of the lease's length; the result is written only while the lease holds.
 
 use crate::config::{ControllerKind, Settings};
-use crate::pipeline::{self, PipelineError};
+use crate::evaluate::EvaluationCheckpoint;
+use crate::pipeline::{self, Journal, PipelineError};
 use crate::run::Objective;
 use crate::store::{EvalStatus, Evaluation, Lease, Store};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -96,6 +97,7 @@ pub fn run_leased(
     threads: usize,
 ) -> Result<bool, PipelineError> {
     let mut done = row.clone();
+    let journal = StoreJournal::of(store, row);
     match (crate::run::try_design_from_row(row), job_of(row, threads)) {
         (Ok(design), Ok((kind, settings, objective))) => {
             let stop = AtomicBool::new(false);
@@ -108,6 +110,7 @@ pub fn run_leased(
                     kind,
                     &settings,
                     objective,
+                    &journal,
                 );
                 stop.store(true, Ordering::Relaxed);
                 out
@@ -118,7 +121,76 @@ pub fn run_leased(
         (Err(e), _) => fail(&mut done, format!("stored design: {e}")),
         (_, Err(e)) => fail(&mut done, e),
     }
-    Ok(store.complete_leased(lease, &done)?)
+    let stored = store.complete_leased(lease, &done)?;
+    if stored {
+        journal.clear();
+    }
+    Ok(stored)
+}
+
+/// An evaluation's progress kept in the store's meta table under its row's key, so that whoever claims the row
+/// next (this process after a restart, or another worker) goes on from it. The progress is tagged with the row's
+/// design, pairs, controller and objective, and taken up only by the same evaluation.
+struct StoreJournal<'a> {
+    store: &'a Store,
+    key: String,
+    tag: serde_json::Value,
+    written: std::cell::Cell<bool>,
+}
+
+impl<'a> StoreJournal<'a> {
+    fn of(store: &'a Store, row: &Evaluation) -> StoreJournal<'a> {
+        StoreJournal {
+            store,
+            key: Store::checkpoint_key(&row.search, row.step),
+            tag: serde_json::json!({
+                "design": row.design,
+                "objects": row.objects,
+                "seeds": row.seeds,
+                "controller": row.controller,
+                "objective": row.objective,
+            }),
+            written: std::cell::Cell::new(false),
+        }
+    }
+
+    /// Forgets the progress once the result is stored (a finished row is never evaluated again).
+    fn clear(&self) {
+        if self.written.get()
+            && let Err(e) = self.store.set_meta(&self.key, &serde_json::Value::Null)
+        {
+            tracing::warn!("cannot clear the checkpoint {}: {e}", self.key);
+        }
+    }
+}
+
+impl Journal for StoreJournal<'_> {
+    fn progress(&self) -> Option<EvaluationCheckpoint> {
+        let value = self.store.meta(&self.key).ok()??;
+        // Something is kept under the key, so it is to be cleared at the end whatever this run writes.
+        self.written.set(true);
+        let kept: EvaluationCheckpoint = serde_json::from_value(value).ok()?;
+        (kept.request == self.tag).then_some(kept)
+    }
+
+    fn keep(&self, progress: &EvaluationCheckpoint) {
+        let tagged = EvaluationCheckpoint {
+            request: self.tag.clone(),
+            ..progress.clone()
+        };
+        match serde_json::to_value(&tagged) {
+            // A checkpoint that cannot be written costs only the work since the last one, should this run die.
+            Ok(v) => match self.store.set_meta(&self.key, &v) {
+                Ok(()) => self.written.set(true),
+                Err(e) => tracing::warn!("cannot write the checkpoint {}: {e}", self.key),
+            },
+            Err(e) => tracing::warn!("cannot encode the checkpoint {}: {e}", self.key),
+        }
+    }
+
+    fn every_s(&self) -> f64 {
+        self.store.checkpoint_every()
+    }
 }
 
 fn fail(row: &mut Evaluation, error: String) {

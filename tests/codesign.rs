@@ -29,10 +29,11 @@ fn tiny_toml() -> String {
 
 /// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
 /// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
-/// quick preset's top 2) + 1 confirmed stage-1 pick + 4 grid + 3 hands × 2 controllers × 1 held-out pair. Of the
+/// quick preset's top 2) + 1 confirmed stage-1 pick + 4 grid + 3 hands under MPPI and 2 (the best and the
+/// baseline) under DIAL-MPC × 1 held-out pair. Of the
 /// three active parameters' picks only tip_friction's is evaluated again (its stage-1 confirmation ran on the
 /// friction objects); kp's and joint_damping's stage-1 confirmation rows are the same evaluation and stand in.
-const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 1 + 4 + 6;
+const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 1 + 4 + 5;
 
 type Row = (
     i64,
@@ -87,6 +88,116 @@ fn run_to_end(config: &Path, out: &Path) {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// The kept progress of the DIAL-MPC stage-3 evaluations under way: (meta key, control step of the episode under
+/// way).
+fn dial_checkpoints(dir: &Path) -> Vec<(String, u64)> {
+    let Ok(conn) = Connection::open(dir.join("runs.sqlite")) else {
+        return vec![];
+    };
+    let Ok(mut stmt) =
+        conn.prepare("SELECT key, value FROM meta WHERE key LIKE 'checkpoint stage3/%/dial#%'")
+    else {
+        return vec![];
+    };
+    stmt.query_map([], |r| Ok((r.get::<_, String>(0)?, r.get::<_, String>(1)?)))
+        .map(|it| {
+            it.filter_map(Result::ok)
+                .filter_map(|(k, v)| {
+                    let v: serde_json::Value = serde_json::from_str(&v).ok()?;
+                    Some((k, v["current"]["steps"].as_u64()?))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// A run killed inside a DIAL-MPC episode of stage 3 goes on from that episode's last checkpoint in the store
+/// and ends with the rows of an uninterrupted run; the checkpoint is cleared once the row is stored.
+#[test]
+fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
+    let tiny = Tiny {
+        threads: 2,
+        parallel_designs: 1,
+        friction_objects: &["set10:0"],
+        params: &["kp"],
+        steps: 10,
+        stage3_steps: 60,
+        fingertips: &[],
+    };
+    let toml = tiny.toml().replace(
+        "samples = 8, iterations_init = 2",
+        "samples = 48, iterations_init = 2",
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("dial.toml");
+    std::fs::write(&config, toml).unwrap();
+    let killed = tmp.path().join("killed");
+    let mut child = dexco()
+        .args(["codesign", "--checkpoint-every", "0", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&killed)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let began = Instant::now();
+    let (key, at) = loop {
+        if let Some(c) = dial_checkpoints(&killed).into_iter().find(|c| c.1 >= 5) {
+            break c;
+        }
+        assert!(
+            began.elapsed() < Duration::from_secs(300),
+            "no DIAL-MPC checkpoint appeared"
+        );
+        if child.try_wait().unwrap().is_some() {
+            panic!("the run finished before its DIAL-MPC episode could be killed; make it longer");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let row = key.trim_start_matches("checkpoint ").to_string();
+    assert!(
+        !rows(&killed)
+            .iter()
+            .any(|r| format!("{}#{}", r.1, r.2) == row && finished(&r.3)),
+        "{row} was stored before the kill (killed at control step {at})"
+    );
+
+    run_to_end(&config, &killed);
+    assert!(
+        dial_checkpoints(&killed).is_empty(),
+        "a finished row's checkpoint was left in the store"
+    );
+    let straight = tmp.path().join("straight");
+    run_to_end(&config, &straight);
+    let key = |v: Vec<Row>| -> Vec<(String, i64, String, Option<f64>, String)> {
+        let mut k: Vec<_> = v.into_iter().map(|r| (r.1, r.2, r.3, r.4, r.6)).collect();
+        k.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+        k
+    };
+    assert_eq!(key(rows(&killed)), key(rows(&straight)));
+    // The resumed row's episodes match the uninterrupted one's to the bit, but for the wall time.
+    let episodes = |dir: &Path| -> serde_json::Value {
+        let conn = Connection::open(dir.join("runs.sqlite")).unwrap();
+        let (search, step) = row.split_once('#').unwrap();
+        let text: String = conn
+            .query_row(
+                "SELECT episodes FROM evaluations WHERE search = ?1 AND step = ?2",
+                rusqlite::params![search, step.parse::<i64>().unwrap()],
+                |r| r.get(0),
+            )
+            .unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        for e in v.as_array_mut().unwrap() {
+            e["wall_s"] = 0.into();
+        }
+        v
+    };
+    assert_eq!(episodes(&killed), episodes(&straight));
 }
 
 #[test]

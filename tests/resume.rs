@@ -327,3 +327,99 @@ fn off_a_terminal_progress_lines_go_to_stderr_as_often_as_checkpoints() {
     assert_eq!(code, 0, "{err}");
     assert!(!err.contains("control step"), "{err}");
 }
+
+/// A journal in memory: what a killed evaluation left (`kept`), and every checkpoint this run offers.
+struct MemoryJournal {
+    kept: Option<dexco::evaluate::EvaluationCheckpoint>,
+    offered: std::cell::RefCell<Vec<dexco::evaluate::EvaluationCheckpoint>>,
+}
+
+impl dexco::pipeline::Journal for MemoryJournal {
+    fn progress(&self) -> Option<dexco::evaluate::EvaluationCheckpoint> {
+        self.kept.clone()
+    }
+    fn keep(&self, progress: &dexco::evaluate::EvaluationCheckpoint) {
+        self.offered.borrow_mut().push(progress.clone());
+    }
+    fn every_s(&self) -> f64 {
+        0.0
+    }
+}
+
+/// A stored evaluation (a design on two pairs, as a codesign row runs it) taken up from a checkpoint in its second
+/// episode ends as the uninterrupted one; and it does go on from the checkpoint rather than start over: a
+/// checkpoint whose rotation so far is doctored by +100 rad ends exactly 100 rad further.
+#[test]
+fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
+    use dexco::pipeline::{NoJournal, evaluate_design};
+    use dexco::run::Objective;
+    let settings = small(ControllerKind::Dial);
+    let design = Preset::Default.hand();
+    let (objects, seeds) = (vec!["cube".to_string()], vec![3, 4]);
+    let run = |journal: &dyn dexco::pipeline::Journal| {
+        evaluate_design(
+            &design,
+            &objects,
+            &seeds,
+            ControllerKind::Dial,
+            &settings,
+            Objective::Rotation,
+            journal,
+        )
+    };
+    let straight = run(&NoJournal);
+    let record = MemoryJournal {
+        kept: None,
+        offered: Default::default(),
+    };
+    let recorded = run(&record);
+    let timeless_all = |v: &[EpisodeResult]| v.iter().cloned().map(timeless).collect::<Vec<_>>();
+    assert_eq!(
+        timeless_all(&recorded.episodes),
+        timeless_all(&straight.episodes)
+    );
+    let offered = record.offered.into_inner();
+    // Inside the second episode, after its 10th control step: one finished episode and one under way.
+    let mid = offered
+        .iter()
+        .find(|c| c.done.len() == 1 && c.current.as_ref().is_some_and(|e| e.steps == 10))
+        .expect("no checkpoint inside the second episode")
+        .clone();
+    let resumed = run(&MemoryJournal {
+        kept: Some(mid.clone()),
+        offered: Default::default(),
+    });
+    assert_eq!(
+        timeless_all(&resumed.episodes),
+        timeless_all(&straight.episodes)
+    );
+    assert_eq!(resumed.score, straight.score);
+    let mut doctored = mid;
+    doctored.current.as_mut().unwrap().rotation += 100.0;
+    let went_on = run(&MemoryJournal {
+        kept: Some(doctored),
+        offered: Default::default(),
+    });
+    assert_eq!(
+        timeless(went_on.episodes[0].clone()),
+        timeless(straight.episodes[0].clone())
+    );
+    let gap = went_on.episodes[1].rotation_z_rad - straight.episodes[1].rotation_z_rad;
+    assert!(
+        (gap - 100.0).abs() < 1e-9,
+        "rotation gap {gap}: the checkpoint was not taken up"
+    );
+    // Progress of other pairs is not this evaluation's: it starts over.
+    let mut foreign = offered[offered.len() / 2].clone();
+    for e in &mut foreign.done {
+        e.seed += 100;
+    }
+    let fresh = run(&MemoryJournal {
+        kept: Some(foreign),
+        offered: Default::default(),
+    });
+    assert_eq!(
+        timeless_all(&fresh.episodes),
+        timeless_all(&straight.episodes)
+    );
+}

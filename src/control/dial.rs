@@ -43,6 +43,14 @@ pub struct DialConfig {
 
 impl Default for DialConfig {
     fn default() -> Self {
+        DialConfig::reference()
+    }
+}
+
+impl DialConfig {
+    /// The reference implementation's Allegro settings (2048 samples, σ 1.0, Hsample 20, Hnode 4, Ndiffuse 2, 10
+    /// at the first step, temperature 0.05), whatever dexco's default is.
+    pub fn reference() -> DialConfig {
         DialConfig {
             samples: 2048,
             horizon: 20,
@@ -55,9 +63,7 @@ impl Default for DialConfig {
             sigma: 1.0,
         }
     }
-}
 
-impl DialConfig {
     /// The noise of node `j` at annealing iteration `i`.
     pub fn sigma_at(&self, node: usize, iteration: usize) -> f64 {
         self.sigma

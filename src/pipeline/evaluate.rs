@@ -3,7 +3,8 @@
 
 use crate::config::{ControllerKind, Settings};
 use crate::design::Design;
-use crate::episode::{EpisodeResult, Status, Summary};
+use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
+use crate::evaluate::EvaluationCheckpoint;
 use crate::run::config::Objective;
 use crate::scene::{ObjectSpec, Scene};
 use crate::store::{EvalStatus, Evaluation};
@@ -35,6 +36,31 @@ pub struct Outcome {
     pub error: Option<String>,
 }
 
+/// Where an evaluation under way keeps its progress (the episodes it finished and the one under way), so that a
+/// killed evaluation goes on from there, bit for bit, instead of starting over: a DIAL-MPC evaluation takes
+/// minutes.
+pub trait Journal {
+    /// The progress kept for this very evaluation, if any.
+    fn progress(&self) -> Option<EvaluationCheckpoint>;
+    /// Keeps `progress` in place of what was kept before.
+    fn keep(&self, progress: &EvaluationCheckpoint);
+    /// Seconds of work between two checkpoints of an episode under way.
+    fn every_s(&self) -> f64;
+}
+
+/// No journal: every evaluation starts from its beginning.
+pub struct NoJournal;
+
+impl Journal for NoJournal {
+    fn progress(&self) -> Option<EvaluationCheckpoint> {
+        None
+    }
+    fn keep(&self, _: &EvaluationCheckpoint) {}
+    fn every_s(&self) -> f64 {
+        f64::INFINITY
+    }
+}
+
 fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
@@ -42,6 +68,8 @@ fn finite(x: f64) -> Option<f64> {
 /// Evaluates a design on every (object, seed) pair of `objects` × `seeds`: one episode each, the same pairs for
 /// every design of a stage and its baseline (common random numbers). Both objectives are computed; `objective`
 /// names the score. Any failed episode makes the design failed, any diverged one diverged (score: none).
+/// `journal` holds the progress of an earlier, interrupted run of the same evaluation (taken up where it was) and
+/// is given this run's, so that a kill loses at most `journal.every_s()` of work.
 pub fn evaluate_design(
     design: &Design,
     objects: &[String],
@@ -49,39 +77,89 @@ pub fn evaluate_design(
     kind: ControllerKind,
     settings: &Settings,
     objective: Objective,
+    journal: &dyn Journal,
 ) -> Outcome {
     let began = Instant::now();
-    let mut episodes = Vec::new();
-    for name in objects {
+    let order: Vec<(&String, u64)> = objects
+        .iter()
+        .flat_map(|o| seeds.iter().map(move |s| (o, *s)))
+        .collect();
+    // Progress of another evaluation (or in another order) is not this one's: start over.
+    let kept = journal.progress().filter(|k| {
+        k.done.len() <= order.len()
+            && k.done
+                .iter()
+                .zip(&order)
+                .all(|(d, (o, s))| &d.object == *o && d.seed == *s)
+    });
+    let (mut episodes, mut current) = kept.map_or((Vec::new(), None), |k| (k.done, k.current));
+    let keep = |done: &[EpisodeResult], current: Option<EpisodeCheckpoint>| {
+        journal.keep(&EvaluationCheckpoint {
+            request: serde_json::Value::Null,
+            done: done.to_vec(),
+            current,
+        })
+    };
+    // The finished episodes are a prefix of `order`; each object's scene is built only if one of its pairs is left.
+    for (o, name) in objects.iter().enumerate() {
+        let left: Vec<u64> = seeds
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| o * seeds.len() + k >= episodes.len())
+            .map(|(_, s)| *s)
+            .collect();
+        if left.is_empty() {
+            continue;
+        }
+        let failed_all = |episodes: &mut Vec<EpisodeResult>, error: String, status: Status| {
+            for &seed in &left {
+                let mut r = EpisodeResult::failed(name, seed, error.clone());
+                r.status = status;
+                episodes.push(r);
+            }
+        };
         let object = match ObjectSpec::named(name) {
             Ok(o) => o,
             Err(e) => {
-                for &seed in seeds {
-                    episodes.push(EpisodeResult::failed(name, seed, e.to_string()));
-                }
+                failed_all(&mut episodes, e.to_string(), Status::Failed);
                 continue;
             }
         };
-        match Scene::build(design, &object) {
-            Ok(scene) => {
-                for &seed in seeds {
-                    episodes.push(crate::evaluate::episode_on(
-                        &scene,
-                        kind,
-                        settings,
-                        seed,
-                        &mut |_| {},
-                    ));
-                }
-            }
+        let scene = match Scene::build(design, &object) {
+            Ok(scene) => scene,
             Err(e) => {
-                for &seed in seeds {
-                    let mut r = EpisodeResult::failed(name, seed, e.to_string());
-                    if matches!(e, crate::scene::SceneError::Diverged { .. }) {
-                        r.status = Status::Diverged;
+                let status = if matches!(e, crate::scene::SceneError::Diverged { .. }) {
+                    Status::Diverged
+                } else {
+                    Status::Failed
+                };
+                failed_all(&mut episodes, e.to_string(), status);
+                continue;
+            }
+        };
+        for &seed in &left {
+            let resume = current
+                .take()
+                .filter(|c| &c.object == name && c.seed == seed);
+            let mut controller = crate::evaluate::make_controller(kind, settings, scene.model.nu());
+            let mut last = Instant::now();
+            let r = crate::evaluate::episode_with_from(
+                &scene,
+                controller.as_mut(),
+                settings,
+                seed,
+                resume.as_ref(),
+                &mut |_| {},
+                &mut |make| {
+                    if last.elapsed().as_secs_f64() >= journal.every_s() {
+                        keep(&episodes, Some(make()));
+                        last = Instant::now();
                     }
-                    episodes.push(r);
-                }
+                },
+            );
+            episodes.push(r);
+            if began.elapsed().as_secs_f64() >= journal.every_s() {
+                keep(&episodes, None);
             }
         }
     }

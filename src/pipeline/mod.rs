@@ -29,7 +29,7 @@ pub use crate::run::config::{
     CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, FingertipsConfig, GridConfig,
     Objective, StageConfig,
 };
-pub use evaluate::{Outcome, apply_outcome, evaluate_design, rotation_score};
+pub use evaluate::{Journal, NoJournal, Outcome, apply_outcome, evaluate_design, rotation_score};
 pub use outputs::{chosen_design, write_outputs};
 pub use stage3::paper_best;
 
@@ -117,6 +117,9 @@ pub struct RunOptions {
     pub lease_s: Option<f64>,
     /// Evaluations of one search in flight at once (default 1: each step proposed after the previous is done).
     pub in_flight: Option<usize>,
+    /// Seconds of an evaluation's work between two checkpoints of it in the store (default
+    /// [`crate::store::CHECKPOINT_EVERY_S`]).
+    pub checkpoint_every_s: Option<f64>,
 }
 
 /// The study name a run directory gives: its last component.
@@ -154,6 +157,9 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         opts.lease_s.unwrap_or(60.0),
         opts.in_flight.unwrap_or(1),
     );
+    if let Some(s) = opts.checkpoint_every_s {
+        store.set_checkpoint_every(s);
+    }
     store.pin_config(&cfg.pinned_toml())?;
     store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())
@@ -253,6 +259,22 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             t.diff.wins,
             t.diff.n,
             t.diff.verdict.text()
+        );
+    }
+    for c in crate::run::controller_comparisons(&store)? {
+        println!(
+            "stage 3 {} hand, DIAL-MPC − MPPI rotation over {} pairs: {:+.3} rad (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}); sd over the pairs DIAL-MPC {:.3}, MPPI {:.3}, ratio {:.2} (95% CI {:.2} … {:.2})",
+            c.hand,
+            c.diff.n,
+            c.diff.mean,
+            c.diff.ci_lo,
+            c.diff.ci_hi,
+            c.diff.p,
+            c.spread.sd_a,
+            c.spread.sd_b,
+            c.spread.ratio,
+            c.spread.ratio_ci.0,
+            c.spread.ratio_ci.1
         );
     }
     println!(

@@ -39,8 +39,20 @@ pub(super) struct Cell {
     pairs: Vec<(String, u64)>,
 }
 
-/// Stage 3's cells in the order they run: MPPI's, then DIAL-MPC's (on the first `dial_pairs` pairs only when
-/// that is set), each for the best hand, the baseline and the paper's hand.
+/// The held-out pairs DIAL-MPC runs on: the first `n` (0: all) in seed-major order — every object with the first
+/// seed, then every object with the next — so that a subset spreads over the objects before it repeats one.
+pub fn dial_pairs(objects: &[String], seeds: &[u64], n: usize) -> Vec<(String, u64)> {
+    let all: Vec<(String, u64)> = seeds
+        .iter()
+        .flat_map(|s| objects.iter().map(move |o| (o.clone(), *s)))
+        .collect();
+    let n = if n == 0 { all.len() } else { n.min(all.len()) };
+    all[..n].to_vec()
+}
+
+/// Stage 3's cells in the order they run: MPPI's for the best hand, the baseline and the paper's hand on every
+/// held-out pair; then DIAL-MPC's for the best hand and the baseline on [`dial_pairs`] (a DIAL-MPC episode costs
+/// ~10–30× an MPPI one, so its check spends its pairs on the verdict that matters: best − baseline).
 pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
     let f = &ctx.cfg.stage3;
     let mut hands = vec![("best", best.clone()), ("baseline", ctx.base.clone())];
@@ -52,18 +64,21 @@ pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
         .iter()
         .flat_map(|o| f.seeds.iter().map(move |s| (o.clone(), *s)))
         .collect();
-    let limit = |kind: ControllerKind| match kind {
-        ControllerKind::Dial if f.dial_pairs > 0 => f.dial_pairs.min(pairs.len()),
-        _ => pairs.len(),
-    };
+    let dial = dial_pairs(&f.objects, &f.seeds, f.dial_pairs);
     let mut cells = Vec::new();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
         for (label, design) in &hands {
+            if kind == ControllerKind::Dial && *label == "paper" {
+                continue;
+            }
             cells.push(Cell {
                 name: format!("stage3/{label}/{}", kind_name(kind)),
                 design: design.clone(),
                 kind,
-                pairs: pairs[..limit(kind)].to_vec(),
+                pairs: match kind {
+                    ControllerKind::Mppi => pairs.clone(),
+                    ControllerKind::Dial => dial.clone(),
+                },
             });
         }
     }
@@ -107,6 +122,18 @@ pub(super) fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dial_pairs_cover_every_object_before_a_second_seed() {
+        let objects: Vec<String> = (0..10).map(|i| format!("heldout10:{i}")).collect();
+        let pairs = dial_pairs(&objects, &[3000, 3001, 3002, 3003], 20);
+        assert_eq!(pairs.len(), 20);
+        let distinct: std::collections::BTreeSet<&String> = pairs.iter().map(|(o, _)| o).collect();
+        assert_eq!(distinct.len(), 10);
+        assert!(pairs[..10].iter().all(|(_, s)| *s == 3000));
+        assert_eq!(pairs[10], ("heldout10:0".to_string(), 3001));
+        assert_eq!(dial_pairs(&objects, &[1], 0).len(), 10);
+    }
 
     #[test]
     fn the_papers_hand_is_the_evaluators_hand_with_the_papers_three_values() {

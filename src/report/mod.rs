@@ -454,6 +454,9 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
     let mut text = summary(store, cfg, &results, best, &cells)?;
     text.push_str(&importance_summary(&imp));
     text.push_str(&stage3_summary(cfg, &tests));
+    text.push_str(&controller_summary(
+        &run::controller_comparisons(store).map_err(|x| x.to_string())?,
+    ));
     std::fs::write(out.join("summary.md"), text).map_err(e)?;
     html::write(store, dir)
 }
@@ -707,6 +710,46 @@ fn stage3_summary(cfg: &CodesignConfig, tests: &[run::Stage3Test]) -> String {
             d.wins,
             d.n,
             d.verdict.text()
+        );
+    }
+    s
+}
+
+/// DIAL-MPC against MPPI on the pairs both ran: the paired difference and the two spreads.
+fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
+    let mut s = String::new();
+    if comparisons.is_empty() {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\n## DIAL-MPC against MPPI on the same held-out pairs\n\nRotation (rad) per pair, DIAL-MPC − MPPI (mean, 95 % percentile-bootstrap interval, Wilcoxon p), and each controller's spread: the standard deviation of rotation over the pairs with its 95 % bootstrap interval, and DIAL-MPC's sd / MPPI's (below 1: DIAL-MPC turns more steadily).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| hand | n | DIAL − MPPI | 95 % CI | Wilcoxon p | verdict | sd DIAL (95 % CI) | sd MPPI (95 % CI) | sd ratio (95 % CI) |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for c in comparisons {
+        let (d, sp) = (&c.diff, &c.spread);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:+.3} | {:+.3} … {:+.3} | {:.3} | {} | {:.3} ({:.3} … {:.3}) | {:.3} ({:.3} … {:.3}) | {:.2} ({:.2} … {:.2}) |",
+            c.hand,
+            d.n,
+            d.mean,
+            d.ci_lo,
+            d.ci_hi,
+            d.p,
+            d.verdict.text(),
+            sp.sd_a,
+            sp.sd_a_ci.0,
+            sp.sd_a_ci.1,
+            sp.sd_b,
+            sp.sd_b_ci.0,
+            sp.sd_b_ci.1,
+            sp.ratio,
+            sp.ratio_ci.0,
+            sp.ratio_ci.1
         );
     }
     s

@@ -11,8 +11,8 @@ pub mod results;
 
 pub use config::{CodesignConfig, Objective};
 pub use results::{
-    Candidate, Choice, ParamResult, Stage3Test, paired, ranked_by_posterior, stage1_results,
-    stage3_tests, training_data,
+    Candidate, Choice, ControllerComparison, ParamResult, Stage3Test, controller_comparisons,
+    paired, ranked_by_posterior, stage1_results, stage3_tests, training_data,
 };
 
 use crate::design::{Design, Param};

@@ -250,6 +250,41 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
     Ok(out)
 }
 
+/// DIAL-MPC against MPPI on one hand, over the held-out pairs both ran: the paired difference in rotation
+/// (DIAL − MPPI) and each controller's spread of rotation over those pairs (is DIAL-MPC steadier?).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ControllerComparison {
+    /// `best` or `baseline`.
+    pub hand: String,
+    /// Rotation (rad), DIAL-MPC − MPPI, paired by (object, seed).
+    pub diff: crate::stats::PairedDifference,
+    /// a = DIAL-MPC, b = MPPI: the per-pair rotation's standard deviation of each, and their ratio.
+    pub spread: crate::stats::SpreadComparison,
+}
+
+/// For each hand that ran under both controllers in stage 3, DIAL-MPC against MPPI on their shared pairs.
+pub fn controller_comparisons(store: &Store) -> Result<Vec<ControllerComparison>, StoreError> {
+    let mut out = Vec::new();
+    for hand in ["best", "baseline"] {
+        let dial = pair_map(&store.search(&format!("stage3/{hand}/dial"))?, "rotation");
+        let mppi = pair_map(&store.search(&format!("stage3/{hand}/mppi"))?, "rotation");
+        let (a, b): (Vec<f64>, Vec<f64>) = dial
+            .iter()
+            .filter_map(|(k, d)| mppi.get(k).map(|m| (*d, *m)))
+            .unzip();
+        if a.is_empty() {
+            continue;
+        }
+        let seed = fxhash(&format!("dial-mppi {hand}"));
+        out.push(ControllerComparison {
+            hand: hand.into(),
+            diff: crate::stats::paired_difference(&a, &b, seed),
+            spread: crate::stats::spread_comparison(&a, &b, seed),
+        });
+    }
+    Ok(out)
+}
+
 /// FNV-1a of a name: a seed that names give the same on every build and platform.
 pub fn fxhash(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
