@@ -57,6 +57,48 @@ fn main() {
         "cargo::rustc-env=DEXCO_MUJOCO_LIB_DIR={}",
         lib_dir.display()
     );
+    git_commit(&manifest);
+}
+
+/// Passes the checkout's git commit to the crate as `DEXCO_GIT_COMMIT` (empty outside a git checkout), so that
+/// a run records the commit of the binary that made it; reruns when HEAD or the branch it points at moves.
+fn git_commit(manifest: &Path) {
+    let git = |args: &[&str]| {
+        Command::new("git")
+            .args(args)
+            .current_dir(manifest)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let commit = git(&["rev-parse", "HEAD"]).unwrap_or_default();
+    if !commit.is_empty() {
+        for file in ["HEAD", "packed-refs"] {
+            watch(git(&[
+                "rev-parse",
+                "--path-format=absolute",
+                "--git-path",
+                file,
+            ]));
+        }
+        if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+            watch(git(&[
+                "rev-parse",
+                "--path-format=absolute",
+                "--git-path",
+                &branch,
+            ]));
+        }
+    }
+    println!("cargo::rustc-env=DEXCO_GIT_COMMIT={commit}");
+}
+
+/// Reruns the build script when `path` changes (a path that does not exist would rerun it on every build).
+fn watch(path: Option<String>) {
+    if let Some(p) = path.filter(|p| Path::new(p).exists()) {
+        println!("cargo::rerun-if-changed={p}");
+    }
 }
 
 /// Downloads the wheel with pip, unpacks the library and headers, and verifies the library's checksum.

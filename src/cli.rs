@@ -437,6 +437,11 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 ))
             })?;
             crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
+            match crate::run::evaluator::provenance(&store) {
+                Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
+                Ok(p) => println!("{}", p.line()),
+                Err(e) => eprintln!("dexco: the run's evaluator could not be read: {e}"),
+            }
             if render {
                 crate::report::media::render_for_run(&store, &dir, &mut |line| eprintln!("{line}"));
             }

@@ -155,6 +155,13 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         opts.in_flight.unwrap_or(1),
     );
     store.pin_config(&cfg.pinned_toml())?;
+    let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
+    if changed {
+        println!(
+            "warning: this run was begun on another evaluator than this dexco's ({}): its evaluations mix the two; `dexco report` marks it stale",
+            evaluator.fingerprint
+        );
+    }
     store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())
         .map_err(|e| PipelineError::Io(e.to_string()))?;

@@ -77,6 +77,17 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
          <h1>dexco codesign run <small>({preset} preset)</small></h1>\n",
         preset = esc(&cfg.preset)
     );
+    let provenance = run::evaluator::provenance(store)?;
+    let _ = writeln!(
+        h,
+        "<p class=\"{}\">{}</p>",
+        if provenance.is_stale() {
+            "note"
+        } else {
+            "provenance"
+        },
+        esc(&provenance.line())
+    );
     let all = store.all().map_err(|e| e.to_string())?;
     let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();

@@ -468,6 +468,7 @@ fn summary(
     let mut s = String::new();
     let all = store.all().map_err(e)?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
+    let _ = writeln!(s, "{}\n", run::evaluator::provenance(store)?.line());
     let _ = writeln!(
         s,
         "{} evaluations ({} ok, {} failed, {} diverged), {:.0} s of evaluation time in all.\n",

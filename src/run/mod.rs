@@ -7,6 +7,7 @@
 //! by a newer pipeline with more settings still reports).
 
 pub mod config;
+pub mod evaluator;
 pub mod results;
 
 pub use config::{CodesignConfig, Objective};
