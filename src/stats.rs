@@ -201,6 +201,92 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
     }
 }
 
+/// Holm's step-down adjustment of p-values (family-wise error across the tests): sorted ascending, the k-th
+/// smallest (from 0) is multiplied by m − k, made non-decreasing and capped at 1. Rejecting where the adjusted p is
+/// below α controls the family-wise error at α. Returned in the order given; NaN p-values count as 1.
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let m = p.len();
+    let clean = |x: f64| if x.is_nan() { 1.0 } else { x.clamp(0.0, 1.0) };
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| clean(p[a]).total_cmp(&clean(p[b])));
+    let mut out = vec![1.0; m];
+    let mut running = 0.0f64;
+    for (k, &i) in order.iter().enumerate() {
+        running = running.max(((m - k) as f64 * clean(p[i])).min(1.0));
+        out[i] = running;
+    }
+    out
+}
+
+/// The standard normal quantile: z with P(Z ≤ z) = `p` (bisection on [`normal_sf`], |error| < 1e-6).
+pub fn normal_quantile(p: f64) -> f64 {
+    if !(0.0..=1.0).contains(&p) {
+        return f64::NAN;
+    }
+    let (mut lo, mut hi) = (-10.0f64, 10.0f64);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if 1.0 - normal_sf(mid) < p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Asymptotic relative efficiency of the Wilcoxon signed-rank test against the t-test on normal differences,
+/// 3/π: the signed-rank test needs about 1/0.955 as many pairs for the same power.
+pub const WILCOXON_ARE: f64 = 3.0 / std::f64::consts::PI;
+
+/// The power computation of a paired comparison judged by the signed-rank test at two-sided level `alpha`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Power {
+    pub alpha: f64,
+    /// The power sought (0.8: a real effect of that size is detected four times in five).
+    pub power: f64,
+}
+
+impl Power {
+    /// Two-sided 5 %, 80 % power.
+    pub const STANDARD: Power = Power {
+        alpha: 0.05,
+        power: 0.8,
+    };
+
+    fn z_sum(self) -> (f64, f64) {
+        let za = normal_quantile(1.0 - self.alpha / 2.0);
+        (za, za + normal_quantile(self.power))
+    }
+
+    /// Pairs needed to detect a mean difference `effect` when the paired differences have standard deviation
+    /// `sd`: the paired t-test's n, ((z_{1−α/2} + z_power)·sd/effect)² + z_{1−α/2}²/2 (Guenther's correction for
+    /// estimating sd), divided by [`WILCOXON_ARE`], rounded up. `None` when the effect or sd is not positive
+    /// and finite.
+    pub fn pairs_needed(self, sd: f64, effect: f64) -> Option<usize> {
+        if !(sd.is_finite() && effect.is_finite() && sd > 0.0 && effect > 0.0) {
+            return None;
+        }
+        let (za, z) = self.z_sum();
+        let n_t = (z * sd / effect).powi(2) + za * za / 2.0;
+        Some((n_t / WILCOXON_ARE).ceil() as usize)
+    }
+
+    /// The smallest mean difference detectable with `n` pairs of standard deviation `sd` (the inverse of
+    /// [`Power::pairs_needed`]; infinite when `n` is too small for any).
+    pub fn detectable_effect(self, sd: f64, n: usize) -> f64 {
+        let (za, z) = self.z_sum();
+        let room = n as f64 * WILCOXON_ARE - za * za / 2.0;
+        if !(sd.is_finite() && sd >= 0.0) {
+            return f64::NAN;
+        }
+        if room <= 0.0 {
+            return f64::INFINITY;
+        }
+        z * sd / room.sqrt()
+    }
+}
+
 /// The mean of paired differences `a − b` with its 95 % Student-t interval (which suits the 9–30 pairs the
 /// controller studies afford).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -322,6 +408,49 @@ mod tests {
         let two = paired_difference(&[1.0, 1.1], &[0.0, 0.0], 1);
         assert!(two.ci_lo > 0.0 && two.p >= 0.05);
         assert_eq!(two.verdict, Verdict::NoDifferenceShown);
+    }
+
+    #[test]
+    fn holm_by_hand() {
+        // Sorted 0.005, 0.01, 0.03, 0.04 times 4, 3, 2, 1: 0.02, 0.03, 0.06, 0.04 → non-decreasing 0.02, 0.03,
+        // 0.06, 0.06.
+        let adj = holm(&[0.01, 0.04, 0.03, 0.005]);
+        let want = [0.03, 0.06, 0.06, 0.02];
+        for (a, w) in adj.iter().zip(want) {
+            assert!((a - w).abs() < 1e-12, "{adj:?}");
+        }
+        // Capped at 1; one test is its own adjustment; NaN counts as 1.
+        assert_eq!(holm(&[0.6, 0.7]), vec![1.0, 1.0]);
+        assert_eq!(holm(&[0.03]), vec![0.03]);
+        assert_eq!(holm(&[f64::NAN, 0.01]), vec![1.0, 0.02]);
+        assert!(holm(&[]).is_empty());
+    }
+
+    #[test]
+    fn power_by_hand() {
+        assert!((normal_quantile(0.975) - 1.959_964).abs() < 1e-5);
+        assert!((normal_quantile(0.8) - 0.841_621).abs() < 1e-5);
+        assert!(normal_quantile(0.5).abs() < 1e-6);
+        // sd 0.4, effect 0.1: (2.801585 · 4)² = 125.58, + 1.96²/2 = 127.50, / (3/π) = 133.5 → 134 pairs.
+        let p = Power::STANDARD;
+        assert_eq!(p.pairs_needed(0.4, 0.1), Some(134));
+        // The paired sd of one pair's rotation ≈ 0.35–0.4 rad: an effect of 0.3 needs ((2.8016·0.4/0.3)² +
+        // 1.92) / 0.9549 = (13.954 + 1.921) / 0.9549 = 16.6 → 17 pairs.
+        assert_eq!(p.pairs_needed(0.4, 0.3), Some(17));
+        // At 134 pairs the detectable effect is just under 0.1: 2.8016·0.4/√(134·0.95493 − 1.9207) = 0.0998.
+        let e = p.detectable_effect(0.4, 134);
+        assert!((e - 0.0998).abs() < 1e-4 && e <= 0.1, "{e}");
+        // Four pairs: 2.8016·0.4/√(3.8197 − 1.9207) = 0.813 rad.
+        assert!((p.detectable_effect(0.4, 4) - 0.8132).abs() < 1e-3);
+        assert_eq!(p.detectable_effect(0.4, 2), f64::INFINITY);
+        assert_eq!(p.pairs_needed(0.0, 0.1), None);
+        assert_eq!(p.pairs_needed(0.4, -0.1), None);
+        // A stricter level needs more pairs.
+        let strict = Power {
+            alpha: 0.0125,
+            power: 0.8,
+        };
+        assert!(strict.pairs_needed(0.4, 0.1).unwrap() > 134);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! Stage 1 (`stage1.rs`) searches each design parameter alone (others at the baseline) by Bayesian optimisation;
 //! the friction parameters over the friction-study objects. Each search's pick is re-evaluated with the
 //! baseline on fresh pairs (`confirm.rs`); a parameter is active when that confirmed improvement is at least
-//! δ·|baseline| and its 95 % interval excludes zero. Stage 2 (`stage2.rs`) searches the active parameters
+//! δ·|baseline| and passes the stage-3 verdict's test with Holm's correction across the parameters. Stage 2 (`stage2.rs`) searches the active parameters
 //! jointly, and its top designs are confirmed the same way to choose the best. A damping × friction grid
 //! (`grid.rs`) gives the paper's Fig. 1, a sweep of each finger's length (`fingertips.rs`) its Fig. 4.
 //! Stage 3 (`stage3.rs`) runs MPPI and DIAL-MPC on the best design and the baseline, on held-out objects and
@@ -185,8 +185,25 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let all_threads = search::settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads);
     confirm::stage1_baselines(&ctx, &all_threads)?;
     let (results, active) = stage1::verdict(&ctx)?;
+    for r in &results {
+        if let Some(d) = &r.confirmed {
+            println!(
+                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {:+.3} … {:+.3}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
+                r.param,
+                d.mean,
+                d.n,
+                d.ci_lo,
+                d.ci_hi,
+                score_text(r.p_holm),
+                r.pairs_needed
+                    .map(|n| n.to_string())
+                    .unwrap_or_else(|| "n/a".into()),
+                score_text(r.detectable.filter(|e| e.is_finite())),
+            );
+        }
+    }
     println!(
-        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs): {}",
+        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs, Holm-corrected): {}",
         store.all()?.iter().filter(|e| e.stage == 1).count(),
         cfg.delta,
         if active.is_empty() {

@@ -537,12 +537,13 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
     );
     let _ = writeln!(
         s,
-        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline| and its 95 % bootstrap interval excludes zero.\n",
-        cfg.delta
+        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline|, its 95 % bootstrap interval lies above zero and its Wilcoxon p, Holm-adjusted across the {} parameters, is below 0.05 (the stage-3 verdict's test). Power: the pairs a confirmation needs to detect δ·|baseline| at 80 % power, and the smallest improvement its pairs could detect (signed-rank test at Holm's first level, 0.05 / parameters; from the confirmed differences' sd).\n",
+        cfg.delta,
+        results.iter().filter(|r| r.confirmed.is_some()).count()
     );
     let _ = writeln!(
         s,
-        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | active |\n|---|---|---|---|---|---|---|---|"
+        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | Holm p | pairs needed | detectable at n | active |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in results {
         let ci = r
@@ -557,7 +558,7 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
             .unwrap_or_else(|| "—".into());
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.param,
             opt(Some(r.baseline_score), 3),
             opt(r.best_score, 3),
@@ -567,6 +568,15 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
             r.improvement
                 .map(|v| format!("{:+.1}%", 100.0 * v))
                 .unwrap_or_else(|| "—".into()),
+            opt(r.p_holm, 3),
+            r.pairs_needed
+                .map(|n| n.to_string())
+                .unwrap_or_else(|| "—".into()),
+            match (r.detectable, &r.confirmed) {
+                (Some(e), Some(d)) if e.is_finite() => format!("{e:.3} (n = {})", d.n),
+                (Some(_), Some(d)) => format!("none (n = {})", d.n),
+                _ => "—".into(),
+            },
             if r.active { "yes" } else { "no" }
         );
     }

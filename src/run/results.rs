@@ -27,7 +27,18 @@ pub struct ParamResult {
     pub confirmed_baseline: Option<f64>,
     /// Confirmed mean improvement / |baseline's confirmed mean|.
     pub improvement: Option<f64>,
-    /// Improvement ≥ δ and the 95 % interval of the confirmed difference above zero.
+    /// The confirmed difference's Wilcoxon p, Holm-adjusted across the parameters confirmed.
+    #[serde(default)]
+    pub p_holm: Option<f64>,
+    /// Pairs the confirmation would need to detect an improvement of δ·|confirmed baseline| at 80 % power
+    /// (from the confirmed differences' sd; the signed-rank test at Holm's first level, 0.05 / parameters).
+    #[serde(default)]
+    pub pairs_needed: Option<usize>,
+    /// The smallest improvement the confirmation's pairs could detect at 80 % power (same test and level).
+    #[serde(default)]
+    pub detectable: Option<f64>,
+    /// Improvement ≥ δ, the 95 % interval of the confirmed difference above zero and its Holm-adjusted
+    /// Wilcoxon p below 0.05: the verdict's test, corrected for testing every parameter.
     pub active: bool,
 }
 
@@ -44,6 +55,9 @@ impl ParamResult {
             confirmed: None,
             confirmed_baseline: None,
             improvement: None,
+            p_holm: None,
+            pairs_needed: None,
+            detectable: None,
             active,
         }
     }
@@ -153,8 +167,11 @@ pub fn paired(
 
 /// Each stage-1 parameter against its baseline: the search's pick, and its confirmation on fresh pairs.
 ///
-/// A parameter is active when its confirmed mean improvement is at least `delta`·|baseline's confirmed mean|
-/// and the 95 % interval of the paired difference (in `objective`) excludes zero.
+/// A parameter is active when its confirmed mean improvement is at least `delta`·|baseline's confirmed mean|,
+/// the 95 % interval of the paired difference (in `objective`) lies above zero and the difference's Wilcoxon p,
+/// Holm-adjusted across the parameters confirmed, is below 0.05 (the stage-3 verdict's test, with the
+/// correction for testing several parameters: without it, four parameters with no effect give a false
+/// "active" about one run in five).
 pub fn stage1_results(
     store: &Store,
     params: &[String],
@@ -199,14 +216,42 @@ pub fn stage1_results(
             baseline_score: b,
             best_score: pick.map(|(_, m)| m),
             best_value: pick.map(|(i, _)| design_from_row(&rows[i]).get(p)),
-            active: improvement.is_some_and(|i| i >= delta)
-                && confirmed.as_ref().is_some_and(|d| d.ci_lo > 0.0),
+            active: false,
             confirmed,
             confirmed_baseline,
             improvement,
+            p_holm: None,
+            pairs_needed: None,
+            detectable: None,
         });
     }
+    decide_active(&mut out, delta);
     Ok(out)
+}
+
+/// Sets each confirmed parameter's Holm-adjusted p, power figures and `active` (see [`stage1_results`]).
+pub(crate) fn decide_active(results: &mut [ParamResult], delta: f64) {
+    let tested: Vec<usize> = (0..results.len())
+        .filter(|&i| results[i].confirmed.is_some())
+        .collect();
+    let p: Vec<f64> = tested
+        .iter()
+        .map(|&i| results[i].confirmed.as_ref().map_or(1.0, |d| d.p))
+        .collect();
+    let power = crate::stats::Power {
+        alpha: 0.05 / tested.len().max(1) as f64,
+        power: 0.8,
+    };
+    for (&i, adj) in tested.iter().zip(crate::stats::holm(&p)) {
+        let r = &mut results[i];
+        let Some(d) = &r.confirmed else { continue };
+        let sd = d.se * (d.n as f64).sqrt();
+        let effect = r.confirmed_baseline.map(|b| delta * b.abs());
+        r.p_holm = Some(adj);
+        r.pairs_needed = effect.and_then(|e| power.pairs_needed(sd, e));
+        r.detectable = Some(power.detectable_effect(sd, d.n)).filter(|e| !e.is_nan());
+        r.active = r.improvement.is_some_and(|x| x >= delta) && d.ci_lo > 0.0 && adj < 0.05;
+    }
 }
 
 /// One stage-3 test: a hand against the baseline under one controller, in one metric, over the held-out pairs.
@@ -255,4 +300,73 @@ pub fn fxhash(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::paired_difference;
+
+    fn confirmed(diffs: &[f64], baseline: f64) -> ParamResult {
+        let mut r = ParamResult::picked("kp", Some(1.0), false);
+        let d = paired_difference(diffs, &vec![0.0; diffs.len()], 7);
+        r.improvement = Some(d.mean / baseline.abs());
+        r.confirmed = Some(d);
+        r.confirmed_baseline = Some(baseline);
+        r
+    }
+
+    #[test]
+    fn active_needs_the_verdicts_test_after_holms_correction() {
+        // Eight pairs all positive: Wilcoxon p = 2/256 = 0.0078; ten all positive: 2/1024.
+        let eight = [0.3, 0.5, 0.2, 0.4, 0.6, 0.25, 0.35, 0.45];
+        let ten = [0.3, 0.5, 0.2, 0.4, 0.6, 0.25, 0.35, 0.45, 0.55, 0.15];
+        // Alone, eight positive pairs are significant (p 0.0078 < 0.05).
+        let mut one = vec![confirmed(&eight, 1.0)];
+        decide_active(&mut one, 0.1);
+        assert!(one[0].active);
+        assert!((one[0].p_holm.unwrap() - 2.0 / 256.0).abs() < 1e-12);
+        // Beside three others with no effect, Holm multiplies the smallest p by 4 (0.031) and the parameter is
+        // still active; with seven others, by 8 (0.0625): not active.
+        let mixed = [0.3, -0.2, 0.1, -0.4, 0.2, -0.1, 0.05, -0.3];
+        let mut four = vec![confirmed(&eight, 1.0)];
+        four.extend((0..3).map(|_| confirmed(&mixed, 1.0)));
+        decide_active(&mut four, 0.1);
+        assert!((four[0].p_holm.unwrap() - 4.0 * 2.0 / 256.0).abs() < 1e-12);
+        assert!(four[0].active && !four[1].active);
+        let mut eight_params = vec![confirmed(&eight, 1.0)];
+        eight_params.extend((0..7).map(|_| confirmed(&mixed, 1.0)));
+        decide_active(&mut eight_params, 0.1);
+        assert!(!eight_params[0].active, "{:?}", eight_params[0].p_holm);
+        // Ten positive pairs survive the eight-fold correction (8 · 2/1024 = 0.0156).
+        eight_params[0] = confirmed(&ten, 1.0);
+        decide_active(&mut eight_params, 0.1);
+        assert!(eight_params[0].active);
+        // An improvement below δ·|baseline| is not active whatever its p.
+        let mut small = vec![confirmed(&eight, 10.0)];
+        decide_active(&mut small, 0.1);
+        assert!(!small[0].active && small[0].p_holm.unwrap() < 0.05);
+        // Three positive pairs (the tip-friction case) can never be active: p ≥ 2/8.
+        let mut three = vec![confirmed(&[0.5, 0.6, 0.7], 1.0)];
+        decide_active(&mut three, 0.1);
+        assert!(!three[0].active && three[0].confirmed.as_ref().unwrap().ci_lo > 0.0);
+    }
+
+    #[test]
+    fn each_parameter_reports_the_pairs_it_needs_and_what_its_pairs_could_detect() {
+        // Differences ±0.4 around 0.1 (sample sd √(8·0.16/7) = 0.4276), baseline 1, δ 0.1, one parameter (level
+        // 0.05): eight pairs detect 2.8016·sd/√(8·0.9549 − 1.9207).
+        let d = [0.5, -0.3, 0.5, -0.3, 0.5, -0.3, 0.5, -0.3];
+        let mut r = vec![confirmed(&d, 1.0)];
+        decide_active(&mut r, 0.1);
+        let sd = r[0].confirmed.as_ref().map(|c| c.se * 8f64.sqrt()).unwrap();
+        assert!((sd - 0.4276).abs() < 1e-3, "{sd}");
+        let want = crate::stats::Power::STANDARD.pairs_needed(sd, 0.1);
+        assert_eq!(r[0].pairs_needed, want);
+        assert!(
+            (r[0].detectable.unwrap() - 2.801585 * sd / (8.0 * 0.954930 - 1.920729f64).sqrt())
+                .abs()
+                < 1e-4
+        );
+    }
 }
