@@ -8,6 +8,7 @@
 
 pub mod config;
 pub mod evaluator;
+pub mod race;
 pub mod results;
 
 pub use config::{CodesignConfig, Objective};
