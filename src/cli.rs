@@ -214,6 +214,10 @@ pub enum Command {
         /// The run directory.
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        /// A hand design of yours (TOML or JSON, like `--design` elsewhere): it races for the best beside the
+        /// baseline and the paper's hand, so a study says whether its search beat your design.
+        #[arg(long, value_name = "FILE.toml")]
+        start: Option<PathBuf>,
         #[command(flatten)]
         shared: SharedStore,
         /// In a PostgreSQL store: evaluations this process runs at once (default: `parallel_designs`); the
@@ -351,6 +355,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             config,
             preset,
             out,
+            start,
             shared,
             evaluators,
             in_flight,
@@ -360,8 +365,13 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             }
             let mut opts = shared.options(evaluators)?;
             opts.in_flight = in_flight;
-            let cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
+            let mut cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
                 .map_err(Failure::input)?;
+            if let Some(file) = start {
+                let design = crate::design::Design::from_file_over(&file, &Design::baseline())
+                    .map_err(|e| Failure::input(format!("--start {}: {e}", file.display())))?;
+                cfg.start = design.differences();
+            }
             crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
                 crate::pipeline::PipelineError::Config(_)
                 | crate::pipeline::PipelineError::OutDir(_) => Failure::input(e),

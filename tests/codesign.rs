@@ -13,26 +13,16 @@ use tiny::{Tiny, dexco};
 const TINY: Tiny = Tiny {
     threads: 2,
     parallel_designs: 2,
-    friction_objects: &["set10:0"],
+    friction_objects: &["set10:0", "set10:1"],
     params: &["kp", "tip_friction", "joint_damping"],
     steps: 30,
     stage3_steps: 5,
     fingertips: &[],
 };
 
-/// TINY's config with one confirmation object: on one pair a pick's 95 % interval is its one difference, so
-/// every pick that beat the baseline there by δ is active — all three (checked below), a friction parameter and
-/// two others.
 fn tiny_toml() -> String {
-    format!("{}[confirm]\nobjects = [\"set10:3\"]\n", TINY.toml())
+    TINY.toml()
 }
-
-/// Rows expected from TINY: 2 stage-1 baselines + 3 × 3 stage-1 + 3 stage-1 confirmations + 2 confirmation
-/// baselines + 3 stage-2 + 1 stage-2 baseline + 1 stage-2 confirmation baseline + 2 confirmed candidates (the
-/// quick preset's top 2) + 1 confirmed stage-1 pick + 4 grid + 3 hands × 2 controllers × 1 held-out pair. Of the
-/// three active parameters' picks only tip_friction's is evaluated again (its stage-1 confirmation ran on the
-/// friction objects); kp's and joint_damping's stage-1 confirmation rows are the same evaluation and stand in.
-const TINY_ROWS: usize = 2 + 9 + 3 + 2 + 3 + 1 + 1 + 2 + 1 + 4 + 6;
 
 type Row = (
     i64,
@@ -126,14 +116,14 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .filter(|r| finished(&r.3))
         .collect();
     assert!(
-        before.len() >= 4 && before.len() < TINY_ROWS,
+        before.len() >= 4,
         "killed after {} evaluations",
         before.len()
     );
 
     run_to_end(&config, &killed);
     let after = rows(&killed);
-    assert_eq!(after.len(), TINY_ROWS, "every evaluation once");
+    assert!(after.len() > before.len(), "the run went on");
     assert!(after.iter().all(|r| finished(&r.3)));
     for r in &before {
         assert!(
@@ -152,6 +142,8 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         k.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
         k
     };
+    // Every evaluation once: the same rows as the uninterrupted run, no more.
+    assert_eq!(after.len(), rows(&straight).len(), "every evaluation once");
     assert_eq!(key(rows(&killed)), key(rows(&straight)));
 
     // The outputs, and a report remade from the store alone.
@@ -178,17 +170,20 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         "{summary}"
     );
     // Stage 3 as a test: per controller, best and the paper's hand against the baseline, with interval,
-    // Wilcoxon p and verdict; the choice of the best by posterior mean and its confirmed mean.
+    // Wilcoxon p and verdict; the race that chose the best; stage 1's Holm-corrected test and power.
     for needle in [
         "| MPPI | best − baseline | rotation (rad) |",
         "| DIAL | paper − baseline | return |",
         "Wilcoxon p",
-        "confirmed mean ± SE",
+        "race mean ± SE",
         "confirmed improvement [95 % CI]",
+        "Holm p",
+        "pairs needed",
     ] {
         assert!(summary.contains(needle), "{needle} missing from\n{summary}");
     }
-    // The stage-1 results are stored with the run: each parameter's improvement and whether it is active.
+    // The stage-1 results are stored with the run: each parameter's improvement, Holm-adjusted p and whether
+    // it is active.
     let conn = Connection::open(killed.join("runs.sqlite")).unwrap();
     let stage1: String = conn
         .query_row(
@@ -199,55 +194,61 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .unwrap();
     let stage1: serde_json::Value = serde_json::from_str(&stage1).unwrap();
     assert_eq!(stage1.as_array().unwrap().len(), 3);
-    let active: Vec<&str> = stage1
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["active"] == true)
-        .map(|r| r["param"].as_str().unwrap())
-        .collect();
-    assert_eq!(
-        active,
-        ["kp", "tip_friction", "joint_damping"],
-        "TINY_ROWS counts these active parameters"
+    assert!(
+        stage1
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|r| r["p_holm"].is_number() && r.get("detectable").is_some()),
+        "{stage1}"
     );
-    // The active parameter's stage-1 pick was confirmed beside stage 2's top designs, as a candidate.
+    // Each pick raced the baseline on the first pairs of the confirmation list, one row per pair, the
+    // friction parameter's on the friction objects.
+    let searched = |search: &str| -> Vec<String> {
+        let mut stmt = conn
+            .prepare("SELECT objects || seeds FROM evaluations WHERE search = ?1 ORDER BY step")
+            .unwrap();
+        stmt.query_map([search], |r| r.get(0))
+            .unwrap()
+            .filter_map(Result::ok)
+            .collect()
+    };
+    let base = searched("confirm1/baseline");
+    let kp = searched("confirm1/kp");
+    assert!(
+        kp.len() >= 2 && kp[..] == base[..kp.len()],
+        "{kp:?} {base:?}"
+    );
+    assert_eq!(kp[0], r#"["set10:3"][500]"#);
+    assert_eq!(searched("confirm1/tip_friction")[0], r#"["set10:0"][500]"#);
+    // The choice: the paper's hand raced first, every candidate with its pairs and how its race ended, and
+    // its race mean is the mean of its rows.
     let choice: String = conn
         .query_row("SELECT value FROM meta WHERE key = 'choice'", [], |r| {
             r.get(0)
         })
         .unwrap();
     let choice: serde_json::Value = serde_json::from_str(&choice).unwrap();
-    let sources: Vec<&str> = choice["candidates"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|c| c["source"].as_str())
-        .collect();
-    let expected: Vec<String> = active.iter().map(|p| format!("stage1/{p}")).collect();
-    assert_eq!(sources, expected, "{choice}");
-    // Each pick's confirmed mean is a stored evaluation on the confirmation pair: tip_friction's own
-    // `confirm2/stage1-pick` row, the others' `confirm1/<param>` rows (not run again).
-    let stored = |search: &str, step: usize| -> Option<(f64, String)> {
-        conn.query_row(
-            "SELECT score, objects FROM evaluations WHERE search = ?1 AND step = ?2",
-            rusqlite::params![search, step as i64],
-            |r| Ok((r.get(0)?, r.get(1)?)),
-        )
-        .ok()
+    let candidates = choice["candidates"].as_array().unwrap();
+    assert_eq!(candidates[0]["source"], "known/paper", "{choice}");
+    assert!(
+        candidates
+            .iter()
+            .all(|c| c["pairs"].as_u64().unwrap() >= 2 && c["ending"].is_string()),
+        "{choice}"
+    );
+    let paper: Vec<f64> = {
+        let mut stmt = conn
+            .prepare("SELECT score FROM evaluations WHERE search = 'race2/paper'")
+            .unwrap();
+        stmt.query_map([], |r| r.get(0))
+            .unwrap()
+            .filter_map(Result::ok)
+            .collect()
     };
-    let picks = &choice["candidates"].as_array().unwrap()[2..];
-    for (k, (pick, param)) in picks.iter().zip(&active).enumerate() {
-        let own = stored("confirm2/stage1-pick", k);
-        let (mean, objects) = if *param == "tip_friction" {
-            own.expect("the friction pick is evaluated on the confirmation pairs")
-        } else {
-            assert_eq!(own, None, "{param}'s pick was evaluated again");
-            stored(&format!("confirm1/{param}"), 0).unwrap()
-        };
-        assert_eq!(pick["confirmed_mean"].as_f64(), Some(mean), "{choice}");
-        assert_eq!(objects, r#"["set10:3"]"#);
-    }
+    let mean = paper.iter().sum::<f64>() / paper.len() as f64;
+    assert_eq!(paper.len() as u64, candidates[0]["pairs"].as_u64().unwrap());
+    assert!((candidates[0]["confirmed_mean"].as_f64().unwrap() - mean).abs() < 1e-12);
     assert!(stage1[0].get("improvement").is_some() && stage1[0].get("active").is_some());
     assert!(stage1[0]["confirmed"]["ci_lo"].is_number(), "{stage1}");
     // Every completed evaluation keeps its per-pair values (both objectives), mean and standard error: a

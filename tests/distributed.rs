@@ -284,7 +284,7 @@ fn workers_ride_out_a_server_crash_and_restart() {
 const TINY: Tiny = Tiny {
     threads: 1,
     parallel_designs: 2,
-    friction_objects: &["set10:0"],
+    friction_objects: &["set10:0", "set10:1"],
     params: &["kp", "tip_friction"],
     steps: 20,
     stage3_steps: 5,
@@ -375,9 +375,10 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     assert!(tmp.path().join("pg/report/summary.md").is_file());
 }
 
-/// A stage 1 of 24 evaluations (2 baselines, 4 parameters × 4 steps, 4 + 2 confirmations) at `steps` control
-/// steps with MPPI `samples` × `horizon`, every evaluation on two pairs (no friction parameter, two friction
-/// objects), so that two processes can share it evenly.
+/// A stage 1 of 28 evaluations (2 baselines and 4 parameters × 4 steps on two pairs each; each parameter's pick
+/// and the baseline raced on 2 confirmation pairs, one row per pair: 4 × 2 + 2) at `steps` control steps with
+/// MPPI `samples` × `horizon` (no friction parameter, two friction objects), so that two processes can share it
+/// evenly.
 fn stage1(steps: usize, samples: usize, horizon: usize) -> String {
     format!(
         r#"
@@ -389,6 +390,8 @@ samples = 4
 random_starts = 2
 steps = {steps}
 mppi = {{ samples = {samples}, horizon = {horizon}, knots = 4 }}
+[confirm]
+race = {{ looks = [2], min_accept = 2 }}
 "#
     )
 }
@@ -484,7 +487,7 @@ fn a_coordinator_and_a_worker_evaluate_stage1_side_by_side() {
         "stage 1: {} rows, per process {share:?}, parallelism {par:.2}",
         rows.len()
     );
-    assert_eq!(rows.len(), 24);
+    assert_eq!(rows.len(), 28);
     assert!(
         share.len() == 2 && share[1] >= 6,
         "each process evaluated at least a quarter: {share:?}"
@@ -593,7 +596,7 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
 }
 
 /// The budget of issue 13: two worker processes (the coordinator evaluating one design at a time, one
-/// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (24
+/// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (28
 /// evaluations of 100 steps, MPPI 16 × 16 on two pairs: ~2 s each, over 30 s for one process, so that
 /// evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,
 /// and, per two-process run, each process's rows and the parallelism read from the store; asserts nothing about
@@ -645,7 +648,7 @@ fn bench_stage1_two_processes_against_one() {
     };
     let (m1, m2) = (median(&mut t1.clone()), median(&mut t2.clone()));
     println!(
-        "stage 1 (24 evaluations): one process {t1:.1?} s, two processes {t2:.1?} s; ratio of medians {:.2}",
+        "stage 1 (28 evaluations): one process {t1:.1?} s, two processes {t2:.1?} s; ratio of medians {:.2}",
         m2 / m1
     );
 }

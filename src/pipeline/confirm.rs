@@ -1,17 +1,132 @@
-//! Confirmation: designs a search picked, re-evaluated with the baseline on fresh (object, seed) pairs that no
-//! search used, so that a pick is judged on pairs it was not chosen on.
+//! Confirmation by racing: designs a search picked race the baseline on fresh (object, seed) pairs that no
+//! search used ([`crate::run::race`]), so that a pick is judged on pairs it was not chosen on, and a poor one
+//! costs a few pairs instead of all of them.
+//!
+//! Every arm's rows are one pair each: search `<arm>` step k is pair k of the race's list
+//! ([`race_pairs`]), so that every hand runs on the same pairs and a resumed race finds each pair it ran.
 
-use super::search::{Fixed, run_pair};
+use super::search::Fixed;
 use super::{Ctx, PipelineError};
 use crate::config::{ControllerKind, Settings};
 use crate::design::{Design, Param};
+use crate::run::config::race_pairs;
+use crate::run::race::{self, RaceResult};
 use crate::run::{
     Candidate, Choice, ParamResult, design_from_row, is_friction, ranked_by_posterior,
 };
 use crate::store::Evaluation;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// A stage-1 search's pick (its best posterior mean) on the confirmation pairs (the friction parameters' on the
-/// friction objects), as `confirm1/<param>`.
+/// One hand in a race.
+pub(super) struct Arm {
+    /// Its rows: step k holds pair k.
+    search: String,
+    design: Design,
+    /// Another search whose row at the same step stands in when it is the very same evaluation (the same design,
+    /// pair and settings: [`Fixed::is_done_as`]), so that a hand stage 1 ran on those pairs is not run again.
+    reuse: Option<String>,
+}
+
+/// Races `arms` (the first is the incumbent) on `objects` × the confirmation seeds under the config's rule,
+/// evaluating each look's pairs up to `parallel` at a time.
+fn run_race(
+    ctx: &Ctx,
+    arms: &[Arm],
+    objects: &[String],
+    settings: &Settings,
+    parallel: usize,
+) -> Result<RaceResult, PipelineError> {
+    let pairs = race_pairs(objects, &ctx.cfg.confirm.seeds);
+    let mut settings = settings.clone();
+    if parallel > 1 {
+        settings.threads = (ctx.cfg.threads / parallel).max(1);
+    }
+    race::race(arms.len(), &ctx.cfg.confirm.race, &mut |need| {
+        let rows = evaluate_batch(ctx, arms, &pairs, need, &settings, parallel)?;
+        Ok(rows.into_iter().map(|r| r.score).collect())
+    })
+}
+
+/// Arm `arm`'s row on pair `k` (run, resumed or reused).
+fn evaluate_one(
+    ctx: &Ctx,
+    arm: &Arm,
+    pairs: &[(String, u64)],
+    k: usize,
+    settings: &Settings,
+) -> Result<Evaluation, PipelineError> {
+    let (o, s) = &pairs[k];
+    let fixed = Fixed::new(
+        &arm.search,
+        5,
+        &arm.design,
+        &ctx.base,
+        std::slice::from_ref(o),
+        std::slice::from_ref(s),
+        ControllerKind::Mppi,
+        settings,
+        ctx.cfg.objective,
+    );
+    if let Some(alias) = &arm.reuse
+        && let Some(row) = ctx.store.get(alias, k as i64)?
+        && fixed.is_done_as(&row)?
+    {
+        return Ok(row);
+    }
+    fixed.run(ctx.store, k as i64)
+}
+
+/// The rows of the (arm, pair) evaluations `need`, in order, up to `parallel` evaluated at once.
+fn evaluate_batch(
+    ctx: &Ctx,
+    arms: &[Arm],
+    pairs: &[(String, u64)],
+    need: &[(usize, usize)],
+    settings: &Settings,
+    parallel: usize,
+) -> Result<Vec<Evaluation>, PipelineError> {
+    if parallel <= 1 || need.len() <= 1 {
+        return need
+            .iter()
+            .map(|&(a, k)| evaluate_one(ctx, &arms[a], pairs, k, settings))
+            .collect();
+    }
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<Result<Evaluation, PipelineError>>>> =
+        Mutex::new((0..need.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..parallel.min(need.len()) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(a, k)) = need.get(i) else { break };
+                    let r = evaluate_one(ctx, &arms[a], pairs, k, settings);
+                    out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Io("an evaluation did not run".into()))))
+        .collect()
+}
+
+/// The baseline's search on the confirmation pairs of parameter `p` (the friction parameters race on the
+/// friction objects).
+fn stage1_baseline(p: Param) -> &'static str {
+    if is_friction(p) {
+        "confirm1/baseline-friction"
+    } else {
+        "confirm1/baseline"
+    }
+}
+
+/// A stage-1 search's pick (its best posterior mean) races the baseline on the confirmation pairs (the
+/// friction parameters' on the friction objects), as `confirm1/<param>` against `confirm1/baseline`: the
+/// baseline's rows are shared by every parameter's race on those pairs.
 pub(super) fn stage1_pick(
     ctx: &Ctx,
     p: Param,
@@ -21,89 +136,37 @@ pub(super) fn stage1_pick(
     let Some(&(i, _)) = ranked_by_posterior(rows).first() else {
         return Ok(());
     };
-    let chosen = design_from_row(&rows[i]);
     let cfg = ctx.cfg;
     let objects: &[String] = if is_friction(p) {
         &cfg.friction_objects
     } else {
         &cfg.confirm.objects
     };
-    on_fresh_pairs(
-        ctx,
-        &format!("confirm1/{}", p.name()),
-        &chosen,
-        objects,
-        settings,
-    )
-    .run(ctx.store, 0)
-    .map(|_| ())
-}
-
-/// `design` as a row of confirmation search `name`, with MPPI, on `objects` × the confirmation seeds.
-fn on_fresh_pairs<'c>(
-    ctx: &'c Ctx,
-    name: &str,
-    design: &Design,
-    objects: &'c [String],
-    settings: &Settings,
-) -> Fixed<'c> {
-    Fixed::new(
-        name,
-        5,
-        design,
-        &ctx.base,
-        objects,
-        &ctx.cfg.confirm.seeds,
-        ControllerKind::Mppi,
-        settings,
-        ctx.cfg.objective,
-    )
-}
-
-/// The baseline on both sets of stage-1 confirmation pairs: with all rollout threads one after the other, or,
-/// when `parallel_designs` ≥ 2, side by side with `threads / parallel_designs` each (threads do not change
-/// results, SPEC §10).
-pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), PipelineError> {
-    let cfg = ctx.cfg;
-    let side_by_side = cfg.parallel_designs >= 2;
-    let mut settings = settings.clone();
-    if side_by_side {
-        settings.threads = (cfg.threads / cfg.parallel_designs).max(1);
-    }
-    let settings = &settings;
-    run_pair(
-        side_by_side,
-        || {
-            on_fresh_pairs(
-                ctx,
-                "confirm1/baseline",
-                &ctx.base,
-                &cfg.confirm.objects,
-                settings,
-            )
-            .run(ctx.store, 0)
+    let arms = [
+        Arm {
+            search: stage1_baseline(p).into(),
+            design: ctx.base.clone(),
+            reuse: None,
         },
-        || {
-            on_fresh_pairs(
-                ctx,
-                "confirm1/baseline-friction",
-                &ctx.base,
-                &cfg.friction_objects,
-                settings,
-            )
-            .run(ctx.store, 0)
+        Arm {
+            search: format!("confirm1/{}", p.name()),
+            design: design_from_row(&rows[i]),
+            reuse: None,
         },
-    )?;
-    Ok(())
+    ];
+    run_race(ctx, &arms, objects, settings, 1).map(|_| ())
 }
 
-/// Chooses the best design: the top `confirm.top` designs of stage 2 by posterior mean and each active
-/// parameter's stage-1 pick, each re-evaluated with the baseline on the confirmation pairs (a pick's stage-1
-/// confirmation row stands in where it is the same evaluation: [`confirmed_pick`]); the best confirmed mean
-/// wins (the baseline when none ran). The stage-1 picks are candidates because a short, noisy joint search can
-/// drop what stage 1 confirmed: the third `study` run's stage 2 ranked joint damping 0.25 first
-/// (posterior means 1.004–1.010 across its top three) while stage 1's pick, damping 0.57, had confirmed +0.357
-/// rad [+0.090, +0.612] on the same pairs. The choice is kept with the run as meta `choice`.
+/// Chooses the best design by a race on the confirmation pairs. The baseline is the first incumbent; the known
+/// designs challenge it first — the paper's published hand, then the user's `--start` design — then each active
+/// parameter's stage-1 pick and the top `confirm.top` designs of stage 2 by posterior mean (a design equal to
+/// an earlier one races once). The final incumbent is the best design. The race's numbers choose; they do not
+/// estimate: the chosen hand's improvement is measured on stage 3's held-out pairs, which no choice used (the
+/// largest of several noisy means overstates its hand). The choice is kept with the run as meta `choice`.
+///
+/// The stage-1 picks are candidates because a short, noisy joint search can drop what stage 1 confirmed: the
+/// third `study` run's stage 2 ranked joint damping 0.25 first while stage 1's pick, damping 0.57, had
+/// confirmed +0.357 rad [+0.090, +0.612] on the same pairs.
 pub(super) fn choose(
     ctx: &Ctx,
     rows2: &[Evaluation],
@@ -111,100 +174,120 @@ pub(super) fn choose(
     settings: &Settings,
 ) -> Result<(Choice, Design), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
-    let fixed = |name: &str, step: i64, design: &Design| {
-        on_fresh_pairs(ctx, name, design, &cfg.confirm.objects, settings).run(store, step)
-    };
-    let ranked = ranked_by_posterior(rows2);
-    let mut candidates = Vec::new();
-    let confirm_base = fixed("confirm2/baseline", 0, base)?;
-    for (k, &(i, posterior)) in ranked.iter().take(cfg.confirm.top).enumerate() {
-        let design = design_from_row(&rows2[i]);
-        let row = fixed("confirm2/candidate", k as i64, &design)?;
-        candidates.push(Candidate {
-            search_step: rows2[i].step,
-            source: String::new(),
-            design: design.differences(),
-            posterior_mean: posterior,
-            search_score: rows2[i].score,
-            confirmed_mean: row.score,
-            confirmed_se: row.score_se,
-        });
-    }
-    for (k, (r, design)) in stage1_picks(results, base)?.into_iter().enumerate() {
-        let row = confirmed_pick(ctx, &r.param, k as i64, &design, settings)?;
-        candidates.push(Candidate {
-            search_step: -1,
-            source: format!("stage1/{}", r.param),
-            design: design.differences(),
-            posterior_mean: r.best_score.unwrap_or(f64::NAN),
-            search_score: None,
-            confirmed_mean: row.score,
-            confirmed_se: row.score_se,
-        });
-    }
-    let chosen = candidates
-        .iter()
-        .enumerate()
-        .filter(|(_, c)| c.confirmed_mean.is_some())
-        .max_by(|a, b| {
-            a.1.confirmed_mean
-                .partial_cmp(&b.1.confirmed_mean)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
-        .map(|(k, _)| k);
-    let best = match chosen {
-        Some(k) => {
-            // `design` holds the differences from dexco's baseline (Design::differences).
-            let mut d = Design::baseline();
-            d.apply_assignments(&candidates[k].design)
-                .map_err(|e| PipelineError::Config(e.to_string()))?;
-            d
+    let mut arms = vec![Arm {
+        search: "race2/baseline".into(),
+        design: base.clone(),
+        reuse: Some("confirm1/baseline".into()),
+    }];
+    let mut candidates: Vec<Candidate> = Vec::new();
+    let mut add = |arm: Arm, candidate: Candidate| {
+        if !arms
+            .iter()
+            .any(|a| a.design.to_map() == arm.design.to_map())
+        {
+            arms.push(arm);
+            candidates.push(candidate);
         }
-        None => base.clone(),
     };
+    let known = |source: &str, design: &Design| Candidate {
+        search_step: -1,
+        source: source.into(),
+        design: design.differences(),
+        posterior_mean: None,
+        search_score: None,
+        confirmed_mean: None,
+        confirmed_se: None,
+        pairs: 0,
+        ending: None,
+    };
+    let paper = super::paper_best(base);
+    add(
+        Arm {
+            search: "race2/paper".into(),
+            design: paper.clone(),
+            reuse: None,
+        },
+        known("known/paper", &paper),
+    );
+    if !cfg.start.is_empty() {
+        let mut start = Design::baseline();
+        start
+            .apply_assignments(&cfg.start)
+            .map_err(|e| PipelineError::Config(e.to_string()))?;
+        add(
+            Arm {
+                search: "race2/start".into(),
+                design: start.clone(),
+                reuse: None,
+            },
+            known("known/start", &start),
+        );
+    }
+    for (r, design) in stage1_picks(results, base)? {
+        let mut c = known(&format!("stage1/{}", r.param), &design);
+        c.posterior_mean = r.best_score;
+        add(
+            Arm {
+                search: format!("race2/stage1-{}", r.param),
+                design,
+                reuse: Some(format!("confirm1/{}", r.param)),
+            },
+            c,
+        );
+    }
+    for (k, &(i, posterior)) in ranked_by_posterior(rows2)
+        .iter()
+        .take(cfg.confirm.top)
+        .enumerate()
+    {
+        let design = design_from_row(&rows2[i]);
+        let mut c = known("", &design);
+        (c.search_step, c.posterior_mean, c.search_score) =
+            (rows2[i].step, Some(posterior), rows2[i].score);
+        add(
+            Arm {
+                search: format!("race2/stage2-{k}"),
+                design,
+                reuse: None,
+            },
+            c,
+        );
+    }
+    let result = run_race(
+        ctx,
+        &arms,
+        &cfg.confirm.objects,
+        settings,
+        cfg.parallel_designs,
+    )?;
+    let mean_se = result.mean_se();
+    let pairs_of = |arm: usize| result.values[arm].iter().flatten().count();
+    for (k, c) in candidates.iter_mut().enumerate() {
+        let arm = k + 1;
+        (c.confirmed_mean, c.confirmed_se) = match mean_se[arm] {
+            Some((m, se)) => (Some(m), se.is_finite().then_some(se)),
+            None => (None, None),
+        };
+        c.pairs = pairs_of(arm);
+        c.ending = result
+            .heats
+            .iter()
+            .find(|h| h.challenger == arm)
+            .map(|h| h.ending);
+    }
+    let chosen = (result.winner > 0).then(|| result.winner - 1);
+    let best = arms[result.winner].design.clone();
     let choice = Choice {
         candidates,
         chosen,
-        baseline_confirmed_mean: confirm_base.score,
-        baseline_confirmed_se: confirm_base.score_se,
+        baseline_confirmed_mean: mean_se[0].map(|(m, _)| m),
+        baseline_confirmed_se: mean_se[0].and_then(|(_, se)| se.is_finite().then_some(se)),
+        baseline_pairs: pairs_of(0),
         best: best.differences(),
+        evaluations: result.evaluations,
     };
     store.set_meta("choice", &serde_json::to_value(&choice).unwrap_or_default())?;
     Ok((choice, best))
-}
-
-/// Stage-1 pick `design` (of parameter `param`) on the confirmation pairs: its `confirm1/<param>` row when that
-/// row is the very evaluation this would make, else evaluated as step `k` of `confirm2/stage1-pick` (`k` is the
-/// pick's place among the active parameters, so a store written before picks were reused resumes at its steps).
-///
-/// For a parameter other than friction the confirm1 row is that evaluation whenever stage 1 and stage 2 drive
-/// the hand alike (MPPI settings and episode length; the `quick` and `study` presets do, `paper` gives stage 2
-/// other MPPI settings): the pick is the design that row evaluated, on the same pairs (`confirm.objects` ×
-/// `confirm.seeds`); re-running it would spend `confirm.objects.len() × confirm.seeds.len()` episodes on the
-/// same numbers. A friction parameter's confirm1 row ran on the `friction_objects` instead (beside
-/// `confirm1/baseline-friction`): fingertip friction acts through the object's own friction (hand–object
-/// contacts use their geometric mean), so stage 1 searches and judges it over objects whose friction varies,
-/// as the paper's friction study does, while the candidates here are compared with each other and with
-/// `confirm2/baseline` on the confirmation objects. [`Fixed::is_done_as`] checks the stored row rather than
-/// these reasons, so any difference (pairs, settings, design) means a new evaluation.
-fn confirmed_pick(
-    ctx: &Ctx,
-    param: &str,
-    k: i64,
-    design: &Design,
-    settings: &Settings,
-) -> Result<Evaluation, PipelineError> {
-    let pick = on_fresh_pairs(
-        ctx,
-        "confirm2/stage1-pick",
-        design,
-        &ctx.cfg.confirm.objects,
-        settings,
-    );
-    match ctx.store.get(&format!("confirm1/{param}"), 0)? {
-        Some(row) if pick.is_done_as(&row)? => Ok(row),
-        _ => pick.run(ctx.store, k),
-    }
 }
 
 /// Each active parameter's stage-1 pick as a design: the baseline with that one parameter at its chosen value.
@@ -230,14 +313,12 @@ mod tests {
     use crate::run::config::CodesignConfig;
     use crate::store::Store;
 
-    /// Runs `test` on a fresh store with the quick preset on one confirmation pair and one friction object, and
-    /// MPPI settings small enough that a real evaluation takes a moment (4 sampled sequences over 4 steps, 5
-    /// control steps, one rollout thread).
+    /// Runs `test` on a fresh store with the quick preset on two confirmation objects and one friction object,
+    /// and MPPI settings small enough that a real evaluation takes a moment (4 sampled sequences over 4 steps,
+    /// 5 control steps, one rollout thread).
     fn on_small_run(test: impl FnOnce(&Ctx, &Settings)) {
         let mut cfg = CodesignConfig::preset("quick").unwrap();
-        cfg.confirm.objects = vec!["set10:3".into()];
-        cfg.confirm.seeds = vec![500];
-        cfg.friction_objects = vec!["set10:0".into()];
+        cfg.friction_objects = vec!["set10:0".into(), "set10:1".into()];
         let mut mppi = cfg.stage1.mppi.clone();
         (mppi.samples, mppi.horizon, mppi.knots) = (4, 4, 2);
         let settings = super::super::search::settings_for(&cfg, &mppi, 5, 1);
@@ -251,86 +332,84 @@ mod tests {
         test(&ctx, &settings);
     }
 
-    /// `design` evaluated as parameter `param`'s stage-1 confirmation (`confirm1/<param>`), on `objects`.
-    fn confirm1(
-        ctx: &Ctx,
-        param: &str,
-        design: &Design,
-        objects: &[String],
-        settings: &Settings,
-    ) -> Evaluation {
-        let name = format!("confirm1/{param}");
-        let row = on_fresh_pairs(ctx, &name, design, objects, settings)
-            .run(ctx.store, 0)
-            .unwrap();
-        assert!(row.score.is_some(), "{row:?}");
-        row
-    }
-
     #[test]
-    fn a_stage_one_pick_reuses_its_confirm1_evaluation_when_it_is_the_same() {
+    fn every_arm_of_a_race_runs_on_the_same_pairs_one_row_each_and_a_rerun_evaluates_nothing() {
         on_small_run(|ctx, settings| {
-            let design = ctx.base.with(Param::JointDamping, 0.57).unwrap();
-            let first = confirm1(
-                ctx,
-                "joint_damping",
-                &design,
-                &ctx.cfg.confirm.objects,
-                settings,
-            );
-            // Stage 2's settings with other rollout threads: the same evaluation (threads do not change
-            // results).
-            let mut stage2 = settings.clone();
-            stage2.threads = 2;
-            let pick = confirmed_pick(ctx, "joint_damping", 0, &design, &stage2).unwrap();
-            assert_eq!(pick.search, "confirm1/joint_damping");
-            assert_eq!(
-                (pick.score, pick.score_se, &pick.pair_values),
-                (first.score, first.score_se, &first.pair_values)
-            );
-            assert_eq!(ctx.store.all().unwrap().len(), 1, "no new evaluation");
+            let arms = [
+                Arm {
+                    search: "confirm1/baseline".into(),
+                    design: ctx.base.clone(),
+                    reuse: None,
+                },
+                Arm {
+                    search: "confirm1/joint_damping".into(),
+                    design: ctx.base.with(Param::JointDamping, 0.57).unwrap(),
+                    reuse: None,
+                },
+            ];
+            let objects = &ctx.cfg.confirm.objects;
+            let first = run_race(ctx, &arms, objects, settings, 2).unwrap();
+            let rows = ctx.store.all().unwrap();
+            assert_eq!(rows.len(), first.evaluations);
+            let pairs = race_pairs(objects, &ctx.cfg.confirm.seeds);
+            for arm in &arms {
+                for (k, r) in ctx.store.search(&arm.search).unwrap().iter().enumerate() {
+                    assert_eq!(r.step, k as i64);
+                    assert_eq!(
+                        (r.objects[0].as_str(), r.seeds[0]),
+                        (pairs[k].0.as_str(), pairs[k].1)
+                    );
+                }
+            }
+            // Every hand ran on the first pairs of the list, the challenger on no pair the incumbent lacks.
+            let n = |s: &str| ctx.store.search(s).unwrap().len();
+            assert!(n("confirm1/joint_damping") <= n("confirm1/baseline"));
+            // Resumed: the same race from the stored rows, nothing evaluated again.
+            let again = run_race(ctx, &arms, objects, settings, 1).unwrap();
+            assert_eq!(again, first);
+            assert_eq!(ctx.store.all().unwrap().len(), rows.len());
         });
     }
 
     #[test]
-    fn a_stage_one_pick_is_evaluated_again_on_other_pairs_or_settings() {
+    fn a_stage_one_picks_race_rows_stand_in_for_the_same_evaluation_in_the_choice() {
         on_small_run(|ctx, settings| {
-            let cfg = ctx.cfg;
-            // A friction parameter's confirm1 row ran on the friction objects, the candidates run on the
-            // confirmation objects.
-            let friction = ctx.base.with(Param::TipFriction, 0.7).unwrap();
-            confirm1(
-                ctx,
-                "tip_friction",
-                &friction,
-                &cfg.friction_objects,
-                settings,
-            );
-            let pick = confirmed_pick(ctx, "tip_friction", 0, &friction, settings).unwrap();
-            assert_eq!(
-                (pick.search.as_str(), pick.step),
-                ("confirm2/stage1-pick", 0)
-            );
-            assert_eq!(pick.objects, cfg.confirm.objects);
-            assert!(pick.score.is_some(), "{pick:?}");
-            // Another stage-2 controller (the paper preset's stage 2 samples fewer sequences than its stage 1).
             let damping = ctx.base.with(Param::JointDamping, 0.57).unwrap();
-            confirm1(
-                ctx,
-                "joint_damping",
-                &damping,
-                &cfg.confirm.objects,
-                settings,
-            );
-            let mut stage2 = settings.clone();
-            stage2.mppi.samples = 3;
-            let pick = confirmed_pick(ctx, "joint_damping", 1, &damping, &stage2).unwrap();
+            let arms = [
+                Arm {
+                    search: "confirm1/baseline".into(),
+                    design: ctx.base.clone(),
+                    reuse: None,
+                },
+                Arm {
+                    search: "confirm1/joint_damping".into(),
+                    design: damping.clone(),
+                    reuse: None,
+                },
+            ];
+            run_race(ctx, &arms, &ctx.cfg.confirm.objects, settings, 1).unwrap();
+            let before = ctx.store.all().unwrap().len();
+            // The same design on the same pair with other rollout threads is the same evaluation.
+            let mut threads = settings.clone();
+            threads.threads = 2;
+            let pairs = race_pairs(&ctx.cfg.confirm.objects, &ctx.cfg.confirm.seeds);
+            let arm = Arm {
+                search: "race2/stage1-joint_damping".into(),
+                design: damping.clone(),
+                reuse: Some("confirm1/joint_damping".into()),
+            };
+            let row = evaluate_one(ctx, &arm, &pairs, 0, &threads).unwrap();
+            assert_eq!(row.search, "confirm1/joint_damping");
+            assert_eq!(ctx.store.all().unwrap().len(), before);
+            // Other controller settings are another evaluation.
+            let mut other = settings.clone();
+            other.mppi.samples = 3;
+            let row = evaluate_one(ctx, &arm, &pairs, 0, &other).unwrap();
             assert_eq!(
-                (pick.search.as_str(), pick.step),
-                ("confirm2/stage1-pick", 1)
+                (row.search.as_str(), row.step),
+                ("race2/stage1-joint_damping", 0)
             );
-            assert_eq!(pick.controller["settings"]["samples"], 3);
-            assert_eq!(ctx.store.all().unwrap().len(), 4);
+            assert_eq!(row.controller["settings"]["samples"], 3);
         });
     }
 

@@ -98,6 +98,17 @@ fn bar(total: usize, stage: &str) -> crate::progress::Stage {
     crate::progress::Stage::new(total, stage, "evaluations")
 }
 
+/// The chosen candidate as the log names it.
+fn chosen_text(choice: &crate::run::Choice) -> String {
+    match choice.chosen.map(|k| &choice.candidates[k]) {
+        None => "the baseline (no candidate was shown better)".into(),
+        Some(c) if c.source == "known/paper" => "the paper's published hand".into(),
+        Some(c) if c.source == "known/start" => "the --start design".into(),
+        Some(c) if c.source.is_empty() => format!("stage 2's step {}", c.search_step),
+        Some(c) => format!("{}'s pick", c.source),
+    }
+}
+
 /// A score as the stage lines print it.
 fn score_text(s: Option<f64>) -> String {
     s.map(|s| format!("{s:.3}")).unwrap_or_else(|| "n/a".into())
@@ -182,8 +193,6 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     );
     stage1::search(&ctx, &params, &|r| p1.tick(r))?;
     p1.stage.finish_and_clear();
-    let all_threads = search::settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads);
-    confirm::stage1_baselines(&ctx, &all_threads)?;
     let (results, active) = stage1::verdict(&ctx)?;
     for r in &results {
         if let Some(d) = &r.confirmed {
@@ -198,7 +207,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
                 r.pairs_needed
                     .map(|n| n.to_string())
                     .unwrap_or_else(|| "n/a".into()),
-                score_text(r.detectable.filter(|e| e.is_finite())),
+                score_text(r.detectable),
             );
         }
     }
@@ -225,20 +234,20 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let stage2_base = stage2::baseline(&ctx)?;
     let (choice, best) = confirm::choose(&ctx, &rows2, &results, &stage2::settings(&ctx))?;
     println!(
-        "stage 2: {} evaluations over {}; chosen by posterior mean and confirmed on fresh pairs: {} {} (baseline {} on the search pairs, {} on the confirmation pairs)",
+        "stage 2: {} evaluations over {} (baseline {} {} on the search pairs)",
         rows2.len(),
         dims.iter()
             .map(|d| d.param.name())
             .collect::<Vec<_>>()
             .join(", "),
         objective.name(),
-        score_text(
-            choice
-                .chosen
-                .and_then(|k| choice.candidates[k].confirmed_mean)
-        ),
         score_text(stage2_base.score),
-        score_text(choice.baseline_confirmed_mean),
+    );
+    println!(
+        "choice: {} candidates raced the baseline on the confirmation pairs ({} evaluations); chosen: {} (its improvement is measured on stage 3's held-out pairs, not on the pairs that chose it)",
+        choice.candidates.len(),
+        choice.evaluations,
+        chosen_text(&choice),
     );
 
     // The damping × friction grid (paper Fig. 1).

@@ -573,8 +573,8 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
                 .map(|n| n.to_string())
                 .unwrap_or_else(|| "—".into()),
             match (r.detectable, &r.confirmed) {
-                (Some(e), Some(d)) if e.is_finite() => format!("{e:.3} (n = {})", d.n),
-                (Some(_), Some(d)) => format!("none (n = {})", d.n),
+                (Some(e), Some(d)) => format!("{e:.3} (n = {})", d.n),
+                (None, Some(d)) => format!("none (n = {})", d.n),
                 _ => "—".into(),
             },
             if r.active { "yes" } else { "no" }
@@ -590,18 +590,26 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
         return Ok(s);
     };
     let choice: run::Choice = serde_json::from_value(v).map_err(e)?;
+    let rule = &cfg.confirm.race;
     let _ = writeln!(
         s,
-        "\n## Stage 2: choosing the best\n\nThe top {} stage-2 designs by posterior mean and each active parameter's stage-1 pick, re-evaluated on fresh pairs ({:?} × seeds {:?}); the best confirmed mean wins. Baseline on those pairs: {} ± {} (SE).\n",
+        "\n## Choosing the best: a race on the confirmation pairs\n\nThe known designs first (the paper's published hand, and the `--start` design if given), then each active parameter's stage-1 pick and the top {} stage-2 designs by posterior mean, race the incumbent (at first the baseline) on the confirmation pairs ({:?} × seeds {:?}, every hand on the same pairs), looking at {:?} pairs: a challenger more than {} SE worse is dropped; it replaces the incumbent when better with Wilcoxon p < {:.4} on at least {} pairs (a level of {} split over the looks). The final incumbent is the chosen hand. These means chose it and so overstate it: its improvement is estimated on stage 3's held-out pairs. Baseline on {} pairs: {} ± {} (SE); {} evaluations in the race.\n",
         cfg.confirm.top,
         cfg.confirm.objects,
         cfg.confirm.seeds,
+        rule.looks,
+        rule.drop_z,
+        rule.alpha_per_look(),
+        rule.min_accept,
+        rule.alpha,
+        choice.baseline_pairs,
         opt(choice.baseline_confirmed_mean, 3),
-        opt(choice.baseline_confirmed_se, 3)
+        opt(choice.baseline_confirmed_se, 3),
+        choice.evaluations
     );
     let _ = writeln!(
         s,
-        "| candidate | design | posterior mean (search) | search mean | confirmed mean ± SE | chosen |\n|---|---|---|---|---|---|"
+        "| candidate | design | posterior mean (search) | search mean | race mean ± SE | pairs | race | chosen |\n|---|---|---|---|---|---|---|---|"
     );
     for (k, c) in choice.candidates.iter().enumerate() {
         let design = c
@@ -612,18 +620,35 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
             .join(", ");
         let _ = writeln!(
             s,
-            "| {} | {} | {:.3} | {} | {} ± {} | {} |",
-            if c.source.is_empty() {
-                format!("stage 2, step {}", c.search_step)
-            } else {
-                format!("{} pick", c.source)
+            "| {} | {} | {} | {} | {} ± {} | {} | {} | {} |",
+            match c.source.as_str() {
+                "" => format!("stage 2, step {}", c.search_step),
+                "known/paper" => "the paper's hand".into(),
+                "known/start" => "the --start design".into(),
+                other => format!("{other} pick"),
             },
             design,
-            c.posterior_mean,
+            opt(c.posterior_mean, 3),
             opt(c.search_score, 3),
             opt(c.confirmed_mean, 3),
             opt(c.confirmed_se, 3),
+            c.pairs,
+            match c.ending {
+                Some(run::race::Ending::Dropped) => "dropped",
+                Some(run::race::Ending::Accepted) => "replaced the incumbent",
+                Some(run::race::Ending::Kept) => "not shown better",
+                None => "—",
+            },
             if choice.chosen == Some(k) { "yes" } else { "" }
+        );
+    }
+    if choice
+        .chosen
+        .is_some_and(|k| choice.candidates[k].source == "known/paper")
+    {
+        let _ = writeln!(
+            s,
+            "\n**The chosen hand is the paper's published hand**: nothing the search found beat it in the race."
         );
     }
     if baseline_unbeaten(&choice) {
@@ -932,10 +957,12 @@ mod tests {
             search_step: 0,
             source: String::new(),
             design: Default::default(),
-            posterior_mean: 1.0,
+            posterior_mean: Some(1.0),
             search_score: Some(1.0),
             confirmed_mean: Some(confirmed),
             confirmed_se: Some(0.1),
+            pairs: 8,
+            ending: None,
         }
     }
 

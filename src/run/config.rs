@@ -8,6 +8,7 @@ use crate::control::dial::DialConfig;
 use crate::control::mppi::MppiConfig;
 use crate::control::spline::Interpolation;
 use crate::design::Param;
+use crate::run::race::RaceRule;
 use crate::scene::ObjectSpec;
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
@@ -61,17 +62,29 @@ impl FingertipsConfig {
     }
 }
 
-/// Confirmation: fresh (object, seed) pairs, never used by a search, on which each stage-1 pick and the top
-/// stage-2 designs are re-evaluated against the baseline.
+/// Confirmation: fresh (object, seed) pairs, never used by a search, on which each stage-1 pick and the
+/// candidates for the best design race the baseline ([`crate::run::race`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConfirmConfig {
     /// Objects of the confirmation pairs (the friction parameters use `friction_objects` with these seeds).
     pub objects: Vec<String>,
-    /// Seeds of the confirmation pairs: disjoint from every search seed.
+    /// Seeds of the confirmation pairs: disjoint from every search seed. The race's pairs run seed by seed,
+    /// every object with the first seed first ([`race_pairs`]).
     pub seeds: Vec<u64>,
-    /// Stage-2 designs (best posterior means) re-evaluated; the best confirmed mean wins.
+    /// Stage-2 designs (best posterior means) that race for the best.
     pub top: usize,
+    /// How candidates race the incumbent on the confirmation pairs.
+    #[serde(default)]
+    pub race: crate::run::race::RaceRule,
+}
+
+/// The pairs a race runs on, in order: every object with the first seed, then with the second, …
+pub fn race_pairs(objects: &[String], seeds: &[u64]) -> Vec<(String, u64)> {
+    seeds
+        .iter()
+        .flat_map(|s| objects.iter().map(move |o| (o.clone(), *s)))
+        .collect()
 }
 
 /// Stage 3's settings.
@@ -139,6 +152,10 @@ pub struct CodesignConfig {
     #[serde(default, skip_serializing_if = "FingertipsConfig::is_empty")]
     pub fingertips: FingertipsConfig,
     pub stage3: FinalConfig,
+    /// A design of the user's (`--start FILE`): its differences from the baseline. It races for the best beside
+    /// the baseline and the paper's hand.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub start: std::collections::BTreeMap<String, f64>,
 }
 
 /// Why a codesign config cannot be used: one line naming the file or key and the problem.
@@ -220,8 +237,9 @@ impl CodesignConfig {
                 ),
                 confirm: ConfirmConfig {
                     objects: names("set10", 3..9),
-                    seeds: vec![500, 501],
+                    seeds: (500..506).collect(),
                     top: 3,
+                    race: RaceRule::default(),
                 },
                 grid: GridConfig { points: 8 },
                 // Stage 1 searches every tip_length_scale.<finger> already (Fig. 4 reads those searches).
@@ -235,6 +253,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 0,
                 },
+                start: Default::default(),
             }),
             "study" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -280,10 +299,12 @@ impl CodesignConfig {
                     150,
                     mppi(16, 40, 6),
                 ),
+                // Pairs for races of up to 32 on the confirmation objects and on the three friction objects.
                 confirm: ConfirmConfig {
                     objects: names("set10", 4..10),
-                    seeds: vec![500],
+                    seeds: (500..511).collect(),
                     top: 3,
+                    race: RaceRule::default(),
                 },
                 grid: GridConfig { points: 0 },
                 fingertips: FingertipsConfig::default(),
@@ -300,6 +321,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 6,
                 },
+                start: Default::default(),
             }),
             "quick" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -336,10 +358,16 @@ impl CodesignConfig {
                     100,
                     mppi(10, 20, 4),
                 ),
+                // A short race: 2 → 4 → 6 pairs, accepted only at 6 (all six pairs better: Wilcoxon p 1/32).
                 confirm: ConfirmConfig {
                     objects: vec!["set10:3".into(), "set10:4".into()],
-                    seeds: vec![500],
+                    seeds: vec![500, 501, 502],
                     top: 2,
+                    race: RaceRule {
+                        looks: vec![2, 4, 6],
+                        min_accept: 6,
+                        ..RaceRule::default()
+                    },
                 },
                 grid: GridConfig { points: 4 },
                 // Fig. 4 with the baseline's 1: four lengths per finger, 12 evaluations on stage 1's pairs.
@@ -362,6 +390,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 2,
                 },
+                start: Default::default(),
             }),
             other => Err(ConfigError(format!(
                 "preset '{other}': choose quick, study or paper"
@@ -490,6 +519,24 @@ impl CodesignConfig {
         nonempty("confirm.objects", self.confirm.objects.len())?;
         nonempty("confirm.seeds", self.confirm.seeds.len())?;
         count("confirm.top", self.confirm.top, 1, 1000)?;
+        self.confirm.race.check("confirm.race")?;
+        for (key, objects) in [
+            ("confirm.objects", &self.confirm.objects),
+            ("friction_objects", &self.friction_objects),
+        ] {
+            let pairs = objects.len() * self.confirm.seeds.len();
+            if pairs < self.confirm.race.max_pairs() {
+                return Err(format!(
+                    "'confirm.race.looks' reaches {} pairs, but {key} × confirm.seeds give {pairs}: add seeds",
+                    self.confirm.race.max_pairs()
+                ));
+            }
+        }
+        if !self.start.is_empty() {
+            let mut d = crate::design::Design::baseline();
+            d.apply_assignments(&self.start)
+                .map_err(|e| format!("'start': {e}"))?;
+        }
         let search_seeds: Vec<u64> = self
             .stage1
             .seeds

@@ -34,7 +34,8 @@ pub struct ParamResult {
     /// (from the confirmed differences' sd; the signed-rank test at Holm's first level, 0.05 / parameters).
     #[serde(default)]
     pub pairs_needed: Option<usize>,
-    /// The smallest improvement the confirmation's pairs could detect at 80 % power (same test and level).
+    /// The smallest improvement the confirmation's pairs could detect at 80 % power (same test and level; none
+    /// when they are too few for any).
     #[serde(default)]
     pub detectable: Option<f64>,
     /// Improvement ≥ δ, the 95 % interval of the confirmed difference above zero and its Holm-adjusted
@@ -96,37 +97,48 @@ pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
     order.into_iter().map(|i| (i, means[i])).collect()
 }
 
-/// A design re-evaluated on the confirmation pairs to choose the best: one of stage 2's top designs, or an
-/// active parameter's stage-1 pick.
+/// A design that raced the baseline on the confirmation pairs for the best: a known design (the paper's hand,
+/// the user's start), an active parameter's stage-1 pick, or one of stage 2's top designs.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Candidate {
-    /// Its step in the stage-2 search (−1 for a stage-1 pick).
+    /// Its step in the stage-2 search (−1 for the others).
     pub search_step: i64,
-    /// The search it came from: empty for stage 2 (runs before stage-1 picks were candidates), else
-    /// `stage1/<param>`.
+    /// Where it came from: empty for stage 2, `known/paper`, `known/start` or `stage1/<param>`.
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub source: String,
     /// Its parameters that differ from the baseline.
     pub design: BTreeMap<String, f64>,
-    /// The GP's posterior mean at it (its search's pairs).
-    pub posterior_mean: f64,
+    /// The GP's posterior mean at it (its search's pairs; none for a known design).
+    pub posterior_mean: Option<f64>,
     /// Its own mean on the search pairs.
     pub search_score: Option<f64>,
-    /// Mean and standard error on the fresh confirmation pairs.
+    /// Mean and standard error over the confirmation pairs it raced on (they chose it; they do not estimate it).
     pub confirmed_mean: Option<f64>,
     pub confirmed_se: Option<f64>,
+    /// The confirmation pairs it raced on (0 in runs made before racing: all of them).
+    #[serde(default)]
+    pub pairs: usize,
+    /// How its race ended (none in runs made before racing).
+    #[serde(default)]
+    pub ending: Option<crate::run::race::Ending>,
 }
 
 /// How the best design was chosen (stored as meta `choice`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Choice {
     pub candidates: Vec<Candidate>,
-    /// The index of the chosen candidate (the best confirmed mean); none if no candidate ran.
+    /// The index of the chosen candidate (the race's final incumbent); none when the baseline stayed.
     pub chosen: Option<usize>,
     pub baseline_confirmed_mean: Option<f64>,
     pub baseline_confirmed_se: Option<f64>,
+    /// The confirmation pairs the baseline ran on.
+    #[serde(default)]
+    pub baseline_pairs: usize,
     /// The chosen design's parameters that differ from the baseline.
     pub best: BTreeMap<String, f64>,
+    /// Evaluations (one pair each) the race made.
+    #[serde(default)]
+    pub evaluations: usize,
 }
 
 /// The per-pair values of `key` (`"rotation"` or `"return"`) of the rows of a search, keyed by (object, seed).
@@ -154,6 +166,12 @@ pub fn paired(
     key: &str,
     seed: u64,
 ) -> crate::stats::PairedDifference {
+    let (xa, xb) = common_pairs(a, b, key);
+    crate::stats::paired_difference(&xa, &xb, seed)
+}
+
+/// The values in `key` of a and b on the (object, seed) pairs both have, in the same order.
+fn common_pairs(a: &[Evaluation], b: &[Evaluation], key: &str) -> (Vec<f64>, Vec<f64>) {
     let (ma, mb) = (pair_map(a, key), pair_map(b, key));
     let (mut xa, mut xb) = (Vec::new(), Vec::new());
     for (k, v) in &ma {
@@ -162,7 +180,7 @@ pub fn paired(
             xb.push(*w);
         }
     }
-    crate::stats::paired_difference(&xa, &xb, seed)
+    (xa, xb)
 }
 
 /// Each stage-1 parameter against its baseline: the search's pick, and its confirmation on fresh pairs.
@@ -201,9 +219,15 @@ pub fn stage1_results(
         let pick = ranked_by_posterior(&rows).first().copied();
         let confirm = store.search(&format!("confirm1/{name}"))?;
         let cb = if is_friction(p) { &cbase_f } else { &cbase };
+        // Over the pairs the pick raced on (the baseline's rows are shared by every parameter's race, so it
+        // may have more); a pick that failed on a pair is not confirmed.
         let ok = |v: &[Evaluation]| v.iter().all(|r| r.score.is_some()) && !v.is_empty();
         let (confirmed, confirmed_baseline) = if ok(&confirm) && ok(cb) {
-            (Some(paired(&confirm, cb, key, fxhash(name))), cb[0].score)
+            let (_, xb) = common_pairs(&confirm, cb, key);
+            (
+                Some(paired(&confirm, cb, key, fxhash(name))),
+                Some(crate::stats::mean_se(&xb).0).filter(|m| m.is_finite()),
+            )
         } else {
             (None, None)
         };
@@ -249,7 +273,7 @@ pub(crate) fn decide_active(results: &mut [ParamResult], delta: f64) {
         let effect = r.confirmed_baseline.map(|b| delta * b.abs());
         r.p_holm = Some(adj);
         r.pairs_needed = effect.and_then(|e| power.pairs_needed(sd, e));
-        r.detectable = Some(power.detectable_effect(sd, d.n)).filter(|e| !e.is_nan());
+        r.detectable = Some(power.detectable_effect(sd, d.n)).filter(|e| e.is_finite());
         r.active = r.improvement.is_some_and(|x| x >= delta) && d.ci_lo > 0.0 && adj < 0.05;
     }
 }

@@ -1,7 +1,7 @@
 //! A tiny co-design run for the tests that run `dexco codesign` end to end: every stage, a few seconds of
 //! work. The tests differ only in the knobs of [`Tiny`]; what the stages share (three samples per search, a
-//! 2 × 2 grid, one held-out pair, small MPPI and DIAL-MPC; the fingertip sweep only where a test asks) is written
-//! once here.
+//! 2 × 2 grid, one held-out pair, small MPPI and DIAL-MPC, races of 2 → 4 confirmation pairs; the fingertip sweep
+//! only where a test asks) is written once here.
 #![allow(dead_code)]
 
 use std::process::Command;
@@ -10,6 +10,7 @@ use std::process::Command;
 pub struct Tiny<'a> {
     pub threads: usize,
     pub parallel_designs: usize,
+    /// At least two: the races run on 4 pairs of these × two seeds.
     pub friction_objects: &'a [&'a str],
     /// Stage 1's parameters.
     pub params: &'a [&'a str],
@@ -43,6 +44,7 @@ impl Tiny<'_> {
             "threads = {}\nparallel_designs = {}\nfriction_objects = {}\n\
              [stage1]\nparams = {}\n{search}\n[stage2]\n{search}\n[grid]\npoints = 2\n\
              [fingertips]\nvalues = {:?}\n\
+             [confirm]\nseeds = [500, 501]\nrace = {{ looks = [2, 4], min_accept = 4 }}\n\
              [stage3]\nobjects = [\"heldout10:0\"]\nseeds = [1000]\nsteps = {}\n\
              dial = {{ samples = 8, iterations_init = 2 }}\n{mppi}\n\
              [reward]\nw_center = 100.0\nomega_target = [0.0, 0.0, 0.5]\n",
