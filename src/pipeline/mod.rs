@@ -3,7 +3,7 @@
 //! Stage 1 (`stage1.rs`) searches each design parameter alone (others at the baseline) by Bayesian optimisation;
 //! the friction parameters over the friction-study objects. Each search's pick is re-evaluated with the
 //! baseline on fresh pairs (`confirm.rs`); a parameter is active when that confirmed improvement is at least
-//! δ·|baseline| and its 95 % interval excludes zero. Stage 2 (`stage2.rs`) searches the active parameters
+//! δ·|baseline| and passes the stage-3 verdict's test with Holm's correction across the parameters. Stage 2 (`stage2.rs`) searches the active parameters
 //! jointly, and its top designs are confirmed the same way to choose the best. A damping × friction grid
 //! (`grid.rs`) gives the paper's Fig. 1, a sweep of each finger's length (`fingertips.rs`) its Fig. 4.
 //! Stage 3 (`stage3.rs`) runs MPPI and DIAL-MPC on the best design and the baseline, on held-out objects and
@@ -98,6 +98,17 @@ fn bar(total: usize, stage: &str) -> crate::progress::Stage {
     crate::progress::Stage::new(total, stage, "evaluations")
 }
 
+/// The chosen candidate as the log names it.
+fn chosen_text(choice: &crate::run::Choice) -> String {
+    match choice.chosen.map(|k| &choice.candidates[k]) {
+        None => "the baseline (no candidate was shown better)".into(),
+        Some(c) if c.source == "known/paper" => "the paper's published hand".into(),
+        Some(c) if c.source == "known/start" => "the --start design".into(),
+        Some(c) if c.source.is_empty() => format!("stage 2's step {}", c.search_step),
+        Some(c) => format!("{}'s pick", c.source),
+    }
+}
+
 /// A score as the stage lines print it.
 fn score_text(s: Option<f64>) -> String {
     s.map(|s| format!("{s:.3}")).unwrap_or_else(|| "n/a".into())
@@ -161,6 +172,13 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         store.set_checkpoint_every(s);
     }
     store.pin_config(&cfg.pinned_toml())?;
+    let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
+    if changed {
+        println!(
+            "warning: this run was begun on another evaluator than this dexco's ({}): its evaluations mix the two; `dexco report` marks it stale",
+            evaluator.fingerprint
+        );
+    }
     store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())
         .map_err(|e| PipelineError::Io(e.to_string()))?;
@@ -181,11 +199,26 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     );
     stage1::search(&ctx, &params, &|r| p1.tick(r))?;
     p1.stage.finish_and_clear();
-    let all_threads = search::settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads);
-    confirm::stage1_baselines(&ctx, &all_threads)?;
     let (results, active) = stage1::verdict(&ctx)?;
+    for r in &results {
+        if let Some(d) = &r.confirmed {
+            println!(
+                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {:+.3} … {:+.3}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
+                r.param,
+                d.mean,
+                d.n,
+                d.ci_lo,
+                d.ci_hi,
+                score_text(r.p_holm),
+                r.pairs_needed
+                    .map(|n| n.to_string())
+                    .unwrap_or_else(|| "n/a".into()),
+                score_text(r.detectable),
+            );
+        }
+    }
     println!(
-        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs): {}",
+        "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs, Holm-corrected): {}",
         store.all()?.iter().filter(|e| e.stage == 1).count(),
         cfg.delta,
         if active.is_empty() {
@@ -207,20 +240,20 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let stage2_base = stage2::baseline(&ctx)?;
     let (choice, best) = confirm::choose(&ctx, &rows2, &results, &stage2::settings(&ctx))?;
     println!(
-        "stage 2: {} evaluations over {}; chosen by posterior mean and confirmed on fresh pairs: {} {} (baseline {} on the search pairs, {} on the confirmation pairs)",
+        "stage 2: {} evaluations over {} (baseline {} {} on the search pairs)",
         rows2.len(),
         dims.iter()
             .map(|d| d.param.name())
             .collect::<Vec<_>>()
             .join(", "),
         objective.name(),
-        score_text(
-            choice
-                .chosen
-                .and_then(|k| choice.candidates[k].confirmed_mean)
-        ),
         score_text(stage2_base.score),
-        score_text(choice.baseline_confirmed_mean),
+    );
+    println!(
+        "choice: {} candidates raced the baseline on the confirmation pairs ({} evaluations); chosen: {} (its improvement is measured on stage 3's held-out pairs, not on the pairs that chose it)",
+        choice.candidates.len(),
+        choice.evaluations,
+        chosen_text(&choice),
     );
 
     // The damping × friction grid (paper Fig. 1).

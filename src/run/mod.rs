@@ -7,6 +7,8 @@
 //! by a newer pipeline with more settings still reports).
 
 pub mod config;
+pub mod evaluator;
+pub mod race;
 pub mod results;
 
 pub use config::{CodesignConfig, Objective};
