@@ -168,7 +168,7 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         "stage3.png",
         "Stage 1: each parameter alone",
         "Active parameters",
-        "Paired differences best − baseline",
+        "Paired differences hand − baseline",
         "config.toml (resolved)",
     ] {
         assert!(html.contains(part), "index.html lacks {part}");

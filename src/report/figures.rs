@@ -2,7 +2,7 @@
 //! contact time constant), Fig. 4 (per-finger length sweeps), parameter importance, the friction study per
 //! object and shape, and stage 3's paired differences. A figure drawn from fewer points than it needs says so.
 
-use super::{Paired, R, e, mean_ci, ramp};
+use super::{R, e, ramp};
 use crate::design::{Finger, Param};
 use crate::run::{self, ParamResult};
 use crate::scene::{ObjectSpec, Shape};
@@ -159,7 +159,19 @@ pub fn grid_heatmap<DB: DrawingBackend>(
             )))
             .map_err(e)?;
     }
-    // The colour scale: exactly the data's range.
+    let failed = cells.iter().filter(|c| c.score.is_none()).count();
+    colour_bar(&legend, (lo, hi), score, !scores.is_empty(), failed)
+}
+
+/// A vertical colour bar spanning exactly the data's range `lo..hi`, titled with what the colour is, with a grey
+/// swatch counting the failed designs when there are any.
+fn colour_bar<DB: DrawingBackend>(
+    legend: &DrawingArea<DB, Shift>,
+    (lo, hi): (f64, f64),
+    score: &str,
+    any: bool,
+    failed: usize,
+) -> R {
     let h = legend.dim_in_pixel().1 as i32;
     let (top, bottom) = (60, h - 80);
     for k in 0..100 {
@@ -173,22 +185,27 @@ pub fn grid_heatmap<DB: DrawingBackend>(
             .map_err(e)?;
     }
     let small = ("sans-serif", 13);
-    if !scores.is_empty() {
-        legend
-            .draw(&Text::new(score_text(hi, hi - lo), (50, top - 6), small))
-            .map_err(e)?;
-        legend
-            .draw(&Text::new(score_text(lo, hi - lo), (50, bottom - 6), small))
-            .map_err(e)?;
+    if any {
+        for k in 0..=4 {
+            let t = k as f64 / 4.0;
+            let v = lo + t * (hi - lo);
+            let y = top + ((1.0 - t) * (bottom - top) as f64) as i32;
+            legend
+                .draw(&PathElement::new([(45, y), (50, y)], BLACK))
+                .map_err(e)?;
+            legend
+                .draw(&Text::new(score_text(v, hi - lo), (53, y - 6), small))
+                .map_err(e)?;
+        }
     }
-    legend
-        .draw(&Text::new(
-            score.trim_start_matches("mean ").to_string(),
-            (5, 30),
-            small,
-        ))
-        .map_err(e)?;
-    let failed = cells.iter().filter(|c| c.score.is_none()).count();
+    // The bar's title, on two lines when long: "rotation score (rad)".
+    let name = score.trim_start_matches("mean ").to_string();
+    let (first, second) = match name.find(" (") {
+        Some(i) => (name[..i].to_string(), name[i + 1..].to_string()),
+        None => (name, String::new()),
+    };
+    legend.draw(&Text::new(first, (5, 14), small)).map_err(e)?;
+    legend.draw(&Text::new(second, (5, 32), small)).map_err(e)?;
     if failed > 0 {
         legend
             .draw(&Rectangle::new(
@@ -234,23 +251,27 @@ pub fn damping_friction<DB: DrawingBackend>(
     )
 }
 
-/// A scatter of designs on two parameters, coloured by score, failed ones marked ×.
+/// A design on two parameters: x, y, its score (None: failed) and whether stage 2 proposed it (otherwise a
+/// stage-1 sweep of one of the two).
+type ScatterPoint = (f64, f64, Option<f64>, bool);
+
+/// A scatter of designs on two parameters, coloured by score on a colour bar; stage-2 designs as circles,
+/// stage-1 sweeps as triangles, failed ones marked ×.
 fn scatter_by_score<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     (px, py): (Param, Param),
     score: &str,
-    points: &[(f64, f64, Option<f64>)],
+    points: &[ScatterPoint],
 ) -> R {
     let (xi, yi) = (px.info(), py.info());
     let scores: Vec<f64> = points.iter().filter_map(|p| p.2).collect();
     let lo = scores.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = scores.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let mut chart = ChartBuilder::on(area)
+    let (plot, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(130));
+    let mut chart = ChartBuilder::on(&plot)
         .margin(15)
-        // Room below the axis title for the colour note.
-        .margin_bottom(34)
         .caption(title, ("sans-serif", 18))
         .x_label_area_size(45)
         .y_label_area_size(65)
@@ -260,88 +281,55 @@ fn scatter_by_score<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(super::unit_label(px))
         .y_desc(super::unit_label(py))
+        .x_label_formatter(&super::tick)
+        .y_label_formatter(&super::tick)
+        .light_line_style(WHITE.mix(0.0))
         .label_style(("sans-serif", 14))
+        .axis_desc_style((super::NAME_FONT, 14))
         .draw()
         .map_err(e)?;
+    let colour = |s: f64| ramp((s - lo) / span);
     chart
-        .draw_series(points.iter().filter_map(|&(x, y, s)| {
-            s.map(|s| Circle::new((x, y), 9, ramp((s - lo) / span).filled()))
+        .draw_series(
+            points
+                .iter()
+                .filter(|p| p.3)
+                .filter_map(|&(x, y, s, _)| s.map(|s| Circle::new((x, y), 8, colour(s).filled()))),
+        )
+        .map_err(e)?
+        .label("stage 2 (the other searched parameters vary too)")
+        .legend(|(x, y)| Circle::new((x, y), 6, ramp(0.5).filled()));
+    chart
+        .draw_series(points.iter().filter(|p| !p.3).filter_map(|&(x, y, s, _)| {
+            s.map(|s| TriangleMarker::new((x, y), 9, colour(s).filled()))
         }))
-        .map_err(e)?;
+        .map_err(e)?
+        .label("stage 1 (one parameter swept, the other at the baseline)")
+        .legend(|(x, y)| TriangleMarker::new((x, y), 7, ramp(0.5).filled()));
     chart
         .draw_series(
             points
                 .iter()
                 .filter(|p| p.2.is_none())
-                .map(|&(x, y, _)| Cross::new((x, y), 7, BLACK.stroke_width(2))),
+                .map(|&(x, y, _, _)| Cross::new((x, y), 7, BLACK.stroke_width(2))),
         )
         .map_err(e)?;
-    // A label only where it does not overprint one already drawn (within 6 % of the x range and 3 % of the
-    // y range): searches repeat nearby designs, and stacked numbers are unreadable; the colour still shows.
-    let mut labelled: Vec<(f64, f64)> = Vec::new();
-    let (wx, wy) = (0.06 * (xi.hi - xi.lo), 0.03 * (yi.hi - yi.lo));
-    let mut labels = Vec::new();
-    for &(x, y, s) in points {
-        let Some(s) = s else { continue };
-        if labelled
-            .iter()
-            .any(|&(a, b)| (a - x).abs() < wx && (b - y).abs() < wy)
-        {
-            continue;
-        }
-        labelled.push((x, y));
-        labels.push(Text::new(
-            score_text(s, hi - lo),
-            (x, y),
-            ("sans-serif", 12).into_font().color(&BLACK),
-        ));
-    }
-    let hidden = scores.len() - labels.len();
-    chart.draw_series(labels).map_err(e)?;
-    if !scores.is_empty() {
-        area.draw(&Text::new(
-            format!(
-                "colour: {score} {} (dark) … {} (yellow); × failed{}",
-                score_text(lo, hi - lo),
-                score_text(hi, hi - lo),
-                if hidden > 0 {
-                    format!("; {hidden} labels left off where designs overlap")
-                } else {
-                    String::new()
-                }
-            ),
-            (80, area.dim_in_pixel().1 as i32 - 18),
-            ("sans-serif", 13),
-        ))
-        .map_err(e)?;
-    }
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::UpperRight, 13, 0.85)?;
+    let failed = points.iter().filter(|p| p.2.is_none()).count();
+    colour_bar(&bar, (lo, hi), score, !scores.is_empty(), failed)
 }
 
 /// Fig. 2: fingertip length scale × contact time constant, from every stored design that varies them (stage 2,
 /// and the stage-1 sweeps of each, the other at baseline).
 pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
-    let mut points = Vec::new();
-    let mut objective = None;
-    let mut n2 = 0;
-    for search in [
-        "stage2",
-        "stage1/tip_length_scale",
-        "stage1/tip_solref_timeconst",
-    ] {
-        for r in store.search(search).map_err(e)? {
-            if r.status == EvalStatus::Pending || (search == "stage2" && r.search != "stage2") {
-                continue;
-            }
-            if search == "stage2" {
-                n2 += 1;
-            }
-            objective.get_or_insert_with(|| r.objective.clone());
-            let d = run::design_from_row(&r);
-            points.push((d.get(px), d.get(py), r.score));
-        }
-    }
+    let points = tip_damping_points(store)?;
+    let n2 = points.iter().filter(|p| p.3).count();
+    let objective = store
+        .search("stage2")
+        .map_err(e)?
+        .first()
+        .map(|r| r.objective.clone());
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(40));
     scatter_by_score(
         &body,
@@ -365,12 +353,40 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
         )
     } else {
         format!(
-            "{} designs: {} from stage 2 (other active parameters vary too), the rest stage-1 sweeps of one parameter.",
+            "n = {} designs: {} from stage 2, {} from the stage-1 sweeps; each the mean over its search pairs.",
             points.len(),
-            n2
+            n2,
+            points.len() - n2
         )
     };
     note(&foot, &text, 10)
+}
+
+/// The designs Fig. 2 draws: stage 2's and the stage-1 sweeps of either parameter.
+fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, String> {
+    let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
+    let mut points = Vec::new();
+    for search in [
+        "stage2",
+        "stage1/tip_length_scale",
+        "stage1/tip_solref_timeconst",
+    ] {
+        for r in store.search(search).map_err(e)? {
+            if r.status == EvalStatus::Pending || (search == "stage2" && r.search != "stage2") {
+                continue;
+            }
+            let d = run::design_from_row(&r);
+            points.push((d.get(px), d.get(py), r.score, search == "stage2"));
+        }
+    }
+    Ok(points)
+}
+
+/// Whether Fig. 2 has anything to show: some design that moves either parameter off the baseline.
+pub fn tip_damping_drawn(store: &Store) -> Result<bool, String> {
+    Ok(tip_damping_points(store)?
+        .iter()
+        .any(|p| (p.0 - 1.0).abs() > 1e-9 || (p.1 - 0.02).abs() > 1e-9))
 }
 
 /// Fig. 4: one panel per finger, the score against `tip_length_scale.<finger>` (the other fingers and every
@@ -540,21 +556,31 @@ pub fn importance<DB: DrawingBackend>(
     let w = body.dim_in_pixel().0;
     let (left, rest) = body.split_horizontally(w * 2 / 5);
     let (middle, right) = rest.split_horizontally(w * 3 / 10);
-    let vals: Vec<(String, f64, f64)> = results
+    // Stage 1's confirmed improvement in % of |baseline| with its 95 % interval, on the confirmation pairs.
+    let vals: Vec<HBar> = results
         .iter()
         .map(|r| {
+            let scale = r
+                .confirmed_baseline
+                .map(|b| 100.0 / b.abs())
+                .unwrap_or(f64::NAN);
+            let (lo, hi, n) = match &r.confirmed {
+                Some(d) => (scale * d.ci_lo, scale * d.ci_hi, d.n),
+                None => (f64::NAN, f64::NAN, 0),
+            };
             (
-                r.param.clone(),
+                format!("{} (n = {n})", r.param),
                 100.0 * r.improvement.unwrap_or(f64::NAN),
-                f64::NAN,
+                lo,
+                hi,
             )
         })
         .collect();
     hbars(
         &right,
-        "Stage 1: confirmed improvement (%)",
+        "Stage 1: confirmed improvement, 95 % CI",
         &vals,
-        "improvement over the baseline (%)",
+        "% of |baseline|",
     )?;
     let Some(s) = &imp.result else {
         left.draw(&Text::new(
@@ -582,11 +608,20 @@ pub fn importance<DB: DrawingBackend>(
     }
     let below = 2 + 20 * lines.len() as i32;
     // A GP over d parameters wants about 10·d points (Loeppky, Sacks & Welch 2009): say when it has fewer.
+    let uninformative = s
+        .total
+        .iter()
+        .all(|x| x.lo.is_finite() && x.hi.min(1.0) - x.lo.max(0.0) > 0.8);
     let warn = if s.n < 10 * d {
         format!(
-            "Only {} evaluations for {d} parameters (fewer than 10·d = {}): the surrogate and its indices rest on few points.",
+            "Only {} evaluations for {d} parameters (fewer than 10·d = {}): the surrogate and its indices rest on few points.{}",
             s.n,
-            10 * d
+            10 * d,
+            if uninformative {
+                " Every total index's interval spans most of [0, 1]: the surrogate does not rank the parameters."
+            } else {
+                ""
+            }
         )
     } else {
         format!(
@@ -628,10 +663,16 @@ fn sobol_bars<DB: DrawingBackend>(
         .chain(&s.total)
         .flat_map(|x| [x.value, x.lo, x.hi])
         .filter(|v| v.is_finite());
-    let (lo, hi) = ends.fold((0.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    // Indices are shares of a variance: the axis is [0, 1], and an estimate's interval is clipped to it.
+    let _ = ends;
+    let (lo, hi) = (0.0, 1.0);
+    let title = format!(
+        "Stage 2: Sobol' indices of the GP posterior mean (n = {} evaluations)",
+        s.n
+    );
     let mut chart = hbar_axes(
         area,
-        "Stage 2: Sobol' indices of the GP posterior mean",
+        &title,
         params,
         (lo, hi),
         "share of the posterior mean's variance",
@@ -661,7 +702,10 @@ fn sobol_bars<DB: DrawingBackend>(
                     .filter(|(_, x)| x.lo.is_finite())
                     .map(|(i, x)| {
                         let y = i as f64 + offset;
-                        PathElement::new([(x.lo, y), (x.hi, y)], BLACK.stroke_width(2))
+                        PathElement::new(
+                            [(x.lo.clamp(0.0, 1.0), y), (x.hi.clamp(0.0, 1.0), y)],
+                            BLACK.stroke_width(2),
+                        )
                     }),
             )
             .map_err(e)?;
@@ -698,7 +742,10 @@ fn length_scales<DB: DrawingBackend>(
     let clamp = |v: f64| v.clamp(0.01, 100.0);
     let mut chart = ChartBuilder::on(area)
         .margin(15)
-        .caption("Stage 2: GP length-scales", ("sans-serif", 15))
+        .caption(
+            format!("Stage 2: GP length-scales, 95 % CI (n = {})", s.n),
+            ("sans-serif", 15),
+        )
         .x_label_area_size(40)
         .y_label_area_size(20)
         .build_cartesian_2d((0.01f64..100.0).log_scale(), -0.5..(n as f64 - 0.5))
@@ -708,6 +755,7 @@ fn length_scales<DB: DrawingBackend>(
         .disable_y_mesh()
         .y_labels(0)
         .x_desc("length-scale (× searched range; short = steep)")
+        .x_label_formatter(&super::tick)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
@@ -753,7 +801,7 @@ fn hbar_axes<'a, DB: DrawingBackend>(
         .margin(15)
         .caption(title, ("sans-serif", 15))
         .x_label_area_size(40)
-        .y_label_area_size(150)
+        .y_label_area_size(230)
         .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
         .map_err(e)?;
     let name_of = |y: &f64| {
@@ -767,8 +815,10 @@ fn hbar_axes<'a, DB: DrawingBackend>(
     mesh.disable_y_mesh()
         .y_labels(n * 2 + 1)
         .y_label_formatter(&name_of)
+        .x_label_formatter(&super::tick)
         .x_desc(xlabel)
-        .label_style(("sans-serif", 13));
+        .light_line_style(WHITE.mix(0.0))
+        .label_style((super::NAME_FONT, 12));
     if let Some(k) = x_labels {
         mesh.x_labels(k);
     }
@@ -776,17 +826,17 @@ fn hbar_axes<'a, DB: DrawingBackend>(
     Ok(chart)
 }
 
-/// Horizontal bars with optional ± half-widths.
+/// One horizontal bar: name, value, and its interval (NaN: none).
+type HBar = (String, f64, f64, f64);
+
+/// Horizontal bars with optional intervals.
 fn hbars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
-    bars: &[(String, f64, f64)],
+    bars: &[HBar],
     xlabel: &str,
 ) -> R {
-    let (lo, hi) = super::range_of(bars.iter().flat_map(|(_, v, h)| {
-        let h = if h.is_finite() { *h } else { 0.0 };
-        [v - h, v + h, 0.0]
-    }));
+    let (lo, hi) = super::range_of(bars.iter().flat_map(|b| [b.1, b.2, b.3, 0.0]));
     let names: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
     let mut chart = hbar_axes(area, title, &names, (lo, hi), xlabel, Some(6))?;
     chart
@@ -801,7 +851,7 @@ fn hbars<DB: DrawingBackend>(
                     } else {
                         RGBColor(214, 39, 40)
                     };
-                    Rectangle::new([(0.0, y - 0.3), (b.1, y + 0.3)], c.filled())
+                    Rectangle::new([(0.0, y - 0.3), (b.1, y + 0.3)], c.mix(0.75).filled())
                 }),
         )
         .map_err(e)?;
@@ -809,10 +859,10 @@ fn hbars<DB: DrawingBackend>(
         .draw_series(
             bars.iter()
                 .enumerate()
-                .filter(|(_, b)| b.2.is_finite())
+                .filter(|(_, b)| b.2.is_finite() && b.3.is_finite())
                 .map(|(i, b)| {
                     let y = i as f64;
-                    PathElement::new([(b.1 - b.2, y), (b.1 + b.2, y)], BLACK.stroke_width(2))
+                    PathElement::new([(b.2, y), (b.3, y)], BLACK.stroke_width(2))
                 }),
         )
         .map_err(e)?;
@@ -827,11 +877,11 @@ fn shape_name(s: &Shape) -> &'static str {
     }
 }
 
-/// Least-squares slope of y on x.
-fn slope(pts: &[(f64, f64)]) -> f64 {
+/// Least-squares slope of y on x with its 95 % t-interval half-width (NaN with fewer than three points).
+fn slope_ci(pts: &[(f64, f64)]) -> (f64, f64) {
     let n = pts.len() as f64;
     if pts.len() < 2 {
-        return f64::NAN;
+        return (f64::NAN, f64::NAN);
     }
     let (mx, my) = (
         pts.iter().map(|p| p.0).sum::<f64>() / n,
@@ -839,12 +889,24 @@ fn slope(pts: &[(f64, f64)]) -> f64 {
     );
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    if sxx > 0.0 { sxy / sxx } else { f64::NAN }
+    if sxx <= 0.0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let k = sxy / sxx;
+    if pts.len() < 3 {
+        return (k, f64::NAN);
+    }
+    let ssr: f64 = pts
+        .iter()
+        .map(|p| (p.1 - my - k * (p.0 - mx)).powi(2))
+        .sum();
+    let se = (ssr / (n - 2.0) / sxx).sqrt();
+    (k, crate::stats::t95(pts.len() - 2) * se)
 }
 
 /// The least-squares line of y on x over the points' x range (empty when it is undefined).
 fn fit_line(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let k = slope(pts);
+    let (k, _) = slope_ci(pts);
     if !k.is_finite() {
         return vec![];
     }
@@ -861,23 +923,31 @@ fn fit_line(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
     vec![(x0, my + k * (x0 - mx)), (x1, my + k * (x1 - mx))]
 }
 
-/// Per-object results of the fingertip friction sweep: (object, shape, object friction, [(tip friction, return)]).
+/// Per-object results of the fingertip friction sweep: (object, shape, object friction, [(tip friction, the
+/// run's objective on that object's pairs)]).
 pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 
-/// The stage-1 `tip_friction` sweep split by object.
-pub fn friction_series(store: &Store) -> Result<Vec<FrictionSeries>, String> {
+/// The stage-1 `tip_friction` sweep split by object, on the run's objective (each pair's score as the search
+/// saw it: rotation with a drop counted only when negative, or return), and the objective's name.
+pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), String> {
     let rows = store.search("stage1/tip_friction").map_err(e)?;
+    let score = score_name(&rows);
+    let key = if score.contains("rotation") {
+        "rotation"
+    } else {
+        "return"
+    };
     let mut out: Vec<FrictionSeries> = Vec::new();
     for r in rows.iter().filter(|r| r.status == EvalStatus::Ok) {
         let mu = run::design_from_row(r).tip_friction;
-        for ep in r
-            .episodes
+        for pair in r
+            .pair_values
             .as_ref()
             .and_then(|v| v.as_array())
             .into_iter()
             .flatten()
         {
-            let (Some(name), Some(ret)) = (ep["object"].as_str(), ep["return"].as_f64()) else {
+            let (Some(name), Some(v)) = (pair["object"].as_str(), pair[key].as_f64()) else {
                 continue;
             };
             let i = match out.iter().position(|s| s.0 == name) {
@@ -893,18 +963,19 @@ pub fn friction_series(store: &Store) -> Result<Vec<FrictionSeries>, String> {
                     out.len() - 1
                 }
             };
-            out[i].3.push((mu, ret));
+            out[i].3.push((mu, v));
         }
     }
     for s in &mut out {
         s.3.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
-    Ok(out)
+    Ok((out, score))
 }
 
-/// The friction study per object (lines coloured by shape) with each object's least-squares slope.
+/// The friction study per object (lines coloured by shape): the run's objective against fingertip friction, each
+/// object's least-squares slope with its 95 % interval and n, and how many slopes are shown above zero.
 pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let series = friction_series(store)?;
+    let (series, score) = friction_series(store)?;
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(70));
     let fits: Vec<Vec<(f64, f64)>> = series.iter().map(|s| fit_line(&s.3)).collect();
     let (ylo, yhi) = super::range_of(
@@ -917,8 +988,8 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
     let mut chart = ChartBuilder::on(&body)
         .margin(15)
         .caption(
-            "Fingertip friction per object (stage 1, one episode per object and design; lines: least squares)",
-            ("sans-serif", 18),
+            "Fingertip friction per object (stage 1's sweep; dots: one (object, seed) pair; lines: least squares)",
+            ("sans-serif", 17),
         )
         .x_label_area_size(45)
         .y_label_area_size(70)
@@ -926,24 +997,34 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("tip_friction")
-        .y_desc("episode return")
+        .x_desc("tip_friction (fingertip sliding friction, no unit)")
+        .y_desc(score.trim_start_matches("mean "))
+        .x_label_formatter(&super::tick)
+        .y_label_formatter(&super::tick)
+        .light_line_style(WHITE.mix(0.0))
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(e)?;
     let colour = |shape: &str| match shape {
-        "cube" => RGBColor(31, 119, 180),
-        "cylinder" => RGBColor(255, 127, 14),
+        // Not the hands' blue, grey or orange: these are objects.
+        "cube" => RGBColor(214, 39, 40),
+        "cylinder" => RGBColor(148, 103, 189),
         "prism" => RGBColor(44, 160, 44),
         _ => RGBColor(100, 100, 100),
     };
+    let unit = if score.contains("rad") { " rad" } else { "" };
     let mut up = 0;
     for (i, (name, shape, mu, pts)) in series.iter().enumerate() {
         let c = colour(shape);
-        let k = slope(pts);
-        if k > 0.0 {
+        let (k, half) = slope_ci(pts);
+        if half.is_finite() && k - half > 0.0 {
             up += 1;
         }
+        let interval = if half.is_finite() {
+            format!(" [{:+.2}, {:+.2}]", k - half, k + half)
+        } else {
+            String::new()
+        };
         // The least-squares line over the sweep's range, not a polyline: the search repeats nearby values,
         // and joining noisy repeats draws vertical zigzags that read as structure.
         let fit = fits[i].clone();
@@ -951,27 +1032,32 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
             .draw_series(LineSeries::new(fit, c.stroke_width(2)))
             .map_err(e)?
             .label(format!(
-                "{name} ({shape}, μ {mu:.2}): least-squares slope {k:+.0} per unit friction"
+                "{name} ({shape}, μ {mu:.2}): slope {k:+.2}{interval}{unit} per unit friction, n = {}",
+                pts.len()
             ))
             .legend(move |(x, y)| PathElement::new([(x - 10, y), (x + 10, y)], c.stroke_width(2)));
         chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.filled())))
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, c.mix(0.7).filled())))
             .map_err(e)?;
     }
     if !series.is_empty() {
         legend(&mut chart, SeriesLabelPosition::UpperLeft, 13, 0.85)?;
     }
     let shapes: std::collections::BTreeSet<&str> = series.iter().map(|s| s.1).collect();
-    let points = series.first().map(|s| s.3.len()).unwrap_or(0);
+    let values: std::collections::BTreeSet<u64> = series
+        .iter()
+        .flat_map(|s| s.3.iter().map(|p| p.0.to_bits()))
+        .collect();
     let verdict = format!(
-        "Return rises with fingertip friction on {up} of {} objects ({} shapes: {}).{}",
+        "The paper: higher fingertip friction helps on every object. Here the slope's 95 % interval is above zero on {up} of {} objects ({} shapes: {}).{}",
         series.len(),
         shapes.len(),
         shapes.iter().copied().collect::<Vec<_>>().join(", "),
-        if series.len() < 3 || points < 4 || shapes.len() < 3 {
+        if series.len() < 3 || values.len() < 4 || shapes.len() < 3 {
             format!(
-                " Only {} objects × {points} friction values: too few to test the paper's claim for every shape.",
-                series.len()
+                " Only {} objects × {} friction values: too few to test the claim for every shape.",
+                series.len(),
+                values.len()
             )
         } else {
             String::new()
@@ -980,97 +1066,23 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
     note(&foot, &verdict, 10)
 }
 
-/// Stage 3: paired differences best − baseline per controller, each pair a dot, mean with 95 % t-interval.
-pub fn stage3_paired<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, paired: &[Paired]) -> R {
-    let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-    for (area, (title, pick)) in [left, right].iter().zip([
-        ("Δ return, best − baseline", 2usize),
-        ("Δ rotation_z (rad), best − baseline", 3usize),
-    ]) {
-        let values: Vec<Vec<f64>> = paired
+/// Whether the friction study has anything to draw: a `tip_friction` sweep with per-pair values.
+pub fn friction_objects_drawn(store: &Store) -> Result<bool, String> {
+    Ok(friction_series(store)?.0.iter().any(|s| !s.3.is_empty()))
+}
+
+/// Whether Fig. 4 has anything to draw: some finger's length swept (its own sweep or a stage-1 search).
+pub fn fingertips_drawn(store: &Store) -> Result<bool, String> {
+    for f in Finger::ALL {
+        let p = Param::TipLengthScale(f);
+        let mut rows = store.search(&run::fingertip_search(f)).map_err(e)?;
+        rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
+        if rows
             .iter()
-            .map(|p| {
-                p.pairs
-                    .iter()
-                    .map(|x| if pick == 2 { x.2 } else { x.3 })
-                    .collect()
-            })
-            .collect();
-        let cis: Vec<(f64, f64)> = values.iter().map(|v| mean_ci(v)).collect();
-        let (lo, hi) = super::range_of(
-            values
-                .iter()
-                .flatten()
-                .copied()
-                .chain(cis.iter().flat_map(|(m, c)| {
-                    let c = if c.is_finite() { *c } else { 0.0 };
-                    [m - c, m + c]
-                }))
-                .chain([0.0]),
-        );
-        let n = paired.len().max(1);
-        let names: Vec<String> = paired
-            .iter()
-            .map(|p| format!("{} ({} pairs)", p.controller, p.pairs.len()))
-            .collect();
-        let mut chart = ChartBuilder::on(area)
-            .margin(15)
-            .caption(format!("Stage 3: {title}"), ("sans-serif", 17))
-            .x_label_area_size(40)
-            .y_label_area_size(75)
-            .build_cartesian_2d(-0.5..(n as f64 - 0.5), lo..hi)
-            .map_err(e)?;
-        chart
-            .configure_mesh()
-            .disable_x_mesh()
-            .x_labels(n * 2 + 1)
-            .x_label_formatter(&|x| {
-                if (x - x.round()).abs() < 1e-6 {
-                    names.get(x.round() as usize).cloned().unwrap_or_default()
-                } else {
-                    String::new()
-                }
-            })
-            .label_style(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
-        chart
-            .draw_series(LineSeries::new([(-0.5, 0.0), (n as f64 - 0.5, 0.0)], BLACK))
-            .map_err(e)?;
-        for (i, (v, (m, c))) in values.iter().zip(&cis).enumerate() {
-            let x = i as f64;
-            chart
-                .draw_series(v.iter().enumerate().map(|(j, &d)| {
-                    let jitter = (j as f64 / v.len().max(1) as f64 - 0.5) * 0.2;
-                    Circle::new((x - 0.15 + jitter, d), 4, RGBColor(120, 120, 120).filled())
-                }))
-                .map_err(e)?;
-            if m.is_finite() {
-                chart
-                    .draw_series(std::iter::once(Circle::new(
-                        (x + 0.15, *m),
-                        6,
-                        RGBColor(214, 39, 40).filled(),
-                    )))
-                    .map_err(e)?;
-            }
-            if c.is_finite() {
-                chart
-                    .draw_series(std::iter::once(PathElement::new(
-                        [(x + 0.15, m - c), (x + 0.15, m + c)],
-                        RGBColor(214, 39, 40).stroke_width(2),
-                    )))
-                    .map_err(e)?;
-            }
-        }
-        let few = paired.iter().any(|p| p.pairs.len() < 5);
-        if few {
-            note(
-                area,
-                "Fewer than 5 pairs per controller: the interval (red) is wide or absent.",
-                area.dim_in_pixel().1 as i32 - 22,
-            )?;
+            .any(|r| r.status.is_done() && r.search != "stage1/baseline")
+        {
+            return Ok(true);
         }
     }
-    Ok(())
+    Ok(false)
 }

@@ -8,39 +8,43 @@ use crate::store::{EvalStatus, Store};
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// The figures the report draws, in the page's order, with what each shows.
-pub const FIGURES: [(&str, &str); 8] = [
+/// The figures the report draws, in the page's order, with the question each answers.
+pub const FIGURES: [(&str, &str); 9] = [
     (
         "stage1",
-        "Stage 1: each parameter alone, score against value, baseline and the δ threshold marked.",
+        "Stage 1: does a parameter alone matter? Its search on the search pairs, and its pick re-run with the baseline on fresh confirmation pairs against the activity threshold that decided.",
     ),
     (
         "convergence",
-        "Stage 2: best score so far against evaluations (Bayesian optimisation over the active parameters).",
+        "Stage 2: did the joint search over the active parameters find better designs as it went? Each evaluation and the best so far, against the baseline on the same pairs.",
     ),
     (
         "damping_friction",
-        "Fig. 1 of the paper: joint damping × fingertip friction, mean return per grid cell.",
+        "The paper's Fig. 1: how do joint damping and fingertip friction act together? One cell per grid point.",
     ),
     (
         "tip_damping",
-        "Fig. 2 of the paper: fingertip length scale × contact time constant (tip_solref_timeconst).",
+        "The paper's Fig. 2: fingertip length scale against the fingertip contact time constant, every design that varied them, coloured by score.",
     ),
     (
         "fingertips",
-        "Fig. 4 of the paper: one sweep per finger of tip_length_scale.<finger>.",
+        "The paper's Fig. 4: does each fingertip's length matter on its own? One sweep per finger, against the baseline at 1.",
     ),
     (
         "importance",
-        "Parameter importance, with the method named on the figure.",
+        "Which parameters does the stage-2 surrogate say matter (Sobol' indices, length-scales), beside stage 1's confirmed improvements? The method is written on the figure.",
     ),
     (
         "friction_objects",
-        "The friction study per object and per shape: does higher fingertip friction help whatever the object?",
+        "The paper's friction study: does higher fingertip friction help on every object and shape? The objective per object, with each slope's interval.",
     ),
     (
         "stage3",
-        "Stage 3: best against baseline on held-out objects and seeds, per controller.",
+        "Stage 3, the verdict: each hand against the baseline on every held-out pair, with the mean and its 95 % bootstrap interval.",
+    ),
+    (
+        "stage3_hands",
+        "Stage 3 per hand: each hand's mean return and rotation on the held-out pairs under each controller.",
     ),
 ];
 
@@ -135,20 +139,31 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
     // Stage 1.
     let _ = writeln!(
         h,
-        "<h2>Stage 1: each parameter alone</h2>\n<p>A parameter is active when its best mean score improves on \
-         the baseline's by at least δ = {} of |baseline|.</p>\n<table><tr><th>parameter</th><th>baseline</th>\
-         <th>best</th><th>at value</th><th>improvement</th><th>active</th></tr>",
+        "<h2>Stage 1: each parameter alone</h2>\n<p>Each parameter's pick (the best posterior mean of its search) \
+         is re-run with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired \
+         improvement is at least δ = {} of |baseline| and its 95 % bootstrap interval excludes zero.</p>\n\
+         <table><tr><th>parameter</th><th>baseline (search pairs)</th><th>posterior mean at pick</th>\
+         <th>pick</th><th>confirmed baseline</th><th>confirmed improvement [95 % CI]</th><th>n</th>\
+         <th>relative</th><th>active</th></tr>",
         cfg.delta
     );
     let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map(f).unwrap_or_else(|| "—".into());
     for r in &results {
+        let (ci, n) = match &r.confirmed {
+            Some(d) => (
+                format!("{:+.3} [{:+.3}, {:+.3}]", d.mean, d.ci_lo, d.ci_hi),
+                d.n.to_string(),
+            ),
+            None => ("—".into(), "—".into()),
+        };
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{:.3}</td><td>{}</td><td>{}</td><td>{}</td><td>{ci}</td><td>{n}</td><td>{}</td><td>{}</td></tr>",
             esc(&r.param),
             r.baseline_score,
-            opt(r.best_score, &|v| format!("{v:.1}")),
+            opt(r.best_score, &|v| format!("{v:.3}")),
             opt(r.best_value, &|v| format!("{v:.4}")),
+            opt(r.confirmed_baseline, &|v| format!("{v:.3}")),
             opt(r.improvement, &|v| format!("{:+.1} %", 100.0 * v)),
             if r.active { "<b>yes</b>" } else { "no" }
         );
@@ -193,7 +208,16 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
 
     // Figures.
     h.push_str("<h2>Figures</h2>\n");
+    let omitted = super::left_out(store)?;
     for (name, caption) in FIGURES {
+        if let Some((_, why)) = omitted.iter().find(|(n, _)| *n == name) {
+            let _ = writeln!(
+                h,
+                "<p class=\"note\" id=\"{name}\"><b>{name}</b>: not drawn, {}.</p>",
+                esc(why)
+            );
+            continue;
+        }
         if !out.join(format!("{name}.png")).is_file() {
             continue;
         }

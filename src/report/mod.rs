@@ -108,8 +108,47 @@ fn range_of(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (-1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.08).max(1e-6 * hi.abs().max(1.0));
+    // A flat series still gets an axis a reader can label: at least 5 % of its magnitude either side, so ticks
+    // differ in their first decimals rather than their fifth.
+    let pad = ((hi - lo) * 0.08).max(0.05 * hi.abs().max(lo.abs()).max(1.0));
     (lo - pad, hi + pad)
+}
+
+/// A tick label: whole numbers without decimals (2, not 2.0; −40000, not −40000.0), others with at most four
+/// significant decimals and no trailing zeros.
+pub(crate) fn tick(v: &f64) -> String {
+    let r = (v * 1e6).round() / 1e6;
+    if r == 0.0 {
+        return "0".into();
+    }
+    if r.fract() == 0.0 {
+        return format!("{r:.0}");
+    }
+    let s = format!("{r:.4}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// A tick label on an axis of counts: the whole numbers only.
+pub(crate) fn count_tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-6 && *v >= 0.0 {
+        format!("{v:.0}")
+    } else {
+        String::new()
+    }
+}
+
+/// Parameter names are code identifiers, drawn in a monospaced face. (plotters rasterises each glyph from its
+/// origin, which cuts off the descender of a sans-serif `j`: "joint_damping" read ",oint_damping".)
+pub(crate) const NAME_FONT: &str = "monospace";
+
+/// The colour of each hand wherever a figure shows it: the baseline grey, the co-design's best blue, the paper's
+/// hand orange.
+pub(crate) fn hand_colour(hand: &str) -> RGBColor {
+    match hand {
+        "best" => RGBColor(31, 119, 180),
+        "paper" => RGBColor(230, 120, 20),
+        _ => RGBColor(120, 120, 120),
+    }
 }
 
 fn unit_label(p: Param) -> String {
@@ -121,7 +160,23 @@ fn unit_label(p: Param) -> String {
     }
 }
 
-/// Stage-1 score against value, one panel per parameter, with the baseline and the δ threshold.
+/// Height of the stage-1 figure's heading (title and key), px.
+const STAGE1_HEAD: u32 = 100;
+/// Size of one stage-1 panel, px.
+const STAGE1_PANEL: (u32, u32) = (460, 330);
+
+/// The number of (object, seed) pairs a stored evaluation ran, from its per-pair values.
+fn pair_count(ev: &Evaluation) -> Option<usize> {
+    ev.pair_values
+        .as_ref()
+        .and_then(|v| v.as_array())
+        .map(|a| a.len())
+}
+
+/// Stage 1, drawn from what decided it: each parameter's search (score against value on the search pairs, with
+/// the baseline on those pairs) and its pick re-run on the confirmation pairs (the pick's confirmed mean and the
+/// 95 % interval of its paired improvement, the baseline on those pairs, and the activity threshold δ·|baseline|
+/// above it). A parameter is active when the diamond reaches the threshold and the interval clears the baseline.
 fn stage1_panels<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     store: &Store,
@@ -131,14 +186,94 @@ fn stage1_panels<DB: DrawingBackend>(
     let n = results.len().max(1);
     let cols = (n as f64).sqrt().ceil() as usize;
     let rows = n.div_ceil(cols);
-    let (title, body) = root.split_vertically(40);
-    title
-        .draw(&Text::new(
-            format!("Stage 1: each parameter alone (MPPI). Grey: baseline; red: baseline + δ·|baseline|, δ = {delta}"),
-            (10, 10),
-            ("sans-serif", 20),
-        ))
-        .map_err(e)?;
+    let (head, body) = root.split_vertically(STAGE1_HEAD);
+    head.draw(&Text::new(
+        "Stage 1: each parameter alone (MPPI), the others at the baseline",
+        (10, 8),
+        ("sans-serif", 20),
+    ))
+    .map_err(e)?;
+    head.draw(&Text::new(
+        format!(
+            "Active: the pick, re-run with the baseline on fresh confirmation pairs, beats it there by at least δ·|baseline| (δ = {delta}) and its 95 % interval excludes 0."
+        ),
+        (10, 36),
+        ("sans-serif", 13),
+    ))
+    .map_err(e)?;
+    // The key: what the search shows on the first line, what decided on the second.
+    let conf = RGBColor(200, 90, 0);
+    let key_font = ("sans-serif", 13);
+    type Glyph<'g, DB> = &'g dyn Fn(&DrawingArea<DB, Shift>, i32, i32) -> R;
+    let entries: [(i32, i32, Glyph<DB>, &str); 5] = [
+        (
+            10,
+            64,
+            &|h, x, y| {
+                h.draw(&Circle::new((x + 8, y), 4, BLUE.mix(0.7).filled()))
+                    .map_err(e)
+            },
+            "search evaluation",
+        ),
+        (
+            200,
+            64,
+            &|h, x, y| {
+                h.draw(&PathElement::new(
+                    [(x, y), (x + 16, y)],
+                    GREY_LINE.stroke_width(2),
+                ))
+                .map_err(e)
+            },
+            "baseline on the search pairs",
+        ),
+        (
+            10,
+            84,
+            &|h, x, y| {
+                h.draw(&PathElement::new(
+                    [(x + 8, y - 8), (x + 8, y + 8)],
+                    conf.stroke_width(3),
+                ))
+                .map_err(e)
+            },
+            "pick on the confirmation pairs: mean ◆ and 95 % CI",
+        ),
+        (
+            430,
+            84,
+            &|h, x, y| {
+                h.draw(&PathElement::new(
+                    [(x, y), (x + 6, y)],
+                    conf.stroke_width(1),
+                ))
+                .map_err(e)?;
+                h.draw(&PathElement::new(
+                    [(x + 10, y), (x + 16, y)],
+                    conf.stroke_width(1),
+                ))
+                .map_err(e)
+            },
+            "baseline on the confirmation pairs",
+        ),
+        (
+            720,
+            84,
+            &|h, x, y| {
+                h.draw(&PathElement::new(
+                    [(x, y), (x + 16, y)],
+                    RED.stroke_width(1),
+                ))
+                .map_err(e)
+            },
+            "threshold: + δ·|baseline|",
+        ),
+    ];
+    for (x, y, glyph, text) in entries {
+        glyph(&head, x, y)?;
+        head.draw(&Text::new(text.to_string(), (x + 22, y - 8), key_font))
+            .map_err(e)?;
+    }
     for (area, r) in body.split_evenly((rows, cols)).into_iter().zip(results) {
         let Ok(p) = Param::parse(&r.param) else {
             continue;
@@ -153,26 +288,80 @@ fn stage1_panels<DB: DrawingBackend>(
             .filter(|ev| ev.score.is_none() && ev.status != EvalStatus::Pending)
             .map(|ev| run::design_from_row(ev).get(p))
             .collect();
-        let threshold = r.baseline_score + delta * r.baseline_score.abs();
-        let (ylo, yhi) = range_of(pts.iter().map(|p| p.1).chain([r.baseline_score, threshold]));
+        let search_pairs = evals.iter().find_map(pair_count).unwrap_or(0);
+        let decided = match (&r.confirmed, r.confirmed_baseline, r.best_value) {
+            (Some(d), Some(cb), Some(x)) if d.mean.is_finite() => Some((d, cb, x)),
+            _ => None,
+        };
+        let mut ys: Vec<f64> = pts.iter().map(|p| p.1).chain([r.baseline_score]).collect();
+        if let Some((d, cb, _)) = decided {
+            ys.extend([
+                cb,
+                cb + d.ci_lo,
+                cb + d.ci_hi,
+                cb + d.mean,
+                cb + delta * cb.abs(),
+            ]);
+        }
+        let (ylo, yhi) = range_of(ys.into_iter());
         let info = p.info();
-        let mut chart = ChartBuilder::on(&area)
+        let (stats, plot) = area.split_vertically(44);
+        stats
+            .draw(&Text::new(
+                format!(
+                    "{} — {}",
+                    r.param,
+                    if r.active {
+                        "active"
+                    } else if decided.is_some() {
+                        "not active"
+                    } else {
+                        "not confirmed"
+                    }
+                ),
+                (12, 6),
+                (NAME_FONT, 15).into_font().style(FontStyle::Bold),
+            ))
+            .map_err(e)?;
+        let line = match decided {
+            Some((d, _, _)) => format!(
+                "{} designs × {search_pairs} search pairs; confirmed {:+.3} [{:+.3}, {:+.3}], n = {} pairs",
+                pts.len() + failed.len(),
+                d.mean,
+                d.ci_lo,
+                d.ci_hi,
+                d.n
+            ),
+            None => format!(
+                "{} designs × {search_pairs} search pairs; the pick was not confirmed",
+                pts.len() + failed.len()
+            ),
+        };
+        stats
+            .draw(&Text::new(line, (12, 26), ("sans-serif", 12)))
+            .map_err(e)?;
+        let unit = info.unit;
+        let mut chart = ChartBuilder::on(&plot)
             .margin(8)
-            .caption(
-                format!("{}{}", r.param, if r.active { " (active)" } else { "" }),
-                ("sans-serif", 15),
-            )
-            .x_label_area_size(32)
+            .margin_right(16)
+            .x_label_area_size(36)
             .y_label_area_size(58)
             .build_cartesian_2d(info.lo..info.hi, ylo..yhi)
             .map_err(e)?;
         chart
             .configure_mesh()
-            .x_desc(unit_label(p))
-            .y_desc("mean score (objective)")
-            .x_labels(5)
-            .y_labels(5)
-            .label_style(("sans-serif", 11))
+            .x_desc(if unit == "—" {
+                "value (no unit)".to_string()
+            } else {
+                format!("value ({unit})")
+            })
+            .y_desc(figures::score_name(&evals))
+            .x_labels(6)
+            .y_labels(6)
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .light_line_style(WHITE.mix(0.0))
+            .label_style(("sans-serif", 12))
             .draw()
             .map_err(e)?;
         chart
@@ -182,18 +371,45 @@ fn stage1_panels<DB: DrawingBackend>(
             ))
             .map_err(e)?;
         chart
-            .draw_series(LineSeries::new(
-                [(info.lo, threshold), (info.hi, threshold)],
-                RED.stroke_width(1),
-            ))
-            .map_err(e)?;
-        chart
             .draw_series(
                 pts.iter()
-                    .map(|&(x, y)| Circle::new((x, y), 4, BLUE.filled())),
+                    .map(|&(x, y)| Circle::new((x, y), 4, BLUE.mix(0.7).filled())),
             )
             .map_err(e)?;
         failed_marks(&mut chart, &failed, ylo)?;
+        if let Some((d, cb, x)) = decided {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(info.lo, cb), (info.hi, cb)],
+                    6,
+                    5,
+                    conf.stroke_width(1),
+                ))
+                .map_err(e)?;
+            let threshold = cb + delta * cb.abs();
+            chart
+                .draw_series(LineSeries::new(
+                    [(info.lo, threshold), (info.hi, threshold)],
+                    RED.stroke_width(1),
+                ))
+                .map_err(e)?;
+            if d.ci_lo.is_finite() {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(x, cb + d.ci_lo), (x, cb + d.ci_hi)],
+                        conf.stroke_width(3),
+                    ))
+                    .map_err(e)?;
+            }
+            let (dx, dy) = ((info.hi - info.lo) * 0.015, (yhi - ylo) * 0.025);
+            let m = cb + d.mean;
+            chart
+                .draw_series([Polygon::new(
+                    vec![(x - dx, m), (x, m + dy), (x + dx, m), (x, m - dy)],
+                    conf.filled(),
+                )])
+                .map_err(e)?;
+        }
     }
     Ok(())
 }
@@ -217,21 +433,33 @@ fn convergence<DB: DrawingBackend>(
         })
         .collect();
     let (ylo, yhi) = range_of(scores.iter().copied().chain(baseline));
+    let pairs = rows.iter().find_map(pair_count).unwrap_or(0);
+    let (head, root) = root.split_vertically(62);
+    head.draw(&Text::new(
+        format!(
+            "Stage 2: Bayesian optimisation, {} evaluations of {pairs} pairs each, over",
+            rows.len()
+        ),
+        (15, 10),
+        ("sans-serif", 19),
+    ))
+    .map_err(e)?;
+    head.draw(&Text::new(dims.to_string(), (15, 36), (NAME_FONT, 15)))
+        .map_err(e)?;
+    let n = rows.len().max(1);
     let mut chart = ChartBuilder::on(&root)
         .margin(15)
-        .caption(
-            format!("Stage 2: Bayesian optimisation over {dims}"),
-            // Long parameter lists get a smaller caption so they fit the figure's width.
-            ("sans-serif", if dims.len() > 60 { 14 } else { 20 }),
-        )
         .x_label_area_size(45)
         .y_label_area_size(75)
-        .build_cartesian_2d(0.5..(rows.len().max(1) as f64 + 0.5), ylo..yhi)
+        .build_cartesian_2d(0.5..(n as f64 + 0.5), ylo..yhi)
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("evaluation")
-        .y_desc("mean score (objective)")
+        .x_desc("evaluation (in the order run)")
+        .y_desc(format!("{} over {pairs} pairs", figures::score_name(rows)))
+        .x_labels(n.min(20) + 1)
+        .x_label_formatter(&count_tick)
+        .y_label_formatter(&tick)
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(e)?;
@@ -313,25 +541,51 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     (m.mean, m.std)
 }
 
-fn bars<DB: DrawingBackend>(
+/// One bar of the per-hand figure: controller, hand, mean, std, episodes.
+type HandBar = (String, String, f64, f64, usize);
+
+/// Bars per hand grouped by controller, each hand in its colour everywhere, with mean ± std and each group's n.
+fn hand_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
     ylabel: &str,
-    cells: &[(String, (f64, f64))],
+    cells: &[HandBar],
 ) -> R {
-    let (lo, hi) = range_of(cells.iter().flat_map(|(_, (m, s))| [m - s, m + s, 0.0]));
+    let mut controllers: Vec<String> = Vec::new();
+    for c in cells {
+        if !controllers.contains(&c.0) {
+            controllers.push(c.0.clone());
+        }
+    }
+    let hands = ["baseline", "best", "paper"];
+    let (lo, hi) = range_of(
+        cells
+            .iter()
+            .flat_map(|c| [c.2 - c.3.max(0.0), c.2 + c.3.max(0.0), 0.0]),
+    );
+    let groups = controllers.len().max(1);
+    let names: Vec<String> = controllers
+        .iter()
+        .map(|ctrl| {
+            let n: Vec<usize> = cells.iter().filter(|c| &c.0 == ctrl).map(|c| c.4).collect();
+            let same = n.windows(2).all(|w| w[0] == w[1]);
+            match (n.first(), same) {
+                (Some(k), true) => format!("{ctrl} (n = {k} episodes per hand)"),
+                _ => format!("{ctrl} (n = {n:?})"),
+            }
+        })
+        .collect();
     let mut chart = ChartBuilder::on(area)
         .margin(15)
         .caption(title, ("sans-serif", 18))
         .x_label_area_size(40)
         .y_label_area_size(75)
-        .build_cartesian_2d(-0.5..(cells.len() as f64 - 0.5), lo..hi)
+        .build_cartesian_2d(-0.5..(groups as f64 - 0.5), lo..hi)
         .map_err(e)?;
-    let names: Vec<String> = cells.iter().map(|c| c.0.clone()).collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
-        .x_labels(cells.len())
+        .x_labels(groups * 2 + 1)
         .x_label_formatter(&|x| {
             names
                 .get(x.round() as usize)
@@ -339,53 +593,64 @@ fn bars<DB: DrawingBackend>(
                 .cloned()
                 .unwrap_or_default()
         })
+        .y_label_formatter(&tick)
         .y_desc(ylabel)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(e)?;
-    let palette = [
-        RGBColor(120, 120, 120),
-        RGBColor(31, 119, 180),
-        RGBColor(160, 160, 160),
-        RGBColor(255, 127, 14),
-    ];
-    chart
-        .draw_series(cells.iter().enumerate().map(|(i, (_, (m, _)))| {
-            let x = i as f64;
-            Rectangle::new([(x - 0.3, 0.0), (x + 0.3, *m)], palette[i % 4].filled())
-        }))
-        .map_err(e)?;
-    chart
-        .draw_series(
-            cells
-                .iter()
-                .enumerate()
-                .filter(|(_, c)| c.1.1.is_finite())
-                .map(|(i, (_, (m, s)))| {
-                    PathElement::new(
-                        [(i as f64, m - s), (i as f64, m + s)],
-                        BLACK.stroke_width(2),
-                    )
-                }),
-        )
-        .map_err(e)?;
-    Ok(())
+    let width = 0.8 / hands.len() as f64;
+    for (k, hand) in hands.iter().enumerate() {
+        let colour = hand_colour(hand);
+        let mine: Vec<(f64, &HandBar)> = cells
+            .iter()
+            .filter(|c| c.1 == *hand)
+            .filter_map(|c| {
+                let g = controllers.iter().position(|x| x == &c.0)? as f64;
+                Some((g - 0.4 + width * (k as f64 + 0.5), c))
+            })
+            .collect();
+        if mine.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(mine.iter().map(|(x, c)| {
+                Rectangle::new(
+                    [(x - width * 0.42, 0.0), (x + width * 0.42, c.2)],
+                    colour.filled(),
+                )
+            }))
+            .map_err(e)?
+            .label(format!("{hand} hand"))
+            .legend(move |(x, y)| {
+                Rectangle::new([(x - 8, y - 5), (x + 8, y + 5)], colour.filled())
+            });
+        chart
+            .draw_series(mine.iter().filter(|(_, c)| c.3.is_finite()).map(|(x, c)| {
+                PathElement::new([(*x, c.2 - c.3), (*x, c.2 + c.3)], BLACK.stroke_width(2))
+            }))
+            .map_err(e)?;
+    }
+    figures::legend(&mut chart, SeriesLabelPosition::UpperLeft, 13, 0.85)
 }
 
 fn stage3_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, cells: &[Cell]) -> R {
     let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
-    let ret: Vec<(String, (f64, f64))> = cells
-        .iter()
-        .map(|c| (c.0.clone(), mean_std(&c.1)))
-        .collect();
-    let rot: Vec<(String, (f64, f64))> = cells
-        .iter()
-        .map(|c| (c.0.clone(), mean_std(&c.2)))
-        .collect();
-    bars(&left, "Held-out test: return (mean ± std)", "return", &ret)?;
-    bars(
+    let bar = |c: &Cell, v: &[f64]| -> HandBar {
+        let (ctrl, hand) = c.0.split_once(' ').unwrap_or((c.0.as_str(), ""));
+        let (m, sd) = mean_std(v);
+        (ctrl.to_string(), hand.to_string(), m, sd, v.len())
+    };
+    let ret: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.1)).collect();
+    let rot: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.2)).collect();
+    hand_bars(
+        &left,
+        "Held-out pairs: episode return (mean ± std)",
+        "return",
+        &ret,
+    )?;
+    hand_bars(
         &right,
-        "Held-out test: rotation about z (mean ± std)",
+        "Held-out pairs: rotation about z (mean ± std)",
         "rotation_z (rad)",
         &rot,
     )
@@ -399,7 +664,11 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         .map_err(|x| x.to_string())?;
     let cols = (results.len().max(1) as f64).sqrt().ceil() as u32;
     let rows_n = (results.len().max(1) as u32).div_ceil(cols);
-    figure!(&out, "stage1", (330 * cols, 40 + 260 * rows_n), |a| {
+    let stage1_size = (
+        (STAGE1_PANEL.0 * cols).max(1000),
+        STAGE1_HEAD + STAGE1_PANEL.1 * rows_n,
+    );
+    figure!(&out, "stage1", stage1_size, |a| {
         stage1_panels(a, store, &results, cfg.delta)
     })?;
     let rows2 = store.search("stage2").map_err(e)?;
@@ -412,50 +681,129 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         .filter(|r| r.active)
         .map(|r| r.param.clone())
         .collect();
-    let searched = if active.is_empty() {
-        "the two most improved parameters".to_string()
-    } else {
-        active.join(", ")
+    let searched_params: Vec<String> = run::searched_params(&rows2)
+        .into_iter()
+        .flatten()
+        .map(|p| p.name())
+        .collect();
+    let searched = match (searched_params.is_empty(), active.is_empty()) {
+        (false, true) => format!(
+            "{} (none active: the two most improved)",
+            searched_params.join(", ")
+        ),
+        (false, false) => searched_params.join(", "),
+        (true, _) => active.join(", "),
     };
-    figure!(&out, "convergence", (900, 560), |a| convergence(
-        a, &rows2, base2, &searched
-    ))?;
+    let omitted = left_out(store)?;
+    let skip = |name: &str| -> bool {
+        let out_of_it = omitted.iter().any(|(n, _)| *n == name);
+        if out_of_it {
+            // A figure a previous report drew from data this one lacks would be stale: remove it.
+            for ext in ["png", "svg"] {
+                let _ = std::fs::remove_file(out.join(format!("{name}.{ext}")));
+            }
+        }
+        out_of_it
+    };
+    if !skip("convergence") {
+        figure!(&out, "convergence", (900, 600), |a| convergence(
+            a, &rows2, base2, &searched
+        ))?;
+    }
     let grid = store.search("grid/damping-friction").map_err(e)?;
-    if !grid.is_empty() {
+    if !skip("damping_friction") {
         figure!(&out, "damping_friction", (900, 720), |a| {
             figures::damping_friction(a, &grid)
         })?;
     }
     let view = run::stage1_of_run(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
-    figure!(&out, "tip_damping", (900, 720), |a| figures::tip_damping(
-        a, store
-    ))?;
-    figure!(&out, "fingertips", (1400, 420), |a| figures::fingertips(
-        a, store
-    ))?;
+    if !skip("tip_damping") {
+        figure!(&out, "tip_damping", (1000, 720), |a| figures::tip_damping(
+            a, store
+        ))?;
+    }
+    if !skip("fingertips") {
+        figure!(&out, "fingertips", (1400, 440), |a| figures::fingertips(
+            a, store
+        ))?;
+    }
     let imp = figures::stage2_importance(store)?;
-    figure!(&out, "importance", (1500, 560), |a| figures::importance(
+    figure!(&out, "importance", (1600, 600), |a| figures::importance(
         a, &imp, &view
     ))?;
-    figure!(&out, "friction_objects", (1000, 680), |a| {
-        figures::friction_objects(a, store)
-    })?;
+    if !skip("friction_objects") {
+        figure!(&out, "friction_objects", (1100, 720), |a| {
+            figures::friction_objects(a, store)
+        })?;
+    }
     let cells = stage3_cells(store)?;
     let tests = run::stage3_tests(store).map_err(|x| x.to_string())?;
-    figure!(
-        &out,
-        "stage3",
-        (1300, 160 + 90 * (tests.len() as u32 / 2).max(1)),
-        |a| { stage3_differences(a, &tests) }
-    )?;
-    figure!(&out, "stage3_hands", (1300, 560), |a| stage3_figure(
-        a, &cells
-    ))?;
-    let mut text = summary(store, cfg, &results, best, &cells)?;
+    if !skip("stage3") {
+        figure!(
+            &out,
+            "stage3",
+            (1300, 40 + 2 * (70 + 60 * (tests.len() as u32 / 2).max(1))),
+            |a| { stage3_differences(a, &tests) }
+        )?;
+    }
+    if !skip("stage3_hands") {
+        figure!(&out, "stage3_hands", (1300, 560), |a| stage3_figure(
+            a, &cells
+        ))?;
+    }
+    let mut text = summary(store, cfg, &results, best, &cells, &omitted)?;
     text.push_str(&importance_summary(&imp));
     text.push_str(&stage3_summary(cfg, &tests));
     std::fs::write(out.join("summary.md"), text).map_err(e)?;
     html::write(store, dir)
+}
+
+/// The figures a run's store cannot fill, each with the reason (said in `summary.md` and on the page instead
+/// of drawing an empty figure).
+pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, String> {
+    let mut out = Vec::new();
+    if store.search("stage2").map_err(e)?.is_empty() {
+        out.push(("convergence", "stage 2 has not run".to_string()));
+    }
+    if store.search("grid/damping-friction").map_err(e)?.is_empty() {
+        out.push((
+            "damping_friction",
+            "no joint damping × fingertip friction grid in this run (`grid.points` is 0)"
+                .to_string(),
+        ));
+    }
+    if !figures::tip_damping_drawn(store)? {
+        out.push((
+            "tip_damping",
+            "no design in this run moved the fingertip length or the contact time constant"
+                .to_string(),
+        ));
+    }
+    if !figures::fingertips_drawn(store)? {
+        out.push((
+            "fingertips",
+            "no single finger's length was swept in this run (`fingertips.values` is empty and stage 1 searched no `tip_length_scale.<finger>`)".to_string(),
+        ));
+    }
+    if !figures::friction_objects_drawn(store)? {
+        out.push((
+            "friction_objects",
+            "stage 1 did not sweep `tip_friction` in this run".to_string(),
+        ));
+    }
+    if run::stage3_tests(store)
+        .map_err(|x| x.to_string())?
+        .is_empty()
+    {
+        out.push(("stage3", "stage 3 has no finished pair yet".to_string()));
+    }
+    if stage3_cells(store)?.is_empty() {
+        out.push((
+            "stage3_hands",
+            "stage 3 has no finished episode yet".to_string(),
+        ));
+    }
+    Ok(out)
 }
 
 fn summary(
@@ -464,6 +812,7 @@ fn summary(
     results: &[ParamResult],
     best: &Design,
     cells: &[Cell],
+    omitted: &[(&'static str, String)],
 ) -> Result<String, String> {
     let mut s = String::new();
     let all = store.all().map_err(e)?;
@@ -513,10 +862,19 @@ fn summary(
             "| {label} | {rm:.1} ± {rs:.1} | {om:.3} ± {os:.3} | {drops}/{n} |"
         );
     }
+    let drawn: Vec<String> = html::FIGURES
+        .iter()
+        .filter(|(name, _)| !omitted.iter().any(|(n, _)| n == name))
+        .map(|(name, _)| format!("`{name}.png`"))
+        .collect();
     let _ = writeln!(
         s,
-        "\nFigures: `stage1.png`, `convergence.png`, `damping_friction.png`, `tip_damping.png`, `fingertips.png`, `importance.png`, `friction_objects.png`, `stage3.png` (paired differences), `stage3_hands.png` (and SVG); all of them on `index.html`. The best hand: `../best_design.toml`, `../best_scene.xml`."
+        "\nFigures (PNG and SVG, every one on `index.html`): {}. The best hand: `../best_design.toml`, `../best_scene.xml`.",
+        drawn.join(", ")
     );
+    for (name, why) in omitted {
+        let _ = writeln!(s, "\nNot drawn: `{name}`, {why}.");
+    }
     Ok(s)
 }
 
@@ -721,20 +1079,32 @@ fn stage3_differences<DB: DrawingBackend>(
     let (title, body) = root.split_vertically(40);
     title
         .draw(&Text::new(
-            "Stage 3: paired differences against the baseline on held-out pairs (dots: pairs; ◆ mean; bar: 95 % bootstrap CI)",
+            "Stage 3: hand − baseline on each held-out pair (dots, blue: best hand, orange: paper's hand); ◆ mean, bar: 95 % bootstrap CI",
             (10, 10),
             ("sans-serif", 18),
         ))
         .map_err(e)?;
-    let (left, right) = body.split_horizontally(body.dim_in_pixel().0 / 2);
+    let (top, bottom) = body.split_vertically(body.dim_in_pixel().1 / 2);
     for (area, metric, label) in [
-        (left, "rotation", "rotation difference (rad)"),
-        (right, "return", "return difference"),
+        (
+            top,
+            "rotation",
+            "rotation difference, hand − baseline (rad)",
+        ),
+        (bottom, "return", "return difference, hand − baseline"),
     ] {
         let rows: Vec<&run::Stage3Test> = tests.iter().filter(|t| t.metric == metric).collect();
         let names: Vec<String> = rows
             .iter()
-            .map(|t| format!("{} {}", t.controller.to_uppercase(), t.comparison))
+            .map(|t| {
+                format!(
+                    "{} {} (n = {}): {}",
+                    t.controller.to_uppercase(),
+                    t.comparison,
+                    t.diff.n,
+                    t.diff.verdict.text()
+                )
+            })
             .collect();
         let (lo, hi) = range_of(
             rows.iter()
@@ -751,7 +1121,7 @@ fn stage3_differences<DB: DrawingBackend>(
         let mut chart = ChartBuilder::on(&area)
             .margin(15)
             .x_label_area_size(40)
-            .y_label_area_size(170)
+            .y_label_area_size(300)
             .build_cartesian_2d(lo..hi, -0.5..(n as f64 - 0.5))
             .map_err(e)?;
         chart
@@ -766,23 +1136,22 @@ fn stage3_differences<DB: DrawingBackend>(
                     .unwrap_or_default()
             })
             .x_desc(label)
+            .x_label_formatter(&tick)
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(e)?;
         vertical_reference(&mut chart, 0.0, n)?;
         for (i, t) in rows.iter().enumerate() {
             let y = i as f64;
-            let colour = match t.diff.verdict {
-                crate::stats::Verdict::Better => RGBColor(44, 160, 44),
-                crate::stats::Verdict::Worse => RGBColor(214, 39, 40),
-                crate::stats::Verdict::NoDifferenceShown => RGBColor(90, 90, 90),
-            };
+            // Each pair in its hand's colour (as in every figure); the mean and interval in black.
+            let hand = hand_colour(t.comparison.split(' ').next().unwrap_or(""));
+            let colour = BLACK;
             let m = t.diff.diffs.len().max(1) as f64;
             chart
                 .draw_series(t.diff.diffs.iter().enumerate().map(|(k, d)| {
                     // A small deterministic vertical spread so coincident pairs stay visible.
                     let jitter = 0.25 * ((k as f64 + 0.5) / m - 0.5);
-                    Circle::new((*d, y + jitter), 3, BLUE.mix(0.5).filled())
+                    Circle::new((*d, y + jitter), 3, hand.mix(0.6).filled())
                 }))
                 .map_err(e)?;
             if t.diff.ci_lo.is_finite() {
@@ -814,98 +1183,43 @@ fn stage3_differences<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Stage 3's episodes of one controller paired by (object, seed): best − baseline.
-#[derive(Debug, Clone, Default)]
-pub struct Paired {
-    pub controller: String,
-    /// (object, seed, Δreturn, Δrotation_z rad) per pair.
-    pub pairs: Vec<(String, u64, f64, f64)>,
-}
-
-/// The stage-3 pairs per controller (episodes without a partner are left out).
-pub fn stage3_pairs(store: &Store) -> Result<Vec<Paired>, String> {
-    let episodes = |design: &str, ctrl: &str| -> Result<Vec<serde_json::Value>, String> {
-        Ok(store
-            .search(&format!("stage3/{design}/{ctrl}"))
-            .map_err(e)?
-            .iter()
-            .filter_map(|r| r.episodes.clone())
-            .flat_map(|v| v.as_array().cloned().unwrap_or_default())
-            .collect())
-    };
-    let key = |ep: &serde_json::Value| {
-        (
-            ep["object"].as_str().unwrap_or("").to_string(),
-            ep["seed"].as_u64().unwrap_or(0),
-        )
-    };
-    let mut out = Vec::new();
-    for ctrl in ["mppi", "dial"] {
-        let base = episodes("baseline", ctrl)?;
-        let best = episodes("best", ctrl)?;
-        let mut p = Paired {
-            controller: ctrl.to_uppercase(),
-            pairs: Vec::new(),
-        };
-        for b in &best {
-            let Some(a) = base.iter().find(|a| key(a) == key(b)) else {
-                continue;
-            };
-            let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-            let (object, seed) = key(b);
-            p.pairs.push((
-                object,
-                seed,
-                f(b, "return") - f(a, "return"),
-                f(b, "rotation_z_rad") - f(a, "rotation_z_rad"),
-            ));
-        }
-        out.push(p);
-    }
-    Ok(out)
-}
-
-/// Mean and 95 % t-interval half-width of the finite values (NaN half-width for fewer than two): the stats
-/// module's mean, standard error and t quantile.
-pub fn mean_ci(v: &[f64]) -> (f64, f64) {
-    let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    let (m, se) = crate::stats::mean_se(&v);
-    (m, crate::stats::t95(v.len().saturating_sub(1)) * se)
-}
-
-/// Stage 3 as HTML: each cell's mean ± std, then the paired differences best − baseline per controller.
+/// Stage 3 as HTML: each cell's mean ± std, then the tests that give the verdict (the same as `summary.md`'s):
+/// per controller and comparison, the paired differences with n, the 95 % bootstrap interval, the Wilcoxon p,
+/// wins and the verdict.
 fn stage3_html(store: &Store) -> Result<String, String> {
     let mut h = String::from(
-        "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation_z rad (mean ± std)</th><th>drops</th></tr>\n",
+        "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation_z rad (mean ± std)</th><th>drops</th><th>n</th></tr>\n",
     );
     for (label, ret, rot, drops, n) in stage3_cells(store)? {
         let (rm, rs) = mean_std(&ret);
         let (om, os) = mean_std(&rot);
         let _ = writeln!(
             h,
-            "<tr><td>{label}</td><td>{rm:.1} ± {rs:.1}</td><td>{om:.3} ± {os:.3}</td><td>{drops}/{n}</td></tr>"
+            "<tr><td>{label}</td><td>{rm:.1} ± {rs:.1}</td><td>{om:.3} ± {os:.3}</td><td>{drops}/{n}</td><td>{n}</td></tr>"
         );
     }
-    h.push_str("</table>\n<p>Paired differences best − baseline (same object and seed), mean with 95 % t-interval:</p>\n<table><tr><th>controller</th><th>pairs</th><th>Δ return</th><th>Δ rotation_z rad</th><th>verdict on rotation</th></tr>\n");
-    for p in stage3_pairs(store)? {
-        let dr: Vec<f64> = p.pairs.iter().map(|x| x.2).collect();
-        let dz: Vec<f64> = p.pairs.iter().map(|x| x.3).collect();
-        let (rm, rc) = mean_ci(&dr);
-        let (zm, zc) = mean_ci(&dz);
-        let verdict = if !zc.is_finite() {
-            "too few pairs for an interval".to_string()
-        } else if zm - zc > 0.0 {
-            "best turns more (interval above 0)".into()
-        } else if zm + zc < 0.0 {
-            "best turns less (interval below 0)".into()
-        } else {
-            "no difference shown (interval spans 0)".into()
-        };
+    h.push_str("</table>\n<p>Paired differences hand − baseline on the same held-out (object, seed) pairs: mean, 95 % percentile-bootstrap interval, two-sided Wilcoxon signed-rank p, wins; better or worse when the interval excludes zero and p &lt; 0.05, otherwise no difference shown.</p>\n<table><tr><th>controller</th><th>comparison</th><th>metric</th><th>n</th><th>mean difference</th><th>95 % CI</th><th>Wilcoxon p</th><th>wins</th><th>verdict</th></tr>\n");
+    for t in run::stage3_tests(store).map_err(|x| x.to_string())? {
+        let d = &t.diff;
+        let digits = if t.metric == "return" { 0 } else { 3 };
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{rm:+.1} ± {rc:.1}</td><td>{zm:+.3} ± {zc:.3}</td><td>{verdict}</td></tr>",
-            p.controller,
-            p.pairs.len()
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:+.digits$}</td><td>{:+.digits$} … {:+.digits$}</td><td>{:.3}</td><td>{}/{}</td><td>{}</td></tr>",
+            t.controller.to_uppercase(),
+            html::esc(&t.comparison),
+            if t.metric == "rotation" {
+                "rotation (rad)"
+            } else {
+                "return"
+            },
+            d.n,
+            d.mean,
+            d.ci_lo,
+            d.ci_hi,
+            d.p,
+            d.wins,
+            d.n,
+            d.verdict.text()
         );
     }
     h.push_str("</table>\n");
