@@ -85,10 +85,15 @@ impl SharedStore {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Print the design space: every parameter's name, range, unit, baseline value and what it changes.
+    /// Print the design space: each parameter's range, unit and baseline.
+    ///
+    /// Every parameter's name (as design files and `--param` take it), range, unit, baseline value and what it
+    /// changes in the model.
     Params,
-    /// Write the MJCF scene (hand + object) for a design, with the settled initial state as keyframe `home`,
-    /// loadable by MuJoCo's own tools (`python -m mujoco.viewer --mjcf FILE.xml`, `simulate FILE.xml`).
+    /// Write the MJCF of a hand and object, with the settled start as keyframe `home`.
+    ///
+    /// The scene of a design (hand + object) with the settled initial state as keyframe `home`, loadable by
+    /// MuJoCo's own tools (`python -m mujoco.viewer --mjcf FILE.xml`, `simulate FILE.xml`).
     Scene {
         /// Design file (TOML or JSON, `name = value`; missing names keep the baseline).
         #[arg(long, value_name = "FILE")]
@@ -106,7 +111,7 @@ pub enum Command {
         #[arg(long, value_name = "FILE.xml")]
         out: PathBuf,
     },
-    /// Run closed-loop episodes of a controller on a design and print and write the metrics (JSON).
+    /// Run closed-loop episodes of a design under MPPI or DIAL-MPC and write their metrics (JSON).
     ///
     /// Each episode starts from the scene's settled state; episode i of object o uses seed SEED + i. Settings
     /// keys for --set: mppi.samples (K), mppi.horizon (H, control steps), mppi.iterations (N), mppi.sigma
@@ -169,8 +174,10 @@ pub enum Command {
         )]
         checkpoint_every: f64,
     },
-    /// Render an episode: run it as `evaluate` does and write DIR/rollout.mp4 (H.264, one frame per control
-    /// step, 50 fps), DIR/strip.png (six frames at even times) and DIR/episode.json (evaluate's metrics).
+    /// Render an episode: an H.264 video, a frame strip and the episode's metrics.
+    ///
+    /// Runs the episode as `evaluate` does and writes DIR/rollout.mp4 (H.264, one frame per control step, 50
+    /// fps), DIR/strip.png (frames at even times) and DIR/episode.json (evaluate's metrics).
     ///
     /// Two or more --design give one video with the hands side by side, on the same object and seed. Needs
     /// `ffmpeg` and offscreen OpenGL through EGL (Debian: ffmpeg libegl1 libegl-mesa0 libgl1-mesa-dri).
@@ -200,11 +207,14 @@ pub enum Command {
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
     },
-    /// Co-design the hand: stage 1 (each parameter alone), stage 2 (the active ones jointly), the damping ×
-    /// friction grid, each finger's length alone, stage 3 (DIAL-MPC and MPPI on the best hand and the baseline, held-out objects and seeds),
-    /// then the report. Every evaluation is stored in DIR/runs.sqlite; the same command again resumes.
+    /// Co-design the hand: stages 1–3 and the report; the same command again resumes.
+    ///
+    /// Stage 1 (each parameter alone, confirmed on fresh pairs), stage 2 (the active ones jointly), the
+    /// damping × friction grid, each finger's length alone, stage 3 (MPPI and DIAL-MPC on the best hand, the
+    /// baseline and the paper's hand, on held-out objects and seeds), then the report. Every evaluation is
+    /// stored in DIR/runs.sqlite.
     Codesign {
-        /// A TOML file merged over the preset (see the README for the keys).
+        /// A TOML file merged over the preset (docs/method.md lists the keys).
         #[arg(long, value_name = "FILE.toml")]
         config: Option<PathBuf>,
         /// `quick` (every stage, small budgets, minutes), `study` (a verdict meant to hold: ≤ 60 min on two
@@ -225,8 +235,10 @@ pub enum Command {
         #[arg(long, value_name = "Q")]
         in_flight: Option<usize>,
     },
-    /// Join a running study in a PostgreSQL store: claim one pending evaluation at a time under a lease, keep
-    /// the lease alive with a heartbeat, store the result while the lease holds; exit when the study is done.
+    /// Evaluate a study's pending designs from a PostgreSQL store, on any machine.
+    ///
+    /// Joins a running study: claims one pending evaluation at a time under a lease, keeps the lease alive with
+    /// a heartbeat, stores the result while the lease holds; exits when the study is done.
     Worker {
         /// The PostgreSQL store, `postgresql://user@host:port/db`.
         #[arg(long, value_name = "URL")]
@@ -244,8 +256,9 @@ pub enum Command {
         #[arg(long, value_name = "N")]
         max_evaluations: Option<usize>,
     },
-    /// Write the figures, summary.md and index.html of a codesign run directory from its store (also done at
-    /// the end of `codesign`).
+    /// Redraw a run's figures, summary.md and index.html from its store.
+    ///
+    /// Writes DIR/report/ from the run directory's store alone (also done at the end of `codesign`).
     Report {
         /// The run directory.
         dir: PathBuf,
@@ -255,8 +268,10 @@ pub enum Command {
         #[command(flatten)]
         shared: SharedStore,
     },
-    /// Measure physics throughput: steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene
-    /// and controls, with 1 thread and with all cores, and the wall time per control step.
+    /// Measure physics throughput against a plain MuJoCo step loop, and the controllers' cost per step.
+    ///
+    /// Steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene and controls, with 1 thread
+    /// and with all cores, and the wall time per control step.
     Bench {
         /// Repetitions of each measurement (medians are reported).
         #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
@@ -846,7 +861,7 @@ fn prepare_to_write(path: &Path) -> Result<(), Failure> {
     Ok(())
 }
 
-/// The design-space table (SPEC §6) as Markdown.
+/// The design-space table as Markdown.
 pub fn params_table() -> String {
     let base = Design::baseline();
     let mut out =
