@@ -7,7 +7,7 @@
 //! callgrind_annotate --inclusive=yes /tmp/cg.out | grep -E "plain_section|RolloutEngine::rollout"
 //! ```
 //!
-//! The engine's extra cost per physics step is the reward and the drop check (README, "Speed").
+//! The engine's extra cost per physics step is the reward and the drop check (docs/performance.md).
 use dexco::config::Settings;
 use dexco::design::Design;
 use dexco::rollout::RolloutEngine;

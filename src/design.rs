@@ -1,4 +1,4 @@
-//! The design space (SPEC §6): the hand's physical parameters, typed, parsed once at the edge.
+//! The design space: the hand's physical parameters, typed, parsed once at the edge.
 //!
 //! Users name parameters as strings (`tip_friction`, `tip_length_scale.ff`, `range_expand.thj2`); [`Param`] is the
 //! parsed form and [`Design`] a full assignment. Every value is checked against its range when it is set: an
@@ -316,7 +316,7 @@ impl Design {
     /// The baseline hand: the reference Allegro hand ([`Design::reference`]) with the joint armature of geared
     /// finger motors, 0.003 kg·m², and joint damping 0.3 N·m·s/rad. Without armature the light fingers strike the
     /// object with peak angular velocities of 80–180 rad/s under small control jitter and MPPI flicks the cube off
-    /// (README, "Baseline hand"; docs/rotation-log.md).
+    /// (docs/method.md, "Baseline hand"; docs/rotation-log.md).
     pub fn baseline() -> Design {
         Design {
             joint_damping: 0.3,
@@ -339,7 +339,7 @@ impl Design {
             tip_solref_timeconst: 0.02,
             tip_solimp: 0.9,
             // The Menagerie geoms inherit MuJoCo's default friction 1.0, outside the paper's range 0.1–0.85;
-            // dexco takes 0.5 for both (README, "Baseline hand").
+            // dexco takes 0.5 for both (docs/method.md, "Baseline hand").
             tip_friction: 0.5,
             link_friction: 0.5,
             mass_scale: 1.0,

@@ -1,4 +1,4 @@
-//! Closed-loop episodes and their outcome metrics (SPEC §4).
+//! Closed-loop episodes and their outcome metrics.
 
 use crate::control::Controller;
 use crate::rollout::RolloutEngine;

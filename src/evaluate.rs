@@ -1,5 +1,5 @@
 //! Evaluating a design: scene, task, rollout engine and controller put together for one episode, and the JSON
-//! report of SPEC §4.
+//! report of its outcome metrics.
 
 use crate::config::{ControllerKind, Settings};
 use crate::control::Controller;

@@ -11,7 +11,7 @@
 //! serial parts and the machine's idle time; the controller's random stream and results stay those of
 //! `evaluate`, because the drawing thread only reads copies of the states. What drawing takes from the
 //! episode shows in the episode's own wall time, so the render's cost is the whole against `evaluate`'s
-//! episode (README, "Cost").
+//! episode (docs/rendering.md, "Cost").
 
 use crate::config::{ControllerKind, Preset, Settings};
 use crate::control::Controller;
@@ -496,7 +496,7 @@ fn frame_text(name: &str, p: &Panel, result: Option<&EpisodeResult>) -> Vec<Stri
 /// x264's preset. `ultrafast` encodes a frame in about a third of `veryfast`'s CPU time (0.9 against 3 ms
 /// per 640 × 480 frame, one thread) for a file about 3 times the size (850 against 270 kB for 200 frames at
 /// crf 26, the same quality target): on 2 cores the encoder's time is taken from the episode's rollouts, and
-/// the video is small either way (README, "Cost").
+/// the video is small either way (docs/rendering.md, "Cost").
 const X264_PRESET: &str = "ultrafast";
 
 /// Frames the encoder may hold before the drawing thread waits for it.

@@ -57,7 +57,7 @@ impl PlanConfig {
 
 impl Default for PlanConfig {
     /// dt 0.01 (2 physics steps per control step), MuJoCo's solver limits: half the world model's rollout cost,
-    /// and paired on 9 episodes of 10 s not worse within the 95 % interval (docs/rotation-log.md, "Issue 10").
+    /// and paired on 9 episodes of 10 s not worse within the 95 % interval (docs/rotation-log.md, part 1).
     fn default() -> Self {
         PlanConfig {
             dt: 0.01,
@@ -304,7 +304,7 @@ impl<'s> RolloutEngine<'s> {
             total += r;
             worst = worst.min(r);
             if ended {
-                // Stop early: the remaining steps count as the worst step so far (SPEC §3), so dropping never pays.
+                // Stop early: the remaining steps count as the worst step so far, as in the episode, so dropping never pays.
                 total += worst * (horizon - t - 1) as f64;
                 result.steps = t + 1;
                 result.dropped = true;

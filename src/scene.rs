@@ -3,7 +3,7 @@
 //! Hand–object contacts are explicit contact pairs whose friction is the geometric mean √(μ_hand·μ_object):
 //! MuJoCo's default rule takes the larger of the two geoms' frictions, which would hide the fingertip friction
 //! behind a grippy object. Every geom has `contype = conaffinity = 0`, so the pairs listed here are the only
-//! contacts MuJoCo ever tests (collision filtering, SPEC §2).
+//! contacts MuJoCo ever tests (collision filtering).
 
 use crate::design::{Design, Finger, JOINT_NAMES};
 use crate::hand::{self, fmt_num};
@@ -12,14 +12,14 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::fmt::Write;
 
-/// Physics time step (s), SPEC §2.
+/// Physics time step (s).
 pub const PHYSICS_DT: f64 = 0.005;
 /// Default object friction of the built-in objects.
 pub const DEFAULT_OBJECT_FRICTION: f64 = 0.5;
 /// Default object mass (kg).
 pub const DEFAULT_OBJECT_MASS: f64 = 0.1;
 
-/// Object shapes (SPEC §2).
+/// Object shapes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Shape {
@@ -233,7 +233,7 @@ impl ObjectSpec {
     }
 }
 
-/// A named, seeded set of 10 objects: shapes in turn cube, cylinder, prism; sizes within SPEC §2; friction drawn
+/// A named, seeded set of 10 objects: shapes in turn cube, cylinder, prism; cube edges 5–7 cm; friction drawn
 /// uniformly in [0.15, 0.8]. `set10` serves the friction study and the search; `heldout10` (another seed) is
 /// kept for the final comparison on objects the search never saw.
 pub fn object_set(name: &str) -> Result<Vec<ObjectSpec>, ObjectError> {

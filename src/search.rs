@@ -8,11 +8,11 @@
 //! rather than the best observed (noisy) score — the "plug-in" noisy EI of Picheny, Wagner & Ginsbourger, "A
 //! benchmark of kriging-based infill criteria for noisy optimization" (Struct. Multidisc. Optim. 48, 2013), the
 //! simplest of the family to which Letham et al.'s noisy EI (Bayesian Analysis 14, 2019) belongs: with noisy
-//! scores the best observed value is the luckiest draw, and EI over it chases noise (SPEC §15).
+//! scores the best observed value is the luckiest draw, and EI over it chases noise.
 //!
 //! The cost of a proposal is bounded: up to [`EXACT_MAX`] points the GP is exact on all of them; above, on a
 //! bounded [`subset`], and a [`Proposer`] keeps the hyper-parameters between proposals while the data grows
-//! (README "Scale, measured").
+//! (docs/scale.md, "Scale, measured").
 
 use crate::design::{Design, DesignError, Param};
 use egobox_gp::correlation_models::SquaredExponentialCorr;

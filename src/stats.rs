@@ -3,7 +3,7 @@
 //!
 //! dexco compares two hands on the same (object, seed) pairs (common random numbers): the per-pair differences
 //! remove the variation that both hands share (the object, the controller's random stream), which is most of it
-//! (SPEC §14: the same object under two seeds differs by up to 0.6 rad).
+//! (measured: the same object under two seeds differs by up to 0.6 rad).
 
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! The in-hand rotation task: the reward of the paper's eq. 1 (SPEC §3), drop detection, and what is observed.
+//! The in-hand rotation task: the reward of the paper's eq. 1, drop detection, and what is observed.
 //!
 //! r = −w_center·‖x_obj − x_palm‖² − w_ang·‖ω_obj − ω_target‖ − w_force·‖f_ext‖ − w_smooth·‖u_t − u_{t−1}‖
 //!     − w_finger·Σ_i max(0, d_i − δ_f) + w_contact·n_contact + w_twist·(ω_obj·ẑ)
@@ -8,7 +8,7 @@
 //! costs while it happens, not only once the object is off centre).
 //!
 //! f_ext is the unbalanced force on the object (all contact forces plus its weight), not the net contact force:
-//! read literally, the latter equals the gravity load whenever the object rests on the hand (SPEC §3, §12).
+//! read literally, the latter equals the gravity load whenever the object rests on the hand, and the only way to lower it is to let the object fly.
 
 use crate::scene::{Scene, SceneIds};
 use crate::sim::Sim;
@@ -54,8 +54,8 @@ impl Default for TaskConfig {
     /// it turned 27 held-out 10 s episodes +1.68 rad further, paired), and the centre term raised from 100 to
     /// 10⁵ so that a rollout which pushes the object off the palm centre costs before the object is out of reach,
     /// with the target rate (and the goal's pace) raised from 0.5 to 0.7 rad/s so that the held object is turned
-    /// at the paper's 0.5 rad/s or faster (docs/rotation-log.md, "Issue 10, sixth session": on 27 held-out 10 s
-    /// episodes 26 turned ≥ 2.5 rad without a drop, against 17, paired +2.07 rad; README, "Presets").
+    /// at the paper's 0.5 rad/s or faster (docs/rotation-log.md, part 6: on 27 held-out 10 s
+    /// episodes 26 turned ≥ 2.5 rad without a drop, against 17, paired +2.07 rad; docs/method.md, "Presets").
     fn default() -> Self {
         TaskConfig {
             w_center: 1e5,

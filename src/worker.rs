@@ -48,7 +48,7 @@ pub struct WorkerReport {
 }
 
 /// The controller description stored with a row: its name and the full settings (threads excluded: they do not
-/// change results, SPEC §10).
+/// change results).
 pub fn controller_json(kind: ControllerKind, settings: &Settings) -> serde_json::Value {
     let mut full = serde_json::to_value(settings).unwrap_or_default();
     if let Some(m) = full.as_object_mut() {

@@ -1,5 +1,5 @@
 //! Every command's inputs, bad: each gets one line naming the input and the problem, and exit code 2 — no panic,
-//! no backtrace, no run started and lost (issue 14, item 3). Plus: a run directory in use is refused.
+//! no backtrace, no run started and lost. Plus: a run directory in use is refused.
 
 mod common;
 use common::dexco;

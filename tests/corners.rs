@@ -1,4 +1,4 @@
-//! The design space's corners (issue 14, item 5): every parameter at its lower and upper bound alone, and 64
+//! The design space's corners: every parameter at its lower and upper bound alone, and 64
 //! seeded random combinations of extremes (every parameter, geometry included, at one end or the other). Each
 //! scene builds, settles, and runs 20 control steps of MPPI, ending `ok`, `diverged` or `failed` — never a panic,
 //! a process exit or a hang. A sample runs in the suite; all 126 designs:

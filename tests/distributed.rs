@@ -592,7 +592,7 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
     at.expect("no stage-1 line")
 }
 
-/// The budget of issue 13: two worker processes (the coordinator evaluating one design at a time, one
+/// The scale budget (two processes ≤ 0.6× one): two worker processes (the coordinator evaluating one design at a time, one
 /// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (24
 /// evaluations of 100 steps, MPPI 16 × 16 on two pairs: ~2 s each, over 30 s for one process, so that
 /// evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,

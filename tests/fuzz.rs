@@ -1,4 +1,4 @@
-//! Property-based fuzzing of every user-facing parser (issue 14, item 4): the design file (TOML and JSON), the
+//! Property-based fuzzing of every user-facing parser: the design file (TOML and JSON), the
 //! `name=value` design parameter, the codesign config, the `--set` keys and the object spec. Each runs ≥ 10,000
 //! cases of arbitrary text and of text built from the parsers' own vocabulary, and checks that nothing panics,
 //! that every error is one non-empty line, and that whatever is accepted is in range.

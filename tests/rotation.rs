@@ -63,29 +63,30 @@ fn the_thumb_closes_on_objects_wider_than_the_cube() {
     }
 }
 
-/// Issue 10, item 1: cube, cylinder and prism, 3 verdict seeds each (40–42, never tuned on), 10 s: each ≥ 2.5 rad
-/// without a drop and the mean ≥ 4 rad, the issue's target as written. About 4–10 minutes on two cores:
+/// The every-shape target: cube, cylinder and prism, 3 verdict seeds each (40–42, never tuned on), 10 s: each ≥ 2.5 rad
+/// without a drop and the mean ≥ 4 rad. About 4–10 minutes on two cores:
 /// `cargo test --release --test rotation every_shape -- --ignored --nocapture`. On the default of 2026-12-15
 /// (σ 0.1, w_finger 500, w_center 100) it failed, 5/9 and a mean of 2.61 rad; on the default of 2026-12-16
-/// (w_center 10⁵, ω_target 0.7) it passes, 9/9 and 5.40 rad (docs/rotation-log.md, sixth session).
+/// (w_center 10⁵, ω_target 0.7) it passes, 9/9 and 5.40 rad (docs/rotation-log.md, part 6).
 #[test]
 #[ignore]
 fn every_shape_turns_for_ten_seconds() {
     assert_every_shape_turns(ControllerKind::Mppi);
 }
 
-/// Issue 10, item 3: DIAL-MPC at its SPEC defaults (2048 samples, σ 1.0, on the planning model) held to item 1 on
+/// DIAL-MPC at the reference implementation's defaults (2048 samples, σ 1.0, on the planning model) held to the
+/// every-shape target on
 /// the same 9 episodes. About 7 hours on two cores (each episode ~83 M physics steps):
 /// `cargo test --release --test rotation dial_turns -- --ignored --nocapture`. On the default of 2026-12-16 it
-/// fails: the cube and the prism stall below 1.4 rad on all six of their episodes (docs/rotation-log.md, seventh to
-/// ninth sessions), while the cylinder turns further than under MPPI.
+/// fails: the cube and the prism stall below 1.4 rad on all six of their episodes (docs/rotation-log.md, parts 7
+/// to 9), while the cylinder turns further than under MPPI.
 #[test]
 #[ignore]
 fn dial_turns_cube_cylinder_and_prism_for_ten_seconds() {
     assert_every_shape_turns(ControllerKind::Dial);
 }
 
-/// Item 1's verdict for `controller`: cube, cylinder and prism × seeds 40–42, 10 s each, every episode ≥ 2.5 rad
+/// The every-shape verdict for `controller`: cube, cylinder and prism × seeds 40–42, 10 s each, every episode ≥ 2.5 rad
 /// without a drop and the mean ≥ 4 rad.
 fn assert_every_shape_turns(controller: ControllerKind) {
     let mut results = Vec::new();
@@ -105,7 +106,7 @@ fn assert_every_shape_turns(controller: ControllerKind) {
     );
 }
 
-/// Issue 10, item 2: planning on the planning model is not worse than planning on the world model, paired on the
+/// The planning-model check: planning on the planning model is not worse than planning on the world model, paired on the
 /// same 9 episodes of 10 s (cube, cylinder, prism × seeds 40–42). About 15 minutes on two cores:
 /// `cargo test --release --test rotation planning_model -- --ignored --nocapture`.
 #[test]

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Issue 10, item 3's "before" table: DIAL-MPC at its defaults (2048 samples, σ 1.0) planning on the world model
+# The DIAL-MPC check's "before" table: DIAL-MPC at its defaults (2048 samples, σ 1.0) planning on the world model
 # (dt 0.005, 100/50 solver iterations), baseline hand, 10 s, the nine episodes of `every_shape` (seeds 40-42).
 # Each episode is ~168 M physics steps: ~50 min of two cores on a fast machine, 2 h on a slow one.
 # Resumable: `evaluate --out` keeps O_S.checkpoint.json beside O_S.json; run this again and it goes on from there,
-# bit for bit. Finished episodes are skipped. Needs `cargo build --release` first. Cube 40 ran in the tenth session
+# bit for bit. Finished episodes are skipped. Needs `cargo build --release` first. Cube 40 ran in part 10
 # (+4.65 rad, docs/rotation-log.md) on a machine whose files were lost, so it is not in the default list.
 #   results/dial-before/run.sh            # all that are left, one after another, on both cores
 #   JOBS="prism_41" results/dial-before/run.sh

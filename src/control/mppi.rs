@@ -16,7 +16,7 @@
 //! posture on the way (`regrasp_lift`); it follows that plan without sampling until the fingers arrive (one knot
 //! interval, two after a lift: the noise would scatter them on the way), and MPPI resumes from a posture that
 //! touches the object again. Palm up, the object rests on the palm meanwhile. `regrasp_far_side` makes the new
-//! grasp prefer contacts away from the palm centre. Measured in docs/rotation-log.md ("Issue 10, fourth session"):
+//! grasp prefer contacts away from the palm centre. Measured in docs/rotation-log.md (part 4):
 //! it does not help, so it is off.
 
 use super::spline::{Interpolation, Spline};

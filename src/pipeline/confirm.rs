@@ -62,7 +62,7 @@ fn on_fresh_pairs<'c>(
 
 /// The baseline on both sets of stage-1 confirmation pairs: with all rollout threads one after the other, or,
 /// when `parallel_designs` ≥ 2, side by side with `threads / parallel_designs` each (threads do not change
-/// results, SPEC §10).
+/// results).
 pub(super) fn stage1_baselines(ctx: &Ctx, settings: &Settings) -> Result<(), PipelineError> {
     let cfg = ctx.cfg;
     let side_by_side = cfg.parallel_designs >= 2;

@@ -308,7 +308,7 @@ impl<'a> Fixed<'a> {
 
     /// Whether stored row `row` (of any search) is this very evaluation, done: the same stored design, objects,
     /// seeds, controller settings and objective. The rollout threads are not part of the stored settings
-    /// (they do not change results, SPEC §10) and the simulation is deterministic, so such a row's results
+    /// (they do not change results) and the simulation is deterministic, so such a row's results
     /// are what running this would give.
     pub(super) fn is_done_as(&self, row: &Evaluation) -> Result<bool, PipelineError> {
         let would = pending_row(&self.spec, self.base, row.step, self.x.clone(), None)?;

@@ -537,7 +537,7 @@ impl CodesignConfig {
     }
 
     /// The config the run store pins: everything that decides the results, i.e. the config without `threads`
-    /// and `parallel_designs` (results are the same whatever the thread count, SPEC §10), so that a run
+    /// and `parallel_designs` (results are the same whatever the thread count), so that a run
     /// resumes on a machine with another number of cores.
     pub fn pinned_toml(&self) -> String {
         let mut t = toml::Table::try_from(self).unwrap_or_default();
@@ -564,7 +564,7 @@ fn merge(base: &mut toml::Table, user: toml::Table) {
 #[serde(rename_all = "lowercase")]
 pub enum Objective {
     /// The episode return (the reward's sum): dominated by the contact and fingertip-distance terms, so long
-    /// fingertips earn it without turning the object more (SPEC §14).
+    /// fingertips earn it without turning the object more (docs/method.md, "Why rotation is the default objective").
     Return,
     /// The rotation score: signed rotation about z (rad); a dropped episode counts its rotation only when it
     /// is negative (so dropping never pays, and turning the wrong way before a drop still costs).
