@@ -200,6 +200,10 @@ pub enum Command {
         /// Control steps (0.02 s each); the same as --set episode.steps=N.
         #[arg(long)]
         steps: Option<usize>,
+        /// Frames in strip.png (1–12): six at 400 × 300; fewer are larger, with larger text, up to 640 × 480
+        /// (three frames make a strip that stays legible at a web page's width).
+        #[arg(long, default_value_t = crate::render::STRIP_FRAMES)]
+        strip_frames: usize,
         /// Controller and episode settings, as for `evaluate`.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -465,9 +469,16 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
             preset,
             seed,
             steps,
+            strip_frames,
             set,
             out,
         } => {
+            if !(1..=crate::render::MAX_STRIP_FRAMES).contains(&strip_frames) {
+                return Err(Failure::input(format!(
+                    "--strip-frames {strip_frames}: choose 1 to {}",
+                    crate::render::MAX_STRIP_FRAMES
+                )));
+            }
             let mut settings = load_settings(preset, &set)?;
             if let Some(n) = steps {
                 settings
@@ -483,6 +494,7 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
                 settings,
                 seed,
                 preset,
+                strip_frames,
             };
             let outcome = crate::render::render(&job, &out, &mut |line| eprintln!("{line}"))
                 .map_err(|e| match e {

@@ -34,10 +34,19 @@ pub const WIDTH: usize = 640;
 pub const HEIGHT: usize = 480;
 /// Frames per second of the video: one frame per 0.02 s control step, so the video plays in real time.
 pub const FPS: usize = 50;
-/// Frames in the strip.
+/// Frames in the strip by default.
 pub const STRIP_FRAMES: usize = 6;
-/// Size of one frame in the strip (the rendered frame scaled by 5/8).
-pub const STRIP_FRAME: (usize, usize) = (400, 300);
+/// The most frames a strip takes.
+pub const MAX_STRIP_FRAMES: usize = 12;
+
+/// Size of one frame in a strip of `n` frames and the size of its caption's text: six or more frames at 400 × 300
+/// (the rendered frame scaled by 5/8, a 2400-px strip), fewer frames larger, up to the rendered 640 × 480, with
+/// text that stays legible when the strip is shown at a web page's width (about 830 px).
+pub fn strip_layout(n: usize) -> ((usize, usize), u32) {
+    let width = (2400 / n.max(1)).clamp(400, WIDTH);
+    let text = (16 * 6 / n.max(1)).clamp(16, 28) as u32;
+    ((width, width * HEIGHT / WIDTH), text)
+}
 
 /// The camera: above the palm at an angle, from the wrist side and a little to the thumb's side, so the four
 /// fingertips and the object on the palm are all in view.
@@ -65,6 +74,8 @@ pub struct RenderJob {
     pub seed: u64,
     /// The evaluator preset (written into `episode.json` as `evaluate` does).
     pub preset: Preset,
+    /// Frames in `strip.png`, at even times, first and last included.
+    pub strip_frames: usize,
 }
 
 /// Why rendering failed.
@@ -458,10 +469,17 @@ impl<'s> Player<'s> {
 
     /// Frame `k`, drawn again after the last frame, scaled for the strip and captioned (with the hand's name
     /// on the first).
-    fn strip_frame(&mut self, feed: &Feed, k: usize, first: bool) -> Result<Image, RenderFailure> {
+    fn strip_frame(
+        &mut self,
+        feed: &Feed,
+        k: usize,
+        first: bool,
+        n: usize,
+    ) -> Result<Image, RenderFailure> {
         let (j, state, _) = feed.at(k);
         self.show(state)?;
-        let mut small = self.image.scaled(STRIP_FRAME.0, STRIP_FRAME.1);
+        let ((w, h), text) = strip_layout(n);
+        let mut small = self.image.scaled(w, h);
         let mut lines = vec![format!(
             "t = {:.2} s   {:+.2} rad",
             j as f64 * self.dt,
@@ -470,7 +488,9 @@ impl<'s> Player<'s> {
         if first {
             lines.insert(0, self.name.to_string());
         }
-        small.caption(&lines, 16).map_err(RenderFailure::Internal)?;
+        small
+            .caption(&lines, text)
+            .map_err(RenderFailure::Internal)?;
         Ok(small)
     }
 }
@@ -702,6 +722,7 @@ fn draw(
     scenes: &[Scene],
     mut feeds: Vec<Feed>,
     out: &Path,
+    strip_frames: usize,
     ready: Sender<bool>,
 ) -> Result<Drawn, RenderFailure> {
     let models: Vec<_> = scenes.iter().map(|s| s.model.render_layers()).collect();
@@ -774,11 +795,12 @@ fn draw(
     encoder.close()?;
 
     let started = Instant::now();
-    let mut strip = Image::blank(STRIP_FRAME.0 * STRIP_FRAMES, STRIP_FRAME.1 * players.len());
-    for (slot, &pick) in strip_indices(frames, STRIP_FRAMES).iter().enumerate() {
+    let ((fw, fh), _) = strip_layout(strip_frames);
+    let mut strip = Image::blank(fw * strip_frames, fh * players.len());
+    for (slot, &pick) in strip_indices(frames, strip_frames).iter().enumerate() {
         for (i, (player, feed)) in players.iter_mut().zip(&feeds).enumerate() {
-            let small = player.strip_frame(feed, pick, slot == 0)?;
-            strip.blit(&small, slot * STRIP_FRAME.0, i * STRIP_FRAME.1);
+            let small = player.strip_frame(feed, pick, slot == 0, strip_frames)?;
+            strip.blit(&small, slot * fw, i * fh);
         }
     }
     strip
@@ -853,8 +875,10 @@ fn render_unguarded(
         let drawer = std::thread::Builder::new()
             .name("dexco-render".into())
             .spawn_scoped(s, || {
-                crate::sim::contain(|| draw(&names, &scenes, feeds, out, ready_tx))
-                    .unwrap_or_else(|e| Err(RenderFailure::Internal(format!("MuJoCo: {e}"))))
+                crate::sim::contain(|| {
+                    draw(&names, &scenes, feeds, out, job.strip_frames, ready_tx)
+                })
+                .unwrap_or_else(|e| Err(RenderFailure::Internal(format!("MuJoCo: {e}"))))
             })
             .map_err(|e| {
                 RenderFailure::Internal(format!("cannot start the drawing thread: {e}"))

@@ -304,6 +304,7 @@ fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
         settings: settings.clone(),
         seed: 5,
         preset: Preset::Default,
+        strip_frames: dexco::render::STRIP_FRAMES,
     };
     let dir = tempfile::tempdir().unwrap();
     let outcome = dexco::render::render(&job, dir.path(), &mut |_| {}).unwrap();
@@ -453,8 +454,10 @@ fn bad_render_input_gets_one_line_and_exit_2_before_any_episode() {
     std::fs::write(&file, "").unwrap();
     let out = dir.path().join("out");
     let out = out.to_str().unwrap();
-    let cases: [(Vec<&str>, &str); 5] = [
+    let cases: [(Vec<&str>, &str); 7] = [
         (vec!["--object", "nosuch", "--out", out], "nosuch"),
+        (vec!["--strip-frames", "0", "--out", out], "--strip-frames"),
+        (vec!["--strip-frames", "13", "--out", out], "--strip-frames"),
         (
             vec!["--design", "/nonexistent/hand.toml", "--out", out],
             "/nonexistent/hand.toml",
@@ -477,4 +480,19 @@ fn bad_render_input_gets_one_line_and_exit_2_before_any_episode() {
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
         assert!(stderr.contains(names), "{args:?}: {stderr}");
     }
+}
+
+/// Fewer strip frames are larger, with larger text, so that a three-frame strip shown at a web page's width
+/// (about 830 px) keeps its caption readable; six or more keep the 400 × 300 frames.
+#[test]
+fn fewer_strip_frames_are_larger_with_larger_text() {
+    use dexco::render::strip_layout;
+    assert_eq!(strip_layout(6), ((400, 300), 16));
+    assert_eq!(strip_layout(12), ((400, 300), 16));
+    let ((w, h), text) = strip_layout(3);
+    assert_eq!((w, h), (WIDTH, HEIGHT), "three frames at the rendered size");
+    // Shown 830 px wide, a 3-frame strip is scaled by 830 / (3 · 640): its text stays ≥ 12 px.
+    assert!(text as f64 * 830.0 / (3.0 * w as f64) >= 12.0, "{text}");
+    let ((w1, _), _) = strip_layout(1);
+    assert_eq!(w1, WIDTH);
 }

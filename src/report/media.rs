@@ -72,6 +72,7 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, String> {
         settings,
         seed,
         preset,
+        strip_frames: crate::render::STRIP_FRAMES,
     })
 }
 
