@@ -166,6 +166,7 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         "importance.png",
         "friction_objects.png",
         "stage3.png",
+        "stage3_hands.png",
         "Stage 1: each parameter alone",
         "Active parameters",
         "Paired differences hand − baseline",
@@ -227,6 +228,36 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         .filter(|l| l.starts_with("| tip_"))
         .count();
     assert!(rows >= 1, "{importance}");
+    // Every figure summary.md lists exists and is on the page; a figure it says was not drawn is not there.
+    let listed = summary
+        .lines()
+        .find(|l| l.starts_with("Figures ("))
+        .expect("summary.md lists its figures");
+    let figures: Vec<&str> = listed.split('`').filter(|w| w.ends_with(".png")).collect();
+    assert!(figures.len() >= 8, "{listed}");
+    for f in &figures {
+        assert!(
+            run.join("report").join(f).is_file(),
+            "{f} is listed but missing"
+        );
+        let svg = f.replace(".png", ".svg");
+        assert!(run.join("report").join(&svg).is_file(), "{svg} is missing");
+        assert!(
+            html.contains(&format!("src=\"{f}\"")),
+            "{f} is not on index.html"
+        );
+    }
+    for line in summary.lines().filter(|l| l.starts_with("Not drawn: `")) {
+        let name = line.split('`').nth(1).unwrap();
+        assert!(
+            !run.join("report").join(format!("{name}.png")).exists(),
+            "{line}"
+        );
+        assert!(
+            html.contains(&format!("<b>{name}</b>: not drawn")),
+            "{line}"
+        );
+    }
     assert!(
         !html.contains("http://") && !html.contains("https://"),
         "the page must not need the network"
