@@ -3,8 +3,10 @@
 use crate::control::Controller;
 use crate::rollout::RolloutEngine;
 use crate::scene::Scene;
+use crate::sim::Sim;
 use crate::task::{RewardTerms, Task};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Rotation increment of the in-hand rotation literature (rad).
@@ -124,6 +126,28 @@ pub struct EpisodeCheckpoint {
     pub wall_s: f64,
 }
 
+/// Watches an episode's world as it runs: for recording trajectories (the Python package returns them) and for
+/// stopping an episode early (an interrupted caller). Observing does not change the episode: it sees the
+/// simulation read-only, after the step.
+pub trait EpisodeObserver {
+    /// The world before the first control step: the settled state, or where a resumed episode goes on from.
+    fn start(&mut self, sim: &Sim) {
+        let _ = sim;
+    }
+    /// The world after control step `steps` (counted from 1), `u` the control held over it. `Break` stops the
+    /// episode there: it ends `failed`, its error saying where.
+    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()>;
+}
+
+/// An observer that watches nothing and never stops the episode.
+pub struct Unobserved;
+
+impl EpisodeObserver for Unobserved {
+    fn step(&mut self, _steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
 /// Runs one closed-loop episode from the scene's settled state. `progress` is called after each control step.
 pub fn run_episode(
     scene: &Scene,
@@ -162,6 +186,35 @@ pub fn run_episode_from(
     resume: Option<&EpisodeCheckpoint>,
     progress: &mut dyn FnMut(usize),
     checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
+) -> EpisodeResult {
+    run_episode_observed(
+        scene,
+        task,
+        engine,
+        controller,
+        config,
+        seed,
+        resume,
+        progress,
+        checkpoint,
+        &mut Unobserved,
+    )
+}
+
+/// [`run_episode_from`] that shows `observer` the world at the start and after every control step. Unless the
+/// observer stops it, the result is the one the episode gives unobserved.
+#[allow(clippy::too_many_arguments)]
+pub fn run_episode_observed(
+    scene: &Scene,
+    task: &Task,
+    engine: &RolloutEngine,
+    controller: &mut dyn Controller,
+    config: &EpisodeConfig,
+    seed: u64,
+    resume: Option<&EpisodeCheckpoint>,
+    progress: &mut dyn FnMut(usize),
+    checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
+    observer: &mut dyn EpisodeObserver,
 ) -> EpisodeResult {
     let started = Instant::now();
     let physics_before = engine.physics_steps();
@@ -204,6 +257,7 @@ pub fn run_episode_from(
         (sim_steps_before, wall_before) = (c.sim_steps, c.wall_s);
     }
     let first = steps;
+    observer.start(&sim);
     // Physics steps and wall time of the whole episode after `steps` control steps, the part before a resume
     // included.
     let physics_so_far = |steps: usize| {
@@ -221,6 +275,11 @@ pub fn run_episode_from(
         sim.step_n(world_substeps);
         steps = t + 1;
         progress(t + 1);
+        if observer.step(steps, &u, &sim).is_break() {
+            status = Status::Failed;
+            error = Some(format!("stopped at control step {steps} by its observer"));
+            break;
+        }
         if let Some(kind) = sim.divergence() {
             status = Status::Diverged;
             error = Some(format!(

@@ -6,7 +6,9 @@ use crate::control::Controller;
 use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
 use crate::design::Design;
-use crate::episode::{EpisodeCheckpoint, EpisodeResult, Summary, run_episode_from};
+use crate::episode::{
+    EpisodeCheckpoint, EpisodeObserver, EpisodeResult, Summary, Unobserved, run_episode_observed,
+};
 use crate::rollout::{PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene};
 use crate::task::Task;
@@ -61,13 +63,7 @@ pub fn episode_from(
 ) -> EpisodeResult {
     let scene = match Scene::build(design, object) {
         Ok(s) => s,
-        Err(e) => {
-            let mut r = EpisodeResult::failed(&object.name, seed, e.to_string());
-            if matches!(e, crate::scene::SceneError::Diverged { .. }) {
-                r.status = crate::episode::Status::Diverged;
-            }
-            return r;
-        }
+        Err(e) => return scene_failure(object, seed, &e),
     };
     let mut controller = make_controller(kind, settings, scene.model.nu());
     episode_with_from(
@@ -79,6 +75,19 @@ pub fn episode_from(
         progress,
         checkpoint,
     )
+}
+
+/// The result of an episode whose scene could not be built: failed, or diverged if settling diverged.
+pub fn scene_failure(
+    object: &ObjectSpec,
+    seed: u64,
+    error: &crate::scene::SceneError,
+) -> EpisodeResult {
+    let mut r = EpisodeResult::failed(&object.name, seed, error.to_string());
+    if matches!(error, crate::scene::SceneError::Diverged { .. }) {
+        r.status = crate::episode::Status::Diverged;
+    }
+    r
 }
 
 /// One episode on an already built scene. A MuJoCo error inside it (`mju_error`) makes the episode `failed` with
@@ -124,6 +133,31 @@ pub fn episode_with_from(
     progress: &mut dyn FnMut(usize),
     checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
 ) -> EpisodeResult {
+    episode_observed(
+        scene,
+        controller,
+        settings,
+        seed,
+        resume,
+        progress,
+        checkpoint,
+        &mut Unobserved,
+    )
+}
+
+/// [`episode_with_from`] showing `observer` the world at the start and after every control step
+/// ([`run_episode_observed`]); the result is the one the episode gives unobserved.
+#[allow(clippy::too_many_arguments)]
+pub fn episode_observed(
+    scene: &Scene,
+    controller: &mut dyn Controller,
+    settings: &Settings,
+    seed: u64,
+    resume: Option<&EpisodeCheckpoint>,
+    progress: &mut dyn FnMut(usize),
+    checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
+    observer: &mut dyn EpisodeObserver,
+) -> EpisodeResult {
     crate::sim::contain(|| {
         let task = Task::new(scene, settings.reward.clone());
         // The planning model is copied from this scene's model, so a design's in-place edits are in both.
@@ -132,7 +166,7 @@ pub fn episode_with_from(
             Err(e) => return EpisodeResult::failed(&scene.object.name, seed, e),
         };
         let engine = RolloutEngine::with_plan(scene, &plan, &task, settings.threads);
-        run_episode_from(
+        run_episode_observed(
             scene,
             &task,
             &engine,
@@ -142,6 +176,7 @@ pub fn episode_with_from(
             resume,
             progress,
             checkpoint,
+            observer,
         )
     })
     .unwrap_or_else(|e| EpisodeResult::failed(&scene.object.name, seed, e.to_string()))

@@ -1,0 +1,91 @@
+//! An episode's observer sees the world at the start and after every control step without changing the episode,
+//! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
+
+use dexco::config::{ControllerKind, Preset, Settings};
+use dexco::episode::{EpisodeObserver, EpisodeResult, Status};
+use dexco::evaluate::{episode_observed, episode_on, make_controller};
+use dexco::scene::{ObjectSpec, Scene};
+use dexco::sim::Sim;
+use std::ops::ControlFlow;
+
+fn small() -> Settings {
+    let mut s = Preset::Default.settings();
+    for kv in ["episode.steps=30", "mppi.samples=8", "threads=2"] {
+        s.set(kv).unwrap();
+    }
+    s
+}
+
+fn timeless(mut r: EpisodeResult) -> EpisodeResult {
+    r.wall_s = 0.0;
+    r
+}
+
+/// Keeps each world's qpos and the controls, and stops after `stop_after` steps if set.
+#[derive(Default)]
+struct Keep {
+    qpos: Vec<Vec<f64>>,
+    ctrl: Vec<Vec<f64>>,
+    stop_after: Option<usize>,
+}
+
+impl EpisodeObserver for Keep {
+    fn start(&mut self, sim: &Sim) {
+        self.qpos.push(sim.qpos().to_vec());
+    }
+    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
+        self.qpos.push(sim.qpos().to_vec());
+        self.ctrl.push(u.to_vec());
+        if self.stop_after == Some(steps) {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+fn observed(scene: &Scene, settings: &Settings, keep: &mut Keep) -> EpisodeResult {
+    let mut controller = make_controller(ControllerKind::Mppi, settings, scene.model.nu());
+    episode_observed(
+        scene,
+        controller.as_mut(),
+        settings,
+        3,
+        None,
+        &mut |_| {},
+        &mut |_| {},
+        keep,
+    )
+}
+
+#[test]
+fn observing_changes_nothing_and_sees_every_control_step() {
+    let settings = small();
+    let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::cube()).unwrap();
+    let plain = episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    let mut keep = Keep::default();
+    let seen = observed(&scene, &settings, &mut keep);
+    assert_eq!(timeless(seen), timeless(plain.clone()));
+    assert_eq!(plain.steps, 30, "{plain:?}");
+    assert_eq!((keep.qpos.len(), keep.ctrl.len()), (31, 30));
+    assert_eq!(keep.qpos[0], scene.home.qpos);
+    // The object moved (the states are the episode's, not one repeated).
+    assert_ne!(keep.qpos[0], keep.qpos[30]);
+}
+
+#[test]
+fn an_observer_stops_the_episode_where_it_says() {
+    let settings = small();
+    let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::cube()).unwrap();
+    let mut keep = Keep {
+        stop_after: Some(7),
+        ..Keep::default()
+    };
+    let r = observed(&scene, &settings, &mut keep);
+    assert_eq!((r.status, r.steps), (Status::Failed, 7), "{r:?}");
+    assert!(
+        r.error.as_deref().unwrap_or("").contains("control step 7"),
+        "{r:?}"
+    );
+    assert_eq!(keep.ctrl.len(), 7);
+}
