@@ -1,0 +1,551 @@
+//! `dexco._dexco`: the dexco library seen from Python. The pure-Python package `dexco` (python/dexco/) wraps it
+//! into the public API: numpy arrays, tables, progress bars.
+//!
+//! Every check is the library's own (the CLI's functions), so bad input raises `ValueError` with the CLI's
+//! one-line message. Results cross as JSON text, exactly as the CLI writes them (floats round-trip), and
+//! trajectories as bytes of native `f64`, which numpy reads without a copy.
+
+use dexco::cli::{Failure, load_design, load_settings};
+use dexco::config::{ControllerKind, Preset, Settings};
+use dexco::design::{Design, Param};
+use dexco::episode::{EpisodeObserver, EpisodeResult, Summary};
+use dexco::scene::{ObjectSpec, Scene};
+use dexco::sim::Sim;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::time::Duration;
+
+/// Where the module looks for libmujoco (the checkout's `.mujoco/lib`, as built).
+const MUJOCO_LIB_DIR: &str = env!("DEXCO_MUJOCO_LIB_DIR");
+
+/// How often the waiting thread looks for Ctrl-C and reports progress.
+const POLL: Duration = Duration::from_millis(100);
+
+/// A CLI failure as a Python exception: bad input is a `ValueError`, anything else a `RuntimeError`.
+fn raise(f: Failure) -> PyErr {
+    if f.code == 2 {
+        PyValueError::new_err(f.message)
+    } else {
+        PyRuntimeError::new_err(f.message)
+    }
+}
+
+fn input(e: impl std::fmt::Display) -> PyErr {
+    raise(Failure::input(e))
+}
+
+fn json_text(v: &impl serde::Serialize) -> PyResult<String> {
+    serde_json::to_string(v).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The evaluator a name gives (`default` or `paper`).
+fn preset(name: &str) -> PyResult<Preset> {
+    serde_json::from_value(serde_json::Value::String(name.into()))
+        .map_err(|_| input(format!("preset '{name}': choose default or paper")))
+}
+
+fn controller(name: &str) -> PyResult<ControllerKind> {
+    serde_json::from_value(serde_json::Value::String(name.into()))
+        .map_err(|_| input(format!("controller '{name}': choose mppi or dial")))
+}
+
+/// A hand design: every parameter of the design space has a value.
+#[pyclass(module = "dexco._dexco", frozen, eq, from_py_object)]
+#[derive(Clone, PartialEq)]
+struct DesignCore {
+    design: Design,
+}
+
+#[pymethods]
+impl DesignCore {
+    /// Every parameter, `name → value` (per finger for the fingertip lengths).
+    fn values(&self) -> Vec<(String, f64)> {
+        self.design.to_map().into_iter().collect()
+    }
+
+    /// The parameters that differ from dexco's baseline hand.
+    fn changes(&self) -> Vec<(String, f64)> {
+        self.design.differences().into_iter().collect()
+    }
+
+    /// The design as a TOML design file (the parameters that differ from the baseline).
+    fn to_toml(&self) -> String {
+        self.design.to_toml()
+    }
+
+    /// One parameter's value by its canonical name.
+    fn get(&self, name: &str) -> PyResult<f64> {
+        Param::parse(name)
+            .map(|p| self.design.get(p))
+            .map_err(input)
+    }
+
+    /// "baseline" or the changed parameters, as the CLI prints it.
+    fn label(&self) -> String {
+        dexco::cli::design_label(&self.design)
+    }
+}
+
+/// One parameter of the design space: name, lower and upper bound, unit, what it changes, baseline value.
+type ParamRow = (String, f64, f64, String, String, f64);
+
+/// The design space, with the baseline values of the preset's hand.
+#[pyfunction]
+fn params(preset_name: &str) -> PyResult<Vec<ParamRow>> {
+    let base = preset(preset_name)?.hand();
+    Ok(Param::all()
+        .into_iter()
+        .map(|p| {
+            let i = p.info();
+            (
+                p.name(),
+                i.lo,
+                i.hi,
+                i.unit.to_string(),
+                i.applied_to.to_string(),
+                base.get(p),
+            )
+        })
+        .collect())
+}
+
+/// A design as `dexco evaluate --design FILE --param NAME=VALUE ...` reads it: the file (if any) over the preset's
+/// hand, then each assignment.
+#[pyfunction]
+#[pyo3(signature = (file, assignments, preset_name))]
+fn load(
+    file: Option<PathBuf>,
+    assignments: Vec<String>,
+    preset_name: &str,
+) -> PyResult<DesignCore> {
+    let base = preset(preset_name)?.hand();
+    let design = load_design(file.as_deref(), &assignments, &base).map_err(raise)?;
+    Ok(DesignCore { design })
+}
+
+/// The objects an object name stands for: a set's members (`set10`), else the object itself, checked.
+#[pyfunction]
+fn objects(name: &str) -> PyResult<Vec<String>> {
+    if dexco::scene::OBJECT_SETS.contains(&name) {
+        let set = dexco::scene::object_set(name).map_err(input)?;
+        return Ok(set.into_iter().map(|o| o.name).collect());
+    }
+    Ok(vec![ObjectSpec::named(name).map_err(input)?.name])
+}
+
+/// The MJCF of the scene (hand and object, settled state as keyframe `home`), as `dexco scene` writes it.
+#[pyfunction]
+fn scene_xml(py: Python<'_>, design: &DesignCore, object: &str) -> PyResult<String> {
+    let object = ObjectSpec::named(object).map_err(input)?;
+    let design = design.design.clone();
+    py.detach(move || Scene::build(&design, &object).map(|s| s.to_xml()))
+        .map_err(input)
+}
+
+/// Settings checked as `--set key=value` are.
+#[pyfunction]
+fn settings(preset_name: &str, assignments: Vec<String>) -> PyResult<String> {
+    let s = load_settings(preset(preset_name)?, &assignments).map_err(raise)?;
+    json_text(&s)
+}
+
+/// The world at the start and after every control step of one episode, flattened row by row.
+#[derive(Default)]
+struct Trajectory {
+    time: Vec<f64>,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    /// The control held over each step (one row fewer than the states).
+    ctrl: Vec<f64>,
+    /// MuJoCo's full integration state (`mj_getState`, `mjSTATE_INTEGRATION`) at each row.
+    state: Vec<f64>,
+    rows: usize,
+}
+
+impl Trajectory {
+    fn push(&mut self, sim: &Sim, scratch: &mut Vec<f64>) {
+        self.time.push(sim.time());
+        self.qpos.extend_from_slice(sim.qpos());
+        self.qvel.extend_from_slice(sim.qvel());
+        sim.save_state(scratch);
+        self.state.extend_from_slice(scratch);
+        self.rows += 1;
+    }
+}
+
+/// What one episode's thread shares with the waiting thread: the steps done so far and the order to stop.
+struct Shared {
+    steps_done: AtomicU64,
+    stop: AtomicBool,
+    finished: Mutex<usize>,
+    finished_moved: Condvar,
+}
+
+/// Counts control steps, stops the episode when asked, and records the trajectory if wanted.
+struct Watcher<'a> {
+    shared: &'a Shared,
+    trajectory: Option<Trajectory>,
+    scratch: Vec<f64>,
+}
+
+impl EpisodeObserver for Watcher<'_> {
+    fn start(&mut self, sim: &Sim) {
+        if let Some(t) = &mut self.trajectory {
+            t.push(sim, &mut self.scratch);
+        }
+    }
+
+    fn step(&mut self, _steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
+        if let Some(t) = &mut self.trajectory {
+            t.push(sim, &mut self.scratch);
+            t.ctrl.extend_from_slice(u);
+        }
+        self.shared.steps_done.fetch_add(1, Ordering::Relaxed);
+        if self.shared.stop.load(Ordering::Relaxed) {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
+
+/// One episode's outcome: its result and, if recorded, its trajectory.
+type Finished = (EpisodeResult, Option<Trajectory>);
+
+/// Runs the episodes (`objects` × `seeds`, object by object) on `workers` threads, the GIL released; the calling
+/// thread waits, reports progress to `progress(steps_done, steps_total)` and watches for Ctrl-C, which stops
+/// every episode at its next control step and joins the threads before `KeyboardInterrupt` is raised.
+fn run_episodes(
+    py: Python<'_>,
+    scenes: &[(ObjectSpec, Result<Scene, dexco::scene::SceneError>)],
+    pairs: &[(usize, u64)],
+    (kind, settings): (ControllerKind, &Settings),
+    workers: usize,
+    record: bool,
+    progress: Option<&Bound<'_, PyAny>>,
+) -> PyResult<Vec<Finished>> {
+    let shared = Shared {
+        steps_done: AtomicU64::new(0),
+        stop: AtomicBool::new(false),
+        finished: Mutex::new(0),
+        finished_moved: Condvar::new(),
+    };
+    let next = AtomicU64::new(0);
+    let slots: Vec<Mutex<Option<Finished>>> = pairs.iter().map(|_| Mutex::new(None)).collect();
+    let total = pairs.len() as u64 * settings.episode.steps as u64;
+    let run_one = |i: usize| -> Finished {
+        let (o, seed) = pairs[i];
+        let (object, scene) = &scenes[o];
+        let scene = match scene {
+            Ok(s) => s,
+            Err(e) => return (dexco::evaluate::scene_failure(object, seed, e), None),
+        };
+        let mut controller = dexco::evaluate::make_controller(kind, settings, scene.model.nu());
+        let mut watcher = Watcher {
+            shared: &shared,
+            trajectory: record.then(Trajectory::default),
+            scratch: Vec::new(),
+        };
+        let result = dexco::evaluate::episode_observed(
+            scene,
+            controller.as_mut(),
+            settings,
+            seed,
+            None,
+            &mut |_| {},
+            &mut |_| {},
+            &mut watcher,
+        );
+        (result, watcher.trajectory)
+    };
+    let worker = || {
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed) as usize;
+            if i >= pairs.len() || shared.stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let done = run_one(i);
+            *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(done);
+            *shared.finished.lock().unwrap_or_else(|e| e.into_inner()) += 1;
+            shared.finished_moved.notify_all();
+        }
+        // Wakes the waiting thread also when a worker ends early (stopped).
+        shared.finished_moved.notify_all();
+    };
+    let mut reported = u64::MAX;
+    let outcome: PyResult<()> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..workers.clamp(1, pairs.len().max(1)))
+            .map(|_| s.spawn(worker))
+            .collect();
+        let join_all = |handles: Vec<std::thread::ScopedJoinHandle<'_, ()>>| {
+            py.detach(move || handles.into_iter().all(|h| h.join().is_ok()))
+        };
+        loop {
+            let all_done = py.detach(|| {
+                let finished = shared.finished.lock().unwrap_or_else(|e| e.into_inner());
+                let (finished, _) = shared
+                    .finished_moved
+                    .wait_timeout_while(finished, POLL, |f| *f < pairs.len())
+                    .unwrap_or_else(|e| e.into_inner());
+                *finished >= pairs.len()
+            });
+            let done = shared.steps_done.load(Ordering::Relaxed);
+            let mut checked = py.check_signals();
+            if checked.is_ok()
+                && let Some(callback) = progress
+                && (done != reported || all_done)
+            {
+                reported = done;
+                checked = callback.call1((done, total)).map(|_| ());
+            }
+            if let Err(e) = checked {
+                shared.stop.store(true, Ordering::Relaxed);
+                join_all(handles);
+                return Err(e);
+            }
+            if all_done || handles.iter().all(|h| h.is_finished()) {
+                break;
+            }
+        }
+        if join_all(handles) {
+            Ok(())
+        } else {
+            Err(PyRuntimeError::new_err("an episode thread panicked"))
+        }
+    });
+    outcome?;
+    slots
+        .into_iter()
+        .map(|m| {
+            m.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .ok_or_else(|| PyRuntimeError::new_err("an episode did not run"))
+        })
+        .collect()
+}
+
+/// What [`evaluate`] returns: the report's JSON, each object's MJCF, each episode's trajectory (if recorded).
+type EvaluateOutput<'py> = (String, Vec<String>, Vec<Option<Bound<'py, PyDict>>>);
+
+/// Closed-loop episodes as `dexco evaluate` runs them, `objects` × `seeds` (object by object, seed by seed).
+///
+/// Returns the JSON document `dexco evaluate --out` writes, each object's scene MJCF, and per episode (when
+/// `record`) a dict of bytes of native f64: `time`, `qpos`, `qvel`, `state` (steps + 1 rows) and `ctrl` (steps
+/// rows), with the row sizes.
+#[pyfunction]
+#[pyo3(signature = (design, objects, seeds, controller_name, assignments, preset_name, workers, record, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate<'py>(
+    py: Python<'py>,
+    design: &DesignCore,
+    objects: Vec<String>,
+    seeds: Vec<u64>,
+    controller_name: &str,
+    assignments: Vec<String>,
+    preset_name: &str,
+    workers: usize,
+    record: bool,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<EvaluateOutput<'py>> {
+    let preset = preset(preset_name)?;
+    let kind = controller(controller_name)?;
+    let settings = load_settings(preset, &assignments).map_err(raise)?;
+    if seeds.is_empty() || seeds.len() > dexco::cli::MAX_EPISODES {
+        return Err(input(format!(
+            "seeds: {} episodes per object is out of range [1, {}]",
+            seeds.len(),
+            dexco::cli::MAX_EPISODES
+        )));
+    }
+    if objects.is_empty() {
+        return Err(input("objects: none given"));
+    }
+    let specs: Vec<ObjectSpec> = objects
+        .iter()
+        .map(|o| ObjectSpec::named(o).map_err(input))
+        .collect::<PyResult<_>>()?;
+    let d = design.design.clone();
+    let scenes: Vec<(ObjectSpec, Result<Scene, _>)> = py.detach(|| {
+        specs
+            .into_iter()
+            .map(|o| {
+                let scene = Scene::build(&d, &o);
+                (o, scene)
+            })
+            .collect()
+    });
+    let pairs: Vec<(usize, u64)> = (0..scenes.len())
+        .flat_map(|o| seeds.iter().map(move |s| (o, *s)))
+        .collect();
+    let done = run_episodes(
+        py,
+        &scenes,
+        &pairs,
+        (kind, &settings),
+        workers,
+        record,
+        progress.as_ref(),
+    )?;
+    let (results, trajectories): (Vec<EpisodeResult>, Vec<Option<Trajectory>>) =
+        done.into_iter().unzip();
+    let summary = Summary::of(&results);
+    let report =
+        dexco::evaluate::report_json(preset, &design.design, kind, &settings, &results, &summary);
+    let xml = scenes
+        .iter()
+        .map(|(_, s)| s.as_ref().map(|s| s.to_xml()).unwrap_or_default())
+        .collect();
+    let arrays = trajectories
+        .into_iter()
+        .zip(&pairs)
+        .map(|(t, (o, _))| {
+            let (Some(t), Ok(scene)) = (t, &scenes[*o].1) else {
+                return Ok(None);
+            };
+            let m = &scene.model;
+            let d = PyDict::new(py);
+            let bytes = |v: &[f64]| {
+                PyBytes::new(
+                    py,
+                    &v.iter().flat_map(|x| x.to_ne_bytes()).collect::<Vec<u8>>(),
+                )
+            };
+            d.set_item("rows", t.rows)?;
+            d.set_item("nq", m.nq())?;
+            d.set_item("nv", m.nv())?;
+            d.set_item("nu", m.nu())?;
+            d.set_item("nstate", m.state_size())?;
+            d.set_item("substeps", dexco::rollout::substeps_for(m.timestep()))?;
+            d.set_item("time", bytes(&t.time))?;
+            d.set_item("qpos", bytes(&t.qpos))?;
+            d.set_item("qvel", bytes(&t.qvel))?;
+            d.set_item("ctrl", bytes(&t.ctrl))?;
+            d.set_item("state", bytes(&t.state))?;
+            Ok(Some(d))
+        })
+        .collect::<PyResult<_>>()?;
+    Ok((json_text(&report)?, xml, arrays))
+}
+
+/// Opens a run's store as `dexco report` does: `runs.sqlite` in `dir`, or a PostgreSQL store (`url`, study).
+fn open_store(
+    dir: &Path,
+    url: Option<String>,
+    study: Option<String>,
+) -> PyResult<dexco::store::Store> {
+    if let Some(u) = &url
+        && !(u.starts_with("postgresql://") || u.starts_with("postgres://"))
+    {
+        return Err(input(format!(
+            "--store {u}: not a PostgreSQL URL (postgresql://user@host:port/db)"
+        )));
+    }
+    if url.is_none() && !dir.join("runs.sqlite").is_file() {
+        return Err(input(format!(
+            "{} is not a codesign run directory (no runs.sqlite)",
+            dir.display()
+        )));
+    }
+    let opts = dexco::pipeline::RunOptions {
+        store_url: url,
+        study,
+        ..Default::default()
+    };
+    dexco::pipeline::open_store(dir, &opts).map_err(|e| match &e {
+        dexco::pipeline::PipelineError::Store(s) if s.is_input() => input(e),
+        _ => PyRuntimeError::new_err(e.to_string()),
+    })
+}
+
+/// A run's store read whole, as JSON: `config` (the resolved config as TOML text, and as a table),
+/// `evaluations` (every stored row), `stage1` (each parameter's verdict), `stage3` (the paired tests of the
+/// best and the paper's hand against the baseline), `finished`.
+#[pyfunction]
+#[pyo3(signature = (dir, url=None, study=None))]
+fn read_run(
+    py: Python<'_>,
+    dir: PathBuf,
+    url: Option<String>,
+    study: Option<String>,
+) -> PyResult<String> {
+    let doc = py.detach(move || -> PyResult<serde_json::Value> {
+        let store = open_store(&dir, url, study)?;
+        let runtime = |e: dexco::store::StoreError| PyRuntimeError::new_err(e.to_string());
+        let text = store
+            .config()
+            .map_err(runtime)?
+            .ok_or_else(|| input("the run store has no config"))?;
+        let table: toml::Table = toml::from_str(&text)
+            .map_err(|e| input(format!("the run's stored config: {}", e.message().trim())))?;
+        let view = dexco::run::RunView::from_store(&store).map_err(input)?;
+        let stage1 =
+            dexco::run::stage1_of_run(&store, &view.stage1.params, view.delta, view.objective)
+                .map_err(PyRuntimeError::new_err)?;
+        let stage3 = dexco::run::stage3_tests(&store).map_err(runtime)?;
+        Ok(serde_json::json!({
+            "config_toml": text,
+            "config": table,
+            "evaluations": store.all().map_err(runtime)?,
+            "stage1": stage1,
+            "stage3": stage3,
+            "finished": store.finished().map_err(runtime)?,
+        }))
+    })?;
+    json_text(&doc)
+}
+
+/// `dexco codesign`: the whole pipeline in `out`, started or resumed, in this thread (the Python package runs it
+/// in a child process, so that Ctrl-C stops it as it stops the CLI, and the run resumes).
+#[pyfunction]
+#[pyo3(signature = (preset_name, config, out, url=None, study=None))]
+fn codesign(
+    py: Python<'_>,
+    preset_name: String,
+    config: Option<PathBuf>,
+    out: PathBuf,
+    url: Option<String>,
+    study: Option<String>,
+) -> PyResult<()> {
+    let cli = dexco::cli::Cli {
+        command: dexco::cli::Command::Codesign {
+            config,
+            preset: preset_name,
+            out,
+            shared: dexco::cli::SharedStore {
+                store: url,
+                study,
+                lease: None,
+            },
+            evaluators: None,
+            in_flight: None,
+        },
+    };
+    py.detach(move || dexco::cli::run(cli)).map_err(raise)
+}
+
+/// The directory of the libmujoco this module was built against.
+#[pyfunction]
+fn mujoco_lib_dir() -> &'static str {
+    MUJOCO_LIB_DIR
+}
+
+#[pymodule]
+fn _dexco(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<DesignCore>()?;
+    m.add_function(wrap_pyfunction!(params, m)?)?;
+    m.add_function(wrap_pyfunction!(load, m)?)?;
+    m.add_function(wrap_pyfunction!(objects, m)?)?;
+    m.add_function(wrap_pyfunction!(scene_xml, m)?)?;
+    m.add_function(wrap_pyfunction!(settings, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(read_run, m)?)?;
+    m.add_function(wrap_pyfunction!(codesign, m)?)?;
+    m.add_function(wrap_pyfunction!(mujoco_lib_dir, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

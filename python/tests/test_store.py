@@ -1,0 +1,97 @@
+"""A run written by `dexco codesign` read back as tables; `dexco.codesign` resumes it."""
+
+import json
+import sqlite3
+
+import pytest
+
+import dexco
+from conftest import cli_error, rows, run_cli
+
+#: A tiny codesign (every stage, seconds of work), merged over the quick preset.
+TINY = """threads = 2
+parallel_designs = 1
+friction_objects = ["cube"]
+[stage1]
+params = ["kp", "tip_friction"]
+samples = 3
+random_starts = 2
+steps = 10
+mppi = { samples = 6, horizon = 8, knots = 3 }
+[stage2]
+samples = 3
+random_starts = 2
+steps = 10
+mppi = { samples = 6, horizon = 8, knots = 3 }
+[grid]
+points = 2
+[fingertips]
+values = []
+[stage3]
+objects = ["heldout10:0"]
+seeds = [1000]
+steps = 10
+dial = { samples = 8, iterations_init = 2 }
+mppi = { samples = 6, horizon = 8, knots = 3 }
+"""
+
+
+@pytest.fixture(scope="module")
+def run(dexco_bin, tmp_path_factory):
+    root = tmp_path_factory.mktemp("codesign")
+    config = root / "tiny.toml"
+    config.write_text(TINY)
+    out = root / "run"
+    done = run_cli(dexco_bin, "codesign", "--config", str(config), "--out", str(out))
+    assert done.returncode == 0, done.stdout + done.stderr
+    return config, out
+
+
+def test_the_store_reads_back_with_its_counts(run):
+    _, out = run
+    r = dexco.open_run(out)
+    db = sqlite3.connect(out / "runs.sqlite")
+    stored = db.execute("SELECT id, search, status, pair_values FROM evaluations ORDER BY id").fetchall()
+    evaluations = rows(r.evaluations)
+    assert [(e["id"], e["search"], e["status"]) for e in evaluations] == [s[:3] for s in stored]
+    n_pairs = sum(len(json.loads(s[3])) for s in stored if s[3])
+    pairs = rows(r.pairs)
+    assert len(pairs) == n_pairs > 0
+    by_search = {}
+    for p in pairs:
+        by_search[p["search"]] = by_search.get(p["search"], 0) + 1
+    assert by_search["stage3/best/mppi"] == 1 and by_search["stage3/baseline/dial"] == 1
+    # Every row's design is there, a column per parameter.
+    assert all(e["design.kp"] is not None for e in evaluations)
+    # The resolved config as pinned in the store, and as a table.
+    pinned = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
+    assert pinned is not None and r.config_toml == pinned[0]
+    assert r.config["stage1"]["params"] == ["kp", "tip_friction"]
+    assert r.finished
+    # Stage 3: best and paper's hand − baseline, under each controller, in rotation and return, over one pair.
+    tests = rows(r.stage3)
+    assert {(t["controller"], t["comparison"], t["metric"]) for t in tests} >= {
+        ("mppi", "best − baseline", "rotation"),
+        ("dial", "best − baseline", "return"),
+    }
+    assert all(t["n"] == 1 for t in tests)
+    assert {s["param"] for s in rows(r.stage1)} == {"kp", "tip_friction"}
+
+
+def test_codesign_resumes_a_run_and_reads_it_back(run):
+    config, out = run
+    before = len(rows(dexco.open_run(out).evaluations))
+    again = dexco.codesign("quick", out, config=config, echo=False)
+    assert len(rows(again.evaluations)) == before
+
+
+def test_bad_runs_and_configs_raise_the_cli_message(dexco_bin, tmp_path):
+    with pytest.raises(ValueError) as e:
+        dexco.open_run(tmp_path)
+    assert str(e.value) == cli_error(dexco_bin, "report", str(tmp_path))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[stage1]\nsamples = -3\n")
+    expected = cli_error(dexco_bin, "codesign", "--config", str(bad), "--out", str(tmp_path / "r"))
+    with pytest.raises(ValueError) as e:
+        dexco.codesign("quick", tmp_path / "r", config=bad, echo=False)
+    assert str(e.value) == expected
