@@ -109,7 +109,7 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
     let tiny = Tiny {
         threads: 2,
         parallel_designs: 1,
-        friction_objects: &["set10:0"],
+        friction_objects: &["set10:0", "set10:1"],
         params: &["kp"],
         steps: 10,
         stage3_steps: 60,
@@ -283,7 +283,8 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     // Wilcoxon p and verdict; the race that chose the best; stage 1's Holm-corrected test and power.
     for needle in [
         "| MPPI | best − baseline | rotation (rad) |",
-        "| DIAL | paper − baseline | return |",
+        "| DIAL | best − baseline | return |",
+        "DIAL-MPC against MPPI on the same held-out pairs",
         "Wilcoxon p",
         "race mean ± SE",
         "confirmed improvement [95 % CI]",
