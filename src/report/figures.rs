@@ -89,7 +89,9 @@ pub fn grid_heatmap<DB: DrawingBackend>(
         .build_cartesian_2d(0f64..nx as f64, 0f64..ny as f64)
         .map_err(e)?;
     let fmt = |v: f64| {
-        if v.abs() >= 10.0 {
+        if v == 0.0 {
+            "0".to_string()
+        } else if v.abs() >= 10.0 {
             format!("{v:.1}")
         } else if v.abs() >= 0.1 {
             format!("{v:.3}")
@@ -242,9 +244,10 @@ pub fn damping_friction<DB: DrawingBackend>(
         })
         .collect();
     let score = score_name(rows);
+    let pairs = rows.iter().find_map(super::pair_count).unwrap_or(0);
     grid_heatmap(
         root,
-        &format!("Fig. 1: joint damping × fingertip friction (MPPI {score})"),
+        &format!("Fig. 1: damping × fingertip friction, MPPI, each cell the mean of {pairs} pairs"),
         ("joint_damping (N·m·s/rad)", "tip_friction"),
         score,
         &cells,
@@ -417,7 +420,8 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
     title
         .draw(&Text::new(
             format!(
-                "Fig. 4: each fingertip's length alone (MPPI {score}, stage 1's pairs; grey: baseline)"
+                "Fig. 4: each fingertip's length alone (MPPI, each point the mean of {} of stage 1's pairs; grey: baseline)",
+                base_row.as_ref().and_then(super::pair_count).unwrap_or(0)
             ),
             (10, 10),
             ("sans-serif", 19),
@@ -443,14 +447,18 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
             .collect();
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
-            .caption(p.name(), ("sans-serif", 16))
-            .x_label_area_size(35)
-            .y_label_area_size(60)
+            .caption(p.name(), (super::NAME_FONT, 16))
+            .x_label_area_size(40)
+            .y_label_area_size(64)
             .build_cartesian_2d(info.lo..info.hi, ylo..yhi)
             .map_err(e)?;
         chart
             .configure_mesh()
-            .x_desc("length scale")
+            .x_desc("length scale (× the original)")
+            .y_desc(score)
+            .x_label_formatter(&super::tick)
+            .y_label_formatter(&super::tick)
+            .light_line_style(WHITE.mix(0.0))
             .label_style(("sans-serif", 12))
             .draw()
             .map_err(e)?;

@@ -166,7 +166,7 @@ const STAGE1_HEAD: u32 = 100;
 const STAGE1_PANEL: (u32, u32) = (460, 330);
 
 /// The number of (object, seed) pairs a stored evaluation ran, from its per-pair values.
-fn pair_count(ev: &Evaluation) -> Option<usize> {
+pub(crate) fn pair_count(ev: &Evaluation) -> Option<usize> {
     ev.pair_values
         .as_ref()
         .and_then(|v| v.as_array())
