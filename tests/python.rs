@@ -1,8 +1,14 @@
 //! The Python package (python/): built and installed with pip into a virtual environment, as a user installs it
 //! (`pip install ./python`, maturin from the package registry), then its pytest suite (python/tests) run against
 //! the `dexco` binary built with these tests. The environment is kept under the target directory between runs,
-//! so only the first run downloads numpy, pytest and mujoco 3.17.0; the package itself is rebuilt every run.
+//! so only the first run downloads numpy, pytest and mujoco 3.17.0; the package itself is rebuilt every run. A
+//! PostgreSQL server started here is the store the suite's shared-store test writes and reads.
 
+// Only the server's start and URL are used here.
+#[allow(dead_code)]
+#[path = "common/postgres.rs"]
+mod postgres;
+use postgres::PgServer;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -51,6 +57,7 @@ fn venv() -> PathBuf {
 fn the_python_package_installs_and_passes_its_tests() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let python = venv().join("bin").join("python");
+    let pg = PgServer::start();
     run(
         "pip install ./python",
         Command::new(&python).current_dir(root).args([
@@ -76,6 +83,7 @@ fn the_python_package_installs_and_passes_its_tests() {
                 "no:cacheprovider",
                 "python/tests",
             ])
-            .env("DEXCO_BIN", env!("CARGO_BIN_EXE_dexco")),
+            .env("DEXCO_BIN", env!("CARGO_BIN_EXE_dexco"))
+            .env("DEXCO_TEST_POSTGRES", pg.url()),
     );
 }

@@ -129,7 +129,7 @@ def scene_xml(design: Design | Mapping[str, Any] | None = None, object: str = "c
     return _dexco.scene_xml(_design(design, None)._core, object)
 
 
-@dataclass
+@dataclass(eq=False)
 class Trajectory:
     """One episode's world at every control step, in the scene :attr:`xml`.
 
@@ -254,20 +254,22 @@ def evaluate(
     total)`` with control steps. Ctrl-C stops every episode at its next control step and raises
     ``KeyboardInterrupt`` once their threads have ended.
     """
+    # Checked in the CLI's order: the design, the settings, the objects.
     d = _design(design, preset)
     preset = preset or d.preset
-    names = _objects(object)
-    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     values = dict(settings or {})
     if steps is not None:
         values["episode.steps"] = steps
+    assignments = [f"{k}={_text(v)}" for k, v in values.items()]
+    episode_steps = int(json.loads(_dexco.settings(preset, assignments))["episode"]["steps"])
+    names = _objects(object)
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
     episodes = len(names) * len(seed_list)
     cores = _cores()
     workers = max(1, min(workers or cores, max(episodes, 1)))
     if "threads" not in values:
-        values["threads"] = max(1, cores // workers)
-    assignments = [f"{k}={_text(v)}" for k, v in values.items()]
-    total_steps = episodes * int(json.loads(_dexco.settings(preset, assignments))["episode"]["steps"])
+        assignments.append(f"threads={max(1, cores // workers)}")
+    total_steps = episodes * episode_steps
     callback, bar = _progress_callback(progress, total_steps)
     try:
         report, xml, raws = _dexco.evaluate(

@@ -110,12 +110,18 @@ def threads_now():
 
 def test_ctrl_c_stops_the_episodes_and_leaves_no_threads():
     before = threads_now()
-    timer = threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     progress = []
-    timer.start()
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+    def seen(done, total):
+        # Once the episodes are under way, SIGINT from another thread, as a terminal's Ctrl-C comes.
+        progress.append(done)
+        if done >= 10 and not timer.is_alive() and not timer.finished.is_set():
+            timer.start()
+
     with pytest.raises(KeyboardInterrupt):
         # Four long episodes (minutes): only Ctrl-C ends this call early.
-        dexco.evaluate(None, "cube", 4, 20000, settings=SMALL, workers=2, progress=lambda d, n: progress.append(d))
+        dexco.evaluate(None, "cube", 4, 20000, settings=SMALL, workers=2, progress=seen)
     timer.join()
     assert progress and progress[-1] < 4 * 20000
     # The episode threads are joined before the call returns; the rollout pools' threads end once dropped.

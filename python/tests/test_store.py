@@ -1,6 +1,7 @@
 """A run written by `dexco codesign` read back as tables; `dexco.codesign` resumes it."""
 
 import json
+import os
 import sqlite3
 
 import pytest
@@ -95,3 +96,21 @@ def test_bad_runs_and_configs_raise_the_cli_message(dexco_bin, tmp_path):
     with pytest.raises(ValueError) as e:
         dexco.codesign("quick", tmp_path / "r", config=bad, echo=False)
     assert str(e.value) == expected
+
+
+def test_a_postgresql_store_reads_back_like_the_sqlite_run(dexco_bin, run, tmp_path):
+    url = os.environ.get("DEXCO_TEST_POSTGRES")
+    if not url:
+        pytest.skip("no PostgreSQL server: `cargo test --release --test python` starts one (DEXCO_TEST_POSTGRES)")
+    config, sqlite_out = run
+    out = tmp_path / "pg"
+    done = run_cli(dexco_bin, "codesign", "--config", str(config), "--out", str(out), "--store", url, "--study", "py")
+    assert done.returncode == 0, done.stdout + done.stderr
+    shared, local = dexco.open_run(out, store=url, study="py"), dexco.open_run(sqlite_out)
+    assert shared.finished
+    # The same config evaluates the same designs on the same pairs, one after the other, in either store.
+    key = lambda e: (e["search"], e["step"], e["status"])  # noqa: E731
+    assert sorted(map(key, rows(shared.evaluations))) == sorted(map(key, rows(local.evaluations)))
+    assert len(rows(shared.pairs)) == len(rows(local.pairs))
+    assert len(rows(shared.stage3)) == len(rows(local.stage3)) > 0
+    assert shared.config_toml == local.config_toml
