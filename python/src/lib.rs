@@ -523,6 +523,8 @@ fn codesign(
             },
             evaluators: None,
             in_flight: None,
+            checkpoint_every: dexco::store::CHECKPOINT_EVERY_S,
+            start: None,
         },
     };
     py.detach(move || dexco::cli::run(cli)).map_err(raise)
