@@ -12,7 +12,7 @@ from conftest import cli_error, rows, run_cli
 #: A tiny codesign (every stage, seconds of work), merged over the quick preset.
 TINY = """threads = 2
 parallel_designs = 1
-friction_objects = ["cube"]
+friction_objects = ["cube", "set10:1"]
 [stage1]
 params = ["kp", "tip_friction"]
 samples = 3
@@ -28,6 +28,9 @@ mppi = { samples = 6, horizon = 8, knots = 3 }
 points = 2
 [fingertips]
 values = []
+[confirm]
+seeds = [500, 501]
+race = { looks = [2, 4], min_accept = 4 }
 [stage3]
 objects = ["heldout10:0"]
 seeds = [1000]
