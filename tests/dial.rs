@@ -23,11 +23,23 @@ fn sigma_schedule_equals_the_formula() {
             assert!((c.sigma_at(node, it) - expected).abs() < 1e-15);
         }
     }
-    // The defaults: hdf 1 gives the same σ on every node; tdf 0.5 halves it per iteration.
+    // The defaults: hdf 1 gives the same σ on every node; tdf 0.5 halves it per iteration; dexco's σ is half
+    // the reference's.
     let d = DialConfig::default();
     assert_eq!(
         (d.sigma_at(0, 0), d.sigma_at(4, 1), d.sigma_at(2, 2)),
-        (1.0, 0.5, 0.25)
+        (0.5, 0.25, 0.125)
+    );
+    let r = DialConfig::reference();
+    assert_eq!((r.samples, r.sigma_at(0, 0)), (2048, 1.0));
+    assert_eq!(
+        DialConfig {
+            samples: 2048,
+            sigma: 1.0,
+            ..d
+        },
+        r,
+        "the default differs from the reference's settings in more than samples and σ"
     );
 }
 

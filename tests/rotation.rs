@@ -74,33 +74,30 @@ fn every_shape_turns_for_ten_seconds() {
     assert_every_shape_turns(ControllerKind::Mppi, 40..43, &[], 9);
 }
 
-/// The DIAL-MPC setting under test for the default (docs/dial-default.md): 256 samples, σ 0.5.
-const DIAL_CANDIDATE: [&str; 2] = ["dial.samples=256", "dial.sigma=0.5"];
-
-/// DIAL-MPC at the candidate setting on the tuning seeds 40–42, 10 s: ≥ 2.5 rad without a drop in 8 of 9 and a
-/// mean ≥ 4 rad. About 1–2 hours on two cores:
+/// DIAL-MPC at its default (256 samples, σ 0.5) on the tuning seeds 40–42, 10 s: ≥ 2.5 rad without a drop in 8
+/// of 9 and a mean ≥ 4 rad. About 1–2 hours on two cores:
 /// `cargo test --release --test rotation dial_turns -- --ignored --nocapture`. At the reference's settings (2048
-/// samples, σ 1.0) the same nine give 3/9 and a mean of 2.82 rad (docs/rotation-log.md).
+/// samples, σ 1.0) the same nine give 3/9 and a mean of 2.82 rad (docs/dial-default.md).
 #[test]
 #[ignore]
 fn dial_turns_cube_cylinder_and_prism_for_ten_seconds() {
-    assert_every_shape_turns(ControllerKind::Dial, 40..43, &DIAL_CANDIDATE, 8);
+    assert_every_shape_turns(ControllerKind::Dial, 40..43, &[], 8);
 }
 
-/// The same on the fresh seeds 170–172, which decide the default (docs/dial-default.md):
+/// The same on the fresh seeds 170–172, which decided the default (9/9, mean 6.04 rad; docs/dial-default.md):
 /// `cargo test --release --test rotation dial_on_fresh -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn dial_on_fresh_seeds_turns_cube_cylinder_and_prism_for_ten_seconds() {
-    assert_every_shape_turns(ControllerKind::Dial, 170..173, &DIAL_CANDIDATE, 8);
+    assert_every_shape_turns(ControllerKind::Dial, 170..173, &[], 8);
 }
 
-/// A short closed-loop check of DIAL-MPC at the candidate setting (1 s, one seed, ≈ 20–40 s of wall time): it
+/// A short closed-loop check of DIAL-MPC at its default (1 s, one seed, ≈ 20–40 s of wall time): it
 /// keeps fingertips on the cube and turns it the +z way without dropping it — where the reference's settings on
 /// the planning model let the fingers leave the cube (0.05 mean contacts over 10 s).
 #[test]
 fn dial_starts_turning_the_cube() {
-    let r = episode_of(ControllerKind::Dial, "cube", 50, 0, &DIAL_CANDIDATE);
+    let r = episode_of(ControllerKind::Dial, "cube", 50, 0, &[]);
     assert!(
         !r.dropped && r.rotation_z_rad > 0.3 && r.mean_contacts >= 1.0,
         "rotation {} rad, dropped {}, mean contacts {}",

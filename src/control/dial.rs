@@ -17,7 +17,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-/// DIAL-MPC settings (`dial.*` keys); defaults are the reference's Allegro example.
+/// DIAL-MPC settings (`dial.*` keys). The default is dexco's measured one; [`DialConfig::reference`] is the
+/// reference implementation's Allegro example (`--set dial.samples=2048 --set dial.sigma=1.0`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DialConfig {
@@ -41,9 +42,17 @@ pub struct DialConfig {
     pub sigma: f64,
 }
 
+/// dexco's default: the reference's settings with 256 samples and σ 0.5. Measured on the default evaluator
+/// (docs/dial-default.md): it turns cube, cylinder and prism ≥ 2.5 rad in 10 s without a drop on 9 of 9 fresh
+/// episodes (mean 6.04 rad), where the reference's settings stall the cube and the prism (3 of 9, mean 2.82), at
+/// an eighth of the rollouts per control step.
 impl Default for DialConfig {
     fn default() -> Self {
-        DialConfig::reference()
+        DialConfig {
+            samples: 256,
+            sigma: 0.5,
+            ..DialConfig::reference()
+        }
     }
 }
 

@@ -315,11 +315,11 @@ impl CodesignConfig {
                     // run 4 (stage-1 picks among the candidates) fresh ones again.
                     seeds: vec![3000, 3001, 3002, 3003],
                     steps: 200,
-                    // DIAL-MPC at the reference's scale (2048 samples) on the first 6 pairs.
+                    // DIAL-MPC at its default on 20 pairs: every held-out object with seeds 3000 and 3001.
                     dial: DialConfig::default(),
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
-                    dial_pairs: 6,
+                    dial_pairs: 20,
                 },
                 start: Default::default(),
             }),
