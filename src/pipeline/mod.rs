@@ -275,17 +275,18 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
     for t in crate::run::stage3_tests(&store)? {
         println!(
-            "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",
+            "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
             t.controller,
             t.comparison,
-            t.metric,
+            t.metric_label(),
             t.diff.mean,
             t.diff.ci_lo,
             t.diff.ci_hi,
             t.diff.p,
+            t.p_holm,
             t.diff.wins,
             t.diff.n,
-            t.diff.verdict.text()
+            t.verdict.text()
         );
     }
     println!(

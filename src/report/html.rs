@@ -88,6 +88,9 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         },
         esc(&provenance.line())
     );
+    if let Some(c) = super::conclusion(&run::stage3_tests(store).map_err(|e| e.to_string())?) {
+        let _ = writeln!(h, "<p><b>{}</b></p>", esc(&c));
+    }
     let all = store.all().map_err(|e| e.to_string())?;
     let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();

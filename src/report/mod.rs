@@ -288,9 +288,17 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
                 continue;
             }
             let ret: Vec<f64> = eps.iter().filter_map(|e| e["return"].as_f64()).collect();
+            // The rotation score, as every search and verdict counts it: a drop keeps only negative rotation.
             let rot: Vec<f64> = eps
                 .iter()
-                .filter_map(|e| e["rotation_z_rad"].as_f64())
+                .filter_map(|e| {
+                    let r = e["rotation_z_rad"].as_f64()?;
+                    Some(if e["dropped"].as_bool() == Some(true) {
+                        r.min(0.0)
+                    } else {
+                        r
+                    })
+                })
                 .collect();
             let drops = eps
                 .iter()
@@ -469,6 +477,9 @@ fn summary(
     let all = store.all().map_err(e)?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
     let _ = writeln!(s, "{}\n", run::evaluator::provenance(store)?.line());
+    if let Some(c) = conclusion(&run::stage3_tests(store).map_err(e)?) {
+        let _ = writeln!(s, "**{c}**\n");
+    }
     let _ = writeln!(
         s,
         "{} evaluations ({} ok, {} failed, {} diverged), {:.0} s of evaluation time in all.\n",
@@ -504,7 +515,7 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "| controller, hand | return (mean ± std) | rotation_z rad (mean ± std) | drops |\n|---|---|---|---|"
+        "| controller, hand | return (mean ± std) | rotation score rad (mean ± std) | drops |\n|---|---|---|---|"
     );
     for (label, ret, rot, drops, n) in cells {
         let (rm, rs) = mean_std(ret);
@@ -710,40 +721,88 @@ fn importance_summary(imp: &figures::Stage2Importance) -> String {
     s
 }
 
-/// Stage 3's verdict table: paired differences against the baseline on the held-out pairs.
+/// The columns of stage 3's verdict table, one test per row: what `summary.md` and `index.html` both show.
+pub const STAGE3_COLUMNS: [&str; 10] = [
+    "controller",
+    "comparison",
+    "metric",
+    "n",
+    "mean difference",
+    "95 % CI",
+    "Wilcoxon p",
+    "Holm p",
+    "wins",
+    "verdict",
+];
+
+/// One test's cells in [`STAGE3_COLUMNS`]'s order.
+pub fn stage3_row(t: &run::Stage3Test) -> [String; 10] {
+    let d = &t.diff;
+    let digits = if t.metric == "return" { 0 } else { 3 };
+    [
+        t.controller.to_uppercase(),
+        t.comparison.clone(),
+        t.metric_label().into(),
+        d.n.to_string(),
+        format!("{:+.digits$}", d.mean),
+        format!("{:+.digits$} … {:+.digits$}", d.ci_lo, d.ci_hi),
+        format!("{:.3}", d.p),
+        format!("{:.3}", t.p_holm),
+        format!("{}/{}", d.wins, d.n),
+        t.verdict.text().into(),
+    ]
+}
+
+/// What stage 3's rules are, in one paragraph.
+const STAGE3_RULE: &str = "Per pair: the first hand's score − the second's; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, the same p Holm-adjusted across every row of the table, wins, and the verdict: better or worse when the interval excludes zero and the Holm-adjusted p is below 0.05, otherwise no difference shown. Rotation is the rotation score (rad): a dropped episode counts its rotation only when negative, so dropping never pays; the robustness rows count the rotation turned before the drop instead.";
+
+/// The one-sentence conclusion of a run: the chosen hand under MPPI against the baseline and the paper's hand,
+/// in the rotation score (none before stage 3 has run).
+pub fn conclusion(tests: &[run::Stage3Test]) -> Option<String> {
+    let find = |comparison: &str| {
+        tests.iter().find(|t| {
+            t.controller == "mppi" && t.comparison == comparison && t.metric == "rotation"
+        })
+    };
+    let best = find("best − baseline")?;
+    let show = |t: &run::Stage3Test, than: &str| {
+        format!(
+            "{:+.3} rad {than} (95 % CI {:+.3} … {:+.3}, Holm p {:.3}: {})",
+            t.diff.mean,
+            t.diff.ci_lo,
+            t.diff.ci_hi,
+            t.p_holm,
+            t.verdict.text()
+        )
+    };
+    let mut s = format!(
+        "Conclusion (metric: rotation score, rad; MPPI; {} held-out pairs): the chosen hand turned the object {}",
+        best.diff.n,
+        show(best, "against the baseline")
+    );
+    if let Some(p) = find("best − paper") {
+        s.push_str(&format!(" and {}", show(p, "against the paper's hand")));
+    }
+    s.push('.');
+    Some(s)
+}
+
+/// Stage 3's verdict table: paired differences on the held-out pairs.
 fn stage3_summary(cfg: &CodesignConfig, tests: &[run::Stage3Test]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. Per pair: hand − baseline; mean, 95 % percentile-bootstrap interval (10 000 resamples), two-sided Wilcoxon signed-rank p, wins, and the verdict: better or worse when the interval excludes zero and p < 0.05, otherwise no difference shown.\n",
+        "\n## Stage 3 as a test: paired differences on held-out pairs\n\nHeld-out objects {:?} × seeds {:?}, disjoint from every search and confirmation pair. {STAGE3_RULE}\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(
         s,
-        "| controller | comparison | metric | n | mean difference | 95 % CI | Wilcoxon p | wins | verdict |\n|---|---|---|---|---|---|---|---|---|"
+        "| {} |\n|{}",
+        STAGE3_COLUMNS.join(" | "),
+        "---|".repeat(STAGE3_COLUMNS.len())
     );
     for t in tests {
-        let d = &t.diff;
-        let digits = if t.metric == "return" { 0 } else { 3 };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {:+.digits$} | {:+.digits$} … {:+.digits$} | {:.3} | {}/{} | {} |",
-            t.controller.to_uppercase(),
-            t.comparison,
-            if t.metric == "rotation" {
-                "rotation (rad)"
-            } else {
-                "return"
-            },
-            d.n,
-            d.mean,
-            d.ci_lo,
-            d.ci_hi,
-            d.p,
-            d.wins,
-            d.n,
-            d.verdict.text()
-        );
+        let _ = writeln!(s, "| {} |", stage3_row(t).join(" | "));
     }
     s
 }
@@ -808,7 +867,7 @@ fn stage3_differences<DB: DrawingBackend>(
         vertical_reference(&mut chart, 0.0, n)?;
         for (i, t) in rows.iter().enumerate() {
             let y = i as f64;
-            let colour = match t.diff.verdict {
+            let colour = match t.verdict {
                 crate::stats::Verdict::Better => RGBColor(44, 160, 44),
                 crate::stats::Verdict::Worse => RGBColor(214, 39, 40),
                 crate::stats::Verdict::NoDifferenceShown => RGBColor(90, 90, 90),
@@ -912,7 +971,7 @@ pub fn mean_ci(v: &[f64]) -> (f64, f64) {
 /// Stage 3 as HTML: each cell's mean ± std, then the paired differences best − baseline per controller.
 fn stage3_html(store: &Store) -> Result<String, String> {
     let mut h = String::from(
-        "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation_z rad (mean ± std)</th><th>drops</th></tr>\n",
+        "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation score rad (mean ± std)</th><th>drops</th></tr>\n",
     );
     for (label, ret, rot, drops, n) in stage3_cells(store)? {
         let (rm, rs) = mean_std(&ret);
@@ -922,26 +981,23 @@ fn stage3_html(store: &Store) -> Result<String, String> {
             "<tr><td>{label}</td><td>{rm:.1} ± {rs:.1}</td><td>{om:.3} ± {os:.3}</td><td>{drops}/{n}</td></tr>"
         );
     }
-    h.push_str("</table>\n<p>Paired differences best − baseline (same object and seed), mean with 95 % t-interval:</p>\n<table><tr><th>controller</th><th>pairs</th><th>Δ return</th><th>Δ rotation_z rad</th><th>verdict on rotation</th></tr>\n");
-    for p in stage3_pairs(store)? {
-        let dr: Vec<f64> = p.pairs.iter().map(|x| x.2).collect();
-        let dz: Vec<f64> = p.pairs.iter().map(|x| x.3).collect();
-        let (rm, rc) = mean_ci(&dr);
-        let (zm, zc) = mean_ci(&dz);
-        let verdict = if !zc.is_finite() {
-            "too few pairs for an interval".to_string()
-        } else if zm - zc > 0.0 {
-            "best turns more (interval above 0)".into()
-        } else if zm + zc < 0.0 {
-            "best turns less (interval below 0)".into()
-        } else {
-            "no difference shown (interval spans 0)".into()
-        };
+    let _ = writeln!(
+        h,
+        "</table>\n<p>Paired differences best − baseline, paper − baseline and best − paper on the same held-out pairs. {}</p>\n<table><tr>{}</tr>",
+        html::esc(STAGE3_RULE),
+        STAGE3_COLUMNS
+            .iter()
+            .map(|c| format!("<th>{}</th>", html::esc(c)))
+            .collect::<String>()
+    );
+    for t in run::stage3_tests(store).map_err(e)? {
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{rm:+.1} ± {rc:.1}</td><td>{zm:+.3} ± {zc:.3}</td><td>{verdict}</td></tr>",
-            p.controller,
-            p.pairs.len()
+            "<tr>{}</tr>",
+            stage3_row(&t)
+                .iter()
+                .map(|c| format!("<td>{}</td>", html::esc(c)))
+                .collect::<String>()
         );
     }
     h.push_str("</table>\n");

@@ -173,6 +173,17 @@ fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
     }
 }
 
+/// The `study` preset's one score: every stage (search, confirmation race, stage 3) runs 200-step (4 s) episodes
+/// with the same MPPI, so that the search maximises what the verdict judges. An earlier study searched on 3 s
+/// at 16 samples × 40 steps and judged 4 s at 20 × 60, and both of its baseline drops in stage 3 came after
+/// 3 s. 16 × 40 rather than 20 × 60 keeps the study's hour: the number of samples mattered little to rotation
+/// in the prototype's measurements (K 10–64: 1.3–1.6 rad).
+const STUDY_STEPS: usize = 200;
+
+fn study_mppi() -> MppiConfig {
+    mppi(16, 40, 6)
+}
+
 fn names(prefix: &str, range: std::ops::Range<usize>) -> Vec<String> {
     range.map(|i| format!("{prefix}:{i}")).collect()
 }
@@ -283,8 +294,8 @@ impl CodesignConfig {
                         "set10:3".into(),
                     ],
                     vec![0],
-                    150,
-                    mppi(16, 40, 6),
+                    STUDY_STEPS,
+                    study_mppi(),
                 ),
                 stage2: stage(
                     vec![],
@@ -296,8 +307,8 @@ impl CodesignConfig {
                         "set10:3".into(),
                     ],
                     vec![0],
-                    150,
-                    mppi(16, 40, 6),
+                    STUDY_STEPS,
+                    study_mppi(),
                 ),
                 // Pairs for races of up to 32 on the confirmation objects and on the three friction objects.
                 confirm: ConfirmConfig {
@@ -314,10 +325,10 @@ impl CodesignConfig {
                     // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Run 3 used seeds 2000–2003;
                     // run 4 (stage-1 picks among the candidates) fresh ones again.
                     seeds: vec![3000, 3001, 3002, 3003],
-                    steps: 200,
+                    steps: STUDY_STEPS,
                     // DIAL-MPC at the reference's scale (2048 samples) on the first 6 pairs.
                     dial: DialConfig::default(),
-                    mppi: mppi(20, 60, 6),
+                    mppi: study_mppi(),
                     paper_reference: true,
                     dial_pairs: 6,
                 },
@@ -688,6 +699,21 @@ mod tests {
                 .pin_config(&load("delta = 0.2\n").unwrap().pinned_toml())
                 .is_err()
         );
+    }
+
+    #[test]
+    fn quick_and_study_score_every_stage_alike() {
+        // The paper preset follows the paper's Algorithm 1 (stage 1 at K 30 / H 40, stage 2 at K 20 / H 60).
+        for preset in ["quick", "study"] {
+            let c = CodesignConfig::preset(preset).unwrap();
+            for (steps, mppi) in [
+                (c.stage2.steps, &c.stage2.mppi),
+                (c.stage3.steps, &c.stage3.mppi),
+            ] {
+                assert_eq!((steps, mppi), (c.stage1.steps, &c.stage1.mppi), "{preset}");
+            }
+        }
+        assert_eq!(CodesignConfig::preset("study").unwrap().stage1.steps, 200);
     }
 
     #[test]

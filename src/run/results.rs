@@ -141,9 +141,33 @@ pub struct Choice {
     pub evaluations: usize,
 }
 
-/// The per-pair values of `key` (`"rotation"` or `"return"`) of the rows of a search, keyed by (object, seed).
+/// The robustness metric of stage 3: rotation with the other drop rule — the rotation turned up to the drop
+/// counts (`rotation_z_rad` of each episode), where the chosen rule counts a dropped episode's rotation only
+/// when it is negative.
+pub const RAW_ROTATION: &str = "rotation_raw";
+
+/// The per-pair values of `key` (`"rotation"`, `"return"` or [`RAW_ROTATION`]) of the rows of a search, keyed
+/// by (object, seed).
 fn pair_map(rows: &[Evaluation], key: &str) -> BTreeMap<(String, u64), f64> {
     let mut out = BTreeMap::new();
+    if key == RAW_ROTATION {
+        for r in rows {
+            let Some(serde_json::Value::Array(episodes)) = &r.episodes else {
+                continue;
+            };
+            for e in episodes {
+                if let (Some(o), Some(s), Some(v), Some("ok")) = (
+                    e["object"].as_str(),
+                    e["seed"].as_u64(),
+                    e["rotation_z_rad"].as_f64(),
+                    e["status"].as_str(),
+                ) {
+                    out.insert((o.to_string(), s), v);
+                }
+            }
+        }
+        return out;
+    }
     for r in rows {
         let Some(serde_json::Value::Array(pairs)) = &r.pair_values else {
             continue;
@@ -278,43 +302,88 @@ pub(crate) fn decide_active(results: &mut [ParamResult], delta: f64) {
     }
 }
 
-/// One stage-3 test: a hand against the baseline under one controller, in one metric, over the held-out pairs.
+/// One stage-3 test: a hand against another under one controller, in one metric, over the held-out pairs.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Stage3Test {
     /// `mppi` or `dial`.
     pub controller: String,
-    /// `best − baseline` or `paper − baseline`.
+    /// `best − baseline`, `paper − baseline` or `best − paper`.
     pub comparison: String,
-    /// `rotation` (rad) or `return`.
+    /// `rotation` (rad), `return` or [`RAW_ROTATION`] (rad, the other drop rule: a robustness row).
     pub metric: String,
     pub diff: crate::stats::PairedDifference,
+    /// The Wilcoxon p Holm-adjusted across every test of the table.
+    #[serde(default)]
+    pub p_holm: f64,
+    /// The verdict with the adjusted p: better or worse when the 95 % interval excludes zero and the adjusted p
+    /// is below 0.05.
+    #[serde(default = "no_difference")]
+    pub verdict: crate::stats::Verdict,
 }
 
-/// The stage-3 tests of a run: per controller, best − baseline (and paper − baseline when the reference ran),
-/// in rotation and in return, paired over the held-out (object, seed) pairs.
+fn no_difference() -> crate::stats::Verdict {
+    crate::stats::Verdict::NoDifferenceShown
+}
+
+impl Stage3Test {
+    /// The metric as a reader sees it.
+    pub fn metric_label(&self) -> &'static str {
+        match self.metric.as_str() {
+            "rotation" => "rotation (rad)",
+            "return" => "return",
+            RAW_ROTATION => "rotation, drops not penalised (rad; robustness)",
+            _ => "?",
+        }
+    }
+}
+
+/// The stage-3 tests of a run: per controller, best − baseline, and where the paper's hand ran paper −
+/// baseline and best − paper, each in rotation, in return and in rotation under the other drop rule
+/// ([`RAW_ROTATION`]), paired over the held-out (object, seed) pairs, with Holm's correction across all of
+/// them. One computation for the summary, the page and the log.
 pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
     let mut out = Vec::new();
     for ctrl in ["mppi", "dial"] {
-        let base = store.search(&format!("stage3/baseline/{ctrl}"))?;
-        for hand in ["best", "paper"] {
-            let rows = store.search(&format!("stage3/{hand}/{ctrl}"))?;
-            if rows.is_empty() || base.is_empty() {
+        let rows_of = |hand: &str| store.search(&format!("stage3/{hand}/{ctrl}"));
+        let (best, base, paper) = (rows_of("best")?, rows_of("baseline")?, rows_of("paper")?);
+        for (a, b, label) in [
+            (&best, &base, "best − baseline"),
+            (&paper, &base, "paper − baseline"),
+            (&best, &paper, "best − paper"),
+        ] {
+            if a.is_empty() || b.is_empty() {
                 continue;
             }
-            for metric in ["rotation", "return"] {
+            for metric in ["rotation", "return", RAW_ROTATION] {
+                // The seed names of the runs before best − paper existed, so their intervals stay the same.
+                let hand = label.split(' ').next().unwrap_or("");
+                let seed = if label.ends_with("baseline") {
+                    fxhash(&format!("{ctrl}{hand}{metric}"))
+                } else {
+                    fxhash(&format!("{ctrl}{label}{metric}"))
+                };
+                let diff = paired(a, b, metric, seed);
                 out.push(Stage3Test {
                     controller: ctrl.into(),
-                    comparison: format!("{hand} − baseline"),
+                    comparison: label.into(),
                     metric: metric.into(),
-                    diff: paired(
-                        &rows,
-                        &base,
-                        metric,
-                        fxhash(&format!("{ctrl}{hand}{metric}")),
-                    ),
+                    verdict: diff.verdict,
+                    p_holm: diff.p,
+                    diff,
                 });
             }
         }
+    }
+    let p: Vec<f64> = out.iter().map(|t| t.diff.p).collect();
+    for (t, adj) in out.iter_mut().zip(crate::stats::holm(&p)) {
+        t.p_holm = adj;
+        t.verdict = if t.diff.ci_lo > 0.0 && adj < 0.05 {
+            crate::stats::Verdict::Better
+        } else if t.diff.ci_hi < 0.0 && adj < 0.05 {
+            crate::stats::Verdict::Worse
+        } else {
+            crate::stats::Verdict::NoDifferenceShown
+        };
     }
     Ok(out)
 }
@@ -392,5 +461,80 @@ mod tests {
                 .abs()
                 < 1e-4
         );
+    }
+
+    /// A stored stage-3 row of `hand` on pair (cube, `seed`): rotation `rot` (dropped or not), return `ret`.
+    fn stage3_row(store: &Store, hand: &str, seed: u64, rot: f64, dropped: bool, ret: f64) {
+        let mut e = Evaluation {
+            search: format!("stage3/{hand}/mppi"),
+            step: seed as i64,
+            stage: 3,
+            objects: vec!["cube".into()],
+            seeds: vec![seed],
+            objective: "rotation".into(),
+            ..Evaluation::default()
+        };
+        store.insert_pending(&e).unwrap();
+        let score = if dropped { rot.min(0.0) } else { rot };
+        e.status = crate::store::EvalStatus::Ok;
+        e.score = Some(score);
+        e.pair_values = Some(
+            serde_json::json!([{"object": "cube", "seed": seed, "return": ret,
+            "rotation": score, "status": "ok"}]),
+        );
+        e.episodes = Some(
+            serde_json::json!([{"object": "cube", "seed": seed, "status": "ok",
+            "rotation_z_rad": rot, "dropped": dropped}]),
+        );
+        store.complete(&e).unwrap();
+    }
+
+    #[test]
+    fn stage_three_compares_best_baseline_and_the_papers_hand_under_both_drop_rules_with_holm() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        for seed in 0..8u64 {
+            let x = seed as f64 * 0.01;
+            // The baseline drops the object on pair 0 after turning it 2 rad: 0 under the chosen rule, 2 raw.
+            stage3_row(
+                &store,
+                "baseline",
+                seed,
+                1.0 + x + if seed == 0 { 1.0 } else { 0.0 },
+                seed == 0,
+                10.0,
+            );
+            stage3_row(&store, "best", seed, 1.5 + x, false, 12.0 + x);
+            stage3_row(&store, "paper", seed, 1.4 + 2.0 * x, false, 11.0);
+        }
+        let tests = stage3_tests(&store).unwrap();
+        let labels: Vec<(&str, &str)> = tests
+            .iter()
+            .map(|t| (t.comparison.as_str(), t.metric.as_str()))
+            .collect();
+        assert_eq!(labels.len(), 9);
+        assert!(labels.contains(&("best − paper", "rotation")));
+        assert!(labels.contains(&("paper − baseline", RAW_ROTATION)));
+        let get = |c: &str, m: &str| {
+            tests
+                .iter()
+                .find(|t| t.comparison == c && t.metric == m)
+                .unwrap()
+        };
+        // Under the chosen rule best − baseline is +0.5 on pairs 1–7 and +1.5 on pair 0; raw, −0.5 on pair 0.
+        let chosen = get("best − baseline", "rotation");
+        let raw = get("best − baseline", RAW_ROTATION);
+        assert!((chosen.diff.mean - (0.5 * 7.0 + 1.5) / 8.0).abs() < 1e-12);
+        assert!((raw.diff.mean - (0.5 * 7.0 - 0.5) / 8.0).abs() < 1e-12);
+        assert_eq!((chosen.diff.wins, raw.diff.wins), (8, 7));
+        // Holm across the nine rows: never below the raw p, and the verdict follows the adjusted p. Eight
+        // pairs all better: p = 2/256, times at most 9 = 0.0703 for the smallest: best − baseline in rotation is
+        // then not shown better, though its interval lies above zero.
+        for t in &tests {
+            assert!(t.p_holm >= t.diff.p - 1e-15);
+        }
+        assert!(chosen.diff.ci_lo > 0.0 && chosen.diff.p < 0.05 && chosen.p_holm >= 0.05);
+        assert_eq!(chosen.verdict, crate::stats::Verdict::NoDifferenceShown);
+        assert_eq!(chosen.diff.verdict, crate::stats::Verdict::Better);
     }
 }
