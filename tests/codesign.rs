@@ -299,6 +299,10 @@ fn bad_configs_and_directories_get_one_line_and_exit_code_2() {
         ("[stage1]\nparams = [\"kq\"]\n", "kq"),
         ("delta = = 1\n", "not valid TOML"),
         ("friction_objects = [\"ball\"]\n", "ball"),
+        (
+            "[confirm]\nrace = { looks = [2, 4, 64] }\n",
+            "confirm.race.looks",
+        ),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
         let config = tmp.path().join(format!("c{i}.toml"));
@@ -325,4 +329,22 @@ fn bad_configs_and_directories_get_one_line_and_exit_code_2() {
     assert_eq!(o.status.code(), Some(2));
     let o = dexco().arg("report").arg(tmp.path()).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
+    // A --start design that is not there, or not a design.
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(&bad, "kq = 1\n").unwrap();
+    for (file, needle) in [(tmp.path().join("none.toml"), "none.toml"), (bad, "kq")] {
+        let o = dexco()
+            .args(["codesign", "--start"])
+            .arg(&file)
+            .arg("--out")
+            .arg(tmp.path().join("o"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("--start") && err.contains(needle) && err.trim().lines().count() == 1,
+            "{err}"
+        );
+    }
 }
