@@ -149,21 +149,24 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
     // Stage 1.
     let _ = writeln!(
         h,
-        "<h2>Stage 1: each parameter alone</h2>\n<p>A parameter is active when its best mean score improves on \
-         the baseline's by at least δ = {} of |baseline|.</p>\n<table><tr><th>parameter</th><th>baseline</th>\
-         <th>best</th><th>at value</th><th>improvement</th><th>active</th></tr>",
+        "<h2>Stage 1: each parameter alone</h2>\n<p>A parameter is active when its pick, raced against the \
+         baseline on fresh confirmation pairs, improves on it by at least δ = {} of |baseline| with a 95 % \
+         interval above zero and a Wilcoxon p below 0.05 after Holm's correction across the parameters \
+         (summary.md gives each parameter's power).</p>\n<table><tr><th>parameter</th><th>baseline</th>\
+         <th>best</th><th>at value</th><th>improvement (confirmed)</th><th>Holm p</th><th>active</th></tr>",
         cfg.delta
     );
     let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map(f).unwrap_or_else(|| "—".into());
     for r in &results {
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             esc(&r.param),
             r.baseline_score,
             opt(r.best_score, &|v| format!("{v:.1}")),
             opt(r.best_value, &|v| format!("{v:.4}")),
             opt(r.improvement, &|v| format!("{:+.1} %", 100.0 * v)),
+            opt(r.p_holm, &|v| format!("{v:.3}")),
             if r.active { "<b>yes</b>" } else { "no" }
         );
     }
