@@ -92,6 +92,9 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         },
         esc(&provenance.line())
     );
+    if let Some(c) = super::conclusion(&run::stage3_tests(store).map_err(|e| e.to_string())?) {
+        let _ = writeln!(h, "<p><b>{}</b></p>", esc(&c));
+    }
     let all = store.all().map_err(|e| e.to_string())?;
     let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();
@@ -150,12 +153,13 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
     // Stage 1.
     let _ = writeln!(
         h,
-        "<h2>Stage 1: each parameter alone</h2>\n<p>Each parameter's pick (the best posterior mean of its search) \
-         is re-run with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired \
-         improvement is at least δ = {} of |baseline| and its 95 % bootstrap interval excludes zero.</p>\n\
+        "<h2>Stage 1: each parameter alone</h2>\n<p>A parameter is active when its pick, raced against the \
+         baseline on fresh confirmation pairs, improves on it by at least δ = {} of |baseline| with a 95 % \
+         interval above zero and a Wilcoxon p below 0.05 after Holm's correction across the parameters \
+         (summary.md gives each parameter's power).</p>\n\
          <table><tr><th>parameter</th><th>baseline (search pairs)</th><th>posterior mean at pick</th>\
          <th>pick</th><th>confirmed baseline</th><th>confirmed improvement [95 % CI]</th><th>n</th>\
-         <th>relative</th><th>active</th></tr>",
+         <th>relative</th><th>Holm p</th><th>active</th></tr>",
         cfg.delta
     );
     let opt = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map(f).unwrap_or_else(|| "—".into());
@@ -169,13 +173,14 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         };
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{:.3}</td><td>{}</td><td>{}</td><td>{}</td><td>{ci}</td><td>{n}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{:.3}</td><td>{}</td><td>{}</td><td>{}</td><td>{ci}</td><td>{n}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             esc(&r.param),
             r.baseline_score,
             opt(r.best_score, &|v| format!("{v:.3}")),
             opt(r.best_value, &|v| format!("{v:.4}")),
             opt(r.confirmed_baseline, &|v| format!("{v:.3}")),
             opt(r.improvement, &|v| format!("{:+.1} %", 100.0 * v)),
+            opt(r.p_holm, &|v| format!("{v:.3}")),
             if r.active { "<b>yes</b>" } else { "no" }
         );
     }
