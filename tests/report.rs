@@ -169,7 +169,7 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         "stage3_hands.png",
         "Stage 1: each parameter alone",
         "Active parameters",
-        "Paired differences hand − baseline",
+        "Paired differences best − baseline",
         "config.toml (resolved)",
     ] {
         assert!(html.contains(part), "index.html lacks {part}");

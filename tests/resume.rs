@@ -348,7 +348,7 @@ impl dexco::pipeline::Journal for MemoryJournal {
 
 /// A stored evaluation (a design on two pairs, as a codesign row runs it) taken up from a checkpoint in its second
 /// episode ends as the uninterrupted one; and it does go on from the checkpoint rather than start over: a
-/// checkpoint whose rotation so far is doctored by +100 rad ends exactly 100 rad further.
+/// checkpoint whose return so far is doctored by +1000 ends exactly 1000 higher.
 #[test]
 fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
     use dexco::pipeline::{NoJournal, evaluate_design};
@@ -394,8 +394,10 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
         timeless_all(&straight.episodes)
     );
     assert_eq!(resumed.score, straight.score);
+    // The return so far feeds nothing back into the episode (the rotation so far paces the goal), so a doctored
+    // one shows through unchanged.
     let mut doctored = mid;
-    doctored.current.as_mut().unwrap().rotation += 100.0;
+    doctored.current.as_mut().unwrap().total += 1000.0;
     let went_on = run(&MemoryJournal {
         kept: Some(doctored),
         offered: Default::default(),
@@ -404,10 +406,14 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
         timeless(went_on.episodes[0].clone()),
         timeless(straight.episodes[0].clone())
     );
-    let gap = went_on.episodes[1].rotation_z_rad - straight.episodes[1].rotation_z_rad;
+    assert_eq!(
+        went_on.episodes[1].rotation_z_rad,
+        straight.episodes[1].rotation_z_rad
+    );
+    let gap = went_on.episodes[1].return_ - straight.episodes[1].return_;
     assert!(
-        (gap - 100.0).abs() < 1e-9,
-        "rotation gap {gap}: the checkpoint was not taken up"
+        (gap - 1000.0).abs() < 1e-6,
+        "return gap {gap}: the checkpoint was not taken up"
     );
     // Progress of other pairs is not this evaluation's: it starts over.
     let mut foreign = offered[offered.len() / 2].clone();
