@@ -58,6 +58,17 @@ fn rows(dir: &Path) -> Vec<Row> {
     .unwrap_or_default()
 }
 
+/// A run's evaluations as (search, step, status, score, design), in search and step order: what an interrupted
+/// and an uninterrupted run of the same config must agree on (ids and finishing times may differ).
+fn outcomes(dir: &Path) -> Vec<(String, i64, String, Option<f64>, String)> {
+    let mut k: Vec<_> = rows(dir)
+        .into_iter()
+        .map(|r| (r.1, r.2, r.3, r.4, r.6))
+        .collect();
+    k.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    k
+}
+
 /// A row with its result (not `pending`, nor `running`: claimed and under evaluation when the run was killed).
 fn finished(status: &str) -> bool {
     status != "pending" && status != "running"
@@ -163,12 +174,7 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
     );
     let straight = tmp.path().join("straight");
     run_to_end(&config, &straight);
-    let key = |v: Vec<Row>| -> Vec<(String, i64, String, Option<f64>, String)> {
-        let mut k: Vec<_> = v.into_iter().map(|r| (r.1, r.2, r.3, r.4, r.6)).collect();
-        k.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
-        k
-    };
-    assert_eq!(key(rows(&killed)), key(rows(&straight)));
+    assert_eq!(outcomes(&killed), outcomes(&straight));
     // The resumed row's episodes match the uninterrupted one's to the bit, but for the wall time.
     let episodes = |dir: &Path| -> serde_json::Value {
         let conn = Connection::open(dir.join("runs.sqlite")).unwrap();
@@ -247,14 +253,9 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     // An uninterrupted run of the same config gives the same evaluations.
     let straight = tmp.path().join("straight");
     run_to_end(&config, &straight);
-    let key = |v: Vec<Row>| -> Vec<(String, i64, String, Option<f64>, String)> {
-        let mut k: Vec<_> = v.into_iter().map(|r| (r.1, r.2, r.3, r.4, r.6)).collect();
-        k.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
-        k
-    };
     // Every evaluation once: the same rows as the uninterrupted run, no more.
     assert_eq!(after.len(), rows(&straight).len(), "every evaluation once");
-    assert_eq!(key(rows(&killed)), key(rows(&straight)));
+    assert_eq!(outcomes(&killed), outcomes(&straight));
 
     // The outputs, and a report remade from the store alone.
     for f in [
