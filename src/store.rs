@@ -1259,6 +1259,24 @@ impl Store {
         }
     }
 
+    /// Stores done row `row` again as the same step of search `search` and returns the stored copy: the very
+    /// evaluation under a second name, so that a deterministic evaluation is not run twice. A no-op when that
+    /// row is already done.
+    pub fn copy_done(&self, row: &Evaluation, search: &str) -> Result<Evaluation, StoreError> {
+        if let Some(done) = self.get(search, row.step)?.filter(|r| r.status.is_done()) {
+            return Ok(done);
+        }
+        let mut copy = row.clone();
+        copy.search = search.into();
+        self.insert_pending(&copy)?;
+        self.complete(&copy)?;
+        self.get(search, row.step)?
+            .ok_or_else(|| StoreError::Mismatch {
+                path: self.path.clone(),
+                problem: format!("copy {search}#{} not stored", row.step),
+            })
+    }
+
     /// Takes row `id` whoever holds it (for [`Store::complete`]).
     fn claim_any_holder(&self, id: i64) -> Result<Option<Lease>, StoreError> {
         let tok = token();
@@ -1399,6 +1417,31 @@ mod tests {
         assert_eq!(row.pair_values.unwrap()[1]["rotation"], -4.0);
         assert!(store.pin_config("a = 2").is_err());
         store.pin_config("a = 1").unwrap();
+    }
+
+    #[test]
+    fn a_done_row_copied_under_another_search_keeps_its_results_and_is_copied_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store.insert_pending(&pending(3)).unwrap();
+        let mut done = pending(3);
+        done.status = EvalStatus::Ok;
+        done.score = Some(1.25);
+        done.pair_values =
+            Some(serde_json::json!([{"object": "cube", "seed": 1, "rotation": 1.25}]));
+        store.complete(&done).unwrap();
+        let original = store.get("stage2", 3).unwrap().unwrap();
+        let copy = store.copy_done(&original, "stage3/best/mppi").unwrap();
+        assert_eq!(
+            (copy.search.as_str(), copy.step, copy.status, copy.score),
+            ("stage3/best/mppi", 3, EvalStatus::Ok, Some(1.25))
+        );
+        assert_eq!(copy.pair_values, original.pair_values);
+        assert_ne!(copy.id, original.id, "a row of its own");
+        // Again (a resumed run): the stored copy, not a second row.
+        let again = store.copy_done(&original, "stage3/best/mppi").unwrap();
+        assert_eq!(again.id, copy.id);
+        assert_eq!(store.search("stage3/best/mppi").unwrap().len(), 1);
     }
 
     #[test]

@@ -200,27 +200,14 @@ pub(super) fn choose(
         pairs: 0,
         ending: None,
     };
-    let paper = super::paper_best(base);
-    add(
-        Arm {
-            search: "race2/paper".into(),
-            design: paper.clone(),
-            reuse: None,
-        },
-        known("known/paper", &paper),
-    );
-    if !cfg.start.is_empty() {
-        let mut start = Design::baseline();
-        start
-            .apply_assignments(&cfg.start)
-            .map_err(|e| PipelineError::Config(e.to_string()))?;
+    for (label, design) in ctx.known_designs()? {
         add(
             Arm {
-                search: "race2/start".into(),
-                design: start.clone(),
+                search: format!("race2/{label}"),
+                design: design.clone(),
                 reuse: None,
             },
-            known("known/start", &start),
+            known(&format!("known/{label}"), &design),
         );
     }
     for (r, design) in stage1_picks(results, base)? {

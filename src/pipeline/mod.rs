@@ -66,6 +66,23 @@ struct Ctx<'a> {
     base: Design,
 }
 
+impl Ctx<'_> {
+    /// The known designs a run tries besides its own finds, in the order they race: the paper's published hand
+    /// (`paper`), then the user's `--start` design (`start`) when one is given. They challenge the baseline
+    /// first in the choice and are stage 2's first points besides stage 1's choices.
+    fn known_designs(&self) -> Result<Vec<(&'static str, Design)>, PipelineError> {
+        let mut known = vec![("paper", paper_best(&self.base))];
+        if !self.cfg.start.is_empty() {
+            let mut start = Design::baseline();
+            start
+                .apply_assignments(&self.cfg.start)
+                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            known.push(("start", start));
+        }
+        Ok(known)
+    }
+}
+
 /// A stage's progress: its bar (or lines), with the best score so far as the message.
 struct Progress {
     stage: crate::progress::Stage,

@@ -56,21 +56,47 @@ fn spec<'a>(ctx: &Ctx<'a>, name: &str, dims: &[Dimension]) -> SearchSpec<'a> {
 /// miss what stage 1 found: the first `study` run's five random stage-2 starts over joint damping all fell
 /// above 3.9 N·m·s/rad and EI stayed at 3.1–3.3, while stage 1's confirmed value was 0.53.
 pub(super) fn warm_start(results: &[ParamResult], dims: &[Dimension], base: &Design) -> Vec<f64> {
+    let mut chosen = base.clone();
+    for d in dims {
+        if let Some(v) = results
+            .iter()
+            .find(|r| r.param == d.param.name())
+            .and_then(|r| r.best_value)
+        {
+            let _ = chosen.set(d.param, v);
+        }
+    }
+    coords(&chosen, dims)
+}
+
+/// `design`'s normalised coordinates over `dims`, held to the search box.
+fn coords(design: &Design, dims: &[Dimension]) -> Vec<f64> {
     dims.iter()
-        .map(|d| {
-            let name = d.param.name();
-            let v = results
-                .iter()
-                .find(|r| r.param == name)
-                .and_then(|r| r.best_value)
-                .unwrap_or_else(|| base.get(d.param));
-            ((v - d.lo) / (d.hi - d.lo)).clamp(0.0, 1.0)
-        })
+        .map(|d| ((design.get(d.param) - d.lo) / (d.hi - d.lo)).clamp(0.0, 1.0))
         .collect()
 }
 
-/// The joint search over `dims` (no rows when there is nothing to search), its first point at stage 1's
-/// choices ([`warm_start`]). `tick` sees each row.
+/// Stage 2's first points: stage 1's choices ([`warm_start`]), then each known design (the paper's hand, a
+/// `--start` design) projected onto the searched dimensions, each point once. A known hand's neighbourhood is
+/// where a better hand is most likely: the earlier `study` runs' paper hand beat every hand the search found.
+pub(super) fn first_points(
+    results: &[ParamResult],
+    dims: &[Dimension],
+    base: &Design,
+    known: &[Design],
+) -> Vec<Vec<f64>> {
+    let mut points = vec![warm_start(results, dims, base)];
+    for design in known {
+        let x = coords(design, dims);
+        if !points.contains(&x) {
+            points.push(x);
+        }
+    }
+    points
+}
+
+/// The joint search over `dims` (no rows when there is nothing to search), its first points at stage 1's
+/// choices and the known designs ([`first_points`]). `tick` sees each row.
 pub(super) fn search(
     ctx: &Ctx,
     dims: &[Dimension],
@@ -81,6 +107,7 @@ pub(super) fn search(
         return Ok(vec![]);
     }
     let cfg = ctx.cfg;
+    let known: Vec<Design> = ctx.known_designs()?.into_iter().map(|(_, d)| d).collect();
     run_search(
         ctx.store,
         &spec(ctx, "stage2", dims),
@@ -88,7 +115,7 @@ pub(super) fn search(
         cfg.stage2.samples,
         cfg.stage2.random_starts,
         cfg.seed ^ 2,
-        &[warm_start(results, dims, &ctx.base)],
+        &first_points(results, dims, &ctx.base, &known),
         tick,
     )
 }
@@ -127,5 +154,22 @@ mod tests {
         // A design built from the warm start carries those values.
         let d = crate::search::design_at(&base, &dims, &x).unwrap();
         assert!((d.get(Param::JointDamping) - 0.53).abs() < 1e-9);
+    }
+
+    #[test]
+    fn stage_two_also_starts_at_the_papers_hand_over_the_searched_dimensions() {
+        let base = Design::default();
+        let dims = [
+            Dimension::full(Param::TipFriction),
+            Dimension::full(Param::JointDamping),
+        ];
+        let results = [ParamResult::picked("tip_friction", Some(1.4), true)];
+        let paper = super::super::paper_best(&base);
+        let points = first_points(&results, &dims, &base, &[paper.clone(), paper]);
+        assert_eq!(points.len(), 2, "the paper's hand once: {points:?}");
+        let d = crate::search::design_at(&base, &dims, &points[1]).unwrap();
+        assert!((d.get(Param::TipFriction) - 0.70).abs() < 1e-9);
+        // Damping is not one of the paper's changes: the baseline's.
+        assert!((d.get(Param::JointDamping) - base.get(Param::JointDamping)).abs() < 1e-9);
     }
 }

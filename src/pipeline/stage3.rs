@@ -90,18 +90,25 @@ pub(super) fn evaluations(cells: &[Cell]) -> usize {
     cells.iter().map(|c| c.pairs.len()).sum()
 }
 
-/// Evaluates (or resumes) every cell, one row per pair. `tick` sees each row.
+/// Evaluates (or resumes) every cell, one row per pair. A cell whose hand, controller and pairs are an earlier
+/// cell's (the chosen hand is the baseline or the paper's hand) takes that cell's rows rather than running the
+/// same deterministic episodes again. `tick` sees each row.
 pub(super) fn run(
     ctx: &Ctx,
     cells: &[Cell],
     tick: &dyn Fn(&Evaluation),
 ) -> Result<(), PipelineError> {
     let (cfg, f) = (ctx.cfg, &ctx.cfg.stage3);
-    for cell in cells {
+    for (i, cell) in cells.iter().enumerate() {
         let mut settings = settings_for(cfg, &f.mppi, f.steps, cfg.threads);
         settings.dial = f.dial.clone();
+        let twin = cells[..i].iter().find(|c| {
+            c.kind == cell.kind
+                && c.pairs == cell.pairs
+                && c.design.to_map() == cell.design.to_map()
+        });
         for (step, (o, s)) in cell.pairs.iter().enumerate() {
-            let row = Fixed::new(
+            let fixed = Fixed::new(
                 &cell.name,
                 3,
                 &cell.design,
@@ -111,8 +118,17 @@ pub(super) fn run(
                 cell.kind,
                 &settings,
                 cfg.objective,
-            )
-            .run(ctx.store, step as i64)?;
+            );
+            let step = step as i64;
+            let own = ctx.store.get(&cell.name, step)?;
+            let earlier = match (twin, &own) {
+                (Some(t), None) => ctx.store.get(&t.name, step)?,
+                _ => None,
+            };
+            let row = match earlier {
+                Some(r) if fixed.is_done_as(&r)? => ctx.store.copy_done(&r, &cell.name)?,
+                _ => fixed.run(ctx.store, step)?,
+            };
             tick(&row);
         }
     }

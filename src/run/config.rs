@@ -214,7 +214,7 @@ impl CodesignConfig {
     ///
     /// Pairs: searches use set10 members of all three shapes (cube, cylinder, prism: set10:0, :1, :2) with
     /// seeds 0, 1, …; confirmations use other set10 members with seeds from 500; stage 3 uses heldout10 objects
-    /// with seeds from 1000 (`study`: 3000–3003), disjoint from both.
+    /// with seeds from 1000 (`study`: 4000–4003), disjoint from both.
     pub fn preset(name: &str) -> Result<CodesignConfig, ConfigError> {
         let threads = cores();
         let all: Vec<String> = Param::all().into_iter().map(|p| p.name()).collect();
@@ -322,11 +322,12 @@ impl CodesignConfig {
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
                     // 40 pairs: run 2 (seeds 1000–1001, 20 pairs) had an SD of the rotation differences of
-                    // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Run 3 used seeds 2000–2003;
-                    // run 4 (stage-1 picks among the candidates) fresh ones again.
-                    seeds: vec![3000, 3001, 3002, 3003],
+                    // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Runs 3 and 4 used seeds
+                    // 2000–2003 and 3000–3003 and their verdicts were seen; 4000–4003 are fresh, fixed before the
+                    // fifth run.
+                    seeds: vec![4000, 4001, 4002, 4003],
                     steps: STUDY_STEPS,
-                    // DIAL-MPC at its default on 20 pairs: every held-out object with seeds 3000 and 3001.
+                    // DIAL-MPC at its default on 20 pairs: every held-out object with seeds 4000 and 4001.
                     dial: DialConfig::default(),
                     mppi: study_mppi(),
                     paper_reference: true,
