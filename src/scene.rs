@@ -593,6 +593,36 @@ impl Scene {
         Scene::settle_into(model, design.clone(), self.object.clone())
     }
 
+    /// The hand's open posture (one control per actuator), toward which a re-grasp lifts the fingers.
+    pub fn open_posture(&self) -> &'static [f64] {
+        &hand::OPEN_POSTURE
+    }
+
+    /// The object's pose (position, quaternion) in `sim`.
+    pub fn object_pose(&self, sim: &Sim) -> [f64; 7] {
+        let q = self.ids.object_qpos;
+        std::array::from_fn(|k| sim.qpos()[q + k])
+    }
+
+    /// The fingertips' mean distance (m) to the object's surface, in a simulation whose kinematics are current:
+    /// how far the hand has lost the object.
+    pub fn mean_tip_gap(&self, sim: &Sim) -> f64 {
+        let sizes = self.model.geom_size();
+        let fingers = self.ids.tip_geoms.len();
+        (0..fingers)
+            .map(|f| {
+                let radius = sizes[3 * self.ids.tip_geoms[f]];
+                tip_gap(sim, &self.ids, self.object.shape, f, radius)
+            })
+            .sum::<f64>()
+            / fingers as f64
+    }
+
+    /// The grasp (one control per actuator) of the object at `pose`, for a re-grasp: [`reach_posture`].
+    pub fn grasp_at(&self, pose: &[f64; 7], far_side: f64) -> Vec<f64> {
+        reach_posture(&self.model, &self.ids, &self.object, pose, far_side).to_vec()
+    }
+
     fn settle_into(model: Model, design: Design, object: ObjectSpec) -> Result<Scene, SceneError> {
         let ids = SceneIds::resolve(&model)?;
         // A MuJoCo error while settling leaves only the settling simulation mid-step; it is dropped inside.

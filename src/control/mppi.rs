@@ -10,7 +10,7 @@
 //! Re-grasp (`regrasp_gap` > 0, off by default): the home grasp is made for the object at the palm centre; once
 //! the fingers have pushed the object away or wandered off it, no sample reaches it and MPPI stalls. When the
 //! fingertips' mean distance to the object has stayed above `regrasp_gap` for `regrasp_after` control steps,
-//! the controller recomputes the grasp for the object where it lies ([`crate::scene::reach_posture`]: the home
+//! the controller asks the scene for the grasp of the object where it lies ([`crate::scene::Scene::grasp_at`]: the home
 //! grasp's closure, or for a finger that no longer reaches the object that way, the posture of its joints that
 //! puts its tip on the object) and rewrites its plan to go there, optionally lifting the fingers toward the open
 //! posture on the way (`regrasp_lift`); it follows that plan without sampling until the fingers arrive (one knot
@@ -64,7 +64,7 @@ pub struct MppiConfig {
     pub regrasp_lift: f64,
     /// Re-grasp far-side preference (m; 0, the default: the nearest contacts): with the object off the palm
     /// centre, a fingertip contact on its near side (where pressing pushes it farther off) counts as this much
-    /// extra gap when the new grasp is chosen ([`crate::scene::reach_posture`]).
+    /// extra gap when the new grasp is chosen ([`crate::scene::Scene::grasp_at`]).
     pub regrasp_far_side: f64,
 }
 
@@ -174,27 +174,19 @@ impl Mppi {
     fn maybe_regrasp(&mut self, engine: &RolloutEngine, state: &[f64], ranges: &[(f64, f64)]) {
         let scene = engine.scene();
         let nu = self.nu;
-        if nu != 16 || ranges.len() != nu {
+        let open = scene.open_posture();
+        if open.len() != nu || ranges.len() != nu {
             return;
         }
         // The gaps are read in the world model's state (the engine's scratch simulation, reused every step).
         let looked = engine.with_world_sim(|sim| {
             sim.restore_state(state).ok()?;
-            let q = scene.ids.object_qpos;
-            let pose: [f64; 7] = std::array::from_fn(|k| sim.qpos()[q + k]);
+            let pose = scene.object_pose(sim);
             if pose.iter().any(|v| !v.is_finite()) {
                 return None;
             }
             sim.forward();
-            let sizes = scene.model.geom_size();
-            let gap = (0..4)
-                .map(|f| {
-                    let radius = sizes[3 * scene.ids.tip_geoms[f]];
-                    crate::scene::tip_gap(sim, &scene.ids, scene.object.shape, f, radius)
-                })
-                .sum::<f64>()
-                / 4.0;
-            Some((pose, gap))
+            Some((pose, scene.mean_tip_gap(sim)))
         });
         let Some((pose, gap)) = looked else {
             return;
@@ -207,27 +199,21 @@ impl Mppi {
         if self.far_steps < self.config.regrasp_after.max(1) {
             return;
         }
-        let grasp = crate::scene::reach_posture(
-            &scene.model,
-            &scene.ids,
-            &scene.object,
-            &pose,
-            self.config.regrasp_far_side,
-        );
+        let grasp = scene.grasp_at(&pose, self.config.regrasp_far_side);
         let lift = self.config.regrasp_lift;
         let nk = self.spline.knots;
         for k in 1.min(nk - 1)..nk {
             let knot = &mut self.plan[k * nu..(k + 1) * nu];
             for (j, v) in knot.iter_mut().enumerate() {
                 *v = if k == 1 && nk > 2 {
-                    grasp[j] + lift * (crate::hand::OPEN_POSTURE[j] - grasp[j])
+                    grasp[j] + lift * (open[j] - grasp[j])
                 } else {
                     grasp[j]
                 };
             }
         }
         clip(&mut self.plan, ranges);
-        self.home = grasp.to_vec();
+        self.home = grasp;
         clip(&mut self.home, ranges);
         self.far_steps = 0;
         // Until the plan reaches the grasp knot (knot 1, or knot 2 after a lift), one knot interval each.
