@@ -2,10 +2,10 @@
 //! threads (one stage-2 MPPI iteration). Run with `cargo bench --bench rollout`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dexco::config::Settings;
 use dexco::design::Design;
 use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::Settings;
 use dexco::task::{Task, TaskConfig};
 
 fn rollouts(c: &mut Criterion) {

@@ -8,10 +8,10 @@
 //! ```
 //!
 //! The engine's extra cost per physics step is the reward and the drop check (docs/performance.md).
-use dexco::config::Settings;
 use dexco::design::Design;
 use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::Settings;
 use dexco::task::Task;
 
 /// The plain loop: restore, set controls, step (as `dexco bench`'s, but on this thread and not inlined, so that

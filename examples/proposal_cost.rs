@@ -1,9 +1,9 @@
-//! The coordinator's cost per proposal: [`dexco::search::propose`] with `n` stored evaluations and 100 in flight
+//! The coordinator's cost per proposal: [`dexco::bayesopt::propose`] with `n` stored evaluations and 100 in flight
 //! (fit the noise-aware GP, believe the pending points, maximise EI) — what `run_search` does per step with
 //! `--in-flight`. Synthetic 4-D data (a smooth bump plus noise, standard error 0.1 per score), the same data for
 //! every repeat of a size; each repeat proposes with another seed. Prints, per size, the median wall and CPU
 //! seconds of a cold proposal (hyper-parameters searched), of its GP fit alone, and of a proposal by a
-//! [`dexco::search::Proposer`] that kept its hyper-parameters from a proposal before (what `--in-flight` does
+//! [`dexco::bayesopt::Proposer`] that kept its hyper-parameters from a proposal before (what `--in-flight` does
 //! between hyper-parameter searches). CPU time is this process's (all threads), so it stays meaningful on a
 //! shared machine where wall time does not.
 //!
@@ -77,7 +77,7 @@ fn models(sizes: &[usize]) {
     for &n in sizes {
         let (xs, ys, ses, _) = data(n, 4);
         let (w0, c0) = (Instant::now(), cpu_s());
-        let m = dexco::search::Surrogate::fit(&xs, &ys, &ses);
+        let m = dexco::bayesopt::Surrogate::fit(&xs, &ys, &ses);
         let what = match m.as_ref().and_then(|m| m.fitted_on.as_ref()) {
             Some(keep) => format!("exact GP on the subset of {}", keep.len()),
             None => "exact GP on all".to_string(),
@@ -133,23 +133,23 @@ fn main() {
     println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for n in sizes {
         let (xs, ys, ses, pending) = data(n, dim);
-        let draw = |seed| dexco::search::Draw::new(dim, 2, seed);
+        let draw = |seed| dexco::bayesopt::Draw::new(dim, 2, seed);
         let (mut wall, mut cpu, mut fit_cpu) = (vec![], vec![], vec![]);
         let (mut warm_wall, mut warm_cpu) = (vec![], vec![]);
         let mut points = 0;
         for rep in 0..repeats {
             let c0 = cpu_s();
-            let model = dexco::search::Surrogate::fit(&xs, &ys, &ses);
+            let model = dexco::bayesopt::Surrogate::fit(&xs, &ys, &ses);
             fit_cpu.push(cpu_s() - c0);
             points = model
                 .as_ref()
                 .map(|m| m.fitted_on.as_ref().map_or(n, Vec::len))
                 .unwrap_or(0);
             let (w0, c0) = (Instant::now(), cpu_s());
-            let (x, how) = dexco::search::propose(&xs, &ys, &ses, &pending, draw(1 + rep as u64));
+            let (x, how) = dexco::bayesopt::propose(&xs, &ys, &ses, &pending, draw(1 + rep as u64));
             wall.push(w0.elapsed().as_secs_f64());
             cpu.push(cpu_s() - c0);
-            let proposer = dexco::search::Proposer::default();
+            let proposer = dexco::bayesopt::Proposer::default();
             let seed = 100 + rep as u64;
             let _ = proposer.propose(&xs, &ys, &ses, &pending, draw(seed));
             let (w0, c0) = (Instant::now(), cpu_s());

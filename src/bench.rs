@@ -4,13 +4,13 @@
 //! DIAL-MPC's) wall time per control step and per 10 s episode, planning on the world model and on the planning
 //! model. Measurements alternate and repeat; medians are reported, and ratios are taken within one run.
 
-use crate::config::Settings;
 use crate::control::Controller;
 use crate::control::mppi::Mppi;
 use crate::control::spline::Spline;
 use crate::design::Design;
 use crate::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene};
+use crate::settings::Settings;
 use crate::sim::Sim;
 use crate::task::Task;
 use rand::SeedableRng;
@@ -447,4 +447,14 @@ pub fn peak_rss_mb() -> Option<f64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
+}
+
+/// The median, 90th percentile and maximum (ms) of round-trip times `times` (s): the nearest-rank quantiles.
+pub fn round_trip_summary(mut times: Vec<f64>) -> (f64, f64, f64) {
+    if times.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN);
+    }
+    times.sort_by(f64::total_cmp);
+    let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize] * 1e3;
+    (at(0.5), at(0.9), at(1.0))
 }

@@ -1,7 +1,6 @@
 //! Evaluating a design: scene, task, rollout engine and controller put together for one episode, and the JSON
 //! report of its outcome metrics.
 
-use crate::config::{ControllerKind, Settings};
 use crate::control::Controller;
 use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
@@ -11,6 +10,7 @@ use crate::episode::{
 };
 use crate::rollout::{PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene};
+use crate::settings::{ControllerKind, Settings};
 use crate::task::Task;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -184,7 +184,7 @@ pub fn episode_observed(
 
 /// The JSON document `dexco evaluate --out` writes.
 pub fn report_json(
-    preset: crate::config::Preset,
+    preset: crate::settings::Preset,
     design: &Design,
     kind: ControllerKind,
     settings: &Settings,
@@ -214,7 +214,7 @@ pub fn report_json(
 /// request. The thread count is left out: results do not depend on it (tests/control.rs, tests/dial.rs), so a run
 /// may resume on a machine with other cores.
 pub fn request_json(
-    preset: crate::config::Preset,
+    preset: crate::settings::Preset,
     design: &Design,
     kind: ControllerKind,
     settings: &Settings,

@@ -6,10 +6,10 @@
 //!
 //! Most users run the `dexco` binary (`dexco --help`; the repository's README). The library is what the binary
 //! is made of, and scripts can call it directly: build a [`design::Design`], pick an object
-//! ([`scene::ObjectSpec`]) and settings ([`config::Settings`]), and run an episode:
+//! ([`scene::ObjectSpec`]) and settings ([`settings::Settings`]), and run an episode:
 //!
 //! ```no_run
-//! use dexco::config::{ControllerKind, Settings};
+//! use dexco::settings::{ControllerKind, Settings};
 //! use dexco::design::Design;
 //! use dexco::scene::ObjectSpec;
 //!
@@ -32,15 +32,15 @@
 //! The modules, in the order an evaluation uses them: [`design`] (the design space), [`hand`] and [`scene`] (the
 //! generated MJCF, objects, the settled start), [`sim`] (the MuJoCo boundary, the only `unsafe`), [`task`] (the
 //! reward), [`rollout`] (parallel rollouts), [`control`] (MPPI, DIAL-MPC), [`episode`] and [`evaluate`] (closed-loop
-//! episodes and their metrics), [`config`] (settings and presets). The co-design: [`pipeline`] (the stages),
-//! [`search`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
+//! episodes and their metrics), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
+//! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
 //! importance), [`store`] (SQLite or PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its
 //! directory holds it) and [`report`] (figures, `summary.md`, `index.html`). Then [`render`] (video and frame
 //! strips), [`bench`], [`progress`] and [`cli`] (the command line).
 
+pub mod bayesopt;
 pub mod bench;
 pub mod cli;
-pub mod config;
 pub mod control;
 pub mod design;
 pub mod episode;
@@ -53,8 +53,8 @@ pub mod report;
 pub mod rollout;
 pub mod run;
 pub mod scene;
-pub mod search;
 pub mod sensitivity;
+pub mod settings;
 pub mod sim;
 pub mod stats;
 pub mod store;

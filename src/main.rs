@@ -22,8 +22,23 @@ fn main() {
             std::process::exit(2);
         }
     };
+    init_logging(cli.verbose);
     if let Err(failure) = dexco::cli::run(cli) {
         eprintln!("dexco: error: {}", failure.message);
         std::process::exit(failure.code);
     }
+}
+
+/// Sends the library's `tracing` events to standard error: warnings by default, dexco's debug events with
+/// `--verbose`, or whatever `RUST_LOG` asks for.
+fn init_logging(verbose: bool) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| EnvFilter::new(if verbose { "warn,dexco=debug" } else { "warn" }));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .without_time()
+        .with_target(false)
+        .init();
 }

@@ -13,12 +13,12 @@
 //! episode shows in the episode's own wall time, so the render's cost is the whole against `evaluate`'s
 //! episode (docs/rendering.md, "Cost").
 
-use crate::config::{ControllerKind, Preset, Settings};
 use crate::control::Controller;
 use crate::design::Design;
 use crate::episode::{EpisodeResult, Summary};
 use crate::rollout::RolloutEngine;
 use crate::scene::{ObjectSpec, Scene};
+use crate::settings::{ControllerKind, Preset, Settings};
 use crate::sim::{CameraView, RenderError, Renderer, Sim};
 use crate::task::Task;
 use plotters::prelude::*;

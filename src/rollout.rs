@@ -12,7 +12,7 @@ use crate::sim::{Model, Sim};
 use serde::{Deserialize, Serialize};
 
 /// What a rollout scores: a reward per control step, and whether the rollout must end there (a drop).
-pub trait Objective: Sync {
+pub trait StepReward: Sync {
     /// The reward of the state `sim` is in after applying `u` (the control before was `u_prev`), and whether
     /// the episode ends.
     fn step_reward(&self, sim: &Sim, u: &[f64], u_prev: &[f64]) -> (f64, bool);
@@ -114,7 +114,7 @@ pub struct Rollout {
 /// Runs rollouts of one scene and task on a fixed pool of worker threads.
 pub struct RolloutEngine<'s> {
     scene: &'s Scene,
-    task: &'s dyn Objective,
+    task: &'s dyn StepReward,
     pool: rayon::ThreadPool,
     sims: Vec<Mutex<Sim<'s>>>,
     /// A simulation of the world model for controllers to look at a state in ([`RolloutEngine::with_world_sim`]),
@@ -127,7 +127,7 @@ pub struct RolloutEngine<'s> {
 
 impl<'s> RolloutEngine<'s> {
     /// An engine with `threads` workers (at least 1), each with its own simulation of the world model.
-    pub fn new(scene: &'s Scene, task: &'s dyn Objective, threads: usize) -> RolloutEngine<'s> {
+    pub fn new(scene: &'s Scene, task: &'s dyn StepReward, threads: usize) -> RolloutEngine<'s> {
         Self::on_model(
             scene,
             &scene.model,
@@ -141,7 +141,7 @@ impl<'s> RolloutEngine<'s> {
     pub fn with_plan(
         scene: &'s Scene,
         plan: &'s PlanModel,
-        task: &'s dyn Objective,
+        task: &'s dyn StepReward,
         threads: usize,
     ) -> RolloutEngine<'s> {
         Self::on_model(scene, &plan.model, plan.substeps, task, threads)
@@ -151,7 +151,7 @@ impl<'s> RolloutEngine<'s> {
         scene: &'s Scene,
         model: &'s Model,
         substeps: usize,
-        task: &'s dyn Objective,
+        task: &'s dyn StepReward,
         threads: usize,
     ) -> RolloutEngine<'s> {
         let threads = threads.max(1);
@@ -202,8 +202,8 @@ impl<'s> RolloutEngine<'s> {
         f(&mut sim)
     }
 
-    /// The objective the rollouts score.
-    pub fn objective(&self) -> &'s dyn Objective {
+    /// The step reward the rollouts score.
+    pub fn step_reward(&self) -> &'s dyn StepReward {
         self.task
     }
 

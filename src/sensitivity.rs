@@ -8,7 +8,7 @@
 //! estimator (2010, "Variance based sensitivity analysis of model output", Comput. Phys. Commun. 181, Table 2,
 //! (b)): V_i ≈ mean((f(B) − f̄) · (f(AB_i) − f(A))); total by Jansen's (1999): V_Ti ≈ mean((f(A) − f(AB_i))²) / 2.
 
-use crate::search::Surrogate;
+use crate::bayesopt::Surrogate;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 

@@ -161,13 +161,6 @@ pub struct PairedDifference {
     pub diffs: Vec<f64>,
 }
 
-impl PairedDifference {
-    /// The interval includes zero or lies above it: a is not shown worse than b at this sample size.
-    pub fn not_worse(&self) -> bool {
-        self.ci_hi >= 0.0
-    }
-}
-
 /// The paired difference a − b (a and b over the same cases in the same order; non-finite pairs left out).
 pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
     let diffs: Vec<f64> = a
@@ -179,16 +172,7 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
     let (mean, se) = mean_se(&diffs);
     let (ci_lo, ci_hi) = bootstrap_ci(&diffs, seed);
     let p = wilcoxon_signed_rank_p(&diffs);
-    // The percentile bootstrap of 2–5 pairs excludes zero whenever they share a sign; the signed-rank test
-    // cannot reach p < 0.05 below 6 pairs. A verdict needs both: the interval and p < 0.05.
-    let verdict = if ci_lo > 0.0 && p < 0.05 {
-        Verdict::Better
-    } else if ci_hi < 0.0 && p < 0.05 {
-        Verdict::Worse
-    } else {
-        Verdict::NoDifferenceShown
-    };
-    PairedDifference {
+    let mut d = PairedDifference {
         n: diffs.len(),
         mean,
         se,
@@ -196,8 +180,26 @@ pub fn paired_difference(a: &[f64], b: &[f64], seed: u64) -> PairedDifference {
         ci_hi,
         p,
         wins: diffs.iter().filter(|d| **d > 0.0).count(),
-        verdict,
+        verdict: Verdict::NoDifferenceShown,
         diffs,
+    };
+    d.verdict = d.verdict_at(p);
+    d
+}
+
+impl PairedDifference {
+    /// The verdict with p-value `p` (its own, or one adjusted for the other tests of a table): better or
+    /// worse only when the 95 % interval excludes zero on that side *and* `p` < 0.05. The percentile
+    /// bootstrap of 2–5 pairs excludes zero whenever they share a sign; the signed-rank test cannot reach
+    /// p < 0.05 below 6 pairs. A verdict needs both.
+    pub fn verdict_at(&self, p: f64) -> Verdict {
+        if self.ci_lo > 0.0 && p < 0.05 {
+            Verdict::Better
+        } else if self.ci_hi < 0.0 && p < 0.05 {
+            Verdict::Worse
+        } else {
+            Verdict::NoDifferenceShown
+        }
     }
 }
 
@@ -303,9 +305,11 @@ pub struct PairedT {
 }
 
 impl PairedT {
-    /// The interval includes zero or lies above it: `a` is not worse than `b` at this sample size.
-    pub fn not_worse(&self) -> bool {
-        self.hi >= 0.0
+    /// Non-inferiority at `margin`: the interval's lower end lies above −`margin`, so `a` is shown to be worse
+    /// than `b` by less than `margin`. (An interval that merely includes zero shows nothing: the noisier the
+    /// cases, the more easily it would pass.)
+    pub fn non_inferior(&self, margin: f64) -> bool {
+        self.lo > -margin
     }
 }
 
@@ -549,12 +553,16 @@ mod tests {
         let p = paired_t(&[1.0, 2.0, 3.0], &[0.0, 0.0, 0.0]).unwrap();
         assert_eq!((p.n, p.mean, p.std), (3, 2.0, 1.0));
         assert!((p.hi - p.mean - 4.303 / 3f64.sqrt()).abs() < 1e-12);
-        assert!(p.not_worse());
+        // Lower end 2 − 2.484 = −0.484: non-inferior at a margin of 0.5, not at 0.4.
+        assert!(p.non_inferior(0.5) && !p.non_inferior(0.4));
         // Pairing removes what the pairs share: a large common offset does not widen the interval.
         let q = paired_t(&[101.0, -48.0, 10.0], &[100.0, -50.0, 7.0]).unwrap();
         assert!((q.mean - p.mean).abs() < 1e-12 && (q.hi - p.hi).abs() < 1e-12);
         let worse = paired_t(&[0.0, 0.1, -0.1], &[1.0, 1.0, 1.0]).unwrap();
-        assert!(!worse.not_worse());
+        assert!(!worse.non_inferior(0.5));
+        // Noise alone does not pass: a mean difference of 0 with a wide interval is not non-inferior.
+        let noisy = paired_t(&[3.0, -3.0, 2.0, -2.0], &[0.0; 4]).unwrap();
+        assert!(noisy.hi > 0.0 && !noisy.non_inferior(0.5));
         assert!(paired_t(&[1.0], &[2.0]).is_none());
         assert!(paired_t(&[1.0, 2.0], &[2.0]).is_none());
         assert!(paired_t(&[1.0, f64::NAN], &[2.0, 3.0]).is_none());

@@ -383,7 +383,7 @@ fn norm(v: &[f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
-impl crate::rollout::Objective for Task {
+impl crate::rollout::StepReward for Task {
     fn step_reward(&self, sim: &Sim, u: &[f64], u_prev: &[f64]) -> (f64, bool) {
         let obs = self.observe(sim);
         (self.reward(&obs, u, u_prev).total(), self.dropped(&obs))

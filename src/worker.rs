@@ -5,10 +5,10 @@
 //! settings, objective), so a worker needs nothing but the store. While an evaluation runs, a heartbeat thread
 //! extends its lease every third of the lease's length; the result is written only while the lease holds.
 
-use crate::config::{ControllerKind, Settings};
 use crate::evaluate::EvaluationCheckpoint;
 use crate::pipeline::{self, Journal, PipelineError};
 use crate::run::Objective;
+use crate::settings::{ControllerKind, Settings};
 use crate::store::{EvalStatus, Evaluation, Lease, Store};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};

@@ -422,7 +422,7 @@ fn evaluate_help_names_every_setting_key() {
     let (code, stdout, _) = dexco(&["evaluate", "--help"]);
     assert_eq!(code, 0);
     let help: String = stdout.split_whitespace().collect::<Vec<_>>().join(" ");
-    let missing: Vec<&str> = dexco::config::SETTING_KEYS
+    let missing: Vec<&str> = dexco::settings::SETTING_KEYS
         .iter()
         .copied()
         .filter(|k| {

@@ -2,13 +2,13 @@
 
 mod common;
 use common::dexco;
-use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::mppi::{Mppi, MppiConfig};
 use dexco::design::Design;
 use dexco::episode::{EpisodeConfig, Status, run_episode};
 use dexco::evaluate;
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
+use dexco::settings::{ControllerKind, Settings};
 use dexco::task::{Task, TaskConfig};
 
 #[test]

@@ -4,10 +4,10 @@
 //! a process exit or a hang. A sample runs in the suite; all 126 designs:
 //! `cargo test --release --test corners -- --ignored --nocapture` (prints the table of statuses).
 
-use dexco::config::{ControllerKind, Settings};
 use dexco::design::{Design, Param};
 use dexco::episode::Status;
 use dexco::scene::ObjectSpec;
+use dexco::settings::{ControllerKind, Settings};
 use rand::{Rng, SeedableRng};
 
 /// (label, design) for every corner: each parameter alone at each bound, then the 64 random combinations.
@@ -108,13 +108,23 @@ fn print(rows: &[(String, Status, String)]) {
     );
 }
 
+/// The one parameter whose bound alone makes a hand the scene check refuses: under-damped fingertip contacts
+/// (damping ratio 0.1) bounce the cube off the palm while it settles (docs/corners.md).
+const REFUSED_ALONE: &str = "tip_solref_dampratio=0.1 (lo)";
+
 #[test]
 fn a_sample_of_the_corners_runs_to_a_status() {
-    assert_eq!(corners().len(), 2 * Param::all().len() + 64);
-    // Every 8th corner: alone-bound cases of every kind of parameter and eight random combinations.
+    // Every 8th corner: alone-bound cases of every kind of parameter and eight random combinations. `sweep`
+    // checks each one's status and reason.
     let rows = sweep((0..corners().len()).step_by(8));
     print(&rows);
-    assert!(rows.len() >= 15);
+    // Any one parameter at either bound, the others at the baseline, is a hand MPPI runs: the search box is
+    // usable edge to edge, one parameter at a time (stage 1's searches rely on it).
+    for (label, status, why) in &rows {
+        if !label.starts_with("combo") && label != REFUSED_ALONE {
+            assert_eq!(*status, Status::Ok, "{label}: {why}");
+        }
+    }
 }
 
 #[test]

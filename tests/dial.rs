@@ -1,10 +1,10 @@
 //! DIAL-MPC: the annealing schedule, the frozen first node, the normalised weights, and control of a small problem.
 
 mod common;
-use dexco::config::{ControllerKind, Settings};
 use dexco::control::Controller;
 use dexco::control::dial::{Dial, DialConfig, normalized_weights};
-use dexco::rollout::{Objective, RolloutEngine};
+use dexco::rollout::{RolloutEngine, StepReward};
+use dexco::settings::{ControllerKind, Settings};
 use dexco::task::{Task, TaskConfig};
 use std::process::Command;
 

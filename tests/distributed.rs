@@ -7,7 +7,7 @@ mod postgres;
 #[path = "common/tiny.rs"]
 mod tiny;
 
-use dexco::config::{ControllerKind, Settings};
+use dexco::settings::{ControllerKind, Settings};
 use dexco::store::{EvalStatus, Evaluation, Store};
 use postgres::PgServer;
 use std::collections::HashSet;
@@ -46,7 +46,13 @@ fn seed_study(store: &Store, n: i64, steps: usize) {
 }
 
 fn worker(url: &str, study: &str, lease: f64) -> Child {
+    worker_with(url, study, lease, &[])
+}
+
+/// A worker with extra arguments (before the subcommand's own, e.g. `--verbose`).
+fn worker_with(url: &str, study: &str, lease: f64, extra: &[&str]) -> Child {
     dexco()
+        .args(extra)
         .args(["worker", "--store", url, "--study", study, "--lease"])
         .arg(lease.to_string())
         .stdout(Stdio::piped())
@@ -80,17 +86,19 @@ fn all_done(store: &Store) -> bool {
 }
 
 /// Waits for a child to exit by itself and returns its stdout.
-fn finish(mut child: Child, secs: u64) -> String {
+fn finish(child: Child, secs: u64) -> String {
+    finish_with_log(child, secs).0
+}
+
+/// Waits for a child to exit by itself and returns its stdout and stderr.
+fn finish_with_log(mut child: Child, secs: u64) -> (String, String) {
     let began = Instant::now();
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             let out = child.wait_with_output().unwrap();
-            assert!(
-                status.success(),
-                "worker failed: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            return String::from_utf8_lossy(&out.stdout).into();
+            let err = String::from_utf8_lossy(&out.stderr).to_string();
+            assert!(status.success(), "worker failed: {err}");
+            return (String::from_utf8_lossy(&out.stdout).into(), err);
         }
         if began.elapsed() > Duration::from_secs(secs) {
             let _ = child.kill();
@@ -130,10 +138,16 @@ fn a_killed_workers_evaluation_is_rerun_once_by_another() {
     a.kill().unwrap(); // SIGKILL, mid-evaluation
     a.wait().unwrap();
     let victim = victim.unwrap();
-    let b = worker(&url, "kill", 2.0);
+    let b = worker_with(&url, "kill", 2.0, &["--verbose"]);
     wait_for(120, "every evaluation to finish", || all_done(&store));
     store.set_finished(true).unwrap();
-    finish(b, 30);
+    let (_, log) = finish_with_log(b, 30);
+    // `--verbose` logs each claim, and the rerun shows as the victim's second attempt.
+    let rerun = format!("evaluating {}#{} (attempt 2)", victim.search, victim.step);
+    assert!(
+        log.contains(&rerun),
+        "no {rerun:?} in worker B's log:\n{log}"
+    );
     for r in store.all().unwrap() {
         assert_eq!(
             r.status,
@@ -598,7 +612,7 @@ fn time_to_stage1(mut cmd: Command) -> f64 {
 /// The scale budget (two processes ≤ 0.6× one): two worker processes (the coordinator evaluating one design at a time, one
 /// `dexco worker`, one rollout thread each) against one process with one thread, on the same stage 1 (28
 /// evaluations of 100 steps, MPPI 16 × 16 on two pairs: ~2 s each, over 30 s for one process, so that
-/// evaluation, not start-up, dominates), alternating, two runs each. Prints the times, the ratio of medians,
+/// evaluation, not start-up, dominates), alternating, three runs each. Prints the times, the ratio of medians,
 /// and, per two-process run, each process's rows and the parallelism read from the store; asserts nothing about
 /// time (the machine is shared: run it on an idle one).
 /// `cargo test --release --test distributed -- --ignored --nocapture stage1`
@@ -621,7 +635,7 @@ fn bench_stage1_two_processes_against_one() {
     )
     .unwrap();
     let (mut t1, mut t2) = (vec![], vec![]);
-    for rep in 0..2 {
+    for rep in 0..3 {
         let mut c = dexco();
         c.args(["codesign", "--config"])
             .arg(&one)
@@ -636,17 +650,21 @@ fn bench_stage1_two_processes_against_one() {
             &study,
         ));
         let rows = stage1_intervals(&url, &study);
+        let share = shares(&rows);
         println!(
-            "two processes, run {rep}: rows per process {:?}, parallelism {:.2}",
-            shares(&rows),
+            "two processes, run {rep}: rows per process {share:?}, parallelism {:.2}",
             parallelism(&rows)
         );
+        // What the timing compares must hold: all of stage 1, shared between the two processes.
+        assert_eq!(rows.len(), 28, "run {rep}");
+        assert!(share.len() == 2 && share[1] >= 6, "run {rep}: {share:?}");
     }
-    let median = |v: &mut Vec<f64>| {
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
         v.sort_by(f64::total_cmp);
-        (v[0] + v[v.len() - 1]) / 2.0
+        v[v.len() / 2]
     };
-    let (m1, m2) = (median(&mut t1.clone()), median(&mut t2.clone()));
+    let (m1, m2) = (median(&t1), median(&t2));
     println!(
         "stage 1 (28 evaluations): one process {t1:.1?} s, two processes {t2:.1?} s; ratio of medians {:.2}",
         m2 / m1

@@ -7,12 +7,12 @@
 //! README's `cargo test --release`; proptest runs in that command, in CI, on stable. The inputs that once broke a
 //! parser are kept as fixed cases below (the corpus), so they are checked on every run.
 
-use dexco::config::{LIMITS, SETTING_KEYS, Settings};
 use dexco::design::{Design, Param};
 use dexco::pipeline::CodesignConfig;
 use dexco::scene::{
     OBJECT_FRICTION_RANGE, OBJECT_MASS_RANGE, OBJECT_SIZE_RANGE, ObjectSpec, Shape,
 };
+use dexco::settings::{LIMITS, SETTING_KEYS, Settings};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 

@@ -1,10 +1,10 @@
 //! MuJoCo's `mju_error` inside an evaluation becomes that evaluation's `failed` status with MuJoCo's message, and
 //! the process goes on (src/sim.rs, "MuJoCo errors").
 
-use dexco::config::{ControllerKind, Settings};
 use dexco::design::Design;
 use dexco::episode::Status;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::{ControllerKind, Settings};
 use dexco::sim::{Model, Sim};
 
 /// The baseline cube scene's MJCF with MuJoCo's arena cut to `memory`: too small for the contacts' solver stack.

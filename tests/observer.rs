@@ -1,10 +1,10 @@
 //! An episode's observer sees the world at the start and after every control step without changing the episode,
 //! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
 
-use dexco::config::{ControllerKind, Preset, Settings};
 use dexco::episode::{EpisodeObserver, EpisodeResult, Status};
 use dexco::evaluate::{episode_observed, episode_on, make_controller};
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
 use std::ops::ControlFlow;
 

@@ -5,13 +5,13 @@
 mod common;
 
 use common::dexco;
-use dexco::config::{ControllerKind, Preset};
 use dexco::control::Controller;
 use dexco::design::Design;
 use dexco::evaluate::{episode_with, make_controller};
 use dexco::render::{Entrant, HEIGHT, LayeredRenderer, RenderJob, VIEW, WIDTH};
 use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::{ControllerKind, Preset};
 use dexco::sim::{Renderer, Sim};
 use std::path::Path;
 use std::process::Command;

@@ -4,10 +4,10 @@
 
 mod common;
 use common::dexco;
-use dexco::config::{ControllerKind, Preset, Settings};
 use dexco::episode::{EpisodeCheckpoint, EpisodeResult};
 use dexco::evaluate::episode_from;
 use dexco::scene::ObjectSpec;
+use dexco::settings::{ControllerKind, Preset, Settings};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -1,10 +1,10 @@
 //! The evaluator turns every shape: MPPI at the stage-2 settings and DIAL-MPC on the baseline hand, `default`
 //! preset.
 
-use dexco::config::{ControllerKind, Preset};
 use dexco::episode::EpisodeResult;
 use dexco::evaluate;
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::{ControllerKind, Preset};
 use dexco::stats::paired_t;
 use dexco::task::Task;
 
@@ -133,12 +133,17 @@ fn assert_every_shape_turns(
     );
 }
 
-/// Planning on the planning model is not worse than planning on the world model, paired on the
-/// same 9 episodes of 10 s (cube, cylinder, prism × seeds 40–42). About 15 minutes on two cores:
+/// Non-inferiority margin of the planning model against the world model (rad over 10 s): a tenth of MPPI's
+/// mean rotation on these episodes (5.4 rad).
+const PLANNING_MARGIN_RAD: f64 = 0.54;
+
+/// Planning on the planning model is non-inferior to planning on the world model at [`PLANNING_MARGIN_RAD`]
+/// (the paired 95 % interval's lower end above −margin), on the same 9 episodes of 10 s (cube, cylinder,
+/// prism × seeds 40–42). About 15 minutes on two cores:
 /// `cargo test --release --test rotation planning_model -- --ignored --nocapture`.
 #[test]
 #[ignore]
-fn planning_model_is_not_worse_than_the_world_model() {
+fn planning_model_is_non_inferior_to_the_world_model() {
     let (mut world, mut plan) = (Vec::new(), Vec::new());
     for object in ["cube", "cylinder", "prism"] {
         for seed in 40..43 {
@@ -153,5 +158,9 @@ fn planning_model_is_not_worse_than_the_world_model() {
     }
     let d = paired_t(&plan, &world).unwrap();
     eprintln!("planning − world model: {d:?}");
-    assert!(d.not_worse(), "{d:?}");
+    assert!(
+        d.non_inferior(PLANNING_MARGIN_RAD),
+        "worse by up to {:.2} rad, margin {PLANNING_MARGIN_RAD}: {d:?}",
+        -d.lo
+    );
 }

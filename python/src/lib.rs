@@ -6,10 +6,10 @@
 //! trajectories as bytes of native `f64`, which numpy reads without a copy.
 
 use dexco::cli::{Failure, load_design, load_settings};
-use dexco::config::{ControllerKind, Preset, Settings};
 use dexco::design::{Design, Param};
 use dexco::episode::{EpisodeObserver, EpisodeResult, Summary};
 use dexco::scene::{ObjectSpec, Scene};
+use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -511,22 +511,22 @@ fn codesign(
     url: Option<String>,
     study: Option<String>,
 ) -> PyResult<()> {
-    let cli = dexco::cli::Cli {
-        command: dexco::cli::Command::Codesign {
-            config,
-            preset: preset_name,
-            out,
-            shared: dexco::cli::SharedStore {
-                store: url,
-                study,
-                lease: None,
-            },
-            evaluators: None,
-            in_flight: None,
-            checkpoint_every: dexco::store::CHECKPOINT_EVERY_S,
-            start: None,
-        },
-    };
+    // Parsed as the command line would be, so that every option this call does not set takes the CLI's default,
+    // whatever options `codesign` gains.
+    let mut argv: Vec<std::ffi::OsString> = vec!["dexco".into(), "codesign".into()];
+    argv.extend(["--preset".into(), preset_name.into()]);
+    argv.extend(["--out".into(), out.into_os_string()]);
+    if let Some(config) = config {
+        argv.extend(["--config".into(), config.into_os_string()]);
+    }
+    if let Some(url) = url {
+        argv.extend(["--store".into(), url.into()]);
+    }
+    if let Some(study) = study {
+        argv.extend(["--study".into(), study.into()]);
+    }
+    let cli = <dexco::cli::Cli as clap::Parser>::try_parse_from(argv)
+        .map_err(|e| PyValueError::new_err(e.to_string().trim().to_string()))?;
     py.detach(move || dexco::cli::run(cli)).map_err(raise)
 }
 

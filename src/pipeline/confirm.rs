@@ -7,13 +7,13 @@
 
 use super::search::Fixed;
 use super::{Ctx, PipelineError};
-use crate::config::{ControllerKind, Settings};
 use crate::design::{Design, Param};
 use crate::run::config::race_pairs;
 use crate::run::race::{self, RaceResult};
 use crate::run::{
     Candidate, Choice, ParamResult, design_from_row, is_friction, ranked_by_posterior,
 };
+use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};

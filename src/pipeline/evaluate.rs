@@ -1,12 +1,12 @@
 //! Evaluating one design on a stage's (object, seed) pairs: what the coordinator and every worker run for a
 //! stored row.
 
-use crate::config::{ControllerKind, Settings};
 use crate::design::Design;
 use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
 use crate::evaluate::EvaluationCheckpoint;
 use crate::run::config::Objective;
 use crate::scene::{ObjectSpec, Scene};
+use crate::settings::{ControllerKind, Settings};
 use crate::store::{EvalStatus, Evaluation};
 use std::time::Instant;
 

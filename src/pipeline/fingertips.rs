@@ -5,9 +5,9 @@
 
 use super::search::{SearchSpec, run_step, settings_for};
 use super::{Ctx, PipelineError};
-use crate::config::ControllerKind;
+use crate::bayesopt::Dimension;
 use crate::design::{Finger, Param};
-use crate::search::Dimension;
+use crate::settings::ControllerKind;
 use crate::store::Evaluation;
 
 /// The sweep's evaluations (0 when it is skipped).

@@ -2,12 +2,12 @@
 //! worker, and read back. A search resumes from whatever rows the store already holds.
 
 use super::PipelineError;
-use crate::config::{ControllerKind, Settings};
+use crate::bayesopt::{self, Dimension};
 use crate::control::mppi::MppiConfig;
 use crate::design::{Design, Param};
 use crate::run::config::{CodesignConfig, Objective};
 use crate::run::training_data;
-use crate::search::{self, Dimension};
+use crate::settings::{ControllerKind, Settings};
 use crate::store::{Evaluation, Store};
 use std::collections::BTreeMap;
 
@@ -69,7 +69,7 @@ fn pending_row(
     x: Vec<f64>,
     proposal: Option<serde_json::Value>,
 ) -> Result<Evaluation, PipelineError> {
-    let design = search::design_at(base, &spec.dims, &x)
+    let design = bayesopt::design_at(base, &spec.dims, &x)
         .map_err(|e| PipelineError::Config(e.to_string()))?;
     Ok(Evaluation {
         search: spec.name.clone(),
@@ -139,7 +139,7 @@ pub(super) fn run_pair<A: Send, B: Send>(
 /// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
 /// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
 /// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
-/// others run, the running ones entering the data as pending points ([`search::Proposer`]: kriging believer,
+/// others run, the running ones entering the data as pending points ([`bayesopt::Proposer`]: kriging believer,
 /// its hyper-parameters kept between proposals once the search is large); each such proposal stores what it was
 /// based on (the steps done and in flight, and how the pending ones entered).
 #[allow(clippy::too_many_arguments)]
@@ -153,7 +153,7 @@ pub(super) fn run_search(
     first: &[Vec<f64>],
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
-    let draw = search::Draw::new(spec.dims.len(), random_starts, seed);
+    let draw = bayesopt::Draw::new(spec.dims.len(), random_starts, seed);
     let q = store.in_flight();
     // Steps below `first.len()` evaluate the given points (a warm start) instead of a suggestion.
     let given = |step: i64| first.get(step as usize).cloned();
@@ -163,7 +163,7 @@ pub(super) fn run_search(
             let row = run_step(store, spec, base, step, &mut || {
                 given(step).unwrap_or_else(|| {
                     let (xs, scores, ses) = training_data(&rows);
-                    search::suggest(&xs, &scores, &ses, draw)
+                    bayesopt::suggest(&xs, &scores, &ses, draw)
                 })
             })?;
             tick(&row);
@@ -173,7 +173,7 @@ pub(super) fn run_search(
     }
     // Proposals while others are in flight: every row of the search before `step`, as stored when the proposal
     // lock is held, is either done (data) or in flight (pending).
-    let proposer = search::Proposer::default();
+    let proposer = bayesopt::Proposer::default();
     let propose = |step: i64| -> (Vec<f64>, Option<serde_json::Value>) {
         if let Some(x) = given(step) {
             return (x, Some(serde_json::json!({ "warm_start": true })));

@@ -3,11 +3,11 @@
 
 use super::search::{SearchSpec, baseline_spec, run_pair, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError, confirm};
-use crate::config::ControllerKind;
+use crate::bayesopt::Dimension;
 use crate::design::Param;
 use crate::run::results::fxhash;
 use crate::run::{ParamResult, is_friction, stage1_results};
-use crate::search::Dimension;
+use crate::settings::ControllerKind;
 use crate::store::Evaluation;
 use std::collections::VecDeque;
 use std::sync::Mutex;

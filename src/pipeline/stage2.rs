@@ -3,10 +3,10 @@
 
 use super::search::{SearchSpec, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
-use crate::config::{ControllerKind, Settings};
+use crate::bayesopt::Dimension;
 use crate::design::{Design, Param};
 use crate::run::ParamResult;
-use crate::search::Dimension;
+use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
 
 /// The dimensions stage 2 searches: the active parameters, else the two with the largest confirmed
@@ -152,7 +152,7 @@ mod tests {
         let kp = dims[1].value(x[1]);
         assert!((kp - base.get(Param::Kp)).abs() < 1e-9, "{kp}");
         // A design built from the warm start carries those values.
-        let d = crate::search::design_at(&base, &dims, &x).unwrap();
+        let d = crate::bayesopt::design_at(&base, &dims, &x).unwrap();
         assert!((d.get(Param::JointDamping) - 0.53).abs() < 1e-9);
     }
 
@@ -167,7 +167,7 @@ mod tests {
         let paper = super::super::paper_best(&base);
         let points = first_points(&results, &dims, &base, &[paper.clone(), paper]);
         assert_eq!(points.len(), 2, "the paper's hand once: {points:?}");
-        let d = crate::search::design_at(&base, &dims, &points[1]).unwrap();
+        let d = crate::bayesopt::design_at(&base, &dims, &points[1]).unwrap();
         assert!((d.get(Param::TipFriction) - 0.70).abs() < 1e-9);
         // Damping is not one of the paper's changes: the baseline's.
         assert!((d.get(Param::JointDamping) - base.get(Param::JointDamping)).abs() < 1e-9);

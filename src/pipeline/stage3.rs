@@ -3,8 +3,8 @@
 
 use super::search::{Fixed, settings_for};
 use super::{Ctx, PipelineError};
-use crate::config::ControllerKind;
 use crate::design::{Design, Param};
+use crate::settings::ControllerKind;
 use crate::store::Evaluation;
 
 /// The paper's reported best hand (fingertip friction 0.70, contact time constant 0.075 s, fingertips 2.1×),

@@ -1,9 +1,9 @@
 //! The rendered episodes of a run's report: the best hand and the baseline side by side, on the first
 //! held-out object and seed of stage 3, with MPPI at stage 3's settings, in `report/media/`.
 
-use crate::config::{ControllerKind, Preset, Settings};
 use crate::render::{Entrant, RenderFailure, RenderJob, RenderOutcome};
 use crate::scene::ObjectSpec;
+use crate::settings::{ControllerKind, Preset, Settings};
 use crate::store::Store;
 use std::path::Path;
 

@@ -421,7 +421,7 @@ fn convergence<DB: DrawingBackend>(
     baseline: Option<f64>,
     dims: &str,
 ) -> R {
-    let pen = crate::search::penalty(&rows.iter().filter_map(|r| r.score).collect::<Vec<_>>());
+    let pen = crate::bayesopt::penalty(&rows.iter().filter_map(|r| r.score).collect::<Vec<_>>());
     let scores: Vec<f64> = rows.iter().map(|r| r.score.unwrap_or(pen)).collect();
     let mut best = f64::NEG_INFINITY;
     let so_far: Vec<(f64, f64)> = scores

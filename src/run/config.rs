@@ -126,7 +126,7 @@ pub struct CodesignConfig {
     /// The evaluator: `default` (dexco's baseline hand, reward with a yaw goal) or `paper` (the reference hand
     /// and the paper's eq. 1 reward). The hand it names is the baseline design of the search; its reward is the
     /// run's reward unless the config sets `[reward]` keys.
-    pub evaluator: crate::config::Preset,
+    pub evaluator: crate::settings::Preset,
     /// What the searches maximise: `rotation` (the rotation score, rad) or `return`. Both are stored.
     pub objective: Objective,
     /// δ: the relative improvement (of |baseline|, confirmed on fresh pairs) that makes a parameter active.
@@ -222,7 +222,7 @@ impl CodesignConfig {
         match name {
             "paper" => Ok(CodesignConfig {
                 preset: name.into(),
-                evaluator: crate::config::Preset::Default,
+                evaluator: crate::settings::Preset::Default,
                 objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
@@ -268,7 +268,7 @@ impl CodesignConfig {
             }),
             "study" => Ok(CodesignConfig {
                 preset: name.into(),
-                evaluator: crate::config::Preset::Default,
+                evaluator: crate::settings::Preset::Default,
                 objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
@@ -337,7 +337,7 @@ impl CodesignConfig {
             }),
             "quick" => Ok(CodesignConfig {
                 preset: name.into(),
-                evaluator: crate::config::Preset::Default,
+                evaluator: crate::settings::Preset::Default,
                 objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
@@ -437,7 +437,7 @@ impl CodesignConfig {
             ))
         })?;
         if let Some(v) = user.get("evaluator") {
-            let evaluator: crate::config::Preset =
+            let evaluator: crate::settings::Preset =
                 v.clone().try_into().map_err(|e: toml::de::Error| {
                     ConfigError(format!(
                         "{}: 'evaluator': {}",
@@ -508,7 +508,7 @@ impl CodesignConfig {
             count(&format!("{name}.steps"), s.steps, 1, 1_000_000)?;
             nonempty(&format!("{name}.objects"), s.objects.len())?;
             nonempty(&format!("{name}.seeds"), s.seeds.len())?;
-            crate::config::check_mppi(&s.mppi, &format!("{name}.mppi"))
+            crate::settings::check_mppi(&s.mppi, &format!("{name}.mppi"))
                 .map_err(|e| e.to_string())?;
         }
         nonempty("friction_objects", self.friction_objects.len())?;
@@ -525,9 +525,9 @@ impl CodesignConfig {
         }
         count("threads", self.threads, 1, 256)?;
         count("parallel_designs", self.parallel_designs, 1, 256)?;
-        crate::config::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
-        crate::config::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
-        crate::config::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
+        crate::settings::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
+        crate::settings::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
+        crate::settings::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
         nonempty("confirm.objects", self.confirm.objects.len())?;
         nonempty("confirm.seeds", self.confirm.seeds.len())?;
         count("confirm.top", self.confirm.top, 1, 1000)?;

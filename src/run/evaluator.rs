@@ -8,7 +8,7 @@
 //! made before a default changed does not speak for the current dexco.
 
 use super::config::CodesignConfig;
-use crate::config::{Preset, Settings};
+use crate::settings::{Preset, Settings};
 use crate::store::{Store, StoreError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -6,6 +6,7 @@
 //! and [`RunView`] reads the keys of `config.toml` that the HTML page shows and ignores the rest (a run written
 //! by a newer pipeline with more settings still reports).
 
+pub mod compare;
 pub mod config;
 pub mod evaluator;
 pub mod race;

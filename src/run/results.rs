@@ -5,8 +5,8 @@
 
 use super::config::Objective;
 use super::{design_from_row, is_friction};
+use crate::bayesopt;
 use crate::design::Param;
-use crate::search;
 use crate::store::{Evaluation, Store, StoreError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -68,7 +68,7 @@ impl ParamResult {
 /// unknown).
 pub fn training_data(rows: &[Evaluation]) -> (Vec<Vec<f64>>, Vec<f64>, Vec<f64>) {
     let ok: Vec<f64> = rows.iter().filter_map(|r| r.score).collect();
-    let pen = search::penalty(&ok);
+    let pen = bayesopt::penalty(&ok);
     (
         rows.iter().map(|r| r.x.clone()).collect(),
         rows.iter().map(|r| r.score.unwrap_or(pen)).collect(),
@@ -86,7 +86,7 @@ pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
     }
     let (xs, scores, ses) = training_data(rows);
     let means = if rows.len() >= 2 {
-        search::posterior_means(&xs, &scores, &ses)
+        bayesopt::posterior_means(&xs, &scores, &ses)
     } else {
         scores.clone()
     };
@@ -328,12 +328,17 @@ fn no_difference() -> crate::stats::Verdict {
 impl Stage3Test {
     /// The metric as a reader sees it.
     pub fn metric_label(&self) -> &'static str {
-        match self.metric.as_str() {
-            "rotation" => "rotation (rad)",
-            "return" => "return",
-            RAW_ROTATION => "rotation, drops not penalised (rad; robustness)",
-            _ => "?",
-        }
+        metric_label(&self.metric)
+    }
+}
+
+/// A stage-3 metric (`rotation`, `return` or [`RAW_ROTATION`]) as tables and log lines name it.
+pub fn metric_label(metric: &str) -> &'static str {
+    match metric {
+        "rotation" => "rotation (rad)",
+        "return" => "return",
+        RAW_ROTATION => "rotation, drops not penalised (rad; robustness)",
+        _ => "?",
     }
 }
 
@@ -377,13 +382,7 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
     let p: Vec<f64> = out.iter().map(|t| t.diff.p).collect();
     for (t, adj) in out.iter_mut().zip(crate::stats::holm(&p)) {
         t.p_holm = adj;
-        t.verdict = if t.diff.ci_lo > 0.0 && adj < 0.05 {
-            crate::stats::Verdict::Better
-        } else if t.diff.ci_hi < 0.0 && adj < 0.05 {
-            crate::stats::Verdict::Worse
-        } else {
-            crate::stats::Verdict::NoDifferenceShown
-        };
+        t.verdict = t.diff.verdict_at(adj);
     }
     Ok(out)
 }

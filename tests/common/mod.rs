@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use dexco::control::Controller;
-use dexco::rollout::{Objective, PlanConfig, PlanModel, RolloutEngine, substeps_for};
+use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine, StepReward, substeps_for};
 use dexco::scene::Scene;
 use dexco::sim::{Model, Sim};
 use std::process::Command;
@@ -69,7 +69,7 @@ pub struct JointTarget {
     pub target: f64,
 }
 
-impl Objective for JointTarget {
+impl StepReward for JointTarget {
     fn step_reward(&self, sim: &Sim, _u: &[f64], _p: &[f64]) -> (f64, bool) {
         (
             -1000.0 * (sim.qpos()[self.qpos] - self.target).powi(2),
@@ -101,8 +101,8 @@ pub fn drive_joint(scene: &Scene, controller: &mut dyn Controller) -> f64 {
 /// the same return, rotation, terms and physics steps, and another seed samples other noise.
 pub fn assert_thread_count_independent(
     scene: &Scene,
-    kind: dexco::config::ControllerKind,
-    settings: &dexco::config::Settings,
+    kind: dexco::settings::ControllerKind,
+    settings: &dexco::settings::Settings,
 ) {
     let episode = |threads: usize, seed: u64| {
         let mut s = settings.clone();

@@ -1,0 +1,65 @@
+//! `dexco bench`: measure physics throughput against a plain MuJoCo step loop, and the controllers' cost per step.
+
+use super::{Failure, SharedStore, load_settings};
+use crate::settings::Preset;
+
+/// The arguments of `dexco bench`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Repetitions of each measurement (medians are reported).
+    #[arg(long, default_value_t = 5, allow_negative_numbers = true)]
+    pub repeats: usize,
+    /// Controller settings, as for `evaluate`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Also time DIAL-MPC control steps at the `dial.*` settings (≈ 3 s each at the defaults).
+    #[arg(long)]
+    pub dial: bool,
+    /// Instead of physics: time claim-and-complete round trips on this PostgreSQL store (in a study of their
+    /// own, `bench-<host>-<pid>`).
+    #[arg(long, value_name = "URL")]
+    pub store: Option<String>,
+}
+
+/// Runs `dexco bench`: physics and controllers, or with `--store` the store's round trips.
+pub fn run(args: Args) -> Result<(), Failure> {
+    let Args {
+        repeats,
+        set,
+        dial,
+        store,
+    } = args;
+    if !(1..=1000).contains(&repeats) {
+        return Err(Failure::input(format!(
+            "--repeats {repeats} is out of range [1, 1000]"
+        )));
+    }
+    match store {
+        Some(url) => round_trips(&url, repeats),
+        None => {
+            let settings = load_settings(Preset::Default, &set)?;
+            crate::bench::run(&settings, repeats, dial).map_err(Failure::internal)
+        }
+    }
+}
+
+/// Claim-and-complete round trips on the PostgreSQL store at `url`, in a study of their own.
+fn round_trips(url: &str, repeats: usize) -> Result<(), Failure> {
+    SharedStore {
+        store: Some(url.to_string()),
+        study: None,
+        lease: None,
+    }
+    .options(None)?;
+    let study = format!("bench-{}", crate::store::worker_name().replace(':', "-"));
+    let s = crate::store::Store::connect(url, &study, std::time::Duration::from_secs(10))
+        .map_err(Failure::internal)?;
+    let n = 100 * repeats;
+    let t = crate::worker::bench_round_trip(&s, n).map_err(Failure::internal)?;
+    let (median, p90, max) = crate::bench::round_trip_summary(t);
+    println!(
+        "claim-and-complete round trip on {url} (study {study}), {} trips: median {:.2} ms, p90 {:.2} ms, max {:.2} ms",
+        n, median, p90, max
+    );
+    Ok(())
+}

@@ -1,0 +1,75 @@
+//! `dexco codesign`: co-design the hand: stages 1–3 and the report; the same command again resumes.
+
+use super::{Failure, SharedStore, seconds_at_least_zero};
+use crate::design::Design;
+use std::path::PathBuf;
+
+/// The arguments of `dexco codesign`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A TOML file merged over the preset (docs/method.md lists the keys).
+    #[arg(long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// `quick` (every stage, small budgets, minutes), `study` (a verdict meant to hold: ≤ 60 min on two
+    /// cores without its DIAL-MPC check) or `paper` (the paper's budgets, hours).
+    #[arg(long, default_value = "quick")]
+    pub preset: String,
+    /// The run directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// A hand design of yours (TOML or JSON, like `--design` elsewhere): it races for the best beside the
+    /// baseline and the paper's hand, so a study says whether its search beat your design.
+    #[arg(long, value_name = "FILE.toml")]
+    pub start: Option<PathBuf>,
+    #[command(flatten)]
+    pub shared: SharedStore,
+    /// In a PostgreSQL store: evaluations this process runs at once (default: `parallel_designs`); the
+    /// others wait for workers.
+    #[arg(long, value_name = "N")]
+    pub evaluators: Option<usize>,
+    /// Evaluations of one search proposed ahead while others run (pending points enter the search as kriging
+    /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
+    #[arg(long, value_name = "Q")]
+    pub in_flight: Option<usize>,
+    /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
+    /// step): a killed run goes on from the last one, inside the episode, bit for bit.
+    #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+    pub checkpoint_every: f64,
+}
+
+/// Runs `dexco codesign`.
+pub fn run(args: Args) -> Result<(), Failure> {
+    let Args {
+        config,
+        preset,
+        out,
+        start,
+        shared,
+        evaluators,
+        in_flight,
+        checkpoint_every,
+    } = args;
+    if in_flight == Some(0) {
+        return Err(Failure::input("--in-flight: must be at least 1"));
+    }
+    let mut opts = shared.options(evaluators)?;
+    opts.in_flight = in_flight;
+    opts.checkpoint_every_s = Some(seconds_at_least_zero(
+        "--checkpoint-every",
+        checkpoint_every,
+    )?);
+    let mut cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
+        .map_err(Failure::input)?;
+    if let Some(file) = start {
+        let design = crate::design::Design::from_file_over(&file, &Design::baseline())
+            .map_err(|e| Failure::input(format!("--start {}: {e}", file.display())))?;
+        cfg.start = design.differences();
+    }
+    crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
+        crate::pipeline::PipelineError::Config(_) | crate::pipeline::PipelineError::OutDir(_) => {
+            Failure::input(e)
+        }
+        crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+        _ => Failure::internal(e),
+    })
+}

@@ -1,0 +1,268 @@
+//! The command line: one module per subcommand (its arguments and the library calls it makes), and here what
+//! they share: the parsed command line, failures as exit codes, and loading designs and settings.
+
+pub mod bench;
+pub mod codesign;
+pub mod compare;
+pub mod evaluate;
+pub mod params;
+pub mod render;
+pub mod report;
+pub mod scene;
+pub mod worker;
+
+use crate::design::Design;
+use crate::settings::{Preset, Settings};
+use clap::{Parser, Subcommand};
+use std::path::Path;
+
+/// An error that ends the command: one line for the user and the exit code.
+#[derive(Debug)]
+pub struct Failure {
+    pub message: String,
+    /// 2 for bad input, 1 for anything else.
+    pub code: i32,
+}
+
+impl Failure {
+    /// Bad input: exit code 2.
+    pub fn input(message: impl std::fmt::Display) -> Failure {
+        Failure {
+            message: message.to_string(),
+            code: 2,
+        }
+    }
+    /// Something failed that the input did not cause: exit code 1.
+    pub fn internal(message: impl std::fmt::Display) -> Failure {
+        Failure {
+            message: message.to_string(),
+            code: 1,
+        }
+    }
+}
+
+/// dexco co-designs a dexterous hand (Allegro, palm up) and its controller for in-hand rotation about the
+/// vertical axis: MPPI judges each candidate hand, Bayesian optimisation searches the hand's physical parameters,
+/// DIAL-MPC drives the best hand. Physics is MuJoCo 3.17.
+#[derive(Debug, Parser)]
+#[command(name = "dexco", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+    /// Log what dexco does behind the progress lines (store retries, leases, checkpoints) to standard error;
+    /// `RUST_LOG` (e.g. `RUST_LOG=dexco=trace`) overrides it. Without either, only warnings are logged.
+    #[arg(long, short, global = true)]
+    pub verbose: bool,
+}
+
+/// A shared (PostgreSQL) run store, for `codesign` and `report`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SharedStore {
+    /// Keep the evaluations in PostgreSQL (`postgresql://user@host:port/db`) instead of DIR/runs.sqlite, so that
+    /// `dexco worker` processes on other machines can evaluate them.
+    #[arg(long, value_name = "URL")]
+    pub store: Option<String>,
+    /// The study's name in the PostgreSQL store (default: the run directory's name).
+    #[arg(long, value_name = "NAME", requires = "store")]
+    pub study: Option<String>,
+    /// The lease of an evaluation in the PostgreSQL store, s.
+    #[arg(long, value_name = "S", requires = "store")]
+    pub lease: Option<f64>,
+}
+
+impl SharedStore {
+    fn options(&self, evaluators: Option<usize>) -> Result<crate::pipeline::RunOptions, Failure> {
+        if let Some(url) = &self.store
+            && !(url.starts_with("postgresql://") || url.starts_with("postgres://"))
+        {
+            return Err(Failure::input(format!(
+                "--store {url}: not a PostgreSQL URL (postgresql://user@host:port/db)"
+            )));
+        }
+        if self.lease.is_some_and(|l| !(l.is_finite() && l >= 1.0)) {
+            return Err(Failure::input("--lease: must be a number of seconds ≥ 1"));
+        }
+        if evaluators == Some(0) {
+            return Err(Failure::input("--evaluators: must be at least 1"));
+        }
+        Ok(crate::pipeline::RunOptions {
+            store_url: self.store.clone(),
+            study: self.study.clone(),
+            evaluators,
+            lease_s: self.lease,
+            in_flight: None,
+            checkpoint_every_s: None,
+        })
+    }
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print the design space: each parameter's range, unit and baseline.
+    ///
+    /// Every parameter's name (as design files and `--param` take it), range, unit, baseline value and what it
+    /// changes in the model.
+    Params,
+    /// Write the MJCF of a hand and object, with the settled start as keyframe `home`.
+    ///
+    /// The scene of a design (hand + object) with the settled initial state as keyframe `home`, loadable by
+    /// MuJoCo's own tools (`python -m mujoco.viewer --mjcf FILE.xml`, `simulate FILE.xml`).
+    Scene(scene::Args),
+    /// Run closed-loop episodes of a design under MPPI or DIAL-MPC and write their metrics (JSON).
+    ///
+    /// Each episode starts from the scene's settled state; episode i of object o uses seed SEED + i. Settings
+    /// keys for --set: mppi.samples (K), mppi.horizon (H, control steps), mppi.iterations (N), mppi.sigma
+    /// (noise std as a fraction of each joint's range), mppi.temperature (λ as a multiple of the cost std),
+    /// mppi.knots (0 = per step), mppi.interpolation (zero|linear|cubic|quadratic), mppi.control_cost (R),
+    /// mppi.home_tail (0–1, the plan's end pulled toward the home grasp), mppi.regrasp_gap (m, 0 = off: re-grasp
+    /// the object where it lies once the fingertips' mean distance to it has stayed above this for
+    /// mppi.regrasp_after control steps), mppi.regrasp_lift (0–1, how far the fingers lift toward the open
+    /// posture on the way), mppi.regrasp_far_side (m, the new grasp's preference for contacts away from the palm
+    /// centre), episode.steps (0.02 s each), threads,
+    /// plan.dt, plan.iterations, plan.ls_iterations (the controllers' planning model), reward.w_* (weights of
+    /// eq. 1, w_goal of the moving yaw goal, w_offset of the linear centre term, w_slide of the object's
+    /// horizontal speed), reward.twist_cap (rad/s), reward.goal_max_lead (rad), reward.omega_target (rad/s
+    /// about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC
+    /// dial.samples, dial.horizon, dial.nodes, dial.iterations, dial.iterations_init, dial.temperature,
+    /// dial.horizon_factor, dial.trajectory_factor, dial.sigma.
+    Evaluate(evaluate::Args),
+    /// Render an episode: an H.264 video, a frame strip and the episode's metrics.
+    ///
+    /// Runs the episode as `evaluate` does and writes DIR/rollout.mp4 (H.264, one frame per control step, 50
+    /// fps), DIR/strip.png (frames at even times) and DIR/episode.json (evaluate's metrics).
+    ///
+    /// Two or more --design give one video with the hands side by side, on the same object and seed. Needs
+    /// `ffmpeg` and offscreen OpenGL through EGL (Debian: ffmpeg libegl1 libegl-mesa0 libgl1-mesa-dri).
+    Render(render::Args),
+    /// Co-design the hand: stages 1–3 and the report; the same command again resumes.
+    ///
+    /// Stage 1 (each parameter alone, confirmed on fresh pairs), stage 2 (the active ones jointly), the
+    /// damping × friction grid, each finger's length alone, stage 3 (MPPI and DIAL-MPC on the best hand, the
+    /// baseline and the paper's hand, on held-out objects and seeds), then the report. Every evaluation is
+    /// stored in DIR/runs.sqlite.
+    Codesign(codesign::Args),
+    /// Evaluate a study's pending designs from a PostgreSQL store, on any machine.
+    ///
+    /// Joins a running study: claims one pending evaluation at a time under a lease, keeps the lease alive with
+    /// a heartbeat, stores the result while the lease holds; exits when the study is done.
+    Worker(worker::Args),
+    /// Redraw a run's figures, summary.md and index.html from its store.
+    ///
+    /// Writes DIR/report/ from the run directory's store alone (also done at the end of `codesign`).
+    Report(report::Args),
+    /// Compare two runs' chosen hands on the held-out pairs both judged them on.
+    ///
+    /// A's chosen hand − B's, paired by (object, seed) over stage 3's held-out pairs, under each controller both
+    /// runs judged with: rotation, return, and rotation with drops not penalised, Holm-adjusted across the rows.
+    /// For two runs made alike but for what their searches did, e.g. `--preset study` with `objective =
+    /// "return"` against the same preset's rotation: which objective finds the better hand. Runs on different
+    /// evaluators or stage-3 settings are refused.
+    Compare(compare::Args),
+    /// Measure physics throughput against a plain MuJoCo step loop, and the controllers' cost per step.
+    ///
+    /// Steps/s inside MPPI's rollouts against a plain mj_step loop on the same scene and controls, with 1 thread
+    /// and with all cores, and the wall time per control step.
+    Bench(bench::Args),
+}
+
+/// A number of seconds given on the command line: finite and ≥ 0, else bad input naming the flag.
+fn seconds_at_least_zero(flag: &str, s: f64) -> Result<f64, Failure> {
+    if s.is_finite() && s >= 0.0 {
+        Ok(s)
+    } else {
+        Err(Failure::input(format!(
+            "{flag} {s}: must be a number of seconds ≥ 0"
+        )))
+    }
+}
+
+/// The most episodes per object `evaluate` runs.
+pub const MAX_EPISODES: usize = 10_000;
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Params => params::run(),
+        Command::Scene(args) => scene::run(args),
+        Command::Evaluate(args) => evaluate::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Codesign(args) => codesign::run(args),
+        Command::Worker(args) => worker::run(args),
+        Command::Report(args) => report::run(args),
+        Command::Compare(args) => compare::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}
+
+/// Parses `--set` settings over the defaults.
+pub fn load_settings(preset: Preset, set: &[String]) -> Result<Settings, Failure> {
+    let mut settings = preset.settings();
+    for s in set {
+        settings.set(s).map_err(Failure::input)?;
+    }
+    settings.check().map_err(Failure::input)?;
+    Ok(settings)
+}
+
+/// "baseline" or the list of changed parameters.
+pub fn design_label(d: &Design) -> String {
+    let diff = d.differences();
+    if diff.is_empty() {
+        "baseline".into()
+    } else {
+        diff.iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// Reads the design file (if any) and applies `name=value` overrides.
+pub fn load_design(
+    file: Option<&Path>,
+    params: &[String],
+    base: &Design,
+) -> Result<Design, Failure> {
+    let mut design = match file {
+        Some(path) => Design::from_file_over(path, base).map_err(Failure::input)?,
+        None => base.clone(),
+    };
+    for text in params {
+        let (p, v) = Design::parse_assignment(text).map_err(Failure::input)?;
+        design.set(p, v).map_err(Failure::input)?;
+    }
+    Ok(design)
+}
+
+/// Writes a file whole (`evaluate::write_whole`), creating its folder; an unwritable path is bad input.
+pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
+    prepare_to_write(path)?;
+    crate::evaluate::write_whole(path, text.as_bytes())
+        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Whether [`write_file`] could write `path`, found out without touching it: [`prepare_to_write`], then writes and
+/// removes the temporary file beside it.
+pub fn check_writable(path: &Path) -> Result<(), Failure> {
+    prepare_to_write(path)?;
+    let probe = crate::evaluate::temporary_path(path);
+    std::fs::write(&probe, b"")
+        .and_then(|()| std::fs::remove_file(&probe))
+        .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Creates the folder `path` goes in; a folder at `path` itself is bad input.
+fn prepare_to_write(path: &Path) -> Result<(), Failure> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::input(format!("cannot create {}: {e}", dir.display())))?;
+    }
+    if path.is_dir() {
+        return Err(Failure::input(format!(
+            "cannot write {}: it is a folder",
+            path.display()
+        )));
+    }
+    Ok(())
+}

@@ -1,0 +1,61 @@
+//! `dexco report`: redraw a run's figures, summary.md and index.html from its store.
+
+use super::{Failure, SharedStore};
+use std::path::PathBuf;
+
+/// The arguments of `dexco report`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Also render the best and baseline hands again (report/media/: strip, video, episode.json).
+    #[arg(long)]
+    pub render: bool,
+    #[command(flatten)]
+    pub shared: SharedStore,
+}
+
+/// Runs `dexco report`.
+pub fn run(args: Args) -> Result<(), Failure> {
+    let Args {
+        dir,
+        render,
+        shared,
+    } = args;
+    let opts = shared.options(None)?;
+    let store_path = dir.join("runs.sqlite");
+    if opts.store_url.is_none() && !store_path.is_file() {
+        return Err(Failure::input(format!(
+            "{} is not a codesign run directory (no runs.sqlite)",
+            dir.display()
+        )));
+    }
+    let store = crate::pipeline::open_store(&dir, &opts).map_err(|e| match &e {
+        crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+        _ => Failure::internal(e),
+    })?;
+    let text = store
+        .config()
+        .map_err(Failure::internal)?
+        .ok_or_else(|| Failure::input("the run store has no config"))?;
+    // The summary needs the whole config; a run written by another dexco version may not parse (the
+    // HTML page alone reads it tolerantly, `RunView`), which is the user's input, not a bug.
+    let cfg: crate::pipeline::CodesignConfig = toml::from_str(&text).map_err(|e| {
+        Failure::input(format!(
+            "{}: the run's stored config does not parse with this dexco version ({}); rebuild the report with the dexco that wrote the run",
+            dir.display(),
+            e.message().trim()
+        ))
+    })?;
+    crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
+    match crate::run::evaluator::provenance(&store) {
+        Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
+        Ok(p) => println!("{}", p.line()),
+        Err(e) => eprintln!("dexco: the run's evaluator could not be read: {e}"),
+    }
+    if render {
+        crate::report::media::render_for_run(&store, &dir, &mut |line| eprintln!("{line}"));
+    }
+    println!("wrote {}", dir.join("report").display());
+    Ok(())
+}

@@ -1,0 +1,70 @@
+//! `dexco worker`: evaluate a study's pending designs from a PostgreSQL store, on any machine.
+
+use super::{Failure, SharedStore, seconds_at_least_zero};
+
+/// The arguments of `dexco worker`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The PostgreSQL store, `postgresql://user@host:port/db`.
+    #[arg(long, value_name = "URL")]
+    pub store: String,
+    /// Work only for this study (default: for any unfinished study in the store).
+    #[arg(long, value_name = "NAME")]
+    pub study: Option<String>,
+    /// Rollout threads per evaluation.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// The lease's length, s: a worker that stops heart-beating loses its evaluation after this long.
+    #[arg(long, default_value_t = 60.0)]
+    pub lease: f64,
+    /// Stop after this many evaluations.
+    #[arg(long, value_name = "N")]
+    pub max_evaluations: Option<usize>,
+    /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
+    /// step): whoever claims it next goes on from the last one.
+    #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+    pub checkpoint_every: f64,
+}
+
+/// Runs `dexco worker`.
+pub fn run(args: Args) -> Result<(), Failure> {
+    let Args {
+        store,
+        study,
+        threads,
+        lease,
+        max_evaluations,
+        checkpoint_every,
+    } = args;
+    let checkpoint_every = seconds_at_least_zero("--checkpoint-every", checkpoint_every)?;
+    let shared = SharedStore {
+        store: Some(store.clone()),
+        study: None,
+        lease: Some(lease),
+    };
+    shared.options(None)?;
+    if threads == 0 {
+        return Err(Failure::input("--threads: must be at least 1"));
+    }
+    let mut s = crate::store::Store::connect(
+        &store,
+        study.as_deref().unwrap_or(""),
+        std::time::Duration::from_secs(120),
+    )
+    .map_err(Failure::internal)?;
+    s.set_checkpoint_every(checkpoint_every);
+    let opts = crate::worker::WorkerOptions {
+        threads,
+        lease_s: lease,
+        max_evaluations,
+        ..Default::default()
+    };
+    let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;
+    println!(
+        "worker {}: {} evaluations stored, {} refused (lease lost)",
+        crate::store::worker_name(),
+        r.completed,
+        r.refused
+    );
+    Ok(())
+}
