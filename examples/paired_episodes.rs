@@ -1,0 +1,63 @@
+//! Two hands' `dexco evaluate --out` files paired by (object, seed): A − B in the rotation score (a dropped
+//! episode counts only its negative rotation, as codesign scores it), in return and in rotation with drops not
+//! penalised, each with dexco's 95 % bootstrap interval, Wilcoxon p and verdict.
+//!
+//! `cargo run --release --example paired_episodes -- A1.json A2.json … -- B1.json B2.json …`
+//!
+//! For a comparison that a codesign run's stage 3 did not make, e.g. a design the race did not choose against
+//! the paper's hand on the run's held-out pairs (the files of `evaluate --objects heldout10 --seed S` per seed).
+
+use dexco::episode::EpisodeResult;
+use dexco::pipeline::rotation_score;
+use dexco::stats::paired_difference;
+use std::collections::BTreeMap;
+
+/// The episodes of `evaluate --out` files, keyed by (object, seed).
+fn episodes(files: &[String]) -> BTreeMap<(String, u64), EpisodeResult> {
+    let mut out = BTreeMap::new();
+    for f in files {
+        let text = std::fs::read_to_string(f).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let doc: serde_json::Value =
+            serde_json::from_str(&text).unwrap_or_else(|e| panic!("{f}: {e}"));
+        let list: Vec<EpisodeResult> = serde_json::from_value(doc["episodes"].clone())
+            .unwrap_or_else(|e| panic!("{f}: its episodes: {e}"));
+        for e in list {
+            out.insert((e.object.clone(), e.seed), e);
+        }
+    }
+    out
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(split) = args.iter().position(|a| a == "--") else {
+        eprintln!("usage: paired_episodes A.json … -- B.json …");
+        std::process::exit(2);
+    };
+    let (a, b) = (episodes(&args[..split]), episodes(&args[split + 1..]));
+    let pairs: Vec<(&EpisodeResult, &EpisodeResult)> = a
+        .iter()
+        .filter_map(|(k, ea)| b.get(k).map(|eb| (ea, eb)))
+        .collect();
+    println!("{} pairs in common", pairs.len());
+    let metrics: [(&str, fn(&EpisodeResult) -> f64); 3] = [
+        ("rotation (rad)", rotation_score),
+        ("return", |e| e.return_),
+        ("rotation, drops not penalised (rad)", |e| e.rotation_z_rad),
+    ];
+    for (k, (name, metric)) in metrics.iter().enumerate() {
+        let xa: Vec<f64> = pairs.iter().map(|(ea, _)| metric(ea)).collect();
+        let xb: Vec<f64> = pairs.iter().map(|(_, eb)| metric(eb)).collect();
+        let d = paired_difference(&xa, &xb, 17 + k as u64);
+        println!(
+            "A − B, {name}: {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",
+            d.mean,
+            d.ci_lo,
+            d.ci_hi,
+            d.p,
+            d.wins,
+            d.n,
+            d.verdict.text()
+        );
+    }
+}
