@@ -12,6 +12,9 @@ use dexco::pipeline::rotation_score;
 use dexco::stats::paired_difference;
 use std::collections::BTreeMap;
 
+/// A metric of one episode, with its name.
+type Metric = (&'static str, fn(&EpisodeResult) -> f64);
+
 /// The episodes of `evaluate --out` files, keyed by (object, seed).
 fn episodes(files: &[String]) -> BTreeMap<(String, u64), EpisodeResult> {
     let mut out = BTreeMap::new();
@@ -40,7 +43,7 @@ fn main() {
         .filter_map(|(k, ea)| b.get(k).map(|eb| (ea, eb)))
         .collect();
     println!("{} pairs in common", pairs.len());
-    let metrics: [(&str, fn(&EpisodeResult) -> f64); 3] = [
+    let metrics: [Metric; 3] = [
         ("rotation (rad)", rotation_score),
         ("return", |e| e.return_),
         ("rotation, drops not penalised (rad)", |e| e.rotation_z_rad),
