@@ -47,21 +47,7 @@ fn edit_rows(dir: &Path, select: &str, update: &str, f: impl Fn(&str) -> String)
 #[test]
 fn compare_pairs_two_runs_by_held_out_pair_and_refuses_runs_judged_differently() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("tiny.toml");
-    std::fs::write(&config, TINY.toml()).unwrap();
-    let a = tmp.path().join("a");
-    let out = dexco()
-        .args(["codesign", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&a)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (a, _) = TINY.run_in(tmp.path());
 
     // A run against itself: every row a zero difference over stage 3's one held-out pair.
     let (code, stdout, stderr) = compare(&a, &a);

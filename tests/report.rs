@@ -114,23 +114,8 @@ fn missing_links(page: &Path) -> Vec<String> {
 
 fn tiny_run() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    let config = dir.path().join("tiny.toml");
-    std::fs::write(&config, TINY.toml()).unwrap();
-    let run = dir.path().join("run");
-    let out = dexco()
-        .args(["codesign", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "codesign failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (_, stdout) = TINY.run_in(dir.path());
     // Not a terminal: one progress line per finished evaluation (2 baselines + 2 parameters × 3 in stage 1).
-    let stdout = String::from_utf8_lossy(&out.stdout);
     let stage1: Vec<&str> = stdout
         .lines()
         .filter(|l| l.starts_with("stage 1: "))

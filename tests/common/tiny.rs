@@ -4,6 +4,7 @@
 //! only where a test asks) is written once here.
 #![allow(dead_code)]
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The knobs the tests set of a tiny codesign config.
@@ -55,6 +56,29 @@ impl Tiny<'_> {
             self.fingertips,
             self.stage3_steps,
         )
+    }
+}
+
+impl Tiny<'_> {
+    /// Writes this config to `dir/tiny.toml` and runs `dexco codesign` on it to the end in `dir/run`; panics
+    /// with its stderr when it fails. Returns the run directory and the command's stdout.
+    pub fn run_in(&self, dir: &Path) -> (PathBuf, String) {
+        let config = dir.join("tiny.toml");
+        std::fs::write(&config, self.toml()).unwrap();
+        let run = dir.join("run");
+        let out = dexco()
+            .args(["codesign", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "codesign failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (run, String::from_utf8_lossy(&out.stdout).into())
     }
 }
 
