@@ -1,15 +1,18 @@
 //! A committed run made on an older evaluator is flagged stale by `dexco report`: on the terminal, in
-//! `summary.md` and on `index.html`.
+//! `summary.md` and on `index.html`; the committed study is made on today's evaluator (when a default changes,
+//! rerun it or move it aside as stale, as `results/study-2026-12-15` was).
 
 #[path = "common/tiny.rs"]
 mod tiny;
 
 use std::path::Path;
 
-/// `results/study` as committed (made before 2026-12-16: centre weight 100, ω_target 0.5 rad/s) copied into a
-/// temporary run directory, so that the report does not rewrite the committed one.
-fn committed_study() -> tempfile::TempDir {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/study");
+/// A committed run (`results/<name>`) copied into a temporary run directory, so that the report does not
+/// rewrite the committed one.
+fn committed_run(name: &str) -> tempfile::TempDir {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("results")
+        .join(name);
     let dir = tempfile::tempdir().unwrap();
     for file in ["runs.sqlite", "config.toml", "best_design.toml"] {
         std::fs::copy(src.join(file), dir.path().join(file)).unwrap();
@@ -18,8 +21,9 @@ fn committed_study() -> tempfile::TempDir {
 }
 
 #[test]
-fn the_committed_study_is_reported_stale_with_the_settings_that_changed() {
-    let dir = committed_study();
+fn the_study_of_2026_12_15_is_reported_stale_with_the_settings_that_changed() {
+    // Made before 2026-12-16: centre weight 100, ω_target 0.5 rad/s.
+    let dir = committed_run("study-2026-12-15");
     let out = tiny::dexco()
         .arg("report")
         .arg(dir.path())
@@ -42,5 +46,25 @@ fn the_committed_study_is_reported_stale_with_the_settings_that_changed() {
     assert!(
         page.contains("<p class=\"note\">STALE: this run was made on an older"),
         "{page}"
+    );
+}
+
+#[test]
+fn the_committed_study_is_made_on_todays_evaluator() {
+    let dir = committed_run("study");
+    let out = tiny::dexco()
+        .arg("report")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("STALE"), "{stderr}");
+    assert!(
+        stdout.contains("Evaluator: today's `default` evaluator"),
+        "{stdout}"
     );
 }
