@@ -6,7 +6,7 @@ mod tiny;
 
 use rusqlite::Connection;
 use std::path::Path;
-use tiny::{Tiny, dexco};
+use tiny::{Tiny, dexco, run_config_in};
 
 const TINY: Tiny = Tiny {
     threads: 2,
@@ -112,4 +112,25 @@ fn compare_pairs_two_runs_by_held_out_pair_and_refuses_runs_judged_differently()
         stderr.contains("is not a codesign run directory"),
         "{stderr}"
     );
+    // C: the same config without the DIAL-MPC check. It finishes with its report, and A − C pairs MPPI's rows
+    // only (rotation, return, the other drop rule).
+    let no_dial = TINY
+        .toml()
+        .replace("[stage3]\n", "[stage3]\ndial_check = false\n");
+    let (c, _) = run_config_in(&no_dial, &tmp.path().join("c.toml"), &tmp.path().join("c"));
+    assert!(c.join("report/index.html").is_file());
+    let store = Connection::open(c.join("runs.sqlite")).unwrap();
+    let dial_rows: i64 = store
+        .query_row(
+            "SELECT count(*) FROM evaluations WHERE search LIKE 'stage3/%/dial'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(dial_rows, 0);
+    let (code, stdout, stderr) = compare(&a, &c);
+    assert_eq!(code, 0, "{stderr}");
+    let lines: Vec<&str> = stdout.lines().filter(|l| l.contains(" A − B, ")).collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    assert!(lines.iter().all(|l| l.starts_with("mppi ")), "{stdout}");
 }

@@ -65,8 +65,13 @@ pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
         .flat_map(|o| f.seeds.iter().map(move |s| (o.clone(), *s)))
         .collect();
     let dial = dial_pairs(&f.objects, &f.seeds, f.dial_pairs);
+    let kinds: &[ControllerKind] = if f.dial_check {
+        &[ControllerKind::Mppi, ControllerKind::Dial]
+    } else {
+        &[ControllerKind::Mppi]
+    };
     let mut cells = Vec::new();
-    for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
+    for &kind in kinds {
         for (label, design) in &hands {
             if kind == ControllerKind::Dial && *label == "paper" {
                 continue;
@@ -149,6 +154,38 @@ mod tests {
         assert!(pairs[..10].iter().all(|(_, s)| *s == 3000));
         assert_eq!(pairs[10], ("heldout10:0".to_string(), 3001));
         assert_eq!(dial_pairs(&objects, &[1], 0).len(), 10);
+    }
+
+    #[test]
+    fn without_the_dial_check_stage_3_is_mppi_on_every_hand_and_pair() {
+        let mut cfg = crate::run::config::CodesignConfig::preset("study").unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let store = crate::store::Store::open(dir.path()).unwrap();
+        let names = |cfg: &crate::run::config::CodesignConfig| -> Vec<(String, usize)> {
+            let ctx = Ctx {
+                cfg,
+                store: &store,
+                base: cfg.evaluator.hand(),
+            };
+            cells(&ctx, &Design::baseline())
+                .into_iter()
+                .map(|c| (c.name, c.pairs.len()))
+                .collect()
+        };
+        let mppi = |hand: &str| (format!("stage3/{hand}/mppi"), 40);
+        let dial = |hand: &str| (format!("stage3/{hand}/dial"), 20);
+        assert_eq!(
+            names(&cfg),
+            [
+                mppi("best"),
+                mppi("baseline"),
+                mppi("paper"),
+                dial("best"),
+                dial("baseline")
+            ]
+        );
+        cfg.stage3.dial_check = false;
+        assert_eq!(names(&cfg), [mppi("best"), mppi("baseline"), mppi("paper")]);
     }
 
     #[test]

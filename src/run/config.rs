@@ -105,10 +105,18 @@ pub struct FinalConfig {
     /// takes minutes, so its check is smaller than MPPI's.
     #[serde(default)]
     pub dial_pairs: usize,
+    /// Run the DIAL-MPC check at all (`false`: stage 3 is MPPI's alone). Left out of the TOML when true, so that
+    /// the pinned config of a run made before the switch existed still matches and resumes.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub dial_check: bool,
 }
 
 fn yes() -> bool {
     true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn cores() -> usize {
@@ -263,6 +271,7 @@ impl CodesignConfig {
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
                     dial_pairs: 0,
+                    dial_check: true,
                 },
                 start: Default::default(),
             }),
@@ -332,6 +341,7 @@ impl CodesignConfig {
                     mppi: study_mppi(),
                     paper_reference: true,
                     dial_pairs: 20,
+                    dial_check: true,
                 },
                 start: Default::default(),
             }),
@@ -401,6 +411,7 @@ impl CodesignConfig {
                     mppi: mppi(10, 20, 4),
                     paper_reference: true,
                     dial_pairs: 2,
+                    dial_check: true,
                 },
                 start: Default::default(),
             }),
@@ -700,6 +711,19 @@ mod tests {
                 .pin_config(&load("delta = 0.2\n").unwrap().pinned_toml())
                 .is_err()
         );
+    }
+
+    #[test]
+    fn the_dial_check_can_be_switched_off_and_a_config_without_the_switch_still_pins_the_same() {
+        let on = load("").unwrap();
+        assert!(on.stage3.dial_check);
+        // The committed study was pinned before the switch existed: its TOML has no such key.
+        assert!(!on.pinned_toml().contains("dial_check"));
+        let off = load("[stage3]\ndial_check = false\n").unwrap();
+        assert!(!off.stage3.dial_check);
+        assert_ne!(off.pinned_toml(), on.pinned_toml());
+        let back: CodesignConfig = toml::from_str(&off.pinned_toml()).unwrap();
+        assert!(!back.stage3.dial_check);
     }
 
     #[test]

@@ -63,23 +63,30 @@ impl Tiny<'_> {
     /// Writes this config to `dir/tiny.toml` and runs `dexco codesign` on it to the end in `dir/run`; panics
     /// with its stderr when it fails. Returns the run directory and the command's stdout.
     pub fn run_in(&self, dir: &Path) -> (PathBuf, String) {
-        let config = dir.join("tiny.toml");
-        std::fs::write(&config, self.toml()).unwrap();
-        let run = dir.join("run");
-        let out = dexco()
-            .args(["codesign", "--config"])
-            .arg(&config)
-            .arg("--out")
-            .arg(&run)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "codesign failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        (run, String::from_utf8_lossy(&out.stdout).into())
+        run_config_in(&self.toml(), &dir.join("tiny.toml"), &dir.join("run"))
     }
+}
+
+/// Writes `toml` to `config` and runs `dexco codesign` on it to the end in `run`; panics with its stderr when it
+/// fails. Returns the run directory and the command's stdout.
+pub fn run_config_in(toml: &str, config: &Path, run: &Path) -> (PathBuf, String) {
+    std::fs::write(config, toml).unwrap();
+    let out = dexco()
+        .args(["codesign", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(run)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "codesign failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (
+        run.to_path_buf(),
+        String::from_utf8_lossy(&out.stdout).into(),
+    )
 }
 
 /// The `dexco` binary built with the tests.
