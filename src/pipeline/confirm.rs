@@ -42,8 +42,18 @@ fn run_race(
     if parallel > 1 {
         settings.threads = (ctx.cfg.threads / parallel).max(1);
     }
+    let mut total = 0;
     race::race(arms.len(), &ctx.cfg.confirm.race, &mut |need| {
         let rows = evaluate_batch(ctx, arms, &pairs, need, &settings, parallel)?;
+        // A race to 64 pairs runs for many minutes between the stages' own progress lines.
+        total += rows.len();
+        let mut racing: Vec<&str> = need.iter().map(|&(a, _)| arms[a].search.as_str()).collect();
+        racing.dedup();
+        let upto = need.iter().map(|&(_, k)| k + 1).max().unwrap_or(0);
+        println!(
+            "race: {} on {upto} pairs ({total} evaluations in this race so far)",
+            racing.join(" against ")
+        );
         Ok(rows.into_iter().map(|r| r.score).collect())
     })
 }
