@@ -1,6 +1,6 @@
 //! `dexco compare`: compare two runs' chosen hands on the held-out pairs both judged them on.
 
-use super::Failure;
+use super::{Failure, open_run_store};
 use std::path::{Path, PathBuf};
 
 /// The arguments of `dexco compare`.
@@ -15,21 +15,7 @@ pub struct Args {
 /// Runs `dexco compare A B`: the paired table of A's chosen hand − B's, one line per row.
 pub fn run(args: Args) -> Result<(), Failure> {
     let (a, b) = (args.a.as_path(), args.b.as_path());
-    let open = |dir: &Path| -> Result<crate::store::Store, Failure> {
-        if !dir.join("runs.sqlite").is_file() {
-            return Err(Failure::input(format!(
-                "{} is not a codesign run directory (no runs.sqlite)",
-                dir.display()
-            )));
-        }
-        crate::store::Store::open(dir).map_err(|e| {
-            if e.is_input() {
-                Failure::input(e)
-            } else {
-                Failure::internal(e)
-            }
-        })
-    };
+    let open = |dir: &Path| open_run_store(dir, &crate::pipeline::RunOptions::default());
     let (sa, sb) = (open(a)?, open(b)?);
     for (label, dir, store) in [("A", a, &sa), ("B", b, &sb)] {
         let view = crate::run::RunView::from_store(store).map_err(Failure::input)?;

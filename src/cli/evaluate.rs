@@ -1,6 +1,6 @@
 //! `dexco evaluate`: run closed-loop episodes of a design under MPPI or DIAL-MPC and write their metrics (JSON).
 
-use super::{Failure, MAX_EPISODES, check_writable, load_design, load_settings, write_file};
+use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
 use crate::design::Design;
 use crate::episode::{EpisodeResult, Summary};
 use crate::scene::ObjectSpec;
@@ -10,12 +10,8 @@ use std::path::{Path, PathBuf};
 /// The arguments of `dexco evaluate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Design file (TOML or JSON).
-    #[arg(long, value_name = "FILE")]
-    pub design: Option<PathBuf>,
-    /// Design parameters, applied after the file: `--param kp=20`.
-    #[arg(long = "param", value_name = "NAME=VALUE")]
-    pub params: Vec<String>,
+    #[command(flatten)]
+    pub design: DesignArgs,
     /// The controller.
     #[arg(long, value_enum, default_value = "mppi")]
     pub controller: ControllerKind,
@@ -60,7 +56,6 @@ pub struct Args {
 pub fn run(args: Args) -> Result<(), Failure> {
     let Args {
         design,
-        params,
         controller,
         preset,
         object,
@@ -81,7 +76,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "--checkpoint-every {checkpoint_every}: must be a number of seconds ≥ 0"
         )));
     }
-    let design = load_design(design.as_deref(), &params, &preset.hand())?;
+    let design = design.design(&preset.hand())?;
     let settings = load_settings(preset, &set)?;
     if let Some(path) = &out {
         // Found out before the episodes run, not after; `out` itself appears only when they have.

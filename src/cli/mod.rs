@@ -14,7 +14,7 @@ pub mod worker;
 use crate::design::Design;
 use crate::settings::{Preset, Settings};
 use clap::{Parser, Subcommand};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// An error that ends the command: one line for the user and the exit code.
 #[derive(Debug)]
@@ -166,6 +166,24 @@ pub enum Command {
     Bench(bench::Args),
 }
 
+/// Opens the store of run directory `dir`: PostgreSQL when `opts.store_url` is set, else `dir/runs.sqlite`,
+/// which must exist. A directory without one, or a store that is not a run's, is bad input.
+pub fn open_run_store(
+    dir: &Path,
+    opts: &crate::pipeline::RunOptions,
+) -> Result<crate::store::Store, Failure> {
+    if opts.store_url.is_none() && !dir.join("runs.sqlite").is_file() {
+        return Err(Failure::input(format!(
+            "{} is not a codesign run directory (no runs.sqlite)",
+            dir.display()
+        )));
+    }
+    crate::pipeline::open_store(dir, opts).map_err(|e| match &e {
+        crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+        _ => Failure::internal(e),
+    })
+}
+
 /// A number of seconds given on the command line: finite and ≥ 0, else bad input naming the flag.
 fn seconds_at_least_zero(flag: &str, s: f64) -> Result<f64, Failure> {
     if s.is_finite() && s >= 0.0 {
@@ -215,6 +233,24 @@ pub fn design_label(d: &Design) -> String {
             .map(|(k, v)| format!("{k}={v}"))
             .collect::<Vec<_>>()
             .join(", ")
+    }
+}
+
+/// The hand a subcommand runs on: a design file and `--param` overrides over the `--preset` hand.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DesignArgs {
+    /// Design file (TOML or JSON, `name = value`; missing names keep the --preset hand's values).
+    #[arg(long, value_name = "FILE")]
+    pub design: Option<PathBuf>,
+    /// Design parameters on the command line, applied after the file: `--param tip_friction=0.7`.
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+}
+
+impl DesignArgs {
+    /// The design: the file (if any) over `base`, then the `--param` overrides ([`load_design`]).
+    pub fn design(&self, base: &Design) -> Result<Design, Failure> {
+        load_design(self.design.as_deref(), &self.params, base)
     }
 }
 

@@ -1,6 +1,6 @@
 //! `dexco report`: redraw a run's figures, summary.md and index.html from its store.
 
-use super::{Failure, SharedStore};
+use super::{Failure, SharedStore, open_run_store};
 use std::path::PathBuf;
 
 /// The arguments of `dexco report`.
@@ -23,17 +23,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         shared,
     } = args;
     let opts = shared.options(None)?;
-    let store_path = dir.join("runs.sqlite");
-    if opts.store_url.is_none() && !store_path.is_file() {
-        return Err(Failure::input(format!(
-            "{} is not a codesign run directory (no runs.sqlite)",
-            dir.display()
-        )));
-    }
-    let store = crate::pipeline::open_store(&dir, &opts).map_err(|e| match &e {
-        crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
-        _ => Failure::internal(e),
-    })?;
+    let store = open_run_store(&dir, &opts)?;
     let text = store
         .config()
         .map_err(Failure::internal)?

@@ -1,6 +1,6 @@
 //! `dexco scene`: write the MJCF of a hand and object, with the settled start as keyframe `home`.
 
-use super::{Failure, design_label, load_design, write_file};
+use super::{DesignArgs, Failure, design_label, write_file};
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::Preset;
 use std::path::PathBuf;
@@ -8,12 +8,8 @@ use std::path::PathBuf;
 /// The arguments of `dexco scene`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Design file (TOML or JSON, `name = value`; missing names keep the baseline).
-    #[arg(long, value_name = "FILE")]
-    pub design: Option<PathBuf>,
-    /// Design parameters on the command line, applied after the file: `--param tip_friction=0.7`.
-    #[arg(long = "param", value_name = "NAME=VALUE")]
-    pub params: Vec<String>,
+    #[command(flatten)]
+    pub design: DesignArgs,
     /// Object: cube, cylinder, prism, or a set member such as set10:3.
     #[arg(long, default_value = "cube")]
     pub object: String,
@@ -29,12 +25,11 @@ pub struct Args {
 pub fn run(args: Args) -> Result<(), Failure> {
     let Args {
         design,
-        params,
         object,
         preset,
         out,
     } = args;
-    let design = load_design(design.as_deref(), &params, &preset.hand())?;
+    let design = design.design(&preset.hand())?;
     let object = ObjectSpec::named(&object).map_err(Failure::input)?;
     let scene = Scene::build(&design, &object).map_err(Failure::input)?;
     write_file(&out, &scene.to_xml())?;
