@@ -1,7 +1,7 @@
 //! Stage 2: the active parameters searched jointly (if none is active, the two whose confirmed improvement was
 //! largest), and the baseline on the same pairs.
 
-use super::search::{SearchSpec, run_search, run_step, settings_for};
+use super::search::{SearchSpec, coords_of, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
 use crate::bayesopt::Dimension;
 use crate::design::{Design, Param};
@@ -69,10 +69,11 @@ pub(super) fn warm_start(results: &[ParamResult], dims: &[Dimension], base: &Des
     coords(&chosen, dims)
 }
 
-/// `design`'s normalised coordinates over `dims`, held to the search box.
+/// `design`'s normalised coordinates over `dims` ([`coords_of`]), held to the search box.
 fn coords(design: &Design, dims: &[Dimension]) -> Vec<f64> {
-    dims.iter()
-        .map(|d| ((design.get(d.param) - d.lo) / (d.hi - d.lo)).clamp(0.0, 1.0))
+    coords_of(design, dims)
+        .into_iter()
+        .map(|x| x.clamp(0.0, 1.0))
         .collect()
 }
 
