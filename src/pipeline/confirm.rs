@@ -84,7 +84,7 @@ fn evaluate_one(
     {
         return Ok(row);
     }
-    fixed.run(ctx.store, k as i64)
+    fixed.run(ctx.store, k as i64, None)
 }
 
 /// The rows of the (arm, pair) evaluations `need`, in order, up to `parallel` evaluated at once.
@@ -329,21 +329,27 @@ mod tests {
         test(&ctx, &settings);
     }
 
+    /// Stage 1's race of joint damping 0.57 against the baseline: `confirm1/baseline`, then
+    /// `confirm1/joint_damping`.
+    fn damping_race(ctx: &Ctx) -> [Arm; 2] {
+        [
+            Arm {
+                search: "confirm1/baseline".into(),
+                design: ctx.base.clone(),
+                reuse: None,
+            },
+            Arm {
+                search: "confirm1/joint_damping".into(),
+                design: ctx.base.with(Param::JointDamping, 0.57).unwrap(),
+                reuse: None,
+            },
+        ]
+    }
+
     #[test]
     fn every_arm_of_a_race_runs_on_the_same_pairs_one_row_each_and_a_rerun_evaluates_nothing() {
         on_small_run(|ctx, settings| {
-            let arms = [
-                Arm {
-                    search: "confirm1/baseline".into(),
-                    design: ctx.base.clone(),
-                    reuse: None,
-                },
-                Arm {
-                    search: "confirm1/joint_damping".into(),
-                    design: ctx.base.with(Param::JointDamping, 0.57).unwrap(),
-                    reuse: None,
-                },
-            ];
+            let arms = damping_race(ctx);
             let objects = &ctx.cfg.confirm.objects;
             let first = run_race(ctx, &arms, objects, settings, 2).unwrap();
             let rows = ctx.store.all().unwrap();
@@ -371,19 +377,7 @@ mod tests {
     #[test]
     fn a_stage_one_picks_race_rows_stand_in_for_the_same_evaluation_in_the_choice() {
         on_small_run(|ctx, settings| {
-            let damping = ctx.base.with(Param::JointDamping, 0.57).unwrap();
-            let arms = [
-                Arm {
-                    search: "confirm1/baseline".into(),
-                    design: ctx.base.clone(),
-                    reuse: None,
-                },
-                Arm {
-                    search: "confirm1/joint_damping".into(),
-                    design: damping.clone(),
-                    reuse: None,
-                },
-            ];
+            let arms = damping_race(ctx);
             run_race(ctx, &arms, &ctx.cfg.confirm.objects, settings, 1).unwrap();
             let before = ctx.store.all().unwrap().len();
             // The same design on the same pair with other rollout threads is the same evaluation.
@@ -392,7 +386,7 @@ mod tests {
             let pairs = race_pairs(&ctx.cfg.confirm.objects, &ctx.cfg.confirm.seeds);
             let arm = Arm {
                 search: "race2/stage1-joint_damping".into(),
-                design: damping.clone(),
+                design: arms[1].design.clone(),
                 reuse: Some("confirm1/joint_damping".into()),
             };
             let row = evaluate_one(ctx, &arm, &pairs, 0, &threads).unwrap();

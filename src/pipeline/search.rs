@@ -50,10 +50,26 @@ pub(super) fn ensure_row(
     step: i64,
     choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
 ) -> Result<Option<Evaluation>, PipelineError> {
+    ensure_row_or(store, spec, base, step, &mut || Ok(None), choose)
+}
+
+/// [`ensure_row`], except that when the store has no row for the step, the done row `stand_in` returns (if any)
+/// is returned instead of writing one.
+fn ensure_row_or(
+    store: &Store,
+    spec: &SearchSpec,
+    base: &Design,
+    step: i64,
+    stand_in: &mut dyn FnMut() -> Result<Option<Evaluation>, PipelineError>,
+    choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
+) -> Result<Option<Evaluation>, PipelineError> {
     match store.get(&spec.name, step)? {
         Some(row) if row.status.is_done() => return Ok(Some(row)),
         Some(_) => {}
         None => {
+            if let Some(row) = stand_in()? {
+                return Ok(Some(row));
+            }
             let (x, proposal) = store.with_proposal_lock(choose)?;
             store.insert_pending(&pending_row(spec, base, step, x, proposal)?)?;
         }
@@ -301,9 +317,31 @@ impl<'a> Fixed<'a> {
         Fixed { spec, x, base }
     }
 
-    /// Runs (or resumes) it as step `step` of its search.
-    pub(super) fn run(&self, store: &Store, step: i64) -> Result<Evaluation, PipelineError> {
-        run_step(store, &self.spec, self.base, step, &mut || self.x.clone())
+    /// Runs (or resumes) it as step `step` of its search. When the store has no row for the step yet and search
+    /// `twin`'s row at that step is this very evaluation, done ([`Fixed::is_done_as`]), that row is copied
+    /// ([`Store::copy_done`]) instead of running the same deterministic episodes again.
+    pub(super) fn run(
+        &self,
+        store: &Store,
+        step: i64,
+        twin: Option<&str>,
+    ) -> Result<Evaluation, PipelineError> {
+        let mut copy = || -> Result<Option<Evaluation>, PipelineError> {
+            let Some(twin) = twin else {
+                return Ok(None);
+            };
+            match store.get(twin, step)? {
+                Some(row) if self.is_done_as(&row)? => {
+                    Ok(Some(store.copy_done(&row, &self.spec.name)?))
+                }
+                _ => Ok(None),
+            }
+        };
+        let choose = &mut || (self.x.clone(), None);
+        match ensure_row_or(store, &self.spec, self.base, step, &mut copy, choose)? {
+            Some(done) => Ok(done),
+            None => await_row(store, &self.spec.name, step, self.spec.settings.threads),
+        }
     }
 
     /// Whether stored row `row` (of any search) is this very evaluation, done: the same stored design, objects,

@@ -124,16 +124,7 @@ pub(super) fn run(
                 &settings,
                 cfg.objective,
             );
-            let step = step as i64;
-            let own = ctx.store.get(&cell.name, step)?;
-            let earlier = match (twin, &own) {
-                (Some(t), None) => ctx.store.get(&t.name, step)?,
-                _ => None,
-            };
-            let row = match earlier {
-                Some(r) if fixed.is_done_as(&r)? => ctx.store.copy_done(&r, &cell.name)?,
-                _ => fixed.run(ctx.store, step)?,
-            };
+            let row = fixed.run(ctx.store, step as i64, twin.map(|t| t.name.as_str()))?;
             tick(&row);
         }
     }
