@@ -5,7 +5,7 @@ mod tiny;
 
 use rusqlite::Connection;
 use std::path::Path;
-use std::process::Stdio;
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 use tiny::{Tiny, dexco};
 
@@ -90,6 +90,31 @@ fn run_to_end(config: &Path, out: &Path) {
     );
 }
 
+/// Polls `found` until it gives a value, then kills `child` with SIGKILL, waits for it and returns the value;
+/// panics with `stuck` once `limit` has passed, and with `ended` if the child exits first.
+fn kill_when<T>(
+    child: &mut Child,
+    limit: Duration,
+    stuck: &str,
+    ended: &str,
+    mut found: impl FnMut() -> Option<T>,
+) -> T {
+    let began = Instant::now();
+    let value = loop {
+        if let Some(v) = found() {
+            break v;
+        }
+        assert!(began.elapsed() < limit, "{stuck}");
+        if child.try_wait().unwrap().is_some() {
+            panic!("{ended}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    value
+}
+
 /// The kept progress of the DIAL-MPC stage-3 evaluations under way: (meta key, control step of the episode under
 /// way).
 fn dial_checkpoints(dir: &Path) -> Vec<(String, u64)> {
@@ -143,22 +168,13 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let began = Instant::now();
-    let (key, at) = loop {
-        if let Some(c) = dial_checkpoints(&killed).into_iter().find(|c| c.1 >= 5) {
-            break c;
-        }
-        assert!(
-            began.elapsed() < Duration::from_secs(300),
-            "no DIAL-MPC checkpoint appeared"
-        );
-        if child.try_wait().unwrap().is_some() {
-            panic!("the run finished before its DIAL-MPC episode could be killed; make it longer");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    let (key, at) = kill_when(
+        &mut child,
+        Duration::from_secs(300),
+        "no DIAL-MPC checkpoint appeared",
+        "the run finished before its DIAL-MPC episode could be killed; make it longer",
+        || dial_checkpoints(&killed).into_iter().find(|c| c.1 >= 5),
+    );
     let row = key.trim_start_matches("checkpoint ").to_string();
     assert!(
         !rows(&killed)
@@ -210,23 +226,13 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let began = Instant::now();
-    loop {
-        let done = rows(&killed).iter().filter(|r| finished(&r.3)).count();
-        if done >= 4 {
-            break;
-        }
-        assert!(
-            began.elapsed() < Duration::from_secs(120),
-            "the run made no progress"
-        );
-        if child.try_wait().unwrap().is_some() {
-            panic!("the run finished before it could be killed; make TINY longer");
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.kill().unwrap(); // SIGKILL
-    child.wait().unwrap();
+    kill_when(
+        &mut child,
+        Duration::from_secs(120),
+        "the run made no progress",
+        "the run finished before it could be killed; make TINY longer",
+        || (rows(&killed).iter().filter(|r| finished(&r.3)).count() >= 4).then_some(()),
+    );
     let before: Vec<Row> = rows(&killed)
         .into_iter()
         .filter(|r| finished(&r.3))
