@@ -6,7 +6,7 @@
 //! ([`race_pairs`]), so that every hand runs on the same pairs and a resumed race finds each pair it ran.
 
 use super::search::Fixed;
-use super::{Ctx, PipelineError};
+use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
 use crate::run::config::race_pairs;
 use crate::run::race::{self, RaceResult};
@@ -15,8 +15,6 @@ use crate::run::{
 };
 use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One hand in a race.
 pub(super) struct Arm {
@@ -96,32 +94,10 @@ fn evaluate_batch(
     settings: &Settings,
     parallel: usize,
 ) -> Result<Vec<Evaluation>, PipelineError> {
-    if parallel <= 1 || need.len() <= 1 {
-        return need
-            .iter()
-            .map(|&(a, k)| evaluate_one(ctx, &arms[a], pairs, k, settings))
-            .collect();
-    }
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<Result<Evaluation, PipelineError>>>> =
-        Mutex::new((0..need.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..parallel.min(need.len()) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(a, k)) = need.get(i) else { break };
-                    let r = evaluate_one(ctx, &arms[a], pairs, k, settings);
-                    out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
-                }
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap_or_else(|e| e.into_inner())
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Io("an evaluation did not run".into()))))
-        .collect()
+    in_parallel(parallel, need.len(), |i| {
+        let (a, k) = need[i];
+        evaluate_one(ctx, &arms[a], pairs, k, settings)
+    })
 }
 
 /// The baseline's search on the confirmation pairs of parameter `p` (the friction parameters race on the

@@ -59,6 +59,41 @@ impl From<ConfigError> for PipelineError {
     }
 }
 
+/// Runs `job(0)`, …, `job(n − 1)` with up to `parallel` of them at once, in order of their index, and returns
+/// their values in that order, or the first error by index (the other jobs still finish: each leaves its row in
+/// the store, for the resume).
+fn in_parallel<T: Send>(
+    parallel: usize,
+    n: usize,
+    job: impl Fn(usize) -> Result<T, PipelineError> + Sync,
+) -> Result<Vec<T>, PipelineError> {
+    if parallel <= 1 || n <= 1 {
+        return (0..n).map(job).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let out: std::sync::Mutex<Vec<Option<Result<T, PipelineError>>>> =
+        std::sync::Mutex::new((0..n).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..parallel.min(n) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= n {
+                        break;
+                    }
+                    let r = job(i);
+                    out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Io("a job did not run".into()))))
+        .collect()
+}
+
 /// What every stage reads: the run's config, its store and the evaluator's hand (the searches' baseline).
 struct Ctx<'a> {
     cfg: &'a CodesignConfig,

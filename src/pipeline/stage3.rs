@@ -2,7 +2,7 @@
 //! one row per held-out (object, seed) pair.
 
 use super::search::{Fixed, settings_for};
-use super::{Ctx, PipelineError};
+use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
 use crate::settings::ControllerKind;
 use crate::store::Evaluation;
@@ -95,24 +95,50 @@ pub(super) fn evaluations(cells: &[Cell]) -> usize {
     cells.iter().map(|c| c.pairs.len()).sum()
 }
 
-/// Evaluates (or resumes) every cell, one row per pair. A cell whose hand, controller and pairs are an earlier
-/// cell's (the chosen hand is the baseline or the paper's hand) takes that cell's rows rather than running the
-/// same deterministic episodes again. `tick` sees each row.
+/// Evaluates (or resumes) every cell, one row per pair, `parallel_designs` rows at once (each on `threads /
+/// parallel_designs` rollout threads: two one-thread DIAL-MPC episodes side by side turn out more episodes per
+/// hour than one on two threads, whose diffusion steps wait for each other's slowest rollout). A cell whose
+/// hand, controller and pairs are an earlier cell's (the chosen hand is the baseline or the paper's hand) takes
+/// that cell's rows rather than running the same deterministic episodes again, so the twins run after the
+/// rest. `tick` sees each row.
 pub(super) fn run(
     ctx: &Ctx,
     cells: &[Cell],
-    tick: &dyn Fn(&Evaluation),
+    tick: &(dyn Fn(&Evaluation) + Sync),
 ) -> Result<(), PipelineError> {
     let (cfg, f) = (ctx.cfg, &ctx.cfg.stage3);
-    for (i, cell) in cells.iter().enumerate() {
-        let mut settings = settings_for(cfg, &f.mppi, f.steps, cfg.threads);
-        settings.dial = f.dial.clone();
-        let twin = cells[..i].iter().find(|c| {
-            c.kind == cell.kind
-                && c.pairs == cell.pairs
-                && c.design.to_map() == cell.design.to_map()
-        });
-        for (step, (o, s)) in cell.pairs.iter().enumerate() {
+    let parallel = cfg.parallel_designs.max(1);
+    let threads = if parallel > 1 {
+        (cfg.threads / parallel).max(1)
+    } else {
+        cfg.threads
+    };
+    let mut settings = settings_for(cfg, &f.mppi, f.steps, threads);
+    settings.dial = f.dial.clone();
+    let twins: Vec<Option<&str>> = cells
+        .iter()
+        .enumerate()
+        .map(|(i, cell)| {
+            cells[..i]
+                .iter()
+                .find(|c| {
+                    c.kind == cell.kind
+                        && c.pairs == cell.pairs
+                        && c.design.to_map() == cell.design.to_map()
+                })
+                .map(|t| t.name.as_str())
+        })
+        .collect();
+    for twin_phase in [false, true] {
+        let jobs: Vec<(usize, usize)> = cells
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| twins[*i].is_some() == twin_phase)
+            .flat_map(|(i, c)| (0..c.pairs.len()).map(move |k| (i, k)))
+            .collect();
+        in_parallel(parallel, jobs.len(), |j| {
+            let (i, k) = jobs[j];
+            let (cell, (o, s)) = (&cells[i], &cells[i].pairs[k]);
             let fixed = Fixed::new(
                 &cell.name,
                 3,
@@ -124,9 +150,10 @@ pub(super) fn run(
                 &settings,
                 cfg.objective,
             );
-            let row = fixed.run(ctx.store, step as i64, twin.map(|t| t.name.as_str()))?;
+            let row = fixed.run(ctx.store, k as i64, twins[i])?;
             tick(&row);
-        }
+            Ok(())
+        })?;
     }
     Ok(())
 }
