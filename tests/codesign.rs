@@ -7,7 +7,7 @@ use rusqlite::Connection;
 use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
-use tiny::{Tiny, dexco};
+use tiny::{Tiny, codesign_to_end, dexco};
 
 /// Three stage-1 parameters, two evaluations at once: long enough to be killed mid-way.
 const TINY: Tiny = Tiny {
@@ -72,22 +72,6 @@ fn outcomes(dir: &Path) -> Vec<(String, i64, String, Option<f64>, String)> {
 /// A row with its result (not `pending`, nor `running`: claimed and under evaluation when the run was killed).
 fn finished(status: &str) -> bool {
     status != "pending" && status != "running"
-}
-
-fn run_to_end(config: &Path, out: &Path) {
-    let o = dexco()
-        .args(["codesign", "--config"])
-        .arg(config)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 /// Polls `found` until it gives a value, then kills `child` with SIGKILL, waits for it and returns the value;
@@ -183,13 +167,13 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
         "{row} was stored before the kill (killed at control step {at})"
     );
 
-    run_to_end(&config, &killed);
+    codesign_to_end(&config, &killed);
     assert!(
         dial_checkpoints(&killed).is_empty(),
         "a finished row's checkpoint was left in the store"
     );
     let straight = tmp.path().join("straight");
-    run_to_end(&config, &straight);
+    codesign_to_end(&config, &straight);
     assert_eq!(outcomes(&killed), outcomes(&straight));
     // The resumed row's episodes match the uninterrupted one's to the bit, but for the wall time.
     let episodes = |dir: &Path| -> serde_json::Value {
@@ -243,7 +227,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         before.len()
     );
 
-    run_to_end(&config, &killed);
+    codesign_to_end(&config, &killed);
     let after = rows(&killed);
     assert!(after.len() > before.len(), "the run went on");
     assert!(after.iter().all(|r| finished(&r.3)));
@@ -258,7 +242,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
 
     // An uninterrupted run of the same config gives the same evaluations.
     let straight = tmp.path().join("straight");
-    run_to_end(&config, &straight);
+    codesign_to_end(&config, &straight);
     // Every evaluation once: the same rows as the uninterrupted run, no more.
     assert_eq!(after.len(), rows(&straight).len(), "every evaluation once");
     assert_eq!(outcomes(&killed), outcomes(&straight));

@@ -67,10 +67,16 @@ impl Tiny<'_> {
     }
 }
 
-/// Writes `toml` to `config` and runs `dexco codesign` on it to the end in `run`; panics with its stderr when it
+/// Writes `toml` to `config` and runs `dexco codesign` on it to the end in `run`; panics with its output when it
 /// fails. Returns the run directory and the command's stdout.
 pub fn run_config_in(toml: &str, config: &Path, run: &Path) -> (PathBuf, String) {
     std::fs::write(config, toml).unwrap();
+    (run.to_path_buf(), codesign_to_end(config, run))
+}
+
+/// Runs `dexco codesign --config CONFIG --out RUN` to the end; panics with its output when it fails. Returns its
+/// stdout.
+pub fn codesign_to_end(config: &Path, run: &Path) -> String {
     let out = dexco()
         .args(["codesign", "--config"])
         .arg(config)
@@ -80,13 +86,11 @@ pub fn run_config_in(toml: &str, config: &Path, run: &Path) -> (PathBuf, String)
         .unwrap();
     assert!(
         out.status.success(),
-        "codesign failed: {}",
+        "codesign failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    (
-        run.to_path_buf(),
-        String::from_utf8_lossy(&out.stdout).into(),
-    )
+    String::from_utf8_lossy(&out.stdout).into()
 }
 
 /// The `dexco` binary built with the tests.
