@@ -100,7 +100,7 @@ pub(super) fn evaluations(cells: &[Cell]) -> usize {
 /// hour than one on two threads, whose diffusion steps wait for each other's slowest rollout). A cell whose
 /// hand, controller and pairs are an earlier cell's (the chosen hand is the baseline or the paper's hand) takes
 /// that cell's rows rather than running the same deterministic episodes again, so the twins run after the
-/// rest. `tick` sees each row.
+/// cells they copy. `tick` sees each row.
 pub(super) fn run(
     ctx: &Ctx,
     cells: &[Cell],
@@ -129,11 +129,16 @@ pub(super) fn run(
                 .map(|t| t.name.as_str())
         })
         .collect();
-    for twin_phase in [false, true] {
+    // MPPI's cells, then DIAL-MPC's, so that MPPI's verdict is whole before the long DIAL-MPC episodes begin;
+    // within each, the twins after the cells they copy.
+    let phases = [ControllerKind::Mppi, ControllerKind::Dial]
+        .into_iter()
+        .flat_map(|kind| [(kind, false), (kind, true)]);
+    for (kind, twin_phase) in phases {
         let jobs: Vec<(usize, usize)> = cells
             .iter()
             .enumerate()
-            .filter(|(i, _)| twins[*i].is_some() == twin_phase)
+            .filter(|(i, c)| c.kind == kind && twins[*i].is_some() == twin_phase)
             .flat_map(|(i, c)| (0..c.pairs.len()).map(move |k| (i, k)))
             .collect();
         in_parallel(parallel, jobs.len(), |j| {
