@@ -38,7 +38,7 @@ fn run_race(
     let pairs = race_pairs(objects, &ctx.cfg.confirm.seeds);
     let mut settings = settings.clone();
     if parallel > 1 {
-        settings.threads = (ctx.cfg.threads / parallel).max(1);
+        settings.threads = ctx.threads_each(parallel);
     }
     let mut total = 0;
     race::race(arms.len(), &ctx.cfg.confirm.race, &mut |need| {

@@ -102,6 +102,12 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// Rollout threads of each evaluation when `parallel` evaluations run at once: the run's threads shared out,
+    /// at least one each.
+    fn threads_each(&self, parallel: usize) -> usize {
+        (self.cfg.threads / parallel.max(1)).max(1)
+    }
+
     /// The known designs a run tries besides its own finds, in the order they race: the paper's published hand
     /// (`paper`), then the user's `--start` design (`start`) when one is given. They challenge the baseline
     /// first in the choice and are stage 2's first points besides stage 1's choices.

@@ -37,7 +37,7 @@ pub(super) fn search(
     tick: &(dyn Fn(&Evaluation) + Sync),
 ) -> Result<(), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
-    let per_worker = (cfg.threads / cfg.parallel_designs).max(1);
+    let per_worker = ctx.threads_each(cfg.parallel_designs);
     let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
     let objects1: &[String] = &cfg.stage1.objects;
     let objects_f: &[String] = &cfg.friction_objects;

@@ -108,12 +108,7 @@ pub(super) fn run(
 ) -> Result<(), PipelineError> {
     let (cfg, f) = (ctx.cfg, &ctx.cfg.stage3);
     let parallel = cfg.parallel_designs.max(1);
-    let threads = if parallel > 1 {
-        (cfg.threads / parallel).max(1)
-    } else {
-        cfg.threads
-    };
-    let mut settings = settings_for(cfg, &f.mppi, f.steps, threads);
+    let mut settings = settings_for(cfg, &f.mppi, f.steps, ctx.threads_each(parallel));
     settings.dial = f.dial.clone();
     let twins: Vec<Option<&str>> = cells
         .iter()
