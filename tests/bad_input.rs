@@ -377,7 +377,7 @@ fn a_run_directory_in_use_is_refused_naming_the_holder() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("run");
     let dir_s = dir.to_str().unwrap();
-    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_dexco"))
+    let mut first = common::dexco_command()
         .args(["codesign", "--preset", "quick", "--out", dir_s])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())

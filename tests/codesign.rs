@@ -1,13 +1,13 @@
 //! The co-design pipeline: a small real run, killed with SIGKILL and resumed; the report; bad configs.
 
-#[path = "common/tiny.rs"]
-mod tiny;
+mod common;
 
+use common::dexco_command;
+use common::tiny::{Tiny, codesign_to_end};
 use rusqlite::Connection;
 use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
-use tiny::{Tiny, codesign_to_end, dexco};
 
 /// Three stage-1 parameters, two evaluations at once: long enough to be killed mid-way.
 const TINY: Tiny = Tiny {
@@ -143,7 +143,7 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
     let config = tmp.path().join("dial.toml");
     std::fs::write(&config, toml).unwrap();
     let killed = tmp.path().join("killed");
-    let mut child = dexco()
+    let mut child = dexco_command()
         .args(["codesign", "--checkpoint-every", "0", "--config"])
         .arg(&config)
         .arg("--out")
@@ -201,7 +201,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     let config = tmp.path().join("tiny.toml");
     std::fs::write(&config, tiny_toml()).unwrap();
     let killed = tmp.path().join("killed");
-    let mut child = dexco()
+    let mut child = dexco_command()
         .args(["codesign", "--config"])
         .arg(&config)
         .arg("--out")
@@ -257,7 +257,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         assert!(killed.join(f).is_file(), "{f} missing");
     }
     std::fs::remove_dir_all(killed.join("report")).unwrap();
-    let o = dexco().arg("report").arg(&killed).output().unwrap();
+    let o = dexco_command().arg("report").arg(&killed).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in ["stage1", "convergence", "damping_friction", "stage3"] {
         let png = std::fs::read(killed.join(format!("report/{f}.png"))).unwrap();
@@ -409,7 +409,7 @@ fn bad_configs_and_directories_get_one_line_and_exit_code_2() {
     for (i, (text, needle)) in cases.iter().enumerate() {
         let config = tmp.path().join(format!("c{i}.toml"));
         std::fs::write(&config, text).unwrap();
-        let o = dexco()
+        let o = dexco_command()
             .args(["codesign", "--config"])
             .arg(&config)
             .arg("--out")
@@ -423,19 +423,23 @@ fn bad_configs_and_directories_get_one_line_and_exit_code_2() {
             "{text}: {err}"
         );
     }
-    let o = dexco()
+    let o = dexco_command()
         .args(["codesign", "--preset", "huge", "--out"])
         .arg(tmp.path().join("o"))
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
-    let o = dexco().arg("report").arg(tmp.path()).output().unwrap();
+    let o = dexco_command()
+        .arg("report")
+        .arg(tmp.path())
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     // A --start design that is not there, or not a design.
     let bad = tmp.path().join("bad.toml");
     std::fs::write(&bad, "kq = 1\n").unwrap();
     for (file, needle) in [(tmp.path().join("none.toml"), "none.toml"), (bad, "kq")] {
-        let o = dexco()
+        let o = dexco_command()
             .args(["codesign", "--start"])
             .arg(&file)
             .arg("--out")

@@ -1,12 +1,12 @@
 //! `dexco compare A B`: two runs' chosen hands paired on the held-out pairs both judged them on, and the runs it
 //! refuses to pair.
 
-#[path = "common/tiny.rs"]
-mod tiny;
+mod common;
 
+use common::dexco_command;
+use common::tiny::{Tiny, run_config_in};
 use rusqlite::Connection;
 use std::path::Path;
-use tiny::{Tiny, dexco, run_config_in};
 
 const TINY: Tiny = Tiny {
     threads: 2,
@@ -20,7 +20,12 @@ const TINY: Tiny = Tiny {
 
 /// `dexco compare a b`: (exit code, stdout, stderr).
 fn compare(a: &Path, b: &Path) -> (i32, String, String) {
-    let out = dexco().arg("compare").arg(a).arg(b).output().unwrap();
+    let out = dexco_command()
+        .arg("compare")
+        .arg(a)
+        .arg(b)
+        .output()
+        .unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into(),

@@ -6,7 +6,6 @@ use dexco::control::dial::{Dial, DialConfig, normalized_weights};
 use dexco::rollout::{RolloutEngine, StepReward};
 use dexco::settings::{ControllerKind, Settings};
 use dexco::task::{Task, TaskConfig};
-use std::process::Command;
 
 #[test]
 fn sigma_schedule_equals_the_formula() {
@@ -129,7 +128,7 @@ fn dial_drives_one_joint_to_its_target() {
 fn evaluate_runs_dial_and_names_it() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.json");
-    let o = Command::new(env!("CARGO_BIN_EXE_dexco"))
+    let o = common::dexco_command()
         .args([
             "evaluate",
             "--controller",

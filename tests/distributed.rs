@@ -2,18 +2,16 @@
 //! SIGKILL, a worker stopped past its lease, four concurrent claimers, a server crash and restart mid-run, and
 //! the coordinator killed and restarted. Each test starts its own server (tests/common/postgres.rs).
 
-#[path = "common/postgres.rs"]
-mod postgres;
-#[path = "common/tiny.rs"]
-mod tiny;
+mod common;
 
+use common::dexco_command;
+use common::pg_server::PgServer;
+use common::tiny::Tiny;
 use dexco::settings::{ControllerKind, Settings};
 use dexco::store::{EvalStatus, Evaluation, Store};
-use postgres::PgServer;
 use std::collections::HashSet;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use tiny::{Tiny, dexco};
 
 fn connect(url: &str, study: &str) -> Store {
     Store::connect(url, study, Duration::from_secs(60)).unwrap()
@@ -51,7 +49,7 @@ fn worker(url: &str, study: &str, lease: f64) -> Child {
 
 /// A worker with extra arguments (before the subcommand's own, e.g. `--verbose`).
 fn worker_with(url: &str, study: &str, lease: f64, extra: &[&str]) -> Child {
-    dexco()
+    dexco_command()
         .args(extra)
         .args(["worker", "--store", url, "--study", study, "--lease"])
         .arg(lease.to_string())
@@ -333,7 +331,7 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     let config = tmp.path().join("tiny.toml");
     std::fs::write(&config, TINY.toml()).unwrap();
     let coordinator = || {
-        dexco()
+        dexco_command()
             .args(["codesign", "--config"])
             .arg(&config)
             .arg("--out")
@@ -369,7 +367,7 @@ fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     finish(w, 30);
     // The same study on SQLite in one process: the distributed run computed exactly the same.
-    let o = dexco()
+    let o = dexco_command()
         .args(["codesign", "--config"])
         .arg(&config)
         .arg("--out")
@@ -461,13 +459,13 @@ fn two_processes_to_stage1(
     out: &std::path::Path,
     study: &str,
 ) -> f64 {
-    let mut c = dexco();
+    let mut c = dexco_command();
     c.args(["codesign", "--config"])
         .arg(config)
         .arg("--out")
         .arg(out)
         .args(["--store", url, "--study", study, "--evaluators", "1"]);
-    let mut w = dexco()
+    let mut w = dexco_command()
         .args(["worker", "--store", url, "--study", study, "--threads", "1"])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -522,7 +520,7 @@ fn proposals_with_steps_in_flight_record_what_they_were_based_on() {
     let config = tmp.path().join("s1.toml");
     let cfg = stage1(40, 8, 8).replace("samples = 4\n", "samples = 6\n");
     std::fs::write(&config, format!("parallel_designs = 1\n{cfg}")).unwrap();
-    let mut c = dexco();
+    let mut c = dexco_command();
     c.args(["codesign", "--config"])
         .arg(&config)
         .arg("--out")
@@ -636,7 +634,7 @@ fn bench_stage1_two_processes_against_one() {
     .unwrap();
     let (mut t1, mut t2) = (vec![], vec![]);
     for rep in 0..3 {
-        let mut c = dexco();
+        let mut c = dexco_command();
         c.args(["codesign", "--config"])
             .arg(&one)
             .arg("--out")

@@ -2,8 +2,8 @@
 //! `summary.md` and on `index.html`; the committed study is made on today's evaluator (when a default changes,
 //! rerun it or move it aside as stale, as `results/study-2026-12-15` was).
 
-#[path = "common/tiny.rs"]
-mod tiny;
+mod common;
+use common::dexco_command;
 
 use std::path::Path;
 
@@ -24,7 +24,7 @@ fn committed_run(name: &str) -> tempfile::TempDir {
 fn the_study_of_2026_12_15_is_reported_stale_with_the_settings_that_changed() {
     // Made before 2026-12-16: centre weight 100, ω_target 0.5 rad/s.
     let dir = committed_run("study-2026-12-15");
-    let out = tiny::dexco()
+    let out = dexco_command()
         .arg("report")
         .arg(dir.path())
         .output()
@@ -52,7 +52,7 @@ fn the_study_of_2026_12_15_is_reported_stale_with_the_settings_that_changed() {
 #[test]
 fn the_committed_study_is_made_on_todays_evaluator() {
     let dir = committed_run("study");
-    let out = tiny::dexco()
+    let out = dexco_command()
         .arg("report")
         .arg(dir.path())
         .output()

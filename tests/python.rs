@@ -4,11 +4,10 @@
 //! so only the first run downloads numpy, pytest and mujoco 3.17.0; the package itself is rebuilt every run. A
 //! PostgreSQL server started here is the store the suite's shared-store test writes and reads.
 
+mod common;
 // Only the server's start and URL are used here.
 #[allow(dead_code)]
-#[path = "common/postgres.rs"]
-mod postgres;
-use postgres::PgServer;
+use common::pg_server::PgServer;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -83,7 +82,7 @@ fn the_python_package_installs_and_passes_its_tests() {
                 "no:cacheprovider",
                 "python/tests",
             ])
-            .env("DEXCO_BIN", env!("CARGO_BIN_EXE_dexco"))
+            .env("DEXCO_BIN", common::DEXCO_BIN)
             .env("DEXCO_TEST_POSTGRES", pg.url()),
     );
 }

@@ -418,7 +418,7 @@ fn without_ffmpeg_or_egl_render_says_what_to_install_and_exits_2() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let out = out.to_str().unwrap();
-    let bin = env!("CARGO_BIN_EXE_dexco");
+    let bin = common::DEXCO_BIN;
 
     // No ffmpeg on the PATH.
     let run = Command::new(bin)

@@ -2,12 +2,12 @@
 //! `.ci/run` installs): no console message (script errors, pictures that do not load), a screenshot that is not
 //! blank, every linked file present; and the same check catching a script error and a missing figure.
 
-#[path = "common/tiny.rs"]
-mod tiny;
+mod common;
 
+use common::dexco_command;
+use common::tiny::Tiny;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use tiny::{Tiny, dexco};
 
 const TINY: Tiny = Tiny {
     threads: 2,
@@ -259,7 +259,7 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
 
     // `dexco report DIR` rebuilds the page from the run directory alone.
     std::fs::remove_file(&page).unwrap();
-    let out = dexco().arg("report").arg(&run).output().unwrap();
+    let out = dexco_command().arg("report").arg(&run).output().unwrap();
     assert!(
         out.status.success(),
         "{}",

@@ -9,7 +9,7 @@ use dexco::evaluate::episode_from;
 use dexco::scene::ObjectSpec;
 use dexco::settings::{ControllerKind, Preset, Settings};
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 /// The default evaluator, small: few samples and 40 control steps, so an episode takes seconds.
@@ -189,7 +189,7 @@ fn a_killed_evaluation_resumes_to_the_results_of_an_uninterrupted_one() {
 
     let killed = tmp.path().join("killed.json");
     let checkpoint = dexco::evaluate::checkpoint_path(&killed);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_dexco"))
+    let mut child = common::dexco_command()
         .args(EVALUATE)
         .args(["--out", killed.to_str().unwrap(), "--checkpoint-every", "0"])
         .stdout(Stdio::null())

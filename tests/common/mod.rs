@@ -1,5 +1,10 @@
-//! Helpers shared by the integration tests.
+//! Helpers shared by the integration tests: every test file takes them with `mod common;` (each uses a part,
+//! hence `allow(dead_code)`).
 #![allow(dead_code)]
+
+pub mod pg_server;
+pub mod reference;
+pub mod tiny;
 
 use dexco::control::Controller;
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine, StepReward, substeps_for};
@@ -27,12 +32,17 @@ pub fn cube_scene() -> Scene {
     .unwrap()
 }
 
-/// Runs the `dexco` binary: (exit code, stdout, stderr).
+/// The `dexco` binary built with the tests.
+pub const DEXCO_BIN: &str = env!("CARGO_BIN_EXE_dexco");
+
+/// A command running the `dexco` binary, for tests that set its environment, stdin or kill it.
+pub fn dexco_command() -> Command {
+    Command::new(DEXCO_BIN)
+}
+
+/// Runs the `dexco` binary to the end: (exit code, stdout, stderr).
 pub fn dexco(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dexco"))
-        .args(args)
-        .output()
-        .unwrap();
+    let out = dexco_command().args(args).output().unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into(),

@@ -5,7 +5,6 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// The knobs the tests set of a tiny codesign config.
 pub struct Tiny<'a> {
@@ -77,7 +76,7 @@ pub fn run_config_in(toml: &str, config: &Path, run: &Path) -> (PathBuf, String)
 /// Runs `dexco codesign --config CONFIG --out RUN` to the end; panics with its output when it fails. Returns its
 /// stdout.
 pub fn codesign_to_end(config: &Path, run: &Path) -> String {
-    let out = dexco()
+    let out = super::dexco_command()
         .args(["codesign", "--config"])
         .arg(config)
         .arg("--out")
@@ -91,9 +90,4 @@ pub fn codesign_to_end(config: &Path, run: &Path) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout).into()
-}
-
-/// The `dexco` binary built with the tests.
-pub fn dexco() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_dexco"))
 }
