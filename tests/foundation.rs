@@ -3,128 +3,14 @@
 
 mod common;
 use common::dexco;
-use dexco::design::{Design, Finger, JOINT_NAMES, Param};
+use common::reference::{
+    ReferenceFigures, figures_of, fixture_path, poses, reference_model, reference_path,
+};
+use dexco::design::{Design, Finger, Param};
 use dexco::hand;
 use dexco::scene::{self, ObjectSpec, Scene};
 use dexco::sim::{Model, ObjKind, Sim};
-use std::path::PathBuf;
 use std::process::Command;
-
-/// The reference model: `DEXCO_REFERENCE_DIR` (the folder holding `menagerie_wonik_allegro/`), else
-/// `../shared/reference` next to the repository, where the project's shared files sit.
-fn reference_path() -> PathBuf {
-    std::env::var_os("DEXCO_REFERENCE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/reference"))
-        .join("menagerie_wonik_allegro/right_hand.xml")
-}
-
-/// Figures computed once from the reference model (tests/fixtures/reference_kinematics.json, provenance inside):
-/// fingertip capsule centres in the palm frame at three poses, and every joint's range, control range and kp.
-#[derive(serde::Deserialize, serde::Serialize)]
-struct ReferenceFigures {
-    provenance: serde_json::Value,
-    poses: Vec<[f64; 16]>,
-    fingertips: Vec<Vec<[f64; 3]>>,
-    joint_range: Vec<[f64; 2]>,
-    ctrl_range: Vec<[f64; 2]>,
-    kp: Vec<f64>,
-}
-
-fn fixture_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/reference_kinematics.json")
-}
-
-/// The three poses: zero, a bent grasp, and each joint near an end of its range.
-fn poses() -> Vec<[f64; 16]> {
-    let bent = [
-        0.3, 1.0, 0.8, 0.6, -0.2, 0.7, 1.2, 0.4, 0.1, 1.4, 0.3, 1.0, 1.0, 0.6, 0.9, 0.5,
-    ];
-    let ends = [
-        -0.45, 1.6, 1.7, 1.6, 0.45, -0.19, -0.16, -0.22, -0.45, 1.6, 1.7, 1.6, 0.28, 1.1, 1.6, 1.7,
-    ];
-    vec![[0.0; 16], bent, ends]
-}
-
-/// The reference's figures as the fixture stores them (joint and actuator values in JOINT_NAMES order).
-fn figures_of(m: &Model, provenance: serde_json::Value) -> ReferenceFigures {
-    let poses = poses();
-    let fingertips = poses.iter().map(|q| tips_in_palm_frame(m, q)).collect();
-    let (mut joint_range, mut ctrl_range, mut kp) = (vec![], vec![], vec![]);
-    for name in JOINT_NAMES {
-        let j = m.id(ObjKind::Joint, name).unwrap();
-        joint_range.push([m.jnt_range()[2 * j], m.jnt_range()[2 * j + 1]]);
-        let a = m.id(ObjKind::Actuator, &name.replace('j', "a")).unwrap();
-        ctrl_range.push([
-            m.actuator_ctrlrange()[2 * a],
-            m.actuator_ctrlrange()[2 * a + 1],
-        ]);
-        kp.push(m.actuator_gainprm()[10 * a]);
-    }
-    ReferenceFigures {
-        provenance,
-        poses,
-        fingertips,
-        joint_range,
-        ctrl_range,
-        kp,
-    }
-}
-
-/// The reference XML without its meshes (not shipped) and with the collision boxes given mass, so it compiles.
-fn reference_model() -> Option<Model> {
-    let text = std::fs::read_to_string(reference_path()).ok()?;
-    let start = text.find("<default class=\"visual\">")?;
-    let mut depth = 0;
-    let mut end = start;
-    let mut i = start;
-    while i < text.len() {
-        if text[i..].starts_with("<default") {
-            depth += 1;
-        } else if text[i..].starts_with("</default>") {
-            depth -= 1;
-            if depth == 0 {
-                end = i + "</default>".len();
-                break;
-            }
-        }
-        i += 1;
-    }
-    let stripped: String = format!("{}{}", &text[..start], &text[end..])
-        .lines()
-        .filter(|l| {
-            !l.contains("mesh=")
-                && !l.contains("<mesh ")
-                && !l.contains("_visual")
-                && !l.contains("class=\"visual\"")
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
-        .replace(" mass=\"0\"", "");
-    Some(Model::from_xml(&stripped).expect("stripped reference compiles"))
-}
-
-/// Fingertip capsule centres in the palm frame, for joint angles `q` (16, in joint-name order).
-fn tips_in_palm_frame(m: &Model, q: &[f64; 16]) -> Vec<[f64; 3]> {
-    let mut sim = Sim::new(m);
-    for (j, name) in JOINT_NAMES.iter().enumerate() {
-        let jid = m.id(ObjKind::Joint, name).unwrap();
-        sim.qpos_mut()[m.jnt_qposadr()[jid] as usize] = q[j];
-    }
-    sim.forward();
-    let palm = m.id(ObjKind::Body, "palm").unwrap();
-    let (p0, r) = (sim.body_pos(palm), sim.body_mat(palm));
-    Finger::ALL
-        .iter()
-        .map(|f| {
-            let b = m.id(ObjKind::Body, &format!("{}_tip", f.prefix())).unwrap();
-            let g = m.body_geomadr()[b] as usize;
-            let p = sim.geom_pos(g);
-            let d = [p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]];
-            [0, 1, 2].map(|k| r[k] * d[0] + r[3 + k] * d[1] + r[6 + k] * d[2])
-        })
-        .collect()
-}
 
 /// The generated hand against the reference's figures: always against the committed fixture, and, where the
 /// reference model itself is present, the fixture against the model (so a stale fixture fails too).
@@ -180,27 +66,6 @@ fn generated_hand_matches_the_reference_kinematics_and_ranges() {
             reference_path().display()
         ),
     }
-}
-
-/// Writes the fixture from the reference model: `DEXCO_REFERENCE_DIR=/path/to/reference cargo test --release
-/// --test foundation write_reference_fixture -- --ignored`, then fill in the file's sha256 in `provenance`.
-#[test]
-#[ignore]
-fn write_reference_fixture() {
-    let reference = reference_model().expect("the reference model is needed to write the fixture");
-    let provenance = serde_json::json!({
-        "source": "MuJoCo Menagerie wonik_allegro right_hand.xml (menagerie_wonik_allegro/right_hand.xml of the project's shared reference)",
-        "sha256": "FILL IN",
-        "how": "compiled by MuJoCo 3.17 without its meshes (reference_model() in tests/foundation.rs); fingertip capsule centres in the palm frame (m) by mj_forward at each pose; ranges and kp read from the compiled model",
-        "written_by": "cargo test --release --test foundation write_reference_fixture -- --ignored",
-    });
-    let figures = figures_of(&reference, provenance);
-    std::fs::create_dir_all(fixture_path().parent().unwrap()).unwrap();
-    std::fs::write(
-        fixture_path(),
-        serde_json::to_string_pretty(&figures).unwrap() + "\n",
-    )
-    .unwrap();
 }
 
 #[test]
