@@ -140,7 +140,9 @@ const PLANNING_MARGIN_RAD: f64 = 0.54;
 /// Planning on the planning model is non-inferior to planning on the world model at [`PLANNING_MARGIN_RAD`]
 /// (the paired 95 % interval's lower end above −margin), on the same 9 episodes of 10 s (cube, cylinder,
 /// prism × seeds 40–42). About 15 minutes on two cores:
-/// `cargo test --release --test rotation planning_model -- --ignored --nocapture`.
+/// `cargo test --release --test rotation planning_model -- --ignored --nocapture`. It does not hold today: every
+/// recorded 10-s comparison's lower end lies between −0.97 and −1.46 rad (docs/method.md), so the planning model
+/// is a cost saving with a measured price, not a free one.
 #[test]
 #[ignore]
 fn planning_model_is_non_inferior_to_the_world_model() {
