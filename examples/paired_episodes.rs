@@ -8,7 +8,7 @@
 //! the paper's hand on the run's held-out pairs (the files of `evaluate --objects heldout10 --seed S` per seed).
 
 use dexco::episode::EpisodeResult;
-use dexco::pipeline::rotation_score;
+use dexco::evaluation::rotation_score;
 use dexco::stats::paired_difference;
 use std::collections::BTreeMap;
 

@@ -1,13 +1,8 @@
-//! Closed-loop episodes and their outcome metrics.
+//! An episode's settings, result and checkpoint, and the summary of several: what the evaluation layer
+//! ([`crate::evaluation`]) produces, kept below it because the settings and the store name them too.
 
-use crate::control::Controller;
-use crate::rollout::RolloutEngine;
-use crate::scene::Scene;
-use crate::sim::Sim;
-use crate::task::{RewardTerms, Task};
+use crate::task::RewardTerms;
 use serde::{Deserialize, Serialize};
-use std::ops::ControlFlow;
-use std::time::Instant;
 
 /// Rotation increment of the in-hand rotation literature (rad).
 pub const ROTATION_INCREMENT: f64 = 0.4;
@@ -94,7 +89,7 @@ impl EpisodeResult {
     }
 }
 
-/// An episode stopped between two control steps: what [`run_episode_from`] needs to go on from there as if it
+/// An episode stopped between two control steps: what [`Episode::run`](crate::evaluation::Episode::run) needs to go on from there as if it
 /// had not stopped. `dexco evaluate --out` writes one now and then, so that a killed evaluation loses minutes, not
 /// an hour-long DIAL-MPC episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -107,9 +102,9 @@ pub struct EpisodeCheckpoint {
     pub sim_state: Vec<f64>,
     /// The control applied at the last step done.
     pub u_prev: Vec<f64>,
-    /// The controller's [`Controller::save`].
+    /// The controller's [`Controller::save`](crate::control::Controller::save).
     pub controller: serde_json::Value,
-    /// The yaw goal's anchor ([`Task::goal_anchor`]).
+    /// The yaw goal's anchor ([`Task::goal_anchor`](crate::task::Task::goal_anchor)).
     pub goal: (f64, f64),
     pub terms: RewardTerms,
     /// Σ r so far.
@@ -124,230 +119,6 @@ pub struct EpisodeCheckpoint {
     pub sim_steps: u64,
     /// Wall time so far (s).
     pub wall_s: f64,
-}
-
-/// Watches an episode's world as it runs: for recording trajectories (the Python package returns them) and for
-/// stopping an episode early (an interrupted caller). Observing does not change the episode: it sees the
-/// simulation read-only, after the step.
-pub trait EpisodeObserver {
-    /// The world before the first control step: the settled state, or where a resumed episode goes on from.
-    fn start(&mut self, sim: &Sim) {
-        let _ = sim;
-    }
-    /// The world after control step `steps` (counted from 1), `u` the control held over it. `Break` stops the
-    /// episode there: it ends `failed`, its error saying where.
-    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()>;
-}
-
-/// An observer that watches nothing and never stops the episode.
-pub struct Unobserved;
-
-impl EpisodeObserver for Unobserved {
-    fn step(&mut self, _steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
-        ControlFlow::Continue(())
-    }
-}
-
-/// Runs one closed-loop episode from the scene's settled state. `progress` is called after each control step.
-pub fn run_episode(
-    scene: &Scene,
-    task: &Task,
-    engine: &RolloutEngine,
-    controller: &mut dyn Controller,
-    config: &EpisodeConfig,
-    seed: u64,
-    progress: &mut dyn FnMut(usize),
-) -> EpisodeResult {
-    run_episode_from(
-        scene,
-        task,
-        engine,
-        controller,
-        config,
-        seed,
-        None,
-        progress,
-        &mut |_| {},
-    )
-}
-
-/// [`run_episode`] that goes on from `resume` (a checkpoint of the same episode) if given, and offers a
-/// checkpoint after each control step that does not end the episode: `checkpoint` gets a function that makes one
-/// and calls it when it wants one (making one copies the simulation and controller state). The result is the one
-/// an uninterrupted episode gives, to the bit, but for the wall time.
-#[allow(clippy::too_many_arguments)]
-pub fn run_episode_from(
-    scene: &Scene,
-    task: &Task,
-    engine: &RolloutEngine,
-    controller: &mut dyn Controller,
-    config: &EpisodeConfig,
-    seed: u64,
-    resume: Option<&EpisodeCheckpoint>,
-    progress: &mut dyn FnMut(usize),
-    checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
-) -> EpisodeResult {
-    run_episode_observed(
-        scene,
-        task,
-        engine,
-        controller,
-        config,
-        seed,
-        resume,
-        progress,
-        checkpoint,
-        &mut Unobserved,
-    )
-}
-
-/// [`run_episode_from`] that shows `observer` the world at the start and after every control step. Unless the
-/// observer stops it, the result is the one the episode gives unobserved.
-#[allow(clippy::too_many_arguments)]
-pub fn run_episode_observed(
-    scene: &Scene,
-    task: &Task,
-    engine: &RolloutEngine,
-    controller: &mut dyn Controller,
-    config: &EpisodeConfig,
-    seed: u64,
-    resume: Option<&EpisodeCheckpoint>,
-    progress: &mut dyn FnMut(usize),
-    checkpoint: &mut dyn FnMut(&dyn Fn() -> EpisodeCheckpoint),
-    observer: &mut dyn EpisodeObserver,
-) -> EpisodeResult {
-    let started = Instant::now();
-    let physics_before = engine.physics_steps();
-    let mut sim = scene.sim_at_home();
-    // The world steps at its own time step whatever model the controller plans on.
-    let world_substeps = crate::rollout::substeps_for(scene.model.timestep());
-    let dt = scene.model.timestep() * world_substeps as f64;
-    controller.reset(&scene.home.ctrl, seed);
-    task.reset_goal();
-    let mut u_prev = scene.home.ctrl.clone();
-    let mut state = Vec::new();
-    let (mut terms, mut total, mut worst) = (RewardTerms::default(), 0.0, f64::INFINITY);
-    let (mut rotation, mut contacts, mut steps) = (0.0, 0.0, 0);
-    let (mut sim_steps_before, mut wall_before) = (0, 0.0);
-    if let Some(c) = resume {
-        let fail =
-            |e: String| EpisodeResult::failed(&scene.object.name, seed, format!("checkpoint: {e}"));
-        if c.object != scene.object.name || c.seed != seed || c.steps > config.steps {
-            return fail(format!(
-                "it is of {} seed {} at control step {}, not of this episode ({} seed {seed}, {} steps)",
-                c.object, c.seed, c.steps, scene.object.name, config.steps
-            ));
-        }
-        if c.u_prev.len() != u_prev.len() || c.u_prev.iter().any(|v| !v.is_finite()) {
-            return fail(format!("u_prev must be {} finite controls", u_prev.len()));
-        }
-        if c.sim_state.iter().any(|v| !v.is_finite()) {
-            return fail("the simulation state has a non-finite value".into());
-        }
-        if let Err(e) = sim.restore_state(&c.sim_state) {
-            return fail(e.to_string());
-        }
-        if let Err(e) = controller.load(&c.controller) {
-            return fail(e);
-        }
-        task.set_goal_anchor(c.goal);
-        u_prev.clone_from(&c.u_prev);
-        (terms, total, worst) = (c.terms, c.total, c.worst);
-        (rotation, contacts, steps) = (c.rotation, c.contacts, c.steps);
-        (sim_steps_before, wall_before) = (c.sim_steps, c.wall_s);
-    }
-    let first = steps;
-    observer.start(&sim);
-    // Physics steps and wall time of the whole episode after `steps` control steps, the part before a resume
-    // included.
-    let physics_so_far = |steps: usize| {
-        sim_steps_before + ((steps - first) * world_substeps) as u64 + engine.physics_steps()
-            - physics_before
-    };
-    let wall_so_far = || wall_before + started.elapsed().as_secs_f64();
-    let mut status = Status::Ok;
-    let mut error = None;
-    let mut dropped_at = None;
-    for t in first..config.steps {
-        sim.save_state(&mut state);
-        let u = controller.act(engine, &state, &u_prev);
-        sim.ctrl_mut().copy_from_slice(&u);
-        sim.step_n(world_substeps);
-        steps = t + 1;
-        progress(t + 1);
-        if observer.step(steps, &u, &sim).is_break() {
-            status = Status::Failed;
-            error = Some(format!("stopped at control step {steps} by its observer"));
-            break;
-        }
-        if let Some(kind) = sim.divergence() {
-            status = Status::Diverged;
-            error = Some(format!(
-                "the simulation diverged at control step {steps} ({kind:?})"
-            ));
-            break;
-        }
-        let obs = task.observe(&sim);
-        let r = task.reward(&obs, &u, &u_prev);
-        terms.add(&r);
-        total += r.total();
-        worst = worst.min(r.total());
-        rotation += obs.omega[2] * dt;
-        task.pace_goal(rotation, sim.time());
-        contacts += obs.n_contact as f64;
-        u_prev = u;
-        if task.dropped(&obs) {
-            dropped_at = Some(steps as f64 * dt);
-            break;
-        }
-        if steps < config.steps {
-            checkpoint(&|| {
-                let mut sim_state = Vec::new();
-                sim.save_state(&mut sim_state);
-                EpisodeCheckpoint {
-                    object: scene.object.name.clone(),
-                    seed,
-                    steps,
-                    sim_state,
-                    u_prev: u_prev.clone(),
-                    controller: controller.save(),
-                    goal: task.goal_anchor(),
-                    terms,
-                    total,
-                    worst,
-                    rotation,
-                    contacts,
-                    sim_steps: physics_so_far(steps),
-                    wall_s: wall_so_far(),
-                }
-            });
-        }
-    }
-    let drop_fill = if dropped_at.is_some() {
-        worst * (config.steps - steps) as f64
-    } else {
-        0.0
-    };
-    let return_ = total + drop_fill;
-    EpisodeResult {
-        object: scene.object.name.clone(),
-        seed,
-        status,
-        return_,
-        mean_reward: return_ / config.steps.max(1) as f64,
-        rotation_z_rad: rotation,
-        mean_omega_z: rotation / (steps.max(1) as f64 * dt),
-        rotations_04: (rotation / ROTATION_INCREMENT).trunc() as i64,
-        dropped: dropped_at.is_some(),
-        time_to_drop_s: dropped_at,
-        mean_contacts: contacts / steps.max(1) as f64,
-        steps,
-        sim_steps: physics_so_far(steps),
-        wall_s: wall_so_far(),
-        terms,
-        drop_fill,
-        error,
-    }
 }
 
 /// Mean and standard deviation over episodes.

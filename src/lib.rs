@@ -22,7 +22,9 @@
 //! // Today's default evaluator, 4 s of MPPI (200 control steps of 0.02 s), seed 0.
 //! let mut settings = Settings::default();
 //! settings.set("episode.steps=200").expect("a setting");
-//! let result = dexco::evaluate::episode(&design, &cube, ControllerKind::Mppi, &settings, 0, &mut |_| {});
+//! let scene = dexco::scene::Scene::build(&design, &cube).expect("a scene that settles");
+//! let result = dexco::evaluation::Episode::new(&scene, ControllerKind::Mppi, &settings, 0)
+//!     .run(&mut dexco::evaluation::Unobserved);
 //! println!(
 //!     "turned {:+.2} rad, return {:.0}, dropped: {}",
 //!     result.rotation_z_rad, result.return_, result.dropped
@@ -31,8 +33,8 @@
 //!
 //! The modules, in the order an evaluation uses them: [`design`] (the design space), [`hand`] and [`scene`] (the
 //! generated MJCF, objects, the settled start), [`sim`] (the MuJoCo boundary, the only `unsafe`), [`task`] (the
-//! reward), [`rollout`] (parallel rollouts), [`control`] (MPPI, DIAL-MPC), [`episode`] and [`evaluate`] (closed-loop
-//! episodes and their metrics), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
+//! reward), [`rollout`] (parallel rollouts), [`control`] (MPPI, DIAL-MPC), [`episode`] (an episode's result and
+//! checkpoint) and [`evaluation`] (closed-loop episodes, a design on its pairs, a stored row under its lease), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
 //! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
 //! importance), [`store`] (SQLite or PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its
 //! directory holds it) and [`report`] (figures, `summary.md`, `index.html`). Then [`render`] (video and frame
@@ -44,7 +46,7 @@ pub mod cli;
 pub mod control;
 pub mod design;
 pub mod episode;
-pub mod evaluate;
+pub mod evaluation;
 pub mod hand;
 pub mod pipeline;
 pub mod progress;

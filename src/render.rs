@@ -902,18 +902,18 @@ fn render_unguarded(
                 entrant.name, job.object.name, job.seed, job.settings.episode.steps
             ));
             let mut inner =
-                crate::evaluate::make_controller(job.controller, &job.settings, scene.model.nu());
+                crate::evaluation::make_controller(job.controller, &job.settings, scene.model.nu());
             let mut rec = Recording {
                 inner: inner.as_mut(),
                 states,
             };
-            let result = crate::evaluate::episode_with(
+            let result = crate::evaluation::Episode::with_controller(
                 scene,
                 &mut rec,
                 &job.settings,
                 job.seed,
-                &mut |_| {},
-            );
+            )
+            .run(&mut crate::evaluation::Unobserved);
             let _ = rec.states.send(Step::End(Box::new(result)));
         }
         let episode_end = Instant::now();
@@ -929,7 +929,7 @@ fn render_unguarded(
         .zip(&job.entrants)
         .map(|(r, e)| {
             let results = vec![r.clone()];
-            let mut doc = crate::evaluate::report_json(
+            let mut doc = crate::evaluation::report_json(
                 job.preset,
                 &e.design,
                 job.controller,

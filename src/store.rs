@@ -199,7 +199,7 @@ pub struct Evaluation {
     /// Mean and standard error of the episode return over the pairs.
     pub return_mean: Option<f64>,
     pub return_se: Option<f64>,
-    /// Mean and standard error of the rotation score (rad; see `pipeline::rotation_score`) over the pairs.
+    /// Mean and standard error of the rotation score (rad; see `evaluation::rotation_score`) over the pairs.
     pub rotation_mean: Option<f64>,
     pub rotation_se: Option<f64>,
     /// Per pair: `{"object", "seed", "return", "rotation", "status"}`, in the order of `objects` × `seeds`.

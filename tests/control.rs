@@ -5,8 +5,8 @@ use common::dexco;
 use dexco::control::Controller;
 use dexco::control::mppi::{Mppi, MppiConfig};
 use dexco::design::Design;
-use dexco::episode::{EpisodeConfig, Status, run_episode};
-use dexco::evaluate;
+use dexco::episode::Status;
+use dexco::evaluation::{Episode, Unobserved};
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use dexco::settings::{ControllerKind, Settings};
 use dexco::task::{Task, TaskConfig};
@@ -292,13 +292,7 @@ fn bad_settings_get_one_line_and_exit_code_2() {
 #[test]
 fn status_of_a_normal_episode_is_ok() {
     let scene = common::cube_scene();
-    let r = evaluate::episode_on(
-        &scene,
-        ControllerKind::Mppi,
-        &small_settings(),
-        0,
-        &mut |_| {},
-    );
+    let r = Episode::new(&scene, ControllerKind::Mppi, &small_settings(), 0).run(&mut Unobserved);
     assert_eq!(r.status, Status::Ok);
     assert_eq!(r.steps, 6);
     let sum = r.terms.total() + r.drop_fill;
@@ -312,19 +306,13 @@ fn a_planning_model_with_the_world_options_plans_exactly_as_the_world() {
     let scene = common::cube_scene();
     let mut s = small_settings();
     s.plan = PlanConfig::world();
-    let via_plan = evaluate::episode_on(&scene, ControllerKind::Mppi, &s, 5, &mut |_| {});
+    let via_plan = Episode::new(&scene, ControllerKind::Mppi, &s, 5).run(&mut Unobserved);
     let task = Task::new(&scene, s.reward.clone());
     let engine = RolloutEngine::new(&scene, &task, 2);
     let mut mppi = Mppi::new(s.mppi.clone(), 16);
-    let direct = run_episode(
-        &scene,
-        &task,
-        &engine,
-        &mut mppi,
-        &s.episode,
-        5,
-        &mut |_| {},
-    );
+    let direct = Episode::with_controller(&scene, &mut mppi, &s, 5)
+        .on_engine(&task, &engine)
+        .run(&mut Unobserved);
     assert_eq!(via_plan.return_, direct.return_);
     assert_eq!(via_plan.rotation_z_rad, direct.rotation_z_rad);
     assert_eq!(via_plan.sim_steps, direct.sim_steps);
@@ -340,15 +328,15 @@ fn a_coarse_planning_model_halves_the_rollout_steps_and_stays_deterministic() {
     s1.threads = 1;
     let mut s2 = s1.clone();
     s2.threads = 2;
-    let a = evaluate::episode_on(&scene, ControllerKind::Mppi, &s1, 3, &mut |_| {});
-    let b = evaluate::episode_on(&scene, ControllerKind::Mppi, &s2, 3, &mut |_| {});
+    let a = Episode::new(&scene, ControllerKind::Mppi, &s1, 3).run(&mut Unobserved);
+    let b = Episode::new(&scene, ControllerKind::Mppi, &s2, 3).run(&mut Unobserved);
     assert_eq!(
         (a.return_, a.rotation_z_rad, a.sim_steps),
         (b.return_, b.rotation_z_rad, b.sim_steps)
     );
     let mut on_world = small_settings();
     on_world.plan = PlanConfig::world();
-    let world = evaluate::episode_on(&scene, ControllerKind::Mppi, &on_world, 3, &mut |_| {});
+    let world = Episode::new(&scene, ControllerKind::Mppi, &on_world, 3).run(&mut Unobserved);
     assert_ne!(
         a.return_, world.return_,
         "the planning model's rollouts are not the world's"
@@ -492,15 +480,11 @@ fn home_tail_returns_the_end_of_the_plan_to_the_home_grasp() {
             16,
         );
         // Three control steps from home with seed 3 (the episode resets the controller to home and the seed).
-        run_episode(
-            &scene,
-            &task,
-            &engine,
-            &mut mppi,
-            &EpisodeConfig { steps: 3 },
-            3,
-            &mut |_| {},
-        );
+        let mut three = Settings::default();
+        three.episode.steps = 3;
+        Episode::with_controller(&scene, &mut mppi, &three, 3)
+            .on_engine(&task, &engine)
+            .run(&mut Unobserved);
         let plan = mppi.nominal_controls();
         plan[plan.len() - 16..]
             .iter()

@@ -6,6 +6,8 @@
 
 use dexco::design::{Design, Param};
 use dexco::episode::Status;
+use dexco::evaluation::{Job, Unwatched};
+use dexco::run::Objective;
 use dexco::scene::ObjectSpec;
 use dexco::settings::{ControllerKind, Settings};
 use rand::{Rng, SeedableRng};
@@ -62,14 +64,17 @@ fn sweep(indices: impl Iterator<Item = usize>) -> Vec<(String, Status, String)> 
     let mut rows = Vec::new();
     for k in indices {
         let (label, design) = &all[k];
-        let r = dexco::evaluate::episode(
+        let r = Job {
             design,
-            &ObjectSpec::cube(),
-            ControllerKind::Mppi,
-            &settings,
-            0,
-            &mut |_| {},
-        );
+            objects: &[ObjectSpec::cube().name],
+            seeds: &[0],
+            controller: ControllerKind::Mppi,
+            settings: &settings,
+            objective: Objective::default(),
+        }
+        .run(&mut Unwatched)
+        .episodes
+        .remove(0);
         let steps_ok = r.status != Status::Ok || r.steps == 20 || r.dropped;
         assert!(steps_ok, "{label}: ok after {} of 20 steps", r.steps);
         if r.status != Status::Ok {

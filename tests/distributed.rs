@@ -35,7 +35,7 @@ fn seed_study(store: &Store, n: i64, steps: usize) {
                 design: serde_json::to_value(design.to_map()).unwrap(),
                 seeds: vec![step as u64],
                 objects: vec!["cube".into()],
-                controller: dexco::worker::controller_json(ControllerKind::Mppi, &settings),
+                controller: dexco::evaluation::controller_json(ControllerKind::Mppi, &settings),
                 objective: "rotation".into(),
                 ..Evaluation::default()
             })

@@ -3,6 +3,7 @@
 
 use dexco::design::Design;
 use dexco::episode::Status;
+use dexco::evaluation::{Episode, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Settings};
 use dexco::sim::{Model, Sim};
@@ -34,8 +35,7 @@ fn short_settings() -> Settings {
 fn mujoco_errors_are_contained_and_leave_no_trace() {
     let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
     let settings = short_settings();
-    let before =
-        dexco::evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    let before = Episode::new(&scene, ControllerKind::Mppi, &settings, 3).run(&mut Unobserved);
     assert_eq!(before.status, Status::Ok, "{:?}", before.error);
 
     // A raw step: the error comes back as MuJoCo's message instead of ending the process.
@@ -67,21 +67,14 @@ fn mujoco_errors_are_contained_and_leave_no_trace() {
     let mut broken = Scene::build(&Design::baseline(), &ObjectSpec::cube()).unwrap();
     broken.model = small_memory_model(&scene, "20K");
     for seed in 0..10 {
-        let r = dexco::evaluate::episode_on(
-            &broken,
-            ControllerKind::Mppi,
-            &settings,
-            seed,
-            &mut |_| {},
-        );
+        let r = Episode::new(&broken, ControllerKind::Mppi, &settings, seed).run(&mut Unobserved);
         assert_eq!(r.status, Status::Failed);
         let msg = r.error.unwrap_or_default();
         assert!(msg.contains("mj_stackAlloc"), "{msg}");
     }
 
     // Nothing is left behind: the same episode as before the errors gives exactly the same result.
-    let after =
-        dexco::evaluate::episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    let after = Episode::new(&scene, ControllerKind::Mppi, &settings, 3).run(&mut Unobserved);
     assert_eq!(after.status, Status::Ok);
     assert_eq!(before.return_, after.return_);
     assert_eq!(before.rotation_z_rad, after.rotation_z_rad);

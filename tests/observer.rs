@@ -1,8 +1,8 @@
 //! An episode's observer sees the world at the start and after every control step without changing the episode,
 //! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
 
-use dexco::episode::{EpisodeObserver, EpisodeResult, Status};
-use dexco::evaluate::{episode_observed, episode_on, make_controller};
+use dexco::episode::{EpisodeResult, Status};
+use dexco::evaluation::{Episode, EpisodeObserver, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
@@ -45,24 +45,14 @@ impl EpisodeObserver for Keep {
 }
 
 fn observed(scene: &Scene, settings: &Settings, keep: &mut Keep) -> EpisodeResult {
-    let mut controller = make_controller(ControllerKind::Mppi, settings, scene.model.nu());
-    episode_observed(
-        scene,
-        controller.as_mut(),
-        settings,
-        3,
-        None,
-        &mut |_| {},
-        &mut |_| {},
-        keep,
-    )
+    Episode::new(scene, ControllerKind::Mppi, settings, 3).run(keep)
 }
 
 #[test]
 fn observing_changes_nothing_and_sees_every_control_step() {
     let settings = small();
     let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::cube()).unwrap();
-    let plain = episode_on(&scene, ControllerKind::Mppi, &settings, 3, &mut |_| {});
+    let plain = Episode::new(&scene, ControllerKind::Mppi, &settings, 3).run(&mut Unobserved);
     let mut keep = Keep::default();
     let seen = observed(&scene, &settings, &mut keep);
     assert_eq!(timeless(seen), timeless(plain.clone()));

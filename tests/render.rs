@@ -7,7 +7,7 @@ mod common;
 use common::dexco;
 use dexco::control::Controller;
 use dexco::design::Design;
-use dexco::evaluate::{episode_with, make_controller};
+use dexco::evaluation::{Episode, Unobserved, make_controller};
 use dexco::render::{Entrant, HEIGHT, LayeredRenderer, RenderJob, VIEW, WIDTH};
 use dexco::rollout::RolloutEngine;
 use dexco::scene::{ObjectSpec, Scene};
@@ -321,7 +321,7 @@ fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
         inner: inner.as_mut(),
         states: Vec::new(),
     };
-    let result = episode_with(&scene, &mut keep, &settings, 5, &mut |_| {});
+    let result = Episode::with_controller(&scene, &mut keep, &settings, 5).run(&mut Unobserved);
     assert_eq!(result.return_, outcome.results[0].return_);
     assert_eq!(keep.states.len(), steps);
     let model = scene.model.render_copy();

@@ -5,9 +5,11 @@
 mod common;
 use common::dexco;
 use dexco::episode::{EpisodeCheckpoint, EpisodeResult};
-use dexco::evaluate::episode_from;
-use dexco::scene::ObjectSpec;
+use dexco::evaluation::{Episode, EpisodeObserver, EvaluationCheckpoint, Unobserved};
+use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
+use dexco::sim::Sim;
+use std::ops::ControlFlow;
 use std::path::Path;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -39,20 +41,47 @@ fn timeless(mut r: EpisodeResult) -> EpisodeResult {
     r
 }
 
+/// An episode of the default hand with `object`, going on from `resume` if given.
+fn episode_from(
+    object: &ObjectSpec,
+    kind: ControllerKind,
+    settings: &Settings,
+    seed: u64,
+    resume: Option<&EpisodeCheckpoint>,
+    observer: &mut dyn EpisodeObserver,
+) -> EpisodeResult {
+    let scene = Scene::build(&Preset::Default.hand(), object).unwrap();
+    Episode::new(&scene, kind, settings, seed)
+        .resume(resume)
+        .run(observer)
+}
+
+/// The control steps an episode reports, and the checkpoints it offers (all of them, or only the first).
+#[derive(Default)]
+struct Seen {
+    steps: Vec<usize>,
+    checkpoints: Vec<EpisodeCheckpoint>,
+    only_first: bool,
+}
+
+impl EpisodeObserver for Seen {
+    fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
+        self.steps.push(steps);
+        ControlFlow::Continue(())
+    }
+    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
+        if !self.only_first || self.checkpoints.is_empty() {
+            self.checkpoints.push(make());
+        }
+    }
+}
+
 fn resumes_to_the_same_result(kind: ControllerKind) {
     let settings = small(kind);
-    let (design, object) = (Preset::Default.hand(), ObjectSpec::named("prism").unwrap());
-    let mut checkpoints: Vec<EpisodeCheckpoint> = Vec::new();
-    let straight = episode_from(
-        &design,
-        &object,
-        kind,
-        &settings,
-        5,
-        None,
-        &mut |_| {},
-        &mut |make| checkpoints.push(make()),
-    );
+    let object = ObjectSpec::named("prism").unwrap();
+    let mut seen = Seen::default();
+    let straight = episode_from(&object, kind, &settings, 5, None, &mut seen);
+    let checkpoints = seen.checkpoints;
     assert_eq!(straight.status, dexco::episode::Status::Ok, "{straight:?}");
     assert_eq!(straight.steps, 40, "the episode ended early: {straight:?}");
     // A checkpoint is offered after every step but the last.
@@ -63,19 +92,10 @@ fn resumes_to_the_same_result(kind: ControllerKind) {
         let checkpoint: EpisodeCheckpoint = serde_json::from_str(&text).unwrap();
         assert_eq!(checkpoint, checkpoints[at]);
         assert_eq!(checkpoint.steps, at + 1);
-        let mut seen = Vec::new();
-        let resumed = episode_from(
-            &design,
-            &object,
-            kind,
-            &settings,
-            5,
-            Some(&checkpoint),
-            &mut |t| seen.push(t),
-            &mut |_| {},
-        );
+        let mut seen = Seen::default();
+        let resumed = episode_from(&object, kind, &settings, 5, Some(&checkpoint), &mut seen);
         assert_eq!(
-            seen.first(),
+            seen.steps.first(),
             Some(&(at + 2)),
             "it did not go on from the checkpoint"
         );
@@ -101,32 +121,22 @@ fn a_dial_episode_resumed_from_a_checkpoint_ends_as_the_uninterrupted_one() {
 #[test]
 fn a_checkpoint_of_another_episode_is_refused() {
     let settings = small(ControllerKind::Dial);
-    let (design, cube) = (Preset::Default.hand(), ObjectSpec::cube());
-    let mut first = None;
-    episode_from(
-        &design,
-        &cube,
-        ControllerKind::Dial,
-        &settings,
-        1,
-        None,
-        &mut |_| {},
-        &mut |make| {
-            first.get_or_insert_with(make);
-        },
-    );
-    let checkpoint = first.unwrap();
+    let cube = ObjectSpec::cube();
+    let mut first = Seen {
+        only_first: true,
+        ..Seen::default()
+    };
+    episode_from(&cube, ControllerKind::Dial, &settings, 1, None, &mut first);
+    let checkpoint = first.checkpoints.remove(0);
     // The checkpoint taken up by another episode: it fails, and says why.
     let refusal = |kind, seed| {
         let r = episode_from(
-            &design,
             &cube,
             kind,
             &settings,
             seed,
             Some(&checkpoint),
-            &mut |_| {},
-            &mut |_| {},
+            &mut Unobserved,
         );
         assert_eq!(r.status, dexco::episode::Status::Failed, "{r:?}");
         r.error.unwrap_or_default()
@@ -183,12 +193,12 @@ fn a_killed_evaluation_resumes_to_the_results_of_an_uninterrupted_one() {
     let (code, _, err) = dexco(&[EVALUATE, &["--out", straight.to_str().unwrap()]].concat());
     assert_eq!(code, 0, "{err}");
     assert!(
-        !dexco::evaluate::checkpoint_path(&straight).exists(),
+        !dexco::evaluation::checkpoint_path(&straight).exists(),
         "a finished evaluation left its checkpoint"
     );
 
     let killed = tmp.path().join("killed.json");
-    let checkpoint = dexco::evaluate::checkpoint_path(&killed);
+    let checkpoint = dexco::evaluation::checkpoint_path(&killed);
     let mut child = common::dexco_command()
         .args(EVALUATE)
         .args(["--out", killed.to_str().unwrap(), "--checkpoint-every", "0"])
@@ -238,7 +248,7 @@ fn a_killed_evaluation_resumes_to_the_results_of_an_uninterrupted_one() {
 fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("e.json");
-    let checkpoint = dexco::evaluate::checkpoint_path(&out);
+    let checkpoint = dexco::evaluation::checkpoint_path(&out);
     let out_s = out.to_str().unwrap();
     std::fs::write(&checkpoint, "{\"request\": 1, \"done\": [").unwrap();
     let (code, _, err) = dexco(&[EVALUATE, &["--out", out_s]].concat());
@@ -258,7 +268,7 @@ fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
     ] {
         settings.set(kv).unwrap();
     }
-    let request = dexco::evaluate::request_json(
+    let request = dexco::evaluation::request_json(
         Preset::Default,
         &Preset::Default.hand(),
         ControllerKind::Dial,
@@ -266,7 +276,7 @@ fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
         &[ObjectSpec::cube()],
         (2, 3),
     );
-    let other = dexco::evaluate::EvaluationCheckpoint {
+    let other = EvaluationCheckpoint {
         request,
         done: Vec::new(),
         current: None,
@@ -328,21 +338,39 @@ fn off_a_terminal_progress_lines_go_to_stderr_as_often_as_checkpoints() {
     assert!(!err.contains("control step"), "{err}");
 }
 
-/// A journal in memory: what a killed evaluation left (`kept`), and every checkpoint this run offers.
-struct MemoryJournal {
-    kept: Option<dexco::evaluate::EvaluationCheckpoint>,
-    offered: std::cell::RefCell<Vec<dexco::evaluate::EvaluationCheckpoint>>,
+/// Progress in memory: what a killed evaluation left (`kept`), and every checkpoint this run offers.
+struct Memory {
+    kept: Option<EvaluationCheckpoint>,
+    offered: Vec<EvaluationCheckpoint>,
 }
 
-impl dexco::pipeline::Journal for MemoryJournal {
-    fn progress(&self) -> Option<dexco::evaluate::EvaluationCheckpoint> {
+impl Memory {
+    fn of(kept: Option<EvaluationCheckpoint>) -> Memory {
+        Memory {
+            kept,
+            offered: Vec::new(),
+        }
+    }
+}
+
+impl dexco::evaluation::Observer for Memory {
+    fn load(&mut self) -> Option<EvaluationCheckpoint> {
         self.kept.clone()
     }
-    fn keep(&self, progress: &dexco::evaluate::EvaluationCheckpoint) {
-        self.offered.borrow_mut().push(progress.clone());
+    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        self.offered.push(EvaluationCheckpoint {
+            request: serde_json::Value::Null,
+            done: done.to_vec(),
+            current: Some(current()),
+        });
     }
-    fn every_s(&self) -> f64 {
-        0.0
+    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        self.offered.push(EvaluationCheckpoint {
+            request: serde_json::Value::Null,
+            done: done.to_vec(),
+            current: None,
+        });
+        ControlFlow::Continue(())
     }
 }
 
@@ -351,44 +379,38 @@ impl dexco::pipeline::Journal for MemoryJournal {
 /// checkpoint whose return so far is doctored by +1000 ends exactly 1000 higher.
 #[test]
 fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
-    use dexco::pipeline::{NoJournal, evaluate_design};
+    use dexco::evaluation::{Job, Observer, Unwatched};
     use dexco::run::Objective;
     let settings = small(ControllerKind::Dial);
     let design = Preset::Default.hand();
     let (objects, seeds) = (vec!["cube".to_string()], vec![3, 4]);
-    let run = |journal: &dyn dexco::pipeline::Journal| {
-        evaluate_design(
-            &design,
-            &objects,
-            &seeds,
-            ControllerKind::Dial,
-            &settings,
-            Objective::Rotation,
-            journal,
-        )
+    let run = |observer: &mut dyn Observer| {
+        Job {
+            design: &design,
+            objects: &objects,
+            seeds: &seeds,
+            controller: ControllerKind::Dial,
+            settings: &settings,
+            objective: Objective::Rotation,
+        }
+        .run(observer)
     };
-    let straight = run(&NoJournal);
-    let record = MemoryJournal {
-        kept: None,
-        offered: Default::default(),
-    };
-    let recorded = run(&record);
+    let straight = run(&mut Unwatched);
+    let mut record = Memory::of(None);
+    let recorded = run(&mut record);
     let timeless_all = |v: &[EpisodeResult]| v.iter().cloned().map(timeless).collect::<Vec<_>>();
     assert_eq!(
         timeless_all(&recorded.episodes),
         timeless_all(&straight.episodes)
     );
-    let offered = record.offered.into_inner();
+    let offered = record.offered;
     // Inside the second episode, after its 10th control step: one finished episode and one under way.
     let mid = offered
         .iter()
         .find(|c| c.done.len() == 1 && c.current.as_ref().is_some_and(|e| e.steps == 10))
         .expect("no checkpoint inside the second episode")
         .clone();
-    let resumed = run(&MemoryJournal {
-        kept: Some(mid.clone()),
-        offered: Default::default(),
-    });
+    let resumed = run(&mut Memory::of(Some(mid.clone())));
     assert_eq!(
         timeless_all(&resumed.episodes),
         timeless_all(&straight.episodes)
@@ -398,10 +420,7 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
     // one shows through unchanged.
     let mut doctored = mid;
     doctored.current.as_mut().unwrap().total += 1000.0;
-    let went_on = run(&MemoryJournal {
-        kept: Some(doctored),
-        offered: Default::default(),
-    });
+    let went_on = run(&mut Memory::of(Some(doctored)));
     assert_eq!(
         timeless(went_on.episodes[0].clone()),
         timeless(straight.episodes[0].clone())
@@ -420,10 +439,7 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
     for e in &mut foreign.done {
         e.seed += 100;
     }
-    let fresh = run(&MemoryJournal {
-        kept: Some(foreign),
-        offered: Default::default(),
-    });
+    let fresh = run(&mut Memory::of(Some(foreign)));
     assert_eq!(
         timeless_all(&fresh.episodes),
         timeless_all(&straight.episodes)

@@ -2,7 +2,7 @@
 //! preset.
 
 use dexco::episode::EpisodeResult;
-use dexco::evaluate;
+use dexco::evaluation::{Episode, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset};
 use dexco::stats::paired_t;
@@ -27,7 +27,7 @@ fn episode_of(
     for s in set {
         settings.set(s).unwrap();
     }
-    let r = evaluate::episode_on(&scene, controller, &settings, seed, &mut |_| {});
+    let r = Episode::new(&scene, controller, &settings, seed).run(&mut Unobserved);
     eprintln!(
         "{controller:?} {object} seed {seed}, {steps} steps {set:?}: rotation_z {:+.2} rad, dropped {}, contacts {:.2}, {:.0} s",
         r.rotation_z_rad, r.dropped, r.mean_contacts, r.wall_s

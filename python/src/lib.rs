@@ -7,7 +7,8 @@
 
 use dexco::cli::{Failure, load_design, load_settings};
 use dexco::design::{Design, Param};
-use dexco::episode::{EpisodeObserver, EpisodeResult, Summary};
+use dexco::episode::{EpisodeResult, Summary};
+use dexco::evaluation::{Episode, EpisodeObserver};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
@@ -243,24 +244,14 @@ fn run_episodes(
         let (object, scene) = &scenes[o];
         let scene = match scene {
             Ok(s) => s,
-            Err(e) => return (dexco::evaluate::scene_failure(object, seed, e), None),
+            Err(e) => return (dexco::evaluation::scene_failure(object, seed, e), None),
         };
-        let mut controller = dexco::evaluate::make_controller(kind, settings, scene.model.nu());
         let mut watcher = Watcher {
             shared: &shared,
             trajectory: record.then(Trajectory::default),
             scratch: Vec::new(),
         };
-        let result = dexco::evaluate::episode_observed(
-            scene,
-            controller.as_mut(),
-            settings,
-            seed,
-            None,
-            &mut |_| {},
-            &mut |_| {},
-            &mut watcher,
-        );
+        let result = Episode::new(scene, kind, settings, seed).run(&mut watcher);
         (result, watcher.trajectory)
     };
     let worker = || {
@@ -395,7 +386,7 @@ fn evaluate<'py>(
         done.into_iter().unzip();
     let summary = Summary::of(&results);
     let report =
-        dexco::evaluate::report_json(preset, &design.design, kind, &settings, &results, &summary);
+        dexco::evaluation::report_json(preset, &design.design, kind, &settings, &results, &summary);
     let xml = scenes
         .iter()
         .map(|(_, s)| s.as_ref().map(|s| s.to_xml()).unwrap_or_default())

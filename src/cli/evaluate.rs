@@ -2,10 +2,16 @@
 
 use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
 use crate::design::Design;
-use crate::episode::{EpisodeResult, Summary};
+use crate::episode::{EpisodeCheckpoint, EpisodeResult, Summary};
+use crate::evaluation::{
+    EvaluationCheckpoint, Job, Observer, checkpoint_path, report_json, request_json,
+};
+use crate::run::Objective;
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Preset, Settings};
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// The arguments of `dexco evaluate`.
 #[derive(Debug, clap::Args)]
@@ -107,7 +113,6 @@ fn evaluate_command(
     settings: &Settings,
     (out, checkpoint_every): (Option<&Path>, f64),
 ) -> Result<(), Failure> {
-    use crate::evaluate::{EvaluationCheckpoint, checkpoint_path, request_json};
     let request = request_json(
         preset,
         design,
@@ -117,16 +122,19 @@ fn evaluate_command(
         (episodes, seed),
     );
     let checkpoint_file = out.map(checkpoint_path);
-    // Object by object, seed by seed: the order of the results and of a checkpoint's finished episodes.
-    let pairs: Vec<(&ObjectSpec, u64)> = objects
-        .iter()
-        .flat_map(|o| (0..episodes as u64).map(move |e| (o, seed + e)))
-        .collect();
-    let mut saved = EvaluationCheckpoint {
-        request: request.clone(),
-        done: Vec::new(),
-        current: None,
+    let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+    let seeds: Vec<u64> = (0..episodes as u64).map(|e| seed + e).collect();
+    let job = Job {
+        design,
+        objects: &names,
+        seeds: &seeds,
+        controller,
+        settings,
+        objective: Objective::default(),
     };
+    // Object by object, seed by seed: the order of the results and of a checkpoint's finished episodes.
+    let pairs = job.pairs();
+    let mut resume = None;
     if let Some(path) = &checkpoint_file
         && let Some(found) = EvaluationCheckpoint::read(path).map_err(Failure::input)?
     {
@@ -142,15 +150,14 @@ fn evaluate_command(
                 .done
                 .iter()
                 .zip(&pairs)
-                .all(|(d, (o, s))| d.object == o.name && d.seed == *s);
+                .all(|(d, (o, s))| d.object == *o && d.seed == *s);
         if !fits {
             return Err(Failure::input(format!(
                 "the checkpoint {} lists episodes this evaluation does not run in that order; delete it to start over",
                 path.display()
             )));
         }
-        saved = found;
-        let at = saved
+        let at = found
             .current
             .as_ref()
             .map(|c| format!(", {} seed {} at control step {}", c.object, c.seed, c.steps))
@@ -158,24 +165,13 @@ fn evaluate_command(
         println!(
             "resuming from {}: {} of {} episodes done{at}",
             path.display(),
-            saved.done.len(),
+            found.done.len(),
             pairs.len()
         );
+        resume = Some(found);
     }
-    let write_checkpoint = |c: &EvaluationCheckpoint| -> Result<(), Failure> {
-        match &checkpoint_file {
-            Some(path) => c.write(path).map_err(|e| {
-                Failure::input(format!(
-                    "cannot write the checkpoint {}: {e}",
-                    path.display()
-                ))
-            }),
-            None => Ok(()),
-        }
-    };
     let steps = settings.episode.steps as u64;
-    let total = pairs.len() as u64 * steps;
-    let bar = indicatif::ProgressBar::new(total);
+    let bar = indicatif::ProgressBar::new(pairs.len() as u64 * steps);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{msg} [{bar:30}] {pos}/{len} control steps, {per_sec}, ETA {eta}",
@@ -183,73 +179,29 @@ fn evaluate_command(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    let mut results = saved.done.clone();
-    for (i, &(object, episode_seed)) in pairs.iter().enumerate().skip(results.len()) {
-        let base = i as u64 * steps;
-        bar.set_message(format!("{} seed {episode_seed}", object.name));
-        let resume = saved
-            .current
-            .take()
-            .filter(|c| c.object == object.name && c.seed == episode_seed);
-        bar.set_position(base + resume.as_ref().map_or(0, |c| c.steps as u64));
-        // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
-        bar.reset_eta();
-        let mut last_write = std::time::Instant::now();
-        let mut last_line = std::time::Instant::now();
-        let mut write_error = None;
-        let r = crate::evaluate::episode_from(
-            design,
-            object,
-            controller,
-            settings,
-            episode_seed,
-            resume.as_ref(),
-            &mut |t| {
-                bar.set_position(base + t as u64);
-                // No bar off a terminal (a batch job's log): a line as often as a checkpoint instead.
-                if bar.is_hidden() && last_line.elapsed().as_secs_f64() >= checkpoint_every {
-                    eprintln!(
-                        "{} seed {episode_seed}: control step {t}/{steps} (episode {} of {})",
-                        object.name,
-                        i + 1,
-                        pairs.len()
-                    );
-                    last_line = std::time::Instant::now();
-                }
-            },
-            &mut |make| {
-                if checkpoint_file.is_none()
-                    || write_error.is_some()
-                    || last_write.elapsed().as_secs_f64() < checkpoint_every
-                {
-                    return;
-                }
-                let c = EvaluationCheckpoint {
-                    request: request.clone(),
-                    done: results.clone(),
-                    current: Some(make()),
-                };
-                write_error = write_checkpoint(&c).err();
-                last_write = std::time::Instant::now();
-            },
-        );
-        if let Some(e) = write_error {
-            return Err(e);
-        }
-        bar.set_position(base + steps);
-        results.push(r);
-        write_checkpoint(&EvaluationCheckpoint {
-            request: request.clone(),
-            done: results.clone(),
-            current: None,
-        })?;
+    let mut watch = Watch {
+        request: &request,
+        file: checkpoint_file.as_deref(),
+        every_s: checkpoint_every,
+        resume,
+        bar,
+        steps,
+        pairs: pairs.len(),
+        at: (0, String::new(), 0),
+        last_write: Instant::now(),
+        last_line: Instant::now(),
+        error: None,
+    };
+    let outcome = job.run(&mut watch);
+    if let Some(e) = watch.error {
+        return Err(e);
     }
-    bar.finish_and_clear();
+    watch.bar.finish_and_clear();
+    let results = outcome.episodes;
     let summary = Summary::of(&results);
     print_results(preset, &results, &summary);
     if let Some(path) = out {
-        let json =
-            crate::evaluate::report_json(preset, design, controller, settings, &results, &summary);
+        let json = report_json(preset, design, controller, settings, &results, &summary);
         write_file(
             path,
             &serde_json::to_string_pretty(&json).map_err(Failure::internal)?,
@@ -261,6 +213,99 @@ fn evaluate_command(
         let _ = std::fs::remove_file(path);
     }
     Ok(())
+}
+
+/// `dexco evaluate` watching its evaluation: a progress bar (a progress line off a terminal) and the checkpoint
+/// file, written every `every_s` seconds inside an episode and after every episode.
+struct Watch<'a> {
+    request: &'a serde_json::Value,
+    /// The checkpoint file (none without `--out`).
+    file: Option<&'a Path>,
+    every_s: f64,
+    /// The checkpoint found and checked before the run, to go on from.
+    resume: Option<EvaluationCheckpoint>,
+    bar: indicatif::ProgressBar,
+    /// Control steps per episode.
+    steps: u64,
+    pairs: usize,
+    /// The episode under way: its index, object and seed.
+    at: (usize, String, u64),
+    last_write: Instant,
+    last_line: Instant,
+    /// The first checkpoint that could not be written: it ends the evaluation.
+    error: Option<Failure>,
+}
+
+impl Watch<'_> {
+    fn write(&mut self, done: &[EpisodeResult], current: Option<EpisodeCheckpoint>) {
+        let Some(path) = self.file else { return };
+        let c = EvaluationCheckpoint {
+            request: self.request.clone(),
+            done: done.to_vec(),
+            current,
+        };
+        if let Err(e) = c.write(path) {
+            self.error = Some(Failure::input(format!(
+                "cannot write the checkpoint {}: {e}",
+                path.display()
+            )));
+        }
+    }
+}
+
+impl Observer for Watch<'_> {
+    fn load(&mut self) -> Option<EvaluationCheckpoint> {
+        self.resume.take()
+    }
+
+    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
+        let base = index as u64 * self.steps;
+        self.bar.set_message(format!("{object} seed {seed}"));
+        self.bar.set_position(base + from_step as u64);
+        // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
+        self.bar.reset_eta();
+        self.at = (index, object.to_owned(), seed);
+        self.last_write = Instant::now();
+        self.last_line = Instant::now();
+    }
+
+    fn step(&mut self, t: usize) {
+        let (index, object, seed) = &self.at;
+        self.bar.set_position(*index as u64 * self.steps + t as u64);
+        // No bar off a terminal (a batch job's log): a line as often as a checkpoint instead.
+        if self.bar.is_hidden() && self.last_line.elapsed().as_secs_f64() >= self.every_s {
+            eprintln!(
+                "{object} seed {seed}: control step {t}/{} (episode {} of {})",
+                self.steps,
+                index + 1,
+                self.pairs
+            );
+            self.last_line = Instant::now();
+        }
+    }
+
+    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        if self.file.is_none()
+            || self.error.is_some()
+            || self.last_write.elapsed().as_secs_f64() < self.every_s
+        {
+            return;
+        }
+        self.write(done, Some(current()));
+        self.last_write = Instant::now();
+    }
+
+    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        if self.error.is_none() {
+            self.bar.set_position((self.at.0 as u64 + 1) * self.steps);
+            self.write(done, None);
+        }
+        if self.error.is_some() {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
 }
 
 fn print_results(preset: Preset, results: &[EpisodeResult], summary: &Summary) {

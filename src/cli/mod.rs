@@ -271,10 +271,10 @@ pub fn load_design(
     Ok(design)
 }
 
-/// Writes a file whole (`evaluate::write_whole`), creating its folder; an unwritable path is bad input.
+/// Writes a file whole (`evaluation::write_whole`), creating its folder; an unwritable path is bad input.
 pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
     prepare_to_write(path)?;
-    crate::evaluate::write_whole(path, text.as_bytes())
+    crate::evaluation::write_whole(path, text.as_bytes())
         .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
 }
 
@@ -282,7 +282,7 @@ pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
 /// removes the temporary file beside it.
 pub fn check_writable(path: &Path) -> Result<(), Failure> {
     prepare_to_write(path)?;
-    let probe = crate::evaluate::temporary_path(path);
+    let probe = crate::evaluation::temporary_path(path);
     std::fs::write(&probe, b"")
         .and_then(|()| std::fs::remove_file(&probe))
         .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))

@@ -16,7 +16,6 @@
 //! ([`write_outputs`]), never the other way round.
 
 mod confirm;
-mod evaluate;
 mod fingertips;
 mod grid;
 mod outputs;
@@ -29,7 +28,6 @@ pub use crate::run::config::{
     CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, FingertipsConfig, GridConfig,
     Objective, StageConfig,
 };
-pub use evaluate::{Journal, NoJournal, Outcome, apply_outcome, evaluate_design, rotation_score};
 pub use outputs::{chosen_design, write_outputs};
 pub use stage3::paper_best;
 
@@ -46,11 +44,23 @@ pub enum PipelineError {
     Config(String),
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
+    #[error(transparent)]
+    Evaluation(crate::evaluation::EvaluationError),
     #[error("{0}")]
     Io(String),
     /// The run directory cannot be created (bad input: the user's path).
     #[error("{0}")]
     OutDir(String),
+}
+
+impl From<crate::evaluation::EvaluationError> for PipelineError {
+    /// A store error stays one, so that a store's bad input is still told apart.
+    fn from(e: crate::evaluation::EvaluationError) -> PipelineError {
+        match e {
+            crate::evaluation::EvaluationError::Store(s) => PipelineError::Store(s),
+            other => PipelineError::Evaluation(other),
+        }
+    }
 }
 
 impl From<ConfigError> for PipelineError {

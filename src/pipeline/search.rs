@@ -95,7 +95,7 @@ fn pending_row(
         x,
         seeds: spec.seeds.to_vec(),
         objects: spec.objects.to_vec(),
-        controller: crate::worker::controller_json(spec.kind, &spec.settings),
+        controller: crate::evaluation::controller_json(spec.kind, &spec.settings),
         objective: spec.objective.name().into(),
         proposal,
         ..Evaluation::default()
@@ -122,7 +122,7 @@ pub(super) fn await_row(
         if let Some(_slot) = store.local_slot()
             && let Some(lease) = store.claim(row.id, store.lease_seconds())?
         {
-            crate::worker::run_leased(store, &lease, &row, threads)?;
+            crate::evaluation::run_leased(store, &lease, &row, threads)?;
             continue;
         }
         // Woken by the row's result (or a freed slot) as soon as it is announced; the timeout is for a lease

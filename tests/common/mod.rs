@@ -117,7 +117,8 @@ pub fn assert_thread_count_independent(
     let episode = |threads: usize, seed: u64| {
         let mut s = settings.clone();
         s.threads = threads;
-        dexco::evaluate::episode_on(scene, kind, &s, seed, &mut |_| {})
+        dexco::evaluation::Episode::new(scene, kind, &s, seed)
+            .run(&mut dexco::evaluation::Unobserved)
     };
     let (a, b) = (episode(1, 3), episode(2, 3));
     assert_eq!(a.return_, b.return_);

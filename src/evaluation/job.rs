@@ -1,0 +1,257 @@
+//! Evaluating one design on (object, seed) pairs: what `dexco evaluate`, the coordinator and every worker run.
+
+use super::closed_loop::{Episode, EpisodeObserver, scene_status};
+use super::files::EvaluationCheckpoint;
+use crate::design::Design;
+use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
+use crate::run::config::Objective;
+use crate::scene::{ObjectSpec, Scene};
+use crate::settings::{ControllerKind, Settings};
+use crate::sim::Sim;
+use crate::store::EvalStatus;
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+/// The rotation score of one episode (rad): ∫ω_z dt, or min(0, ∫ω_z dt) if the object dropped.
+pub fn rotation_score(e: &EpisodeResult) -> f64 {
+    if e.dropped {
+        e.rotation_z_rad.min(0.0)
+    } else {
+        e.rotation_z_rad
+    }
+}
+
+/// An evaluation to run: a design on every (object, seed) pair of `objects` × `seeds`, object by object, seed
+/// by seed, one episode each, under `controller` as `settings` describe it. Both objectives are computed;
+/// `objective` names the score.
+#[derive(Debug, Clone, Copy)]
+pub struct Job<'a> {
+    pub design: &'a Design,
+    /// Object names ([`ObjectSpec::named`]).
+    pub objects: &'a [String],
+    pub seeds: &'a [u64],
+    pub controller: ControllerKind,
+    pub settings: &'a Settings,
+    pub objective: Objective,
+}
+
+/// What evaluating a design on its pairs returned.
+pub struct Outcome {
+    pub status: Status,
+    /// The objective's mean over the pairs (none if any pair failed or diverged).
+    pub score: Option<f64>,
+    pub score_se: Option<f64>,
+    /// (mean, SE) of the return and of the rotation score over the pairs that ran.
+    pub return_: (Option<f64>, Option<f64>),
+    pub rotation: (Option<f64>, Option<f64>),
+    /// Per pair: object, seed, return, rotation score, status.
+    pub pair_values: serde_json::Value,
+    pub summary: Summary,
+    /// The episodes in the job's order (fewer if the observer stopped the evaluation).
+    pub episodes: Vec<EpisodeResult>,
+    pub wall_s: f64,
+    pub error: Option<String>,
+}
+
+/// Watches an evaluation as it runs and keeps its progress, so that a killed evaluation goes on from there, bit
+/// for bit, instead of starting over (a DIAL-MPC evaluation takes minutes): the progress of the episode under
+/// way, its checkpoints, and each finished episode. When to save a checkpoint is the observer's choice.
+pub trait Observer {
+    /// The progress an earlier, interrupted run of this very evaluation kept (its finished episodes and the one
+    /// under way), if any. Progress of other pairs, or in another order, is not taken up.
+    fn load(&mut self) -> Option<EvaluationCheckpoint> {
+        None
+    }
+    /// Episode `index` (of the job's pairs) is about to run on `object` with `seed`, from control step
+    /// `from_step` (0, or where a checkpoint left it).
+    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
+        let _ = (index, object, seed, from_step);
+    }
+    /// Control step `steps` of the episode under way is done.
+    fn step(&mut self, steps: usize) {
+        let _ = steps;
+    }
+    /// Offered after each control step that does not end an episode: `done` the finished episodes, `current`
+    /// makes a checkpoint of the one under way.
+    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        let _ = (done, current);
+    }
+    /// An episode ended; `done` are the finished ones so far. `Break` stops the evaluation there.
+    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        let _ = done;
+        ControlFlow::Continue(())
+    }
+}
+
+/// An observer that keeps nothing: every evaluation starts from its beginning.
+pub struct Unwatched;
+
+impl Observer for Unwatched {}
+
+/// One episode of a job seen by the job's observer.
+struct Watched<'o, 'd> {
+    observer: &'o mut dyn Observer,
+    done: &'d [EpisodeResult],
+}
+
+impl EpisodeObserver for Watched<'_, '_> {
+    fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
+        self.observer.step(steps);
+        ControlFlow::Continue(())
+    }
+    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
+        self.observer.checkpoint(self.done, make);
+    }
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+impl Job<'_> {
+    /// The job's (object, seed) pairs in the order they run: object by object, seed by seed.
+    pub fn pairs(&self) -> Vec<(&str, u64)> {
+        self.objects
+            .iter()
+            .flat_map(|o| self.seeds.iter().map(move |s| (o.as_str(), *s)))
+            .collect()
+    }
+
+    /// Runs the job: one episode per pair, the same pairs for every design of a stage and its baseline (common
+    /// random numbers). Any failed episode makes the design failed, any diverged one diverged (score: none). An
+    /// object whose scene cannot be built fails its pairs without running them; its scene is built once for
+    /// all its seeds. `observer` is given the progress and offered checkpoints, and what it loads is taken up.
+    pub fn run(&self, observer: &mut dyn Observer) -> Outcome {
+        let began = Instant::now();
+        let order = self.pairs();
+        // Progress of another evaluation (or in another order) is not this one's: start over.
+        let kept = observer.load().filter(|k| {
+            k.done.len() <= order.len()
+                && k.done
+                    .iter()
+                    .zip(&order)
+                    .all(|(d, (o, s))| d.object == *o && d.seed == *s)
+        });
+        let (mut episodes, mut current) = kept.map_or((Vec::new(), None), |k| (k.done, k.current));
+        let seeds = self.seeds;
+        // The finished episodes are a prefix of `order`; each object's scene is built only if one of its pairs
+        // is left.
+        'objects: for (o, name) in self.objects.iter().enumerate() {
+            let left: Vec<u64> = seeds
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| o * seeds.len() + k >= episodes.len())
+                .map(|(_, s)| *s)
+                .collect();
+            if left.is_empty() {
+                continue;
+            }
+            let scene = ObjectSpec::named(name)
+                .map_err(|e| (e.to_string(), Status::Failed))
+                .and_then(|object| {
+                    Scene::build(self.design, &object)
+                        .map_err(|e| (e.to_string(), scene_status(&e)))
+                });
+            let scene = match scene {
+                Ok(scene) => scene,
+                Err((error, status)) => {
+                    for &seed in &left {
+                        observer.episode(episodes.len(), name, seed, 0);
+                        let mut r = EpisodeResult::failed(name, seed, error.clone());
+                        r.status = status;
+                        episodes.push(r);
+                        if observer.finished(&episodes).is_break() {
+                            break 'objects;
+                        }
+                    }
+                    continue;
+                }
+            };
+            for &seed in &left {
+                let resume = current
+                    .take()
+                    .filter(|c| &c.object == name && c.seed == seed);
+                let from_step = resume.as_ref().map_or(0, |c| c.steps);
+                observer.episode(episodes.len(), name, seed, from_step);
+                let r = Episode::new(&scene, self.controller, self.settings, seed)
+                    .resume(resume.as_ref())
+                    .run(&mut Watched {
+                        observer: &mut *observer,
+                        done: &episodes,
+                    });
+                episodes.push(r);
+                if observer.finished(&episodes).is_break() {
+                    break 'objects;
+                }
+            }
+        }
+        self.outcome(episodes, began.elapsed().as_secs_f64())
+    }
+
+    /// The outcome of the job's episodes.
+    fn outcome(&self, episodes: Vec<EpisodeResult>, wall_s: f64) -> Outcome {
+        let summary = Summary::of(&episodes);
+        let status = if episodes.iter().any(|e| e.status == Status::Failed) {
+            Status::Failed
+        } else if episodes.iter().any(|e| e.status == Status::Diverged) {
+            Status::Diverged
+        } else {
+            Status::Ok
+        };
+        let error = episodes.iter().find_map(|e| e.error.clone());
+        let ran: Vec<&EpisodeResult> = episodes.iter().filter(|e| e.status == Status::Ok).collect();
+        let stat = |v: Vec<f64>| {
+            let (m, se) = crate::stats::mean_se(&v);
+            (finite(m), finite(se))
+        };
+        let return_ = stat(ran.iter().map(|e| e.return_).collect());
+        let rotation = stat(ran.iter().map(|e| rotation_score(e)).collect());
+        let (score, score_se) = match (status, self.objective) {
+            (Status::Ok, Objective::Return) => return_,
+            (Status::Ok, Objective::Rotation) => rotation,
+            _ => (None, None),
+        };
+        let pair_values = serde_json::Value::Array(
+            episodes
+                .iter()
+                .map(|e| {
+                    serde_json::json!({
+                        "object": e.object,
+                        "seed": e.seed,
+                        "return": finite(e.return_),
+                        "rotation": finite(rotation_score(e)),
+                        "status": EvalStatus::from(e.status).as_str(),
+                    })
+                })
+                .collect(),
+        );
+        Outcome {
+            status,
+            score,
+            score_se,
+            return_,
+            rotation,
+            pair_values,
+            summary,
+            episodes,
+            wall_s,
+            error,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rotation_score_counts_a_drop_as_no_rotation_unless_negative() {
+        let mut e = EpisodeResult::failed("cube", 0, String::new());
+        e.rotation_z_rad = 1.5;
+        assert_eq!(rotation_score(&e), 1.5);
+        e.dropped = true;
+        assert_eq!(rotation_score(&e), 0.0);
+        e.rotation_z_rad = -0.4;
+        assert_eq!(rotation_score(&e), -0.4);
+    }
+}

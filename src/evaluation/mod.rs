@@ -1,0 +1,51 @@
+//! Evaluation: a job in (a design, its objects and seeds, the controller's settings, the objective), an outcome
+//! out (scores, per-pair values, metrics, the episodes, a status), and an observer that sees the progress and
+//! keeps the checkpoints. `dexco evaluate`, the pipeline, `dexco worker`, `dexco render` and the Python package
+//! all evaluate through it; it sits below `pipeline` and `worker`, which import it and not each other.
+//!
+//! [`Episode::run`] (`closed_loop.rs`) is the only code that runs an episode; [`Job::run`] (`job.rs`) runs a
+//! design's pairs through it; `row.rs` evaluates a stored row under its lease and writes the outcome back;
+//! `files.rs` holds the JSON report and the checkpoint an evaluation keeps.
+
+mod closed_loop;
+mod files;
+mod job;
+mod row;
+
+pub use closed_loop::{Episode, EpisodeObserver, Unobserved, make_controller, scene_failure};
+pub use files::{
+    EvaluationCheckpoint, checkpoint_path, report_json, request_json, temporary_path, write_whole,
+};
+pub use job::{Job, Observer, Outcome, Unwatched, rotation_score};
+pub use row::{apply_outcome, controller_json, job_of, run_leased};
+
+use std::path::PathBuf;
+
+/// Why an evaluation could not run or keep its result.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluationError {
+    /// The store refused or could not be reached.
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    /// A stored row names a controller dexco does not have.
+    #[error("unknown controller {0:?}")]
+    UnknownController(Option<String>),
+    /// A stored row's settings are not ones dexco reads.
+    #[error("stored settings: {0}")]
+    StoredSettings(serde_json::Error),
+    /// A stored row names an objective dexco does not have.
+    #[error("{0}")]
+    Objective(String),
+    /// A checkpoint file exists but cannot be read.
+    #[error("cannot read the checkpoint {}: {source}", path.display())]
+    CheckpointUnreadable {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// A checkpoint file is not one dexco wrote.
+    #[error("the checkpoint {} is not one dexco wrote ({source}); delete it to start over", path.display())]
+    CheckpointForeign {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
+}

@@ -1,0 +1,229 @@
+//! Evaluating a stored row under a lease: what the coordinator does for its own rows and `dexco worker` for
+//! anyone's.
+//!
+//! A stored row carries everything needed to evaluate it (design, objects, seeds, controller with its full
+//! settings, objective), so an evaluator needs nothing but the store. While an evaluation runs, a heartbeat
+//! thread extends its lease every third of the lease's length; the result is written only while the lease holds.
+
+use super::EvaluationError;
+use super::files::EvaluationCheckpoint;
+use super::job::{Job, Observer, Outcome};
+use crate::episode::{EpisodeCheckpoint, EpisodeResult};
+use crate::run::Objective;
+use crate::settings::{ControllerKind, Settings};
+use crate::store::{EvalStatus, Evaluation, Lease, Store};
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// The controller description stored with a row: its name and the full settings (threads excluded: they do not
+/// change results).
+pub fn controller_json(kind: ControllerKind, settings: &Settings) -> serde_json::Value {
+    let mut full = serde_json::to_value(settings).unwrap_or_default();
+    if let Some(m) = full.as_object_mut() {
+        m.remove("threads");
+    }
+    let name = match kind {
+        ControllerKind::Mppi => "mppi",
+        ControllerKind::Dial => "dial",
+    };
+    let own = match kind {
+        ControllerKind::Mppi => serde_json::to_value(&settings.mppi),
+        ControllerKind::Dial => serde_json::to_value(&settings.dial),
+    }
+    .unwrap_or_default();
+    serde_json::json!({"name": name, "settings": own, "steps": settings.episode.steps, "plan": settings.plan,
+        "full": full})
+}
+
+/// The controller, settings (with `threads`) and objective a stored row is evaluated with.
+pub fn job_of(
+    row: &Evaluation,
+    threads: usize,
+) -> Result<(ControllerKind, Settings, Objective), EvaluationError> {
+    let kind = match row.controller["name"].as_str() {
+        Some("mppi") => ControllerKind::Mppi,
+        Some("dial") => ControllerKind::Dial,
+        other => {
+            return Err(EvaluationError::UnknownController(other.map(str::to_owned)));
+        }
+    };
+    let mut full = row.controller["full"].clone();
+    if let Some(m) = full.as_object_mut() {
+        m.insert("threads".into(), threads.max(1).into());
+    }
+    let settings: Settings =
+        serde_json::from_value(full).map_err(EvaluationError::StoredSettings)?;
+    let objective = Objective::from_name(&row.objective).map_err(EvaluationError::Objective)?;
+    Ok((kind, settings, objective))
+}
+
+/// Copies an outcome into a row's result fields.
+pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
+    row.status = out.status.into();
+    row.score = out.score;
+    row.score_se = out.score_se;
+    (row.return_mean, row.return_se) = out.return_;
+    (row.rotation_mean, row.rotation_se) = out.rotation;
+    row.pair_values = Some(out.pair_values);
+    row.metrics = serde_json::to_value(&out.summary).ok();
+    row.episodes = serde_json::to_value(&out.episodes).ok();
+    row.wall_s = Some(out.wall_s);
+    row.error = out.error;
+}
+
+/// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, and stores the
+/// result if the lease still holds. Returns whether it was stored.
+pub fn run_leased(
+    store: &Store,
+    lease: &Lease,
+    row: &Evaluation,
+    threads: usize,
+) -> Result<bool, EvaluationError> {
+    let mut done = row.clone();
+    let mut journal = StoreJournal::of(store, row);
+    match (crate::run::try_design_from_row(row), job_of(row, threads)) {
+        (Ok(design), Ok((controller, settings, objective))) => {
+            let stop = AtomicBool::new(false);
+            let out = std::thread::scope(|s| {
+                s.spawn(|| heartbeat(store, lease, &stop));
+                let out = Job {
+                    design: &design,
+                    objects: &row.objects,
+                    seeds: &row.seeds,
+                    controller,
+                    settings: &settings,
+                    objective,
+                }
+                .run(&mut journal);
+                stop.store(true, Ordering::Relaxed);
+                out
+            });
+            apply_outcome(&mut done, out);
+        }
+        // A row that cannot be evaluated is recorded as failed, with the reason, rather than retried forever.
+        (Err(e), _) => fail(&mut done, format!("stored design: {e}")),
+        (_, Err(e)) => fail(&mut done, e.to_string()),
+    }
+    let stored = store.complete_leased(lease, &done)?;
+    if stored {
+        journal.clear();
+    }
+    Ok(stored)
+}
+
+/// An evaluation's progress kept in the store's meta table under its row's key, so that whoever claims the row
+/// next (this process after a restart, or another worker) goes on from it. The progress is tagged with the row's
+/// design, pairs, controller and objective, and taken up only by the same evaluation. A checkpoint is written
+/// at most every [`Store::checkpoint_every`] seconds of an episode, and after an episode once the evaluation has
+/// run that long.
+struct StoreJournal<'a> {
+    store: &'a Store,
+    key: String,
+    tag: serde_json::Value,
+    written: bool,
+    every_s: f64,
+    began: Instant,
+    last: Instant,
+}
+
+impl<'a> StoreJournal<'a> {
+    fn of(store: &'a Store, row: &Evaluation) -> StoreJournal<'a> {
+        StoreJournal {
+            store,
+            key: Store::checkpoint_key(&row.search, row.step),
+            tag: serde_json::json!({
+                "design": row.design,
+                "objects": row.objects,
+                "seeds": row.seeds,
+                "controller": row.controller,
+                "objective": row.objective,
+            }),
+            written: false,
+            every_s: store.checkpoint_every(),
+            began: Instant::now(),
+            last: Instant::now(),
+        }
+    }
+
+    /// Keeps `done` and `current` in place of what was kept before.
+    fn keep(&mut self, done: &[EpisodeResult], current: Option<EpisodeCheckpoint>) {
+        let tagged = EvaluationCheckpoint {
+            request: self.tag.clone(),
+            done: done.to_vec(),
+            current,
+        };
+        match serde_json::to_value(&tagged) {
+            // A checkpoint that cannot be written costs only the work since the last one, should this run die.
+            Ok(v) => match self.store.set_meta(&self.key, &v) {
+                Ok(()) => self.written = true,
+                Err(e) => tracing::warn!("cannot write the checkpoint {}: {e}", self.key),
+            },
+            Err(e) => tracing::warn!("cannot encode the checkpoint {}: {e}", self.key),
+        }
+    }
+
+    /// Forgets the progress once the result is stored (a finished row is never evaluated again).
+    fn clear(&self) {
+        if self.written
+            && let Err(e) = self.store.set_meta(&self.key, &serde_json::Value::Null)
+        {
+            tracing::warn!("cannot clear the checkpoint {}: {e}", self.key);
+        }
+    }
+}
+
+impl Observer for StoreJournal<'_> {
+    fn load(&mut self) -> Option<EvaluationCheckpoint> {
+        let value = self.store.meta(&self.key).ok()??;
+        // Something is kept under the key, so it is to be cleared at the end whatever this run writes.
+        self.written = true;
+        let kept: EvaluationCheckpoint = serde_json::from_value(value).ok()?;
+        (kept.request == self.tag).then_some(kept)
+    }
+
+    fn episode(&mut self, _index: usize, _object: &str, _seed: u64, _from_step: usize) {
+        self.last = Instant::now();
+    }
+
+    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        if self.last.elapsed().as_secs_f64() >= self.every_s {
+            self.keep(done, Some(current()));
+            self.last = Instant::now();
+        }
+    }
+
+    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        if self.began.elapsed().as_secs_f64() >= self.every_s {
+            self.keep(done, None);
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+fn fail(row: &mut Evaluation, error: String) {
+    row.status = EvalStatus::Failed;
+    row.error = Some(error);
+}
+
+/// Extends `lease` every third of its length until `stop`; gives up once the lease is lost.
+fn heartbeat(store: &Store, lease: &Lease, stop: &AtomicBool) {
+    let every = Duration::from_secs_f64((lease.seconds / 3.0).max(0.05));
+    let mut last = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(20));
+        if last.elapsed() < every {
+            continue;
+        }
+        last = Instant::now();
+        match store.heartbeat(lease) {
+            Ok(true) => {}
+            Ok(false) => {
+                tracing::warn!("lease of evaluation {} lost", lease.id);
+                return;
+            }
+            // The store could not be reached for its whole patience: the lease will expire; nothing to do.
+            Err(e) => tracing::warn!("heartbeat: {e}"),
+        }
+    }
+}
