@@ -145,13 +145,7 @@ fn evaluate_command(
             )));
         }
         // The same request lists the same episodes, so the finished ones are a prefix of `pairs`.
-        let fits = found.done.len() <= pairs.len()
-            && found
-                .done
-                .iter()
-                .zip(&pairs)
-                .all(|(d, (o, s))| d.object == *o && d.seed == *s);
-        if !fits {
+        if !found.fits(&pairs) {
             return Err(Failure::input(format!(
                 "the checkpoint {} lists episodes this evaluation does not run in that order; delete it to start over",
                 path.display()

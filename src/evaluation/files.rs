@@ -69,7 +69,8 @@ pub fn checkpoint_path(out: &Path) -> PathBuf {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvaluationCheckpoint {
-    /// [`request_json`] of the evaluation.
+    /// What the evaluation was asked to run: [`request_json`] for `dexco evaluate`, the row's design, pairs,
+    /// controller and objective in the store.
     pub request: serde_json::Value,
     /// The finished episodes, in the evaluation's order (object by object, seed by seed).
     pub done: Vec<EpisodeResult>,
@@ -96,6 +97,17 @@ impl EvaluationCheckpoint {
                 path: path.to_owned(),
                 source,
             })
+    }
+
+    /// Whether the finished episodes are a prefix of `pairs` (object, seed), the order an evaluation runs in:
+    /// progress of other pairs, or in another order, is not an evaluation's to go on from.
+    pub fn fits(&self, pairs: &[(&str, u64)]) -> bool {
+        self.done.len() <= pairs.len()
+            && self
+                .done
+                .iter()
+                .zip(pairs)
+                .all(|(d, (o, s))| d.object == *o && d.seed == *s)
     }
 
     /// Why this checkpoint cannot resume `request` (the first top-level setting that differs), if it cannot.

@@ -125,13 +125,7 @@ impl Job<'_> {
         let began = Instant::now();
         let order = self.pairs();
         // Progress of another evaluation (or in another order) is not this one's: start over.
-        let kept = observer.load().filter(|k| {
-            k.done.len() <= order.len()
-                && k.done
-                    .iter()
-                    .zip(&order)
-                    .all(|(d, (o, s))| d.object == *o && d.seed == *s)
-        });
+        let kept = observer.load().filter(|k| k.fits(&order));
         let (mut episodes, mut current) = kept.map_or((Vec::new(), None), |k| (k.done, k.current));
         let seeds = self.seeds;
         // The finished episodes are a prefix of `order`; each object's scene is built only if one of its pairs
