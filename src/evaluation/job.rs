@@ -248,4 +248,74 @@ mod tests {
         e.rotation_z_rad = -0.4;
         assert_eq!(rotation_score(&e), -0.4);
     }
+
+    /// Records the episodes it is told of and stops the evaluation after `stop_after` finished ones.
+    struct Stopper {
+        told: Vec<(usize, String, u64, usize)>,
+        stop_after: usize,
+    }
+
+    impl Observer for Stopper {
+        fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
+            self.told.push((index, object.into(), seed, from_step));
+        }
+        fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+            if done.len() >= self.stop_after {
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
+            }
+        }
+    }
+
+    /// An object that has no scene fails its pairs without running them, each one told to the observer in the
+    /// job's order; an observer that says stop ends the evaluation there.
+    #[test]
+    fn pairs_without_a_scene_fail_in_order_and_the_observer_can_stop_the_job() {
+        let (design, settings) = (Design::baseline(), Settings::default());
+        let objects = ["nonesuch".to_string(), "cube:edge=9".to_string()];
+        let job = Job {
+            design: &design,
+            objects: &objects,
+            seeds: &[4, 5],
+            controller: ControllerKind::Mppi,
+            settings: &settings,
+            objective: Objective::Rotation,
+        };
+        let mut all = Stopper {
+            told: Vec::new(),
+            stop_after: usize::MAX,
+        };
+        let out = job.run(&mut all);
+        let order: Vec<(usize, &str, u64)> = all
+            .told
+            .iter()
+            .map(|(i, o, s, from)| {
+                assert_eq!(*from, 0);
+                (*i, o.as_str(), *s)
+            })
+            .collect();
+        assert_eq!(
+            order,
+            [
+                (0, "nonesuch", 4),
+                (1, "nonesuch", 5),
+                (2, "cube:edge=9", 4),
+                (3, "cube:edge=9", 5)
+            ]
+        );
+        assert_eq!(out.status, Status::Failed);
+        assert_eq!((out.score, out.episodes.len()), (None, 4));
+        assert!(
+            out.episodes
+                .iter()
+                .all(|e| e.status == Status::Failed && e.steps == 0)
+        );
+        let mut one = Stopper {
+            told: Vec::new(),
+            stop_after: 1,
+        };
+        assert_eq!(job.run(&mut one).episodes.len(), 1);
+        assert_eq!(one.told.len(), 1);
+    }
 }
