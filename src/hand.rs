@@ -382,27 +382,3 @@ pub fn actuators_xml(design: &Design) -> String {
     x.push_str("  </actuator>\n");
     x
 }
-
-/// The hand–hand contacts that real fingers can make: neighbouring fingertips and distal links, the thumb's tip
-/// and distal link against each finger's tip, distal and medial links, and the fingertips against the palm.
-/// Every other hand–hand pair is left out: it costs time in every rollout and a real hand rarely makes it.
-pub fn hand_hand_pairs() -> Vec<(String, String)> {
-    let mut pairs = Vec::new();
-    let g = |f: Finger, i: usize| finger_geom_names(f)[i].clone();
-    for (a, b) in [(Finger::Ff, Finger::Mf), (Finger::Mf, Finger::Rf)] {
-        pairs.push((g(a, 4), g(b, 4)));
-        pairs.push((g(a, 4), g(b, 3)));
-        pairs.push((g(a, 3), g(b, 4)));
-    }
-    for f in [Finger::Ff, Finger::Mf, Finger::Rf] {
-        for t in [4, 3] {
-            for i in [4, 3, 2] {
-                pairs.push((g(Finger::Th, t), g(f, i)));
-            }
-        }
-    }
-    for f in Finger::ALL {
-        pairs.push(("palm".to_string(), g(f, 4)));
-    }
-    pairs
-}

@@ -48,6 +48,7 @@ pub mod design;
 pub mod episode;
 pub mod evaluation;
 pub mod hand;
+pub mod hands;
 pub mod pipeline;
 pub mod progress;
 pub mod render;

@@ -402,6 +402,26 @@ impl Model {
         pair_solref, pair_solref_mut: f64, npair * 2;
         /// Explicit pair solimp.
         pair_solimp, pair_solimp_mut: f64, npair * 5;
+        /// Geom collision type bits (0: only explicit pairs touch it).
+        geom_contype, geom_contype_mut: i32, ngeom * 1;
+        /// Geom collision affinity bits.
+        geom_conaffinity, geom_conaffinity_mut: i32, ngeom * 1;
+        /// Geom type (`mjtGeom`: 2 sphere, 3 capsule, 6 box, 7 mesh, …).
+        geom_type, geom_type_mut: i32, ngeom * 1;
+        /// Geom bounding box in the geom frame: centre (3), then half-sizes (3).
+        geom_aabb, geom_aabb_mut: f64, ngeom * 6;
+        /// Body position in the parent frame.
+        body_pos, body_pos_mut: f64, nbody * 3;
+        /// Body orientation in the parent frame (w, x, y, z).
+        body_quat, body_quat_mut: f64, nbody * 4;
+        /// The body each joint moves.
+        jnt_bodyid, jnt_bodyid_mut: i32, njnt * 1;
+        /// Whether each joint is limited.
+        jnt_limited, jnt_limited_mut: bool, njnt * 1;
+        /// Actuator transmission type (`mjtTrn`: 0 joint).
+        actuator_trntype, actuator_trntype_mut: i32, nu * 1;
+        /// Actuator bias type (`mjtBias`: 1 affine, what a position actuator has).
+        actuator_biastype, actuator_biastype_mut: i32, nu * 1;
     }
 
     /// Number of keyframes.

@@ -208,7 +208,6 @@ impl Task {
         let h = scene.rest_height();
         let g = scene.model.gravity();
         let m = scene.model.body_mass()[scene.ids.object_body];
-        let sizes = scene.model.geom_size();
         Task {
             config,
             ids: scene.ids.clone(),
@@ -217,7 +216,7 @@ impl Task {
             half_height: h,
             object_weight: [m * g[0], m * g[1], m * g[2]],
             shape: scene.object.shape,
-            tip_radius: scene.ids.tip_geoms.map(|g| sizes[3 * g]),
+            tip_radius: scene.ids.tip_radius,
             home_quat: sim.body_quat(scene.ids.object_body),
             goal: GoalAnchor::default(),
         }
