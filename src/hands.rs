@@ -864,3 +864,41 @@ pub fn scene_compile_error(hand: &HandSpec, e: SimError) -> SimError {
         (_, e) => e,
     }
 }
+
+impl HandSpec {
+    /// Whether a design parameter applies to this hand.
+    pub fn applies(&self, p: crate::design::Param) -> bool {
+        self.why_not(p).is_none()
+    }
+
+    /// Why a design parameter cannot apply to this hand, if it cannot.
+    pub fn why_not(&self, p: crate::design::Param) -> Option<&str> {
+        use crate::design::Param;
+        match p {
+            Param::TipLengthScaleAll | Param::TipLengthScale(_) => self.no_tip_length.as_deref(),
+            _ => None,
+        }
+    }
+}
+
+/// The store key of the hand file's hash.
+const HAND_META: &str = "hand_sha256";
+
+/// Records the hand of a run in its store (a file hand's hash), or refuses a resume on another hand file.
+pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), String> {
+    let had = store
+        .meta(HAND_META)
+        .map_err(|e| e.to_string())?
+        .and_then(|v| v.as_str().map(String::from));
+    match had {
+        Some(h) if h != hand.hash => Err(format!(
+            "this run was begun on another hand file (sha256 {h}); hand {} has sha256 {}: resuming with another hand is refused",
+            hand.name, hand.hash
+        )),
+        Some(_) => Ok(()),
+        None if hand.is_generated() => Ok(()),
+        None => store
+            .set_meta(HAND_META, &serde_json::Value::String(hand.hash.clone()))
+            .map_err(|e| e.to_string()),
+    }
+}

@@ -27,6 +27,9 @@ pub struct Args {
     /// others wait for workers.
     #[arg(long, value_name = "N")]
     pub evaluators: Option<usize>,
+    /// A hand given as MJCF, with its mapping beside it (FILE.toml); sets the config's `hand`.
+    #[arg(long, value_name = "FILE.xml")]
+    pub hand: Option<PathBuf>,
     /// Evaluations of one search proposed ahead while others run (pending points enter the search as kriging
     /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
     #[arg(long, value_name = "Q")]
@@ -46,6 +49,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         start,
         shared,
         evaluators,
+        hand,
         in_flight,
         checkpoint_every,
     } = args;
@@ -60,6 +64,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
     )?);
     let mut cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
         .map_err(Failure::input)?;
+    if hand.is_some() {
+        cfg.hand = hand;
+    }
+    super::choose_hand(cfg.hand.as_deref(), None)?;
+    fit_to_hand(&mut cfg);
     if let Some(file) = start {
         let design = crate::design::Design::from_file_over(&file, &Design::baseline())
             .map_err(|e| Failure::input(format!("--start {}: {e}", file.display())))?;
@@ -72,4 +81,20 @@ pub fn run(args: Args) -> Result<(), Failure> {
         crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
         _ => Failure::internal(e),
     })
+}
+
+/// Leaves out of the search what the hand cannot take: on a hand whose fingertips cannot be lengthened, the
+/// fingertip-length parameters of stage 1 and the fingertip-length sweep.
+fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig) {
+    let hand = crate::hands::chosen();
+    if let Some(why) = &hand.no_tip_length {
+        let before = cfg.stage1.params.len() + cfg.fingertips.values.len();
+        cfg.stage1
+            .params
+            .retain(|p| !p.starts_with("tip_length_scale"));
+        cfg.fingertips.values.clear();
+        if cfg.stage1.params.len() + cfg.fingertips.values.len() != before {
+            println!("hand {}: no fingertip-length search ({why})", hand.name);
+        }
+    }
 }

@@ -245,13 +245,42 @@ pub struct DesignArgs {
     /// Design parameters on the command line, applied after the file: `--param tip_friction=0.7`.
     #[arg(long = "param", value_name = "NAME=VALUE")]
     pub params: Vec<String>,
+    #[command(flatten)]
+    pub hand: HandArgs,
 }
 
 impl DesignArgs {
-    /// The design: the file (if any) over `base`, then the `--param` overrides ([`load_design`]).
+    /// The design: the file (if any) over `base`, then the `--param` overrides ([`load_design`]), on the hand
+    /// of `--hand` (chosen for this process first).
     pub fn design(&self, base: &Design) -> Result<Design, Failure> {
+        self.hand.choose()?;
         load_design(self.design.as_deref(), &self.params, base)
     }
+}
+
+/// The hand a subcommand runs on: the built-in Allegro hand, or an MJCF file with its mapping.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct HandArgs {
+    /// A hand given as MJCF (position actuators; the mapping TOML beside it, FILE.toml, or --hand-map).
+    #[arg(long, value_name = "FILE.xml")]
+    pub hand: Option<PathBuf>,
+    /// The hand's mapping file (palm, fingers, joints, actuators, fingertips), if not FILE.toml.
+    #[arg(long, value_name = "FILE.toml", requires = "hand")]
+    pub hand_map: Option<PathBuf>,
+}
+
+impl HandArgs {
+    /// Loads the hand (if one is given) and makes it this process's hand ([`crate::hands::choose`]).
+    pub fn choose(&self) -> Result<(), Failure> {
+        choose_hand(self.hand.as_deref(), self.hand_map.as_deref())
+    }
+}
+
+/// Loads a hand file and makes it this process's hand; `None` keeps the built-in Allegro hand.
+pub fn choose_hand(hand: Option<&Path>, map: Option<&Path>) -> Result<(), Failure> {
+    let Some(path) = hand else { return Ok(()) };
+    let spec = crate::hands::HandSpec::from_file(path, map).map_err(Failure::input)?;
+    crate::hands::choose(spec).map_err(Failure::input)
 }
 
 /// Reads the design file (if any) and applies `name=value` overrides.

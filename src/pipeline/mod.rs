@@ -240,6 +240,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         store.set_checkpoint_every(s);
     }
     store.pin_config(&cfg.pinned_toml())?;
+    crate::hands::record(&store, &crate::hands::chosen()).map_err(PipelineError::Config)?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {
         println!(

@@ -16,7 +16,9 @@ pub fn paper_best(base: &Design) -> Design {
         ("tip_solref_timeconst", 0.075),
         ("tip_length_scale", 2.1),
     ] {
-        if let Ok(p) = Param::parse(name) {
+        if let Ok(p) = Param::parse(name)
+            && crate::hands::chosen().applies(p)
+        {
             let _ = d.set(p, v);
         }
     }

@@ -164,6 +164,10 @@ pub struct CodesignConfig {
     /// the baseline and the paper's hand.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub start: std::collections::BTreeMap<String, f64>,
+    /// The hand, as an MJCF file with its mapping beside it (`FILE.toml`); absent for the built-in Allegro hand.
+    /// A path relative to the directory dexco runs in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<std::path::PathBuf>,
 }
 
 /// Why a codesign config cannot be used: one line naming the file or key and the problem.
@@ -274,6 +278,7 @@ impl CodesignConfig {
                     dial_check: true,
                 },
                 start: Default::default(),
+                hand: None,
             }),
             "study" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -344,6 +349,7 @@ impl CodesignConfig {
                     dial_check: true,
                 },
                 start: Default::default(),
+                hand: None,
             }),
             "quick" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -414,6 +420,7 @@ impl CodesignConfig {
                     dial_check: true,
                 },
                 start: Default::default(),
+                hand: None,
             }),
             other => Err(ConfigError(format!(
                 "preset '{other}': choose quick, study or paper"
