@@ -902,3 +902,24 @@ pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), String
             .map_err(|e| e.to_string()),
     }
 }
+
+/// Checks that `hand` is the hand a run's store recorded ([`record`]), without recording anything: for a
+/// worker joining a study.
+pub fn verify(store: &crate::store::Store, hand: &HandSpec) -> Result<(), String> {
+    let had = store
+        .meta(HAND_META)
+        .map_err(|e| e.to_string())?
+        .and_then(|v| v.as_str().map(String::from));
+    match had {
+        Some(h) if h == hand.hash => Ok(()),
+        None if hand.is_generated() => Ok(()),
+        Some(h) => Err(format!(
+            "the study runs on a hand file with sha256 {h}, not on hand {} (sha256 {}): give its --hand",
+            hand.name, hand.hash
+        )),
+        None => Err(format!(
+            "the study runs on the built-in Allegro hand, not on hand {}",
+            hand.name
+        )),
+    }
+}

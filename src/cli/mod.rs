@@ -102,8 +102,8 @@ pub enum Command {
     /// Print the design space: each parameter's range, unit and baseline.
     ///
     /// Every parameter's name (as design files and `--param` take it), range, unit, baseline value and what it
-    /// changes in the model.
-    Params,
+    /// changes in the model; with `--hand`, the parameters that cannot apply to that hand, and why.
+    Params(HandArgs),
     /// Write the MJCF of a hand and object, with the settled start as keyframe `home`.
     ///
     /// The scene of a design (hand + object) with the settled initial state as keyframe `home`, loadable by
@@ -201,7 +201,7 @@ pub const MAX_EPISODES: usize = 10_000;
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Params => params::run(),
+        Command::Params(hand) => params::run(&hand),
         Command::Scene(args) => scene::run(args),
         Command::Evaluate(args) => evaluate::run(args),
         Command::Render(args) => render::run(args),

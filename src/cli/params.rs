@@ -3,10 +3,31 @@
 use super::Failure;
 use crate::design::{Design, Param};
 
-/// Runs `dexco params`.
-pub fn run() -> Result<(), Failure> {
+/// Runs `dexco params`: the table, then (on a hand given with `--hand`) each family that cannot apply to it.
+pub fn run(hand: &super::HandArgs) -> Result<(), Failure> {
+    hand.choose()?;
     print!("{}", params_table());
+    let hand = crate::hands::chosen();
+    let mut seen = Vec::new();
+    for p in Param::all() {
+        if let Some(why) = hand.why_not(p)
+            && !seen.contains(&why)
+        {
+            seen.push(why);
+            println!(
+                "\nnot applicable to hand {}: {} ({why})",
+                hand.name,
+                family(p)
+            );
+        }
+    }
     Ok(())
+}
+
+/// A parameter's family name (`tip_length_scale` for all its per-finger entries).
+fn family(p: Param) -> String {
+    let name = p.name();
+    name.split('.').next().unwrap_or(&name).to_string()
 }
 
 /// The design-space table as Markdown.

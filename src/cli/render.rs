@@ -37,6 +37,8 @@ pub struct Args {
     /// The output folder.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub hand: super::HandArgs,
 }
 
 /// Runs `dexco render`.
@@ -51,7 +53,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
         strip_frames,
         set,
         out,
+        hand,
     } = args;
+    hand.choose()?;
     if !(1..=crate::render::MAX_STRIP_FRAMES).contains(&strip_frames) {
         return Err(Failure::input(format!(
             "--strip-frames {strip_frames}: choose 1 to {}",

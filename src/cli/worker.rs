@@ -24,6 +24,10 @@ pub struct Args {
     /// step): whoever claims it next goes on from the last one.
     #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
     pub checkpoint_every: f64,
+    /// The study's hand, when it is not the built-in one: the MJCF its codesign was given (the worker checks it
+    /// against the hash the study recorded).
+    #[arg(long, value_name = "FILE.xml")]
+    pub hand: Option<std::path::PathBuf>,
 }
 
 /// Runs `dexco worker`.
@@ -35,6 +39,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         lease,
         max_evaluations,
         checkpoint_every,
+        hand,
     } = args;
     let checkpoint_every = seconds_at_least_zero("--checkpoint-every", checkpoint_every)?;
     let shared = SharedStore {
@@ -53,6 +58,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
     )
     .map_err(Failure::internal)?;
     s.set_checkpoint_every(checkpoint_every);
+    super::choose_hand(hand.as_deref(), None)?;
+    crate::hands::verify(&s, &crate::hands::chosen()).map_err(Failure::input)?;
     let opts = crate::worker::WorkerOptions {
         threads,
         lease_s: lease,

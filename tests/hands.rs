@@ -1,0 +1,261 @@
+//! Hands from MJCF: the LEAP hand (hands/leap) settles with each built-in shape and MPPI turns the cube; bad hand
+//! files are bad input (one line naming the input, exit code 2); a run refuses a resume on another hand file.
+
+mod common;
+use common::dexco;
+use dexco::design::Design;
+use dexco::hands::HandSpec;
+use dexco::scene::{self, ObjectSpec, Scene};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+fn leap_xml() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("hands/leap/right_hand.xml")
+}
+
+fn leap() -> Arc<HandSpec> {
+    Arc::new(HandSpec::from_file(&leap_xml(), None).unwrap())
+}
+
+/// The object's largest displacement (m) and rotation (rad) while the hand holds its home posture.
+fn max_deviation_over(scene: &Scene, seconds: f64) -> (f64, f64) {
+    let mut sim = scene.sim_at_home();
+    let o = scene.ids.object_qpos;
+    let q0 = sim.qpos()[o..o + 7].to_vec();
+    let (mut dmax, mut amax) = (0.0f64, 0.0f64);
+    for _ in 0..(seconds / scene.model.timestep()).round() as usize {
+        sim.step();
+        let q = &sim.qpos()[o..o + 7];
+        dmax = dmax
+            .max(((q[0] - q0[0]).powi(2) + (q[1] - q0[1]).powi(2) + (q[2] - q0[2]).powi(2)).sqrt());
+        let dot = (q[3] * q0[3] + q[4] * q0[4] + q[5] * q0[5] + q[6] * q0[6])
+            .abs()
+            .min(1.0);
+        amax = amax.max(2.0 * dot.acos());
+    }
+    assert!(sim.divergence().is_none());
+    (dmax, amax)
+}
+
+#[test]
+fn the_leap_hand_holds_every_shape_at_home_for_ten_seconds() {
+    let hand = leap();
+    for name in scene::BUILTIN_OBJECTS {
+        let s = Scene::build_on(
+            hand.clone(),
+            &Design::baseline(),
+            &ObjectSpec::named(name).unwrap(),
+        )
+        .unwrap();
+        // The object rests on the palm, in contact with the hand.
+        let sim = s.sim_at_home();
+        let touching = sim
+            .contacts()
+            .filter(|c| c.geom1 == s.ids.object_geom || c.geom2 == s.ids.object_geom)
+            .count();
+        assert!(touching >= 2, "{name}: {touching} contacts at home");
+        let (d, a) = max_deviation_over(&s, 10.0);
+        eprintln!(
+            "LEAP {name}: moved {:.2} mm, turned {:.4} rad in 10 s",
+            d * 1e3,
+            a
+        );
+        assert!(d < 0.002 && a < 0.05, "{name} moved {d} m / {a} rad");
+    }
+}
+
+#[test]
+fn the_leap_hand_takes_the_runtime_design_values() {
+    let hand = leap();
+    let mut d = Design::baseline();
+    d.kp = 7.0;
+    d.joint_damping = 0.2;
+    d.mass_scale = 1.5;
+    let s = Scene::build_on(hand.clone(), &d, &ObjectSpec::cube()).unwrap();
+    let m = &s.model;
+    for a in 0..16 {
+        assert_eq!(m.actuator_gainprm()[10 * a], 7.0);
+    }
+    for &dof in &s.ids.hand_dof {
+        assert_eq!(m.dof_damping()[dof], 0.2);
+    }
+    assert!((m.body_mass()[s.ids.palm_body] - 1.5 * hand.palm_mass).abs() < 1e-12);
+    // Fingertip length cannot apply to a mesh tip: an error, never ignored.
+    d.tip_length_scale = [1.5; 4];
+    let e = Scene::build_on(hand, &d, &ObjectSpec::cube())
+        .err()
+        .expect("a mesh tip cannot be lengthened");
+    assert!(e.to_string().contains("tip_length_scale"), "{e}");
+}
+
+#[test]
+fn mppi_turns_the_cube_on_the_leap_hand() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("e.json");
+    let (code, _, err) = dexco(&[
+        "evaluate",
+        "--hand",
+        leap_xml().to_str().unwrap(),
+        "--object",
+        "cube",
+        "--set",
+        "episode.steps=500",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let e = &v["episodes"][0];
+    let rot = e["rotation_z_rad"].as_f64().unwrap();
+    eprintln!(
+        "LEAP cube, MPPI 10 s seed 0: {rot:+.2} rad, dropped {}",
+        e["dropped"]
+    );
+    // Measured 4.63 rad, no drop (2026-12-23).
+    assert!(rot >= 2.5, "turned {rot} rad");
+    assert_eq!(e["dropped"], serde_json::Value::Bool(false));
+}
+
+/// A copy of the LEAP hand in `dir` with `edit` applied to its MJCF and `edit_map` to its mapping.
+fn leap_copy(
+    dir: &Path,
+    name: &str,
+    edit: impl Fn(String) -> String,
+    edit_map: impl Fn(String) -> String,
+) -> String {
+    let src = leap_xml();
+    let src_dir = src.parent().unwrap();
+    let d = dir.join(name);
+    std::fs::create_dir_all(d.join("assets")).unwrap();
+    for mesh in ["tip.obj", "thumb_tip.obj"] {
+        std::fs::copy(
+            src_dir.join("assets").join(mesh),
+            d.join("assets").join(mesh),
+        )
+        .unwrap();
+    }
+    let xml = edit(std::fs::read_to_string(&src).unwrap());
+    let map = edit_map(std::fs::read_to_string(src.with_extension("toml")).unwrap());
+    std::fs::write(d.join("hand.xml"), xml).unwrap();
+    std::fs::write(d.join("hand.toml"), map).unwrap();
+    d.join("hand.xml").to_str().unwrap().to_string()
+}
+
+#[test]
+fn bad_hands_get_one_line_and_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let out = t.join("s.xml");
+    let same = |s: String| s;
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "MJCF that does not compile",
+            leap_copy(
+                t,
+                "broken",
+                |s| s.replacen("range=\"-0.314 2.23\"", "range=\"oops\"", 1),
+                same,
+            ),
+            "does not compile",
+        ),
+        (
+            "a missing joint",
+            leap_copy(t, "nojoint", same, |s| {
+                s.replacen("\"if_pip\"", "\"if_pipx\"", 1)
+            }),
+            "joint 'if_pipx' is not in",
+        ),
+        (
+            "a missing fingertip geom",
+            leap_copy(t, "nogeom", same, |s| {
+                s.replacen("tip = \"if_tip\"", "tip = \"if_tipx\"", 1)
+            }),
+            "fingertip geom 'if_tipx' is not in",
+        ),
+        (
+            "a missing palm body",
+            leap_copy(t, "nopalm", same, |s| {
+                s.replacen("palm = \"palm\"", "palm = \"hand\"", 1)
+            }),
+            "palm body 'hand' is not in",
+        ),
+        (
+            "no position actuators",
+            leap_copy(
+                t,
+                "motors",
+                |s| {
+                    s.replace("<position name=", "<motor name=")
+                        .replace("<position kp=\"3.0\" kv=\"0.01\"/>", "")
+                },
+                same,
+            ),
+            "is not a position actuator",
+        ),
+        (
+            "a fingertip geom on another finger",
+            leap_copy(t, "wrongtip", same, |s| {
+                s.replacen("tip = \"if_tip\"", "tip = \"mf_tip\"", 1)
+            }),
+            "fingertip geom 'mf_tip' is not on finger 'index'",
+        ),
+        (
+            "a missing mapping file",
+            {
+                let p = leap_copy(t, "nomap", same, same);
+                std::fs::remove_file(Path::new(&p).with_extension("toml")).unwrap();
+                p
+            },
+            "needs a mapping TOML",
+        ),
+    ];
+    for (what, hand, expect) in cases {
+        let (code, stdout, err) =
+            dexco(&["scene", "--hand", &hand, "--out", out.to_str().unwrap()]);
+        assert_eq!(code, 2, "{what}: exit {code}, stderr {err}");
+        assert!(stdout.is_empty(), "{what}: stdout {stdout}");
+        assert_eq!(err.trim().lines().count(), 1, "{what}: {err}");
+        assert!(err.contains(expect), "{what}: {err}");
+        assert!(
+            err.contains("hand"),
+            "{what}: the line names the hand input: {err}"
+        );
+    }
+}
+
+#[test]
+fn params_names_the_families_a_hand_cannot_take() {
+    let (code, stdout, err) = dexco(&["params", "--hand", leap_xml().to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        stdout.contains(
+            "not applicable to hand right_hand: tip_length_scale (fingertip 'if_tip' is a mesh"
+        ),
+        "{stdout}"
+    );
+    let (_, allegro, _) = dexco(&["params"]);
+    assert!(!allegro.contains("not applicable"));
+}
+
+#[test]
+fn a_run_refuses_a_resume_on_another_hand_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let store = dexco::store::Store::open(t).unwrap();
+    let first = leap();
+    dexco::hands::record(&store, &first).unwrap();
+    dexco::hands::record(&store, &first).unwrap();
+    let other = leap_copy(
+        t,
+        "other",
+        |s| s.replacen("mass=\"0.237\"", "mass=\"0.3\"", 1),
+        |s| s,
+    );
+    let other = HandSpec::from_file(Path::new(&other), None).unwrap();
+    assert_ne!(other.hash, first.hash);
+    let e = dexco::hands::record(&store, &other).unwrap_err();
+    assert!(e.contains("resuming with another hand is refused"), "{e}");
+    // The built-in hand on a run begun on a file hand is refused too.
+    assert!(dexco::hands::record(&store, &HandSpec::allegro()).is_err());
+}
