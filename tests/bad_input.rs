@@ -412,7 +412,7 @@ fn a_run_directory_in_use_is_refused_naming_the_holder() {
         "{err}"
     );
     // Killed, the holder leaves no stale lock: the directory can be taken again.
-    let again = dexco::store::DirLock::take(&dir);
+    let again = dexco::run::DirLock::take(&dir);
     assert!(again.is_ok(), "the lock outlived its holder");
 }
 

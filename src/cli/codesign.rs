@@ -79,6 +79,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
             Failure::input(e)
         }
         crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+        crate::pipeline::PipelineError::Lock(l) if l.is_input() => Failure::input(e),
         _ => Failure::internal(e),
     })
 }

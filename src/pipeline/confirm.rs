@@ -82,7 +82,7 @@ fn evaluate_one(
     {
         return Ok(row);
     }
-    fixed.run(ctx.store, k as i64, None)
+    fixed.run(ctx, k as i64, None)
 }
 
 /// The rows of the (arm, pair) evaluations `need`, in order, up to `parallel` evaluated at once.
@@ -301,6 +301,7 @@ mod tests {
             cfg: &cfg,
             store: &store,
             base: cfg.evaluator.hand(),
+            share: Default::default(),
         };
         test(&ctx, &settings);
     }

@@ -33,7 +33,7 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
         };
         for (k, &v) in cfg.fingertips.values.iter().enumerate() {
             let x = (v - dim.lo) / (dim.hi - dim.lo);
-            let row = run_step(ctx.store, &spec, &ctx.base, k as i64, &mut || vec![x])?;
+            let row = run_step(ctx, &spec, &ctx.base, k as i64, &mut || vec![x])?;
             tick(&row);
         }
     }

@@ -40,7 +40,7 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
     };
     for i in 0..n {
         for j in 0..n {
-            let row = run_step(ctx.store, &spec, &ctx.base, (i * n + j) as i64, &mut || {
+            let row = run_step(ctx, &spec, &ctx.base, (i * n + j) as i64, &mut || {
                 vec![at(i), at(j)]
             })?;
             tick(&row);

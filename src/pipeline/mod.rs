@@ -20,6 +20,7 @@ mod fingertips;
 mod grid;
 mod outputs;
 mod search;
+mod share;
 mod stage1;
 mod stage2;
 mod stage3;
@@ -46,6 +47,9 @@ pub enum PipelineError {
     Store(#[from] crate::store::StoreError),
     #[error(transparent)]
     Evaluation(crate::evaluation::EvaluationError),
+    /// The run directory is another run's, or its lock cannot be taken.
+    #[error(transparent)]
+    Lock(#[from] crate::run::LockError),
     #[error("{0}")]
     Io(String),
     /// The run directory cannot be created (bad input: the user's path).
@@ -104,11 +108,13 @@ fn in_parallel<T: Send>(
         .collect()
 }
 
-/// What every stage reads: the run's config, its store and the evaluator's hand (the searches' baseline).
+/// What every stage reads: the run's config, its store, the evaluator's hand (the searches' baseline) and this
+/// process's share of the evaluating.
 struct Ctx<'a> {
     cfg: &'a CodesignConfig,
     store: &'a Store,
     base: Design,
+    share: share::Share,
 }
 
 impl Ctx<'_> {
@@ -229,13 +235,8 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
 pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| PipelineError::OutDir(format!("cannot create {}: {e}", dir.display())))?;
-    let _lock = crate::store::DirLock::take(dir)?;
+    let _lock = crate::run::DirLock::take(dir)?;
     let mut store = open_store(dir, opts)?;
-    store.set_local(
-        opts.evaluators.unwrap_or(cfg.parallel_designs),
-        opts.lease_s.unwrap_or(60.0),
-        opts.in_flight.unwrap_or(1),
-    );
     if let Some(s) = opts.checkpoint_every_s {
         store.set_checkpoint_every(s);
     }
@@ -256,6 +257,11 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         cfg,
         store: &store,
         base: cfg.evaluator.hand(),
+        share: share::Share::new(
+            opts.evaluators.unwrap_or(cfg.parallel_designs),
+            opts.lease_s.unwrap_or(60.0),
+            opts.in_flight.unwrap_or(1),
+        ),
     };
     let objective = cfg.objective;
 

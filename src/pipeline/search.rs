@@ -1,7 +1,7 @@
 //! Searches as the store sees them: each evaluation is a row written pending, then evaluated here or by a
 //! worker, and read back. A search resumes from whatever rows the store already holds.
 
-use super::PipelineError;
+use super::{Ctx, PipelineError};
 use crate::bayesopt::{self, Dimension};
 use crate::control::mppi::MppiConfig;
 use crate::design::{Design, Param};
@@ -28,15 +28,15 @@ pub(super) struct SearchSpec<'a> {
 /// process evaluates it when it has a free evaluation slot and nobody else holds the row, or waits for the worker
 /// that does (see [`await_row`]). Returns the stored row.
 pub(super) fn run_step(
-    store: &Store,
+    ctx: &Ctx,
     spec: &SearchSpec,
     base: &Design,
     step: i64,
     choose: &mut dyn FnMut() -> Vec<f64>,
 ) -> Result<Evaluation, PipelineError> {
-    match ensure_row(store, spec, base, step, &mut || (choose(), None))? {
+    match ensure_row(ctx.store, spec, base, step, &mut || (choose(), None))? {
         Some(done) => Ok(done),
-        None => await_row(store, &spec.name, step, spec.settings.threads),
+        None => await_row(ctx, &spec.name, step, spec.settings.threads),
     }
 }
 
@@ -106,11 +106,12 @@ fn pending_row(
 /// whenever this process has a free evaluation slot and the row is free to claim: pending, or running on an
 /// expired lease (a killed worker's, or this coordinator's before it was restarted).
 pub(super) fn await_row(
-    store: &Store,
+    ctx: &Ctx,
     search: &str,
     step: i64,
     threads: usize,
 ) -> Result<Evaluation, PipelineError> {
+    let (store, share) = (ctx.store, &ctx.share);
     loop {
         let seen = store.changes_seen();
         let row = store
@@ -119,8 +120,8 @@ pub(super) fn await_row(
         if row.status.is_done() {
             return Ok(row);
         }
-        if let Some(_slot) = store.local_slot()
-            && let Some(lease) = store.claim(row.id, store.lease_seconds())?
+        if let Some(_slot) = share.slot(store)
+            && let Some(lease) = store.claim(row.id, share.lease_seconds())?
         {
             crate::evaluation::run_leased(store, &lease, &row, threads)?;
             continue;
@@ -154,13 +155,13 @@ pub(super) fn run_pair<A: Send, B: Send>(
 
 /// Runs a noise-aware Bayesian-optimisation search of `samples` steps, resuming from the store. With one
 /// evaluation in flight (the default) each step is proposed after the previous one is done: the search is a
-/// function of the config and seed alone. With more ([`Store::in_flight`]), the next steps are proposed while
-/// others run, the running ones entering the data as pending points ([`bayesopt::Proposer`]: kriging believer,
-/// its hyper-parameters kept between proposals once the search is large); each such proposal stores what it was
-/// based on (the steps done and in flight, and how the pending ones entered).
+/// function of the config and seed alone. With more ([`super::share::Share::in_flight`]), the next steps are
+/// proposed while others run, the running ones entering the data as pending points ([`bayesopt::Proposer`]:
+/// kriging believer, its hyper-parameters kept between proposals once the search is large); each such proposal
+/// stores what it was based on (the steps done and in flight, and how the pending ones entered).
 #[allow(clippy::too_many_arguments)]
 pub(super) fn run_search(
-    store: &Store,
+    ctx: &Ctx,
     spec: &SearchSpec,
     base: &Design,
     samples: usize,
@@ -170,13 +171,14 @@ pub(super) fn run_search(
     tick: &dyn Fn(&Evaluation),
 ) -> Result<Vec<Evaluation>, PipelineError> {
     let draw = bayesopt::Draw::new(spec.dims.len(), random_starts, seed);
-    let q = store.in_flight();
+    let store = ctx.store;
+    let q = ctx.share.in_flight();
     // Steps below `first.len()` evaluate the given points (a warm start) instead of a suggestion.
     let given = |step: i64| first.get(step as usize).cloned();
     if q <= 1 {
         let mut rows: Vec<Evaluation> = Vec::new();
         for step in 0..samples as i64 {
-            let row = run_step(store, spec, base, step, &mut || {
+            let row = run_step(ctx, spec, base, step, &mut || {
                 given(step).unwrap_or_else(|| {
                     let (xs, scores, ses) = training_data(&rows);
                     bayesopt::suggest(&xs, &scores, &ses, draw)
@@ -228,7 +230,7 @@ pub(super) fn run_search(
                     None => {
                         let tx = tx.clone();
                         s.spawn(move || {
-                            let r = await_row(store, &spec.name, step, spec.settings.threads);
+                            let r = await_row(ctx, &spec.name, step, spec.settings.threads);
                             let _ = tx.send((step, r));
                         });
                         flying += 1;
@@ -322,10 +324,11 @@ impl<'a> Fixed<'a> {
     /// ([`Store::copy_done`]) instead of running the same deterministic episodes again.
     pub(super) fn run(
         &self,
-        store: &Store,
+        ctx: &Ctx,
         step: i64,
         twin: Option<&str>,
     ) -> Result<Evaluation, PipelineError> {
+        let store = ctx.store;
         let mut copy = || -> Result<Option<Evaluation>, PipelineError> {
             let Some(twin) = twin else {
                 return Ok(None);
@@ -340,7 +343,7 @@ impl<'a> Fixed<'a> {
         let choose = &mut || (self.x.clone(), None);
         match ensure_row_or(store, &self.spec, self.base, step, &mut copy, choose)? {
             Some(done) => Ok(done),
-            None => await_row(store, &self.spec.name, step, self.spec.settings.threads),
+            None => await_row(ctx, &self.spec.name, step, self.spec.settings.threads),
         }
     }
 

@@ -36,7 +36,7 @@ pub(super) fn search(
     params: &[Param],
     tick: &(dyn Fn(&Evaluation) + Sync),
 ) -> Result<(), PipelineError> {
-    let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
+    let (cfg, base) = (ctx.cfg, &ctx.base);
     let per_worker = ctx.threads_each(cfg.parallel_designs);
     let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
     let objects1: &[String] = &cfg.stage1.objects;
@@ -47,7 +47,7 @@ pub(super) fn search(
         if side_by_side {
             spec.settings.threads = per_worker;
         }
-        let row = run_step(store, &spec, base, 0, &mut Vec::new)?;
+        let row = run_step(ctx, &spec, base, 0, &mut Vec::new)?;
         tick(&row);
         Ok(())
     };
@@ -78,7 +78,7 @@ pub(super) fn search(
                     };
                     let seed = cfg.seed ^ fxhash(&spec.name);
                     let run = run_search(
-                        store,
+                        ctx,
                         &spec,
                         base,
                         cfg.stage1.samples,

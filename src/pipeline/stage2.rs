@@ -110,7 +110,7 @@ pub(super) fn search(
     let cfg = ctx.cfg;
     let known: Vec<Design> = ctx.known_designs()?.into_iter().map(|(_, d)| d).collect();
     run_search(
-        ctx.store,
+        ctx,
         &spec(ctx, "stage2", dims),
         &ctx.base,
         cfg.stage2.samples,
@@ -124,7 +124,7 @@ pub(super) fn search(
 /// The baseline on stage 2's pairs.
 pub(super) fn baseline(ctx: &Ctx) -> Result<Evaluation, PipelineError> {
     run_step(
-        ctx.store,
+        ctx,
         &spec(ctx, "stage2/baseline", &[]),
         &ctx.base,
         0,

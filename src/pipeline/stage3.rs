@@ -152,7 +152,7 @@ pub(super) fn run(
                 &settings,
                 cfg.objective,
             );
-            let row = fixed.run(ctx.store, k as i64, twins[i])?;
+            let row = fixed.run(ctx, k as i64, twins[i])?;
             tick(&row);
             Ok(())
         })?;
@@ -186,6 +186,7 @@ mod tests {
                 cfg,
                 store: &store,
                 base: cfg.evaluator.hand(),
+                share: Default::default(),
             };
             cells(&ctx, &Design::baseline())
                 .into_iter()

@@ -9,10 +9,12 @@
 pub mod compare;
 pub mod config;
 pub mod evaluator;
+pub mod lock;
 pub mod race;
 pub mod results;
 
 pub use config::{CodesignConfig, Objective};
+pub use lock::{DirLock, LockError};
 pub use results::{
     Candidate, Choice, ControllerComparison, ParamResult, Stage3Test, controller_comparisons,
     paired, ranked_by_posterior, stage1_results, stage3_tests, training_data,

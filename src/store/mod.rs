@@ -9,18 +9,21 @@
 //! partitioned) has its late result refused, and once the lease has expired another worker claims the row again.
 //! So no evaluation is lost, and none is recorded twice. A run killed at any moment and started again finds its
 //! completed rows and re-runs only the unfinished ones.
+//!
+//! [`Store`] is the facade the rest of dexco uses; underneath, [`storage`] is the interface a back end
+//! implements (its row operations written once, in the SQL both back ends share), [`rows`] lists the columns
+//! and maps a row to and from an [`Evaluation`], and [`sqlite`] and [`postgres`] are the back ends.
 
-use rusqlite::{Connection, OptionalExtension, params};
+mod postgres;
+mod rows;
+mod sqlite;
+mod storage;
+
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
-use std::time::{Duration, Instant};
-
-/// The PostgreSQL channel on which a store announces changes (payload: the study) — a pending row written, a
-/// result stored, the study finished — so that an idle worker claims a new row, and a coordinator sees a
-/// worker's result, within milliseconds rather than at its next poll.
-const CHANNEL: &str = "dexco_changes";
+use std::sync::Arc;
+use std::time::Duration;
+use storage::{Changes, Rows, Storage};
 
 /// Errors of the store.
 #[derive(Debug, thiserror::Error)]
@@ -33,20 +36,13 @@ pub enum StoreError {
     #[error("run store {path}: {source}")]
     Postgres {
         path: String,
-        source: postgres::Error,
+        source: ::postgres::Error,
     },
     #[error("run store {path}: {problem}")]
     Mismatch { path: String, problem: String },
     /// The file is not a dexco run store: not SQLite, damaged, or another program's database.
     #[error("{path} is not a dexco run store ({problem}); use another --out directory")]
     NotAStore { path: String, problem: String },
-    /// Another process holds the run directory.
-    #[error(
-        "run directory {dir} is in use by another running codesign{holder}; wait for it or use another --out"
-    )]
-    InUse { dir: String, holder: String },
-    #[error("run directory {dir}: {problem}")]
-    Lock { dir: String, problem: String },
 }
 
 impl StoreError {
@@ -54,57 +50,8 @@ impl StoreError {
     pub fn is_input(&self) -> bool {
         !matches!(
             self,
-            StoreError::Sqlite { .. } | StoreError::Postgres { .. } | StoreError::Lock { .. }
+            StoreError::Sqlite { .. } | StoreError::Postgres { .. }
         )
-    }
-}
-
-/// An exclusive hold on a run directory for as long as it lives: an advisory lock on `DIR/.lock`, which the
-/// operating system releases when the process ends in any way (`kill -9` included), so a killed run never leaves
-/// a stale lock. The file holds the holder's process id, for the message another process gives.
-pub struct DirLock {
-    _file: std::fs::File,
-}
-
-impl DirLock {
-    /// Takes the lock on `dir` (which must exist), or says which process holds it.
-    pub fn take(dir: &Path) -> Result<DirLock, StoreError> {
-        use std::io::{Read, Seek, Write};
-        let path = dir.join(".lock");
-        let d = dir.display().to_string();
-        let io = |e: std::io::Error| StoreError::Lock {
-            dir: d.clone(),
-            problem: format!("cannot use {}: {e}", path.display()),
-        };
-        let mut file = std::fs::OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io)?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
-                let mut pid = String::new();
-                let _ = file.read_to_string(&mut pid);
-                let pid = pid.trim();
-                return Err(StoreError::InUse {
-                    dir: d,
-                    holder: if pid.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" (process {pid})")
-                    },
-                });
-            }
-            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
-        }
-        file.set_len(0).map_err(io)?;
-        file.rewind().map_err(io)?;
-        write!(file, "{}", std::process::id()).map_err(io)?;
-        file.flush().map_err(io)?;
-        Ok(DirLock { _file: file })
     }
 }
 
@@ -226,233 +173,20 @@ pub struct Lease {
     pub seconds: f64,
 }
 
-/// The store of one study.
+/// The store of one study: the row operations of its back end ([`Storage`]: SQLite or PostgreSQL), and the
+/// count of changes this process has seen to the study.
 pub struct Store {
-    backend: Backend,
+    storage: Box<dyn Storage>,
     /// The study the store reads and writes (`""` for a SQLite run directory, which holds one study).
     study: String,
-    path: String,
-    /// This process's share of the evaluating (see [`Store::set_local`]).
-    local: Local,
-    /// Set when the store is dropped: stops its listener thread (PostgreSQL), if one was started.
-    listening: Mutex<Option<Arc<AtomicBool>>>,
-}
-
-/// How many evaluations this process runs at once, and how long its leases are.
-struct Local {
-    free: Mutex<usize>,
-    lease_s: f64,
-    in_flight: usize,
-    /// Seconds of work between two checkpoints of an evaluation under way.
-    checkpoint_every_s: f64,
     changes: Arc<Changes>,
+    /// Seconds of an evaluation's work between two checkpoints of it in the store.
+    checkpoint_every_s: f64,
 }
 
 /// How often an evaluation under way keeps its progress in the store, by default (s): a kill loses at most this
 /// much of an evaluation's work, and a checkpoint costs one small write.
 pub const CHECKPOINT_EVERY_S: f64 = 30.0;
-
-impl Default for Local {
-    fn default() -> Self {
-        Local {
-            free: Mutex::new(usize::MAX),
-            lease_s: 60.0,
-            in_flight: 1,
-            checkpoint_every_s: CHECKPOINT_EVERY_S,
-            changes: Arc::default(),
-        }
-    }
-}
-
-/// A count of the changes this process has seen to its study (its own writes, its freed slots, and — on
-/// PostgreSQL — other processes' writes as notified on [`CHANNEL`]), with a condition variable to wait for the
-/// next one. A waiter reads the count, looks at the store, and waits only if the count has not moved since: no
-/// change between the look and the wait is missed.
-#[derive(Default)]
-struct Changes {
-    count: Mutex<u64>,
-    moved: Condvar,
-}
-
-impl Changes {
-    fn bump(&self) {
-        *self.count.lock().unwrap_or_else(|e| e.into_inner()) += 1;
-        self.moved.notify_all();
-    }
-
-    fn now(&self) -> u64 {
-        *self.count.lock().unwrap_or_else(|e| e.into_inner())
-    }
-
-    /// Waits until the count differs from `seen`, or `timeout`.
-    fn wait(&self, seen: u64, timeout: Duration) {
-        let count = self.count.lock().unwrap_or_else(|e| e.into_inner());
-        let _ = self
-            .moved
-            .wait_timeout_while(count, timeout, |c| *c == seen)
-            .unwrap_or_else(|e| e.into_inner());
-    }
-}
-
-/// One of this process's evaluation slots, given back when dropped (which counts as a change: a thread waiting
-/// for a slot wakes).
-pub struct Slot<'a>(&'a Local);
-
-impl Drop for Slot<'_> {
-    fn drop(&mut self) {
-        *self.0.free.lock().unwrap_or_else(|e| e.into_inner()) += 1;
-        self.0.changes.bump();
-    }
-}
-
-impl Drop for Store {
-    fn drop(&mut self) {
-        if let Some(stop) = self
-            .listening
-            .get_mut()
-            .unwrap_or_else(|e| e.into_inner())
-            .take()
-        {
-            stop.store(true, Ordering::Relaxed);
-        }
-    }
-}
-
-/// Listens on [`CHANNEL`] on a connection of its own and counts every notification for `study` (any study when
-/// `study` is empty) into `changes`, until `stop`. Reconnects with back-off when the server goes away and counts
-/// a change after each reconnection (notifications sent meanwhile are lost; waiters look again).
-fn listen(url: String, study: String, changes: Arc<Changes>, stop: Arc<AtomicBool>) {
-    use postgres::fallible_iterator::FallibleIterator;
-    let mut wait = Duration::from_millis(50);
-    while !stop.load(Ordering::Relaxed) {
-        let mut client = match postgres::Client::connect(&url, postgres::NoTls)
-            .and_then(|mut c| c.batch_execute(&format!("LISTEN {CHANNEL}")).map(|_| c))
-        {
-            Ok(c) => c,
-            Err(e) => {
-                tracing::debug!("store listener: {e}; retrying in {wait:?}");
-                std::thread::sleep(wait);
-                wait = (wait * 2).min(Duration::from_secs(2));
-                continue;
-            }
-        };
-        wait = Duration::from_millis(50);
-        changes.bump();
-        'connected: while !stop.load(Ordering::Relaxed) {
-            // Wakes at least every 200 ms to see `stop`.
-            {
-                let mut notices = client.notifications();
-                let mut batch = notices.timeout_iter(Duration::from_millis(200));
-                loop {
-                    match batch.next() {
-                        Ok(Some(n)) if study.is_empty() || n.payload() == study => changes.bump(),
-                        Ok(Some(_)) => {}
-                        Ok(None) => break,
-                        Err(_) => break 'connected,
-                    }
-                }
-            }
-            if client.is_closed() {
-                break;
-            }
-        }
-    }
-}
-
-enum Backend {
-    Sqlite(Mutex<Connection>),
-    // Boxed: the client is large and there is one per store.
-    Postgres(Box<Pg>),
-}
-
-/// A PostgreSQL connection that reconnects, with back-off, when the server goes away (a restart, a crash).
-struct Pg {
-    url: String,
-    client: Mutex<Option<postgres::Client>>,
-    /// How long to keep trying to reach the server before an operation fails.
-    patience: Duration,
-}
-
-/// The schema, written once for both back ends: `{ID}` is the auto-incrementing key, `{REAL}` a double.
-const SCHEMA: &str = "
-CREATE TABLE IF NOT EXISTS meta (study TEXT NOT NULL, key TEXT NOT NULL, value TEXT NOT NULL,
-    PRIMARY KEY (study, key));
-CREATE TABLE IF NOT EXISTS evaluations (
-    id {ID},
-    study TEXT NOT NULL,
-    search TEXT NOT NULL,
-    step BIGINT NOT NULL,
-    stage BIGINT NOT NULL,
-    design TEXT NOT NULL,
-    x TEXT NOT NULL,
-    seeds TEXT NOT NULL,
-    objects TEXT NOT NULL,
-    controller TEXT NOT NULL,
-    status TEXT NOT NULL,
-    objective TEXT NOT NULL DEFAULT '',
-    score {REAL},
-    score_se {REAL},
-    return_mean {REAL},
-    return_se {REAL},
-    rotation_mean {REAL},
-    rotation_se {REAL},
-    pair_values TEXT,
-    metrics TEXT,
-    episodes TEXT,
-    wall_s {REAL},
-    error TEXT,
-    finished_at TEXT,
-    attempts BIGINT NOT NULL DEFAULT 0,
-    worker TEXT,
-    lease_token TEXT,
-    lease_expires {REAL},
-    proposal TEXT,
-    UNIQUE (study, search, step)
-);
-CREATE INDEX IF NOT EXISTS evaluations_claimable ON evaluations (status, study);
-";
-
-/// The database's clock in seconds since the epoch, per back end: leases are timed by the server, so the
-/// workers' clocks need not agree.
-const SQLITE_NOW: &str = "((julianday('now') - 2440587.5) * 86400.0)";
-const PG_NOW: &str = "extract(epoch from clock_timestamp())::double precision";
-const SQLITE_STAMP: &str = "strftime('%Y-%m-%dT%H:%M:%fZ', 'now')";
-const PG_STAMP: &str =
-    "to_char(clock_timestamp() AT TIME ZONE 'UTC', 'YYYY-MM-DD\"T\"HH24:MI:SS.MS\"Z\"')";
-
-const COLUMNS: &str = "id, search, step, stage, design, x, seeds, objects, controller, status, score, metrics,
-    episodes, wall_s, error, finished_at, objective, score_se, return_mean, return_se, rotation_mean,
-    rotation_se, pair_values, attempts, worker, proposal";
-
-/// [`COLUMNS`] without the large ones (per-episode JSON, metrics, per-pair values, the proposal record), read as
-/// NULL: what a proposal needs of every earlier row of its search.
-const LIGHT_COLUMNS: &str = "id, search, step, stage, design, x, seeds, objects, controller, status, score,
-    CAST(NULL AS TEXT), CAST(NULL AS TEXT), wall_s, error, finished_at, objective, score_se, return_mean,
-    return_se, rotation_mean, rotation_se, CAST(NULL AS TEXT), attempts, worker, CAST(NULL AS TEXT)";
-
-const UPDATE_RESULT: &str =
-    "status = ?3, score = ?4, metrics = ?5, episodes = ?6, wall_s = ?7, error = ?8,
-    score_se = ?9, return_mean = ?10, return_se = ?11, rotation_mean = ?12, rotation_se = ?13,
-    pair_values = ?14, finished_at = {STAMP}, lease_token = NULL, lease_expires = NULL";
-
-/// `?N` placeholders (SQLite) as `$N` (PostgreSQL), and the clock for the back end.
-fn for_pg(sql: &str) -> String {
-    let mut out = String::with_capacity(sql.len());
-    let mut chars = sql.chars().peekable();
-    while let Some(c) = chars.next() {
-        if c == '?' && chars.peek().is_some_and(|d| d.is_ascii_digit()) {
-            out.push('$');
-        } else {
-            out.push(c);
-        }
-    }
-    out.replace("{NOW}", PG_NOW).replace("{STAMP}", PG_STAMP)
-}
-
-fn for_sqlite(sql: &str) -> String {
-    sql.replace("{NOW}", SQLITE_NOW)
-        .replace("{STAMP}", SQLITE_STAMP)
-}
 
 /// `host:pid`, to say who holds a lease.
 pub fn worker_name() -> String {
@@ -469,265 +203,39 @@ fn token() -> String {
     format!("{:016x}{:016x}", rng.random::<u64>(), rng.random::<u64>())
 }
 
-/// Whether a PostgreSQL error means the connection is gone (or the server is restarting), so that the operation
-/// is worth retrying on a new connection.
-fn is_transient(e: &postgres::Error) -> bool {
-    if e.is_closed() {
-        return true;
-    }
-    match e.code() {
-        // Class 08 (connection exception), 57P01–57P03 (shutdown, crash shutdown, cannot connect now).
-        Some(c) => c.code().starts_with("08") || c.code().starts_with("57P"),
-        // No SQLSTATE: an I/O error on the socket.
-        None => e.as_db_error().is_none(),
-    }
-}
-
-impl Pg {
-    /// Runs `f` on the connection, reconnecting with exponential back-off (0.05 s doubling to 2 s) while the
-    /// server is unreachable, for up to `patience`.
-    fn with<T>(
-        &self,
-        path: &str,
-        mut f: impl FnMut(&mut postgres::Client) -> Result<T, postgres::Error>,
-    ) -> Result<T, StoreError> {
-        let began = Instant::now();
-        let mut wait = Duration::from_millis(50);
-        loop {
-            let mut guard = self.client.lock().unwrap_or_else(|e| e.into_inner());
-            let failure = match guard.as_mut() {
-                Some(client) => match f(client) {
-                    Ok(v) => return Ok(v),
-                    Err(e) if is_transient(&e) => {
-                        *guard = None;
-                        e
-                    }
-                    Err(e) => {
-                        return Err(StoreError::Postgres {
-                            path: path.into(),
-                            source: e,
-                        });
-                    }
-                },
-                None => match postgres::Client::connect(&self.url, postgres::NoTls) {
-                    Ok(c) => {
-                        *guard = Some(c);
-                        continue;
-                    }
-                    Err(e) => e,
-                },
-            };
-            drop(guard);
-            if began.elapsed() > self.patience {
-                return Err(StoreError::Postgres {
-                    path: path.into(),
-                    source: failure,
-                });
-            }
-            tracing::warn!("run store {path}: {failure}; retrying in {wait:?}");
-            std::thread::sleep(wait);
-            wait = (wait * 2).min(Duration::from_secs(2));
-        }
-    }
-}
-
-/// The columns of a row in [`COLUMNS`]' order, read from either back end.
-macro_rules! read_row {
-    ($r:expr, $status:expr $(, $q:tt)?) => {
-        Evaluation {
-            id: $r.get(0)$($q)?,
-            search: $r.get(1)$($q)?,
-            step: $r.get(2)$($q)?,
-            stage: $r.get(3)$($q)?,
-            design: json($r.get(4)$($q)?),
-            x: json($r.get(5)$($q)?),
-            seeds: json($r.get(6)$($q)?),
-            objects: json($r.get(7)$($q)?),
-            controller: json($r.get(8)$($q)?),
-            status: $status,
-            score: $r.get(10)$($q)?,
-            metrics: opt_json($r.get(11)$($q)?),
-            episodes: opt_json($r.get(12)$($q)?),
-            wall_s: $r.get(13)$($q)?,
-            error: $r.get(14)$($q)?,
-            finished_at: $r.get(15)$($q)?,
-            objective: $r.get(16)$($q)?,
-            score_se: $r.get(17)$($q)?,
-            return_mean: $r.get(18)$($q)?,
-            return_se: $r.get(19)$($q)?,
-            rotation_mean: $r.get(20)$($q)?,
-            rotation_se: $r.get(21)$($q)?,
-            pair_values: opt_json($r.get(22)$($q)?),
-            attempts: $r.get(23)$($q)?,
-            worker: $r.get(24)$($q)?,
-            proposal: opt_json($r.get(25)$($q)?),
-        }
-    };
-}
-
-fn json<T: serde::de::DeserializeOwned + Default>(s: Option<String>) -> T {
-    s.and_then(|s| serde_json::from_str(&s).ok())
-        .unwrap_or_default()
-}
-
-fn opt_json(s: Option<String>) -> Option<serde_json::Value> {
-    s.and_then(|s| serde_json::from_str(&s).ok())
-}
-
-fn status_of(s: &str) -> EvalStatus {
-    // An unknown text can only come from another program writing the table: treat it as unfinished.
-    EvalStatus::parse(s).unwrap_or(EvalStatus::Pending)
-}
-
-fn sqlite_row(r: &rusqlite::Row) -> rusqlite::Result<Evaluation> {
-    let status: String = r.get(9)?;
-    Ok(read_row!(r, status_of(&status), ?))
-}
-
-fn pg_row(r: &postgres::Row) -> Evaluation {
-    let status: String = r.get(9);
-    read_row!(r, status_of(&status))
-}
-
-/// The outcome columns of a completed row, as parameters ?3 … ?14 of [`UPDATE_RESULT`].
-struct ResultParams {
-    status: String,
-    metrics: Option<String>,
-    episodes: Option<String>,
-    pair_values: Option<String>,
-}
-
-impl ResultParams {
-    fn of(e: &Evaluation) -> ResultParams {
-        ResultParams {
-            status: e.status.as_str().into(),
-            metrics: e.metrics.as_ref().map(|m| m.to_string()),
-            episodes: e.episodes.as_ref().map(|m| m.to_string()),
-            pair_values: e.pair_values.as_ref().map(|m| m.to_string()),
-        }
-    }
-}
-
 impl Store {
+    fn over(storage: Box<dyn Storage>, study: &str) -> Store {
+        Store {
+            storage,
+            study: study.into(),
+            changes: Arc::default(),
+            checkpoint_every_s: CHECKPOINT_EVERY_S,
+        }
+    }
+
     /// Opens (creating if needed) `runs.sqlite` in `dir`: the embedded store of a one-machine run.
     pub fn open(dir: &Path) -> Result<Store, StoreError> {
-        let path = dir.join("runs.sqlite");
-        let p = path.display().to_string();
-        let wrap = |source| StoreError::Sqlite {
-            path: p.clone(),
-            source,
-        };
-        let conn = Connection::open(&path).map_err(wrap)?;
-        // A file that is not SQLite, a damaged one or another program's database is refused with one line before
-        // anything is written to it (SQLite reads the header at the first statement).
-        let not_a_store = |problem: String| StoreError::NotAStore {
-            path: p.clone(),
-            problem,
-        };
-        let tables: Vec<String> = conn
-            .prepare(
-                "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%'",
-            )
-            .and_then(|mut st| st.query_map([], |r| r.get(0))?.collect())
-            .map_err(|e| not_a_store(e.to_string()))?;
-        let ours = ["meta", "evaluations"];
-        if let Some(other) = tables.iter().find(|t| !ours.contains(&t.as_str())) {
-            return Err(not_a_store(format!("it holds a table '{other}'")));
-        }
-        if !tables.is_empty() {
-            let check: String = conn
-                .query_row("PRAGMA quick_check", [], |r| r.get(0))
-                .map_err(|e| not_a_store(e.to_string()))?;
-            if check != "ok" {
-                let first = check
-                    .lines()
-                    .map(str::trim)
-                    .find(|l| !l.is_empty() && !l.starts_with("***"));
-                return Err(not_a_store(format!(
-                    "damaged: {}",
-                    first.unwrap_or("quick_check failed")
-                )));
-            }
-        }
-        conn.pragma_update(None, "journal_mode", "WAL")
-            .map_err(wrap)?;
-        conn.pragma_update(None, "synchronous", "FULL")
-            .map_err(wrap)?;
-        conn.busy_timeout(std::time::Duration::from_secs(30))
-            .map_err(wrap)?;
-        let schema = SCHEMA
-            .replace("{ID}", "INTEGER PRIMARY KEY AUTOINCREMENT")
-            .replace("{REAL}", "REAL");
-        conn.execute_batch(&schema).map_err(wrap)?;
-        // A store written by an older dexco lacks columns: say so instead of failing later.
-        if conn
-            .prepare(&format!("SELECT {COLUMNS}, study FROM evaluations LIMIT 0"))
-            .is_err()
-            || conn.prepare("SELECT study FROM meta LIMIT 0").is_err()
-        {
-            return Err(StoreError::Mismatch {
-                path: p,
-                problem: "this run store was written by an older dexco (no per-pair scores or leases); use a new --out directory".into(),
-            });
-        }
-        Ok(Store {
-            backend: Backend::Sqlite(Mutex::new(conn)),
-            study: String::new(),
-            path: p,
-            local: Local::default(),
-            listening: Mutex::new(None),
-        })
+        Ok(Store::over(Box::new(sqlite::Sqlite::open(dir)?), ""))
     }
 
     /// Connects to a PostgreSQL store (`postgresql://user@host:port/db`), creating the tables if needed, for the
     /// study `study`. `patience` is how long an operation keeps reconnecting while the server is away.
     pub fn connect(url: &str, study: &str, patience: Duration) -> Result<Store, StoreError> {
-        let pg = Pg {
-            url: url.into(),
-            client: Mutex::new(None),
-            patience,
-        };
-        let path = redact(url);
-        let schema = SCHEMA
-            .replace("{ID}", "BIGSERIAL PRIMARY KEY")
-            .replace("{REAL}", "DOUBLE PRECISION");
-        pg.with(&path, |c| {
-            // Two processes creating the tables at once would race on the catalogue: serialise them.
-            let mut tx = c.transaction()?;
-            tx.execute("SELECT pg_advisory_xact_lock(7046710)", &[])?;
-            tx.batch_execute(&schema)?;
-            tx.commit()
-        })?;
-        Ok(Store {
-            backend: Backend::Postgres(Box::new(pg)),
-            study: study.into(),
-            path,
-            local: Local::default(),
-            listening: Mutex::new(None),
-        })
-    }
-
-    /// Sets how many evaluations this process runs at once (its other threads wait for workers meanwhile), the
-    /// length of its leases, and how many evaluations of one search may be in flight at once.
-    pub fn set_local(&mut self, evaluators: usize, lease_s: f64, in_flight: usize) {
-        self.local = Local {
-            free: Mutex::new(evaluators.max(1)),
-            lease_s: lease_s.max(0.1),
-            in_flight: in_flight.max(1),
-            checkpoint_every_s: self.local.checkpoint_every_s,
-            changes: self.local.changes.clone(),
-        };
+        Ok(Store::over(
+            Box::new(postgres::Postgres::connect(url, patience)?),
+            study,
+        ))
     }
 
     /// Sets how many seconds of an evaluation's work pass between two of its checkpoints (0: after every control
     /// step).
     pub fn set_checkpoint_every(&mut self, seconds: f64) {
-        self.local.checkpoint_every_s = seconds.max(0.0);
+        self.checkpoint_every_s = seconds.max(0.0);
     }
 
     /// Seconds of an evaluation's work between two of its checkpoints.
     pub fn checkpoint_every(&self) -> f64 {
-        self.local.checkpoint_every_s
+        self.checkpoint_every_s
     }
 
     /// The meta key under which the evaluation `search#step` keeps its progress while it runs.
@@ -738,64 +246,32 @@ impl Store {
     /// The count of changes seen so far, to pass to [`Store::wait_for_change`] after looking at the store. On
     /// PostgreSQL the first call starts a thread that listens for other processes' changes.
     pub fn changes_seen(&self) -> u64 {
-        if let Backend::Postgres(pg) = &self.backend {
-            let mut listening = self.listening.lock().unwrap_or_else(|e| e.into_inner());
-            if listening.is_none() {
-                let stop = Arc::new(AtomicBool::new(false));
-                let (url, study, changes) = (
-                    pg.url.clone(),
-                    self.study.clone(),
-                    self.local.changes.clone(),
-                );
-                let flag = stop.clone();
-                std::thread::spawn(move || listen(url, study, changes, flag));
-                *listening = Some(stop);
-            }
-        }
-        self.local.changes.now()
+        self.storage.listen(&self.study, &self.changes);
+        self.changes.now()
     }
 
     /// Waits until something changed since [`Store::changes_seen`] returned `seen` — a row written or completed
-    /// (by any process, on PostgreSQL), the study finished, one of this process's slots freed — or `timeout`
-    /// passed. The timeout is the fallback for what sends no notice: a lease that expires.
+    /// (by any process, on PostgreSQL), the study finished, [`Store::wake`] called — or `timeout` passed. The
+    /// timeout is the fallback for what sends no notice: a lease that expires.
     pub fn wait_for_change(&self, seen: u64, timeout: Duration) {
-        self.local.changes.wait(seen, timeout);
+        self.changes.wait(seen, timeout);
     }
 
-    /// Counts a change here and announces it to the other processes of a shared store. The notice only saves
-    /// them a poll, so it is sent once, and failing to send it is not an error.
+    /// Counts a change of this process's own that the store does not see (an evaluation slot freed), so that a
+    /// thread in [`Store::wait_for_change`] looks again.
+    pub fn wake(&self) {
+        self.changes.bump();
+    }
+
+    /// Counts a change here and announces it to the other processes of a shared store.
     fn announce(&self) {
-        self.local.changes.bump();
-        if let Backend::Postgres(pg) = &self.backend {
-            let mut guard = pg.client.lock().unwrap_or_else(|e| e.into_inner());
-            if let Some(c) = guard.as_mut() {
-                let _ = c.execute("SELECT pg_notify($1, $2)", &[&CHANNEL, &self.study]);
-            }
-        }
-    }
-
-    /// How many evaluations of one search may be in flight at once (1: sequential proposals).
-    pub fn in_flight(&self) -> usize {
-        self.local.in_flight
-    }
-
-    /// A free evaluation slot of this process, if any.
-    pub fn local_slot(&self) -> Option<Slot<'_>> {
-        let mut free = self.local.free.lock().unwrap_or_else(|e| e.into_inner());
-        (*free > 0).then(|| {
-            *free -= 1;
-            Slot(&self.local)
-        })
-    }
-
-    /// The length of this process's leases, s.
-    pub fn lease_seconds(&self) -> f64 {
-        self.local.lease_s
+        self.changes.bump();
+        self.storage.notify(&self.study);
     }
 
     /// Whether the store is shared by processes (PostgreSQL) rather than owned by one (SQLite).
     pub fn is_shared(&self) -> bool {
-        matches!(self.backend, Backend::Postgres(_))
+        self.storage.is_shared()
     }
 
     /// The study this store reads and writes.
@@ -803,106 +279,48 @@ impl Store {
         &self.study
     }
 
-    fn sqlite_err(&self, source: rusqlite::Error) -> StoreError {
-        StoreError::Sqlite {
-            path: self.path.clone(),
-            source,
+    fn mismatch(&self, problem: String) -> StoreError {
+        StoreError::Mismatch {
+            path: self.storage.path().into(),
+            problem,
         }
-    }
-
-    fn lite<T>(
-        &self,
-        conn: &Mutex<Connection>,
-        f: impl FnOnce(&mut Connection) -> rusqlite::Result<T>,
-    ) -> Result<T, StoreError> {
-        let mut c = conn.lock().unwrap_or_else(|e| e.into_inner());
-        f(&mut c).map_err(|e| self.sqlite_err(e))
     }
 
     /// Stores the resolved config the first time; afterwards checks that a resumed run uses the same one.
     pub fn pin_config(&self, config_toml: &str) -> Result<(), StoreError> {
-        let inserted = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    "INSERT OR IGNORE INTO meta (study, key, value) VALUES (?1, 'config', ?2)",
-                    params![self.study, config_toml],
-                )
-            })?,
-            Backend::Postgres(pg) => pg.with(&self.path, |c| {
-                c.execute(
-                    "INSERT INTO meta (study, key, value) VALUES ($1, 'config', $2)
-                     ON CONFLICT DO NOTHING",
-                    &[&self.study, &config_toml],
-                )
-            })? as usize,
-        };
-        if inserted == 1 || self.config()?.as_deref() == Some(config_toml) {
+        if self
+            .storage
+            .insert_meta(&self.study, "config", config_toml)?
+            || self.config()?.as_deref() == Some(config_toml)
+        {
             return Ok(());
         }
-        Err(StoreError::Mismatch {
-            path: self.path.clone(),
-            problem: if self.study.is_empty() {
-                "this run directory holds a run of another config; use a new --out directory".into()
-            } else {
-                format!(
-                    "study '{}' is a run of another config; use another --study name",
-                    self.study
-                )
-            },
-        })
+        Err(self.mismatch(if self.study.is_empty() {
+            "this run directory holds a run of another config; use a new --out directory".into()
+        } else {
+            format!(
+                "study '{}' is a run of another config; use another --study name",
+                self.study
+            )
+        }))
     }
 
     /// Stores a named JSON document (e.g. the stage-1 results), replacing an older one.
     pub fn set_meta(&self, key: &str, value: &serde_json::Value) -> Result<(), StoreError> {
-        let text = value.to_string();
-        match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    "INSERT OR REPLACE INTO meta (study, key, value) VALUES (?1, ?2, ?3)",
-                    params![self.study, key, text],
-                )
-            })?,
-            Backend::Postgres(pg) => pg.with(&self.path, |c| {
-                c.execute(
-                    "INSERT INTO meta (study, key, value) VALUES ($1, $2, $3)
-                     ON CONFLICT (study, key) DO UPDATE SET value = EXCLUDED.value",
-                    &[&self.study, &key, &text],
-                )
-            })? as usize,
-        };
-        Ok(())
-    }
-
-    fn meta_text(&self, key: &str) -> Result<Option<String>, StoreError> {
-        match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.query_row(
-                    "SELECT value FROM meta WHERE study = ?1 AND key = ?2",
-                    params![self.study, key],
-                    |r| r.get(0),
-                )
-                .optional()
-            }),
-            Backend::Postgres(pg) => pg.with(&self.path, |c| {
-                Ok(c.query_opt(
-                    "SELECT value FROM meta WHERE study = $1 AND key = $2",
-                    &[&self.study, &key],
-                )?
-                .map(|r| r.get(0)))
-            }),
-        }
+        self.storage.set_meta(&self.study, key, &value.to_string())
     }
 
     /// A named JSON document, if stored.
     pub fn meta(&self, key: &str) -> Result<Option<serde_json::Value>, StoreError> {
         Ok(self
-            .meta_text(key)?
+            .storage
+            .meta(&self.study, key)?
             .and_then(|t| serde_json::from_str(&t).ok()))
     }
 
     /// The stored config, if any.
     pub fn config(&self) -> Result<Option<String>, StoreError> {
-        self.meta_text("config")
+        self.storage.meta(&self.study, "config")
     }
 
     /// Marks the study finished (or not): workers of a finished study exit.
@@ -918,146 +336,38 @@ impl Store {
         if !self.study.is_empty() || !self.is_shared() {
             return Ok(self.meta("finished")? == Some(serde_json::Value::Bool(true)));
         }
-        let Backend::Postgres(pg) = &self.backend else {
-            unreachable!("checked above")
-        };
-        pg.with(&self.path, |c| {
-            let r = c.query_one(
-                "SELECT count(*), count(*) FILTER (WHERE f.value = 'true') FROM meta m
-                 LEFT JOIN meta f ON f.study = m.study AND f.key = 'finished' WHERE m.key = 'config'",
-                &[],
-            )?;
-            let (all, done): (i64, i64) = (r.get(0), r.get(1));
-            Ok(all > 0 && all == done)
-        })
-    }
-
-    fn select(&self, filter: &str, args: SelectArgs) -> Result<Vec<Evaluation>, StoreError> {
-        self.select_columns(COLUMNS, filter, args)
-    }
-
-    fn select_columns(
-        &self,
-        columns: &str,
-        filter: &str,
-        args: SelectArgs,
-    ) -> Result<Vec<Evaluation>, StoreError> {
-        let sql = format!("SELECT {columns} FROM evaluations WHERE study = ?1 {filter}");
-        match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                let mut stmt = c.prepare_cached(&sql)?;
-                let rows = match &args {
-                    SelectArgs::None => stmt.query_map(params![self.study], sqlite_row)?,
-                    SelectArgs::Search(s) => stmt.query_map(params![self.study, s], sqlite_row)?,
-                    SelectArgs::Step(s, n) => {
-                        stmt.query_map(params![self.study, s, n], sqlite_row)?
-                    }
-                };
-                rows.collect()
-            }),
-            Backend::Postgres(pg) => {
-                let sql = for_pg(&sql);
-                pg.with(&self.path, |c| {
-                    let rows = match &args {
-                        SelectArgs::None => c.query(&sql, &[&self.study])?,
-                        SelectArgs::Search(s) => c.query(&sql, &[&self.study, s])?,
-                        SelectArgs::Step(s, n) => c.query(&sql, &[&self.study, s, n])?,
-                    };
-                    Ok(rows.iter().map(pg_row).collect())
-                })
-            }
-        }
+        self.storage.every_study_finished()
     }
 
     /// The evaluation at (`search`, `step`), if stored.
     pub fn get(&self, search: &str, step: i64) -> Result<Option<Evaluation>, StoreError> {
         Ok(self
-            .select(
-                "AND search = ?2 AND step = ?3",
-                SelectArgs::Step(search.into(), step),
-            )?
+            .storage
+            .select(&self.study, Rows::Step(search, step), false)?
             .pop())
     }
 
     /// Every evaluation of a search, by step.
     pub fn search(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
-        self.select(
-            "AND search = ?2 ORDER BY step",
-            SelectArgs::Search(search.into()),
-        )
+        self.storage
+            .select(&self.study, Rows::Search(search), false)
     }
 
     /// Every evaluation of a search, by step, without the large fields (`metrics`, `episodes`, `pair_values`
     /// and `proposal` are `None`): what a proposal reads, which at thousands of rows would otherwise be megabytes
     /// of per-episode JSON each time.
     pub fn search_light(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
-        self.select_columns(
-            LIGHT_COLUMNS,
-            "AND search = ?2 ORDER BY step",
-            SelectArgs::Search(search.into()),
-        )
+        self.storage.select(&self.study, Rows::Search(search), true)
     }
 
     /// Every evaluation, by id.
     pub fn all(&self) -> Result<Vec<Evaluation>, StoreError> {
-        self.select("ORDER BY id", SelectArgs::None)
+        self.storage.select(&self.study, Rows::All, false)
     }
 
     /// Writes a pending evaluation (the design chosen, not yet run). An existing row is left as it is.
     pub fn insert_pending(&self, e: &Evaluation) -> Result<(), StoreError> {
-        let sql = "INSERT INTO evaluations (study, search, step, stage, design, x, seeds, objects, controller,
-             status, objective, proposal) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, 'pending', ?10, ?11)
-             ON CONFLICT DO NOTHING";
-        let text = [
-            e.design.to_string(),
-            serde_json::to_string(&e.x).unwrap_or_default(),
-            serde_json::to_string(&e.seeds).unwrap_or_default(),
-            serde_json::to_string(&e.objects).unwrap_or_default(),
-            e.controller.to_string(),
-        ];
-        let proposal = e.proposal.as_ref().map(|p| p.to_string());
-        let inserted = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    sql,
-                    params![
-                        self.study,
-                        e.search,
-                        e.step,
-                        e.stage,
-                        text[0],
-                        text[1],
-                        text[2],
-                        text[3],
-                        text[4],
-                        e.objective,
-                        proposal
-                    ],
-                )
-            })?,
-            Backend::Postgres(pg) => {
-                let sql = for_pg(sql);
-                pg.with(&self.path, |c| {
-                    c.execute(
-                        &sql,
-                        &[
-                            &self.study,
-                            &e.search,
-                            &e.step,
-                            &e.stage,
-                            &text[0],
-                            &text[1],
-                            &text[2],
-                            &text[3],
-                            &text[4],
-                            &e.objective,
-                            &proposal,
-                        ],
-                    )
-                })? as usize
-            }
-        };
-        if inserted == 1 {
+        if self.storage.insert_pending(&self.study, e)? {
             self.announce();
         }
         Ok(())
@@ -1066,36 +376,12 @@ impl Store {
     /// Claims evaluation `id` for `seconds` if nobody holds it: it is pending, or running on an expired lease. In
     /// a SQLite store (one process) a running row is an interrupted run's and is claimed whatever its lease.
     pub fn claim(&self, id: i64, seconds: f64) -> Result<Option<Lease>, StoreError> {
-        let tok = token();
-        let who = worker_name();
-        let n = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    &for_sqlite(
-                        "UPDATE evaluations SET status = 'running', lease_token = ?2,
-                         lease_expires = {NOW} + ?3, attempts = attempts + 1, worker = ?4
-                         WHERE id = ?1 AND status IN ('pending', 'running')",
-                    ),
-                    params![id, tok, seconds, who],
-                )
-            })?,
-            Backend::Postgres(pg) => pg.with(&self.path, |c| {
-                c.execute(
-                    &for_pg(
-                        "UPDATE evaluations SET status = 'running', lease_token = ?2,
-                         lease_expires = {NOW} + ?3, attempts = attempts + 1, worker = ?4
-                         WHERE id = ?1 AND (status = 'pending'
-                             OR (status = 'running' AND lease_expires < {NOW}))",
-                    ),
-                    &[&id, &tok, &seconds, &who],
-                )
-            })? as usize,
-        };
-        Ok((n == 1).then_some(Lease {
+        let lease = Lease {
             id,
-            token: tok,
+            token: token(),
             seconds,
-        }))
+        };
+        Ok(self.storage.claim(&lease, &worker_name())?.then_some(lease))
     }
 
     /// Claims the oldest evaluation nobody holds — of the store's study, or of any study when the store was
@@ -1103,37 +389,9 @@ impl Store {
     /// LOCKED`, so concurrent claimers each get a different row and none waits for another.
     pub fn claim_next(&self, seconds: f64) -> Result<Option<(Evaluation, Lease)>, StoreError> {
         let tok = token();
-        let who = worker_name();
-        let sql = format!(
-            "UPDATE evaluations SET status = 'running', lease_token = ?1, lease_expires = {{NOW}} + ?2,
-             attempts = attempts + 1, worker = ?3
-             WHERE id = (SELECT id FROM evaluations WHERE (?4 = '' OR study = ?4)
-                 AND (status = 'pending' OR (status = 'running' AND lease_expires < {{NOW}}))
-                 ORDER BY id {lock} LIMIT 1)
-             RETURNING {COLUMNS}",
-            lock = if self.is_shared() {
-                "FOR UPDATE SKIP LOCKED"
-            } else {
-                ""
-            }
-        );
-        let row = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.query_row(
-                    &for_sqlite(&sql),
-                    params![tok, seconds, who, self.study],
-                    sqlite_row,
-                )
-                .optional()
-            })?,
-            Backend::Postgres(pg) => {
-                let sql = for_pg(&sql);
-                pg.with(&self.path, |c| {
-                    Ok(c.query_opt(&sql, &[&tok, &seconds, &who, &self.study])?
-                        .map(|r| pg_row(&r)))
-                })?
-            }
-        };
+        let row = self
+            .storage
+            .claim_next(&self.study, &tok, seconds, &worker_name())?;
         Ok(row.map(|r| {
             let lease = Lease {
                 id: r.id,
@@ -1147,99 +405,17 @@ impl Store {
     /// Extends a lease by its length; false when it no longer holds (another process took the row, or it
     /// expired first).
     pub fn heartbeat(&self, lease: &Lease) -> Result<bool, StoreError> {
-        let sql = "UPDATE evaluations SET lease_expires = {NOW} + ?3
-             WHERE id = ?1 AND lease_token = ?2 AND status = 'running' AND lease_expires >= {NOW}";
-        let n = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    &for_sqlite(sql),
-                    params![lease.id, lease.token, lease.seconds],
-                )
-            })?,
-            Backend::Postgres(pg) => {
-                let sql = for_pg(sql);
-                pg.with(&self.path, |c| {
-                    c.execute(&sql, &[&lease.id, &lease.token, &lease.seconds])
-                })? as usize
-            }
-        };
-        Ok(n == 1)
+        self.storage.heartbeat(lease)
     }
 
     /// Records the result of a claimed evaluation, in one statement that succeeds only while `lease` holds.
     /// Returns false when the result was refused (the lease was lost: the row is someone else's now).
     pub fn complete_leased(&self, lease: &Lease, e: &Evaluation) -> Result<bool, StoreError> {
-        let sql = format!(
-            "UPDATE evaluations SET {UPDATE_RESULT}
-             WHERE id = ?1 AND lease_token = ?2 AND status = 'running' AND lease_expires >= {{NOW}}"
-        );
-        let p = ResultParams::of(e);
-        let n = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(
-                    &for_sqlite(&sql),
-                    params![
-                        lease.id,
-                        lease.token,
-                        p.status,
-                        e.score,
-                        p.metrics,
-                        p.episodes,
-                        e.wall_s,
-                        e.error,
-                        e.score_se,
-                        e.return_mean,
-                        e.return_se,
-                        e.rotation_mean,
-                        e.rotation_se,
-                        p.pair_values
-                    ],
-                )
-            })?,
-            Backend::Postgres(pg) => {
-                let sql = for_pg(&sql);
-                let done = pg.with(&self.path, |c| {
-                    c.execute(
-                        &sql,
-                        &[
-                            &lease.id,
-                            &lease.token,
-                            &p.status,
-                            &e.score,
-                            &p.metrics,
-                            &p.episodes,
-                            &e.wall_s,
-                            &e.error,
-                            &e.score_se,
-                            &e.return_mean,
-                            &e.return_se,
-                            &e.rotation_mean,
-                            &e.rotation_se,
-                            &p.pair_values,
-                        ],
-                    )
-                })?;
-                if done == 0 {
-                    // The update may have committed on a connection that broke before its answer arrived; then
-                    // the row is done, by this very result, and nothing was refused.
-                    let same = pg.with(&self.path, |c| {
-                        Ok(c.query_opt(
-                            "SELECT 1 FROM evaluations WHERE id = $1 AND status = $2 AND finished_at IS NOT NULL
-                             AND wall_s IS NOT DISTINCT FROM $3 AND worker = $4",
-                            &[&lease.id, &p.status, &e.wall_s, &worker_name()],
-                        )?
-                        .is_some())
-                    })?;
-                    usize::from(same)
-                } else {
-                    done as usize
-                }
-            }
-        };
-        if n == 1 {
+        let stored = self.storage.complete_leased(lease, e)?;
+        if stored {
             self.announce();
         }
-        Ok(n == 1)
+        Ok(stored)
     }
 
     /// Records the result of an evaluation that is not done yet, without a lease (one-process use: tests and
@@ -1252,10 +428,10 @@ impl Store {
         };
         match lease {
             Some(l) if self.complete_leased(&l, e)? => Ok(()),
-            _ => Err(StoreError::Mismatch {
-                path: self.path.clone(),
-                problem: format!("no pending evaluation {}#{} to complete", e.search, e.step),
-            }),
+            _ => Err(self.mismatch(format!(
+                "no pending evaluation {}#{} to complete",
+                e.search, e.step
+            ))),
         }
     }
 
@@ -1271,29 +447,14 @@ impl Store {
         self.insert_pending(&copy)?;
         self.complete(&copy)?;
         self.get(search, row.step)?
-            .ok_or_else(|| StoreError::Mismatch {
-                path: self.path.clone(),
-                problem: format!("copy {search}#{} not stored", row.step),
-            })
+            .ok_or_else(|| self.mismatch(format!("copy {search}#{} not stored", row.step)))
     }
 
     /// Takes row `id` whoever holds it (for [`Store::complete`]).
     fn claim_any_holder(&self, id: i64) -> Result<Option<Lease>, StoreError> {
         let tok = token();
-        let sql = "UPDATE evaluations SET status = 'running', lease_token = ?2, lease_expires = {NOW} + 60,
-             worker = ?3 WHERE id = ?1 AND status IN ('pending', 'running')";
-        let n = match &self.backend {
-            Backend::Sqlite(c) => self.lite(c, |c| {
-                c.execute(&for_sqlite(sql), params![id, tok, worker_name()])
-            })?,
-            Backend::Postgres(pg) => {
-                let sql = for_pg(sql);
-                pg.with(&self.path, |c| {
-                    c.execute(&sql, &[&id, &tok, &worker_name()])
-                })? as usize
-            }
-        };
-        Ok((n == 1).then_some(Lease {
+        let taken = self.storage.take_over(id, &tok, &worker_name())?;
+        Ok(taken.then_some(Lease {
             id,
             token: tok,
             seconds: 60.0,
@@ -1301,53 +462,13 @@ impl Store {
     }
 
     /// Runs `f` while holding the study's proposal lock, so that two processes never propose at once
-    /// (PostgreSQL: a transaction-scoped advisory lock keyed by the study; SQLite: one process, no lock needed).
+    /// (PostgreSQL: a session-level advisory lock keyed by the study, on a connection of its own; SQLite: one
+    /// process, no lock needed).
     pub fn with_proposal_lock<T>(&self, f: impl FnOnce() -> T) -> Result<T, StoreError> {
-        let Backend::Postgres(pg) = &self.backend else {
-            return Ok(f());
-        };
-        let key = fnv(&self.study) as i64;
-        let wrap = |source| StoreError::Postgres {
-            path: self.path.clone(),
-            source,
-        };
-        // A session-level lock on a connection of its own: the proposer's queries use the shared one meanwhile.
-        let mut lock = postgres::Client::connect(&pg.url, postgres::NoTls).map_err(wrap)?;
-        lock.execute("SELECT pg_advisory_lock($1)", &[&key])
-            .map_err(wrap)?;
+        let held = self.storage.lock_proposals(&self.study)?;
         let out = f();
-        // Ending the session would release the lock too; unlocking first does not wait for the socket to close.
-        let _ = lock.execute("SELECT pg_advisory_unlock($1)", &[&key]);
+        drop(held);
         Ok(out)
-    }
-}
-
-enum SelectArgs {
-    None,
-    Search(String),
-    Step(String, i64),
-}
-
-/// FNV-1a of a string: a stable advisory-lock key per study.
-fn fnv(s: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
-/// A store URL without its password, for messages.
-fn redact(url: &str) -> String {
-    match (url.find("://"), url.rfind('@')) {
-        (Some(s), Some(at)) if at > s => {
-            let cred = &url[s + 3..at];
-            match cred.find(':') {
-                Some(c) => format!("{}{}:***{}", &url[..s + 3], &cred[..c], &url[at..]),
-                None => url.into(),
-            }
-        }
-        _ => url.into(),
     }
 }
 
@@ -1478,6 +599,43 @@ mod tests {
         );
     }
 
+    /// The schema a new store creates is, to the byte, the one of the committed study's store, which opens and
+    /// reads back every row.
+    #[test]
+    fn a_store_written_before_opens_with_the_schema_a_new_one_gets() {
+        let schema = |p: &Path| -> Vec<Option<String>> {
+            let c = rusqlite::Connection::open(p.join("runs.sqlite")).unwrap();
+            let mut st = c
+                .prepare("SELECT sql FROM sqlite_master ORDER BY name")
+                .unwrap();
+            st.query_map([], |r| r.get(0))
+                .unwrap()
+                .collect::<Result<_, _>>()
+                .unwrap()
+        };
+        let old = tempfile::tempdir().unwrap();
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("results/study/runs.sqlite"),
+            old.path().join("runs.sqlite"),
+        )
+        .unwrap();
+        let rows: i64 = rusqlite::Connection::open(old.path().join("runs.sqlite"))
+            .unwrap()
+            .query_row("SELECT count(*) FROM evaluations", [], |r| r.get(0))
+            .unwrap();
+        let store = Store::open(old.path()).unwrap();
+        let all = store.all().unwrap();
+        assert_eq!(all.len() as i64, rows);
+        assert!(
+            all.iter()
+                .all(|r| r.status.is_done() && r.score.is_some() == (r.status == EvalStatus::Ok))
+        );
+        assert!(store.config().unwrap().is_some());
+        let new = tempfile::tempdir().unwrap();
+        drop(Store::open(new.path()).unwrap());
+        assert_eq!(schema(new.path()), schema(old.path()));
+    }
+
     #[test]
     fn statuses_round_trip_through_their_text() {
         for s in EvalStatus::ALL {
@@ -1486,10 +644,5 @@ mod tests {
             assert_eq!(serde_json::to_value(s).unwrap(), s.as_str());
         }
         assert_eq!(EvalStatus::parse("done"), None);
-        assert_eq!(
-            redact("postgresql://u:secret@h:5/db"),
-            "postgresql://u:***@h:5/db"
-        );
-        assert_eq!(for_pg("a = ?1 AND b = ?12 ?"), "a = $1 AND b = $12 ?");
     }
 }
