@@ -10,9 +10,9 @@
 //! So no evaluation is lost, and none is recorded twice. A run killed at any moment and started again finds its
 //! completed rows and re-runs only the unfinished ones.
 //!
-//! [`Store`] is the facade the rest of dexco uses; underneath, [`storage`] is the interface a back end
-//! implements (its row operations written once, in the SQL both back ends share), [`rows`] lists the columns
-//! and maps a row to and from an [`Evaluation`], and [`sqlite`] and [`postgres`] are the back ends.
+//! [`Store`] is the facade the rest of dexco uses; underneath, `storage` is the interface a back end implements
+//! (its row operations written once, in the SQL both back ends share), `rows` lists the columns and maps a row
+//! to and from an [`Evaluation`], and `sqlite` and `postgres` are the back ends.
 
 mod postgres;
 mod rows;
@@ -173,8 +173,8 @@ pub struct Lease {
     pub seconds: f64,
 }
 
-/// The store of one study: the row operations of its back end ([`Storage`]: SQLite or PostgreSQL), and the
-/// count of changes this process has seen to the study.
+/// The store of one study: the row operations of its back end (SQLite or PostgreSQL), and the count of changes
+/// this process has seen to the study.
 pub struct Store {
     storage: Box<dyn Storage>,
     /// The study the store reads and writes (`""` for a SQLite run directory, which holds one study).
