@@ -39,14 +39,6 @@ impl Value {
     fn string(s: &str) -> Value {
         Value::Text(Some(s.into()))
     }
-
-    fn json<T: serde::Serialize + ?Sized>(v: &T) -> Value {
-        Value::Text(Some(serde_json::to_string(v).unwrap_or_default()))
-    }
-
-    fn opt_json(v: &Option<serde_json::Value>) -> Value {
-        Value::Text(v.as_ref().map(|v| v.to_string()))
-    }
 }
 
 /// Which [`Value`] a column holds, so that a back end reads it with the right type.
@@ -87,308 +79,85 @@ pub(crate) struct Column {
     pub field: Option<Field>,
 }
 
-const fn field(
-    kind: Kind,
-    written: Written,
-    get: fn(&Evaluation) -> Value,
-    set: fn(&mut Evaluation, Value),
-) -> Option<Field> {
-    Some(Field {
-        kind,
-        written,
-        heavy: false,
-        get,
-        set,
-    })
+/// A [`Column`] of the table: `column!(name, type)` for one without a field, else
+/// `column!(name, type, written, codec field)` (and `heavy` for one a light read leaves out), where the codec
+/// says how the field converts: `int` (`i64`), `real` (`Option<f64>`), `string` (`String`), `text`
+/// (`Option<String>`), `json` (any serde type, stored as JSON text, its default when unreadable), `opt_json`
+/// (`Option<serde_json::Value>`) or `status` ([`EvalStatus`], as its text).
+macro_rules! column {
+    ($name:literal, $ty:literal) => {
+        Column { name: $name, ty: $ty, field: None }
+    };
+    ($name:literal, $ty:literal, $written:ident, $codec:ident $f:ident $(, $heavy:ident)?) => {
+        Column {
+            name: $name,
+            ty: $ty,
+            field: Some(Field {
+                kind: column!(@kind $codec),
+                written: Written::$written,
+                heavy: column!(@heavy $($heavy)?),
+                get: |e| column!(@get $codec, e.$f),
+                set: |e, v| e.$f = column!(@set $codec, v),
+            }),
+        }
+    };
+    (@heavy) => { false };
+    (@heavy heavy) => { true };
+    (@kind int) => { Kind::Int };
+    (@kind real) => { Kind::Real };
+    (@kind $other:ident) => { Kind::Text };
+    (@get int, $v:expr) => { Value::Int($v) };
+    (@get real, $v:expr) => { Value::Real($v) };
+    (@get string, $v:expr) => { Value::Text(Some($v.to_string())) };
+    (@get text, $v:expr) => { Value::Text($v.clone()) };
+    (@get json, $v:expr) => { Value::Text(Some(serde_json::to_string(&$v).unwrap_or_default())) };
+    (@get opt_json, $v:expr) => { Value::Text($v.as_ref().map(|v| v.to_string())) };
+    (@get status, $v:expr) => { Value::Text(Some($v.as_str().into())) };
+    (@set int, $v:expr) => { $v.int() };
+    (@set real, $v:expr) => { $v.real() };
+    (@set string, $v:expr) => { $v.text().unwrap_or_default() };
+    (@set text, $v:expr) => { $v.text() };
+    (@set json, $v:expr) => { json($v.text()) };
+    (@set opt_json, $v:expr) => { opt_json($v.text()) };
+    // An unknown text can only come from another program writing the table: treat it as unfinished.
+    (@set status, $v:expr) => {
+        $v.text().and_then(|s| EvalStatus::parse(&s)).unwrap_or(EvalStatus::Pending)
+    };
 }
-
-const fn heavy(get: fn(&Evaluation) -> Value, set: fn(&mut Evaluation, Value)) -> Option<Field> {
-    Some(Field {
-        kind: Kind::Text,
-        written: Written::Result,
-        heavy: true,
-        get,
-        set,
-    })
-}
-
-use Kind::{Int, Real, Text};
-use Written::{Neither, Pending, Result};
 
 /// The columns of `evaluations`, in the order of the table on disk (which existing run stores have, so new
 /// columns go at the end).
 pub(crate) const COLUMNS: &[Column] = &[
-    Column {
-        name: "id",
-        ty: "{ID}",
-        field: field(Int, Neither, |e| Value::Int(e.id), |e, v| e.id = v.int()),
-    },
-    Column {
-        name: "study",
-        ty: "TEXT NOT NULL",
-        field: None,
-    },
-    Column {
-        name: "search",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::string(&e.search),
-            |e, v| e.search = v.text().unwrap_or_default(),
-        ),
-    },
-    Column {
-        name: "step",
-        ty: "BIGINT NOT NULL",
-        field: field(
-            Int,
-            Pending,
-            |e| Value::Int(e.step),
-            |e, v| e.step = v.int(),
-        ),
-    },
-    Column {
-        name: "stage",
-        ty: "BIGINT NOT NULL",
-        field: field(
-            Int,
-            Pending,
-            |e| Value::Int(e.stage),
-            |e, v| e.stage = v.int(),
-        ),
-    },
-    Column {
-        name: "design",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::json(&e.design),
-            |e, v| e.design = json(v.text()),
-        ),
-    },
-    Column {
-        name: "x",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::json(&e.x),
-            |e, v| e.x = json(v.text()),
-        ),
-    },
-    Column {
-        name: "seeds",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::json(&e.seeds),
-            |e, v| e.seeds = json(v.text()),
-        ),
-    },
-    Column {
-        name: "objects",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::json(&e.objects),
-            |e, v| e.objects = json(v.text()),
-        ),
-    },
-    Column {
-        name: "controller",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::json(&e.controller),
-            |e, v| e.controller = json(v.text()),
-        ),
-    },
-    Column {
-        name: "status",
-        ty: "TEXT NOT NULL",
-        field: field(
-            Text,
-            Result,
-            |e| Value::string(e.status.as_str()),
-            // An unknown text can only come from another program writing the table: treat it as unfinished.
-            |e, v| {
-                e.status = v
-                    .text()
-                    .and_then(|s| EvalStatus::parse(&s))
-                    .unwrap_or(EvalStatus::Pending)
-            },
-        ),
-    },
-    Column {
-        name: "objective",
-        ty: "TEXT NOT NULL DEFAULT ''",
-        field: field(
-            Text,
-            Pending,
-            |e| Value::string(&e.objective),
-            |e, v| e.objective = v.text().unwrap_or_default(),
-        ),
-    },
-    Column {
-        name: "score",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.score),
-            |e, v| e.score = v.real(),
-        ),
-    },
-    Column {
-        name: "score_se",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.score_se),
-            |e, v| e.score_se = v.real(),
-        ),
-    },
-    Column {
-        name: "return_mean",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.return_mean),
-            |e, v| e.return_mean = v.real(),
-        ),
-    },
-    Column {
-        name: "return_se",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.return_se),
-            |e, v| e.return_se = v.real(),
-        ),
-    },
-    Column {
-        name: "rotation_mean",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.rotation_mean),
-            |e, v| e.rotation_mean = v.real(),
-        ),
-    },
-    Column {
-        name: "rotation_se",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.rotation_se),
-            |e, v| e.rotation_se = v.real(),
-        ),
-    },
-    Column {
-        name: "pair_values",
-        ty: "TEXT",
-        field: heavy(
-            |e| Value::opt_json(&e.pair_values),
-            |e, v| e.pair_values = opt_json(v.text()),
-        ),
-    },
-    Column {
-        name: "metrics",
-        ty: "TEXT",
-        field: heavy(
-            |e| Value::opt_json(&e.metrics),
-            |e, v| e.metrics = opt_json(v.text()),
-        ),
-    },
-    Column {
-        name: "episodes",
-        ty: "TEXT",
-        field: heavy(
-            |e| Value::opt_json(&e.episodes),
-            |e, v| e.episodes = opt_json(v.text()),
-        ),
-    },
-    Column {
-        name: "wall_s",
-        ty: "{REAL}",
-        field: field(
-            Real,
-            Result,
-            |e| Value::Real(e.wall_s),
-            |e, v| e.wall_s = v.real(),
-        ),
-    },
-    Column {
-        name: "error",
-        ty: "TEXT",
-        field: field(
-            Text,
-            Result,
-            |e| Value::Text(e.error.clone()),
-            |e, v| e.error = v.text(),
-        ),
-    },
-    Column {
-        name: "finished_at",
-        ty: "TEXT",
-        field: field(
-            Text,
-            Neither,
-            |e| Value::Text(e.finished_at.clone()),
-            |e, v| e.finished_at = v.text(),
-        ),
-    },
-    Column {
-        name: "attempts",
-        ty: "BIGINT NOT NULL DEFAULT 0",
-        field: field(
-            Int,
-            Neither,
-            |e| Value::Int(e.attempts),
-            |e, v| e.attempts = v.int(),
-        ),
-    },
-    Column {
-        name: "worker",
-        ty: "TEXT",
-        field: field(
-            Text,
-            Neither,
-            |e| Value::Text(e.worker.clone()),
-            |e, v| e.worker = v.text(),
-        ),
-    },
-    Column {
-        name: "lease_token",
-        ty: "TEXT",
-        field: None,
-    },
-    Column {
-        name: "lease_expires",
-        ty: "{REAL}",
-        field: None,
-    },
-    Column {
-        name: "proposal",
-        ty: "TEXT",
-        field: Some(Field {
-            kind: Text,
-            written: Pending,
-            heavy: true,
-            get: |e| Value::opt_json(&e.proposal),
-            set: |e, v| e.proposal = opt_json(v.text()),
-        }),
-    },
+    column!("id", "{ID}", Neither, int id),
+    column!("study", "TEXT NOT NULL"),
+    column!("search", "TEXT NOT NULL", Pending, string search),
+    column!("step", "BIGINT NOT NULL", Pending, int step),
+    column!("stage", "BIGINT NOT NULL", Pending, int stage),
+    column!("design", "TEXT NOT NULL", Pending, json design),
+    column!("x", "TEXT NOT NULL", Pending, json x),
+    column!("seeds", "TEXT NOT NULL", Pending, json seeds),
+    column!("objects", "TEXT NOT NULL", Pending, json objects),
+    column!("controller", "TEXT NOT NULL", Pending, json controller),
+    // Written `pending` by the insert whatever the row's (see [`insert_pending`]).
+    column!("status", "TEXT NOT NULL", Result, status status),
+    column!("objective", "TEXT NOT NULL DEFAULT ''", Pending, string objective),
+    column!("score", "{REAL}", Result, real score),
+    column!("score_se", "{REAL}", Result, real score_se),
+    column!("return_mean", "{REAL}", Result, real return_mean),
+    column!("return_se", "{REAL}", Result, real return_se),
+    column!("rotation_mean", "{REAL}", Result, real rotation_mean),
+    column!("rotation_se", "{REAL}", Result, real rotation_se),
+    column!("pair_values", "TEXT", Result, opt_json pair_values, heavy),
+    column!("metrics", "TEXT", Result, opt_json metrics, heavy),
+    column!("episodes", "TEXT", Result, opt_json episodes, heavy),
+    column!("wall_s", "{REAL}", Result, real wall_s),
+    column!("error", "TEXT", Result, text error),
+    column!("finished_at", "TEXT", Neither, text finished_at),
+    column!("attempts", "BIGINT NOT NULL DEFAULT 0", Neither, int attempts),
+    column!("worker", "TEXT", Neither, text worker),
+    column!("lease_token", "TEXT"),
+    column!("lease_expires", "{REAL}"),
+    column!("proposal", "TEXT", Pending, opt_json proposal, heavy),
 ];
 
 fn json<T: serde::de::DeserializeOwned + Default>(s: Option<String>) -> T {
@@ -470,7 +239,7 @@ fn written(w: Written) -> impl Iterator<Item = (&'static str, &'static Field)> {
 /// row as it is.
 pub(crate) fn insert_pending(study: &str, e: &Evaluation) -> (String, Vec<Value>) {
     let (names, mut values): (Vec<&str>, Vec<Value>) =
-        written(Pending).map(|(n, f)| (n, (f.get)(e))).unzip();
+        written(Written::Pending).map(|(n, f)| (n, (f.get)(e))).unzip();
     values.insert(0, Value::string(study));
     let marks: String = (2..=values.len()).map(|i| format!(", ?{i}")).collect();
     let sql = format!(
@@ -485,7 +254,7 @@ pub(crate) fn insert_pending(study: &str, e: &Evaluation) -> (String, Vec<Value>
 pub(crate) fn complete_leased(id: i64, token: &str, e: &Evaluation) -> (String, Vec<Value>) {
     let mut values = vec![Value::Int(id), Value::string(token)];
     let mut set = String::new();
-    for (name, f) in written(Result) {
+    for (name, f) in written(Written::Result) {
         values.push((f.get)(e));
         set.push_str(&format!("{name} = ?{}, ", values.len()));
     }
