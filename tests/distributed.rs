@@ -203,6 +203,29 @@ fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
     );
 }
 
+/// A store opened without a study (a worker for any study) is finished only once every study in it is: none
+/// while the store is empty, nor while one of two studies runs.
+#[test]
+fn a_store_without_a_study_is_finished_once_every_study_is() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let any = connect(&url, "");
+    assert!(
+        !any.finished().unwrap(),
+        "an empty store has nothing finished"
+    );
+    let (a, b) = (connect(&url, "a"), connect(&url, "b"));
+    a.pin_config("a").unwrap();
+    b.pin_config("b").unwrap();
+    a.set_finished(true).unwrap();
+    assert!(!any.finished().unwrap(), "study b still runs");
+    b.set_finished(false).unwrap();
+    assert!(!any.finished().unwrap(), "study b still runs");
+    b.set_finished(true).unwrap();
+    assert!(any.finished().unwrap());
+    assert!(a.finished().unwrap() && b.finished().unwrap());
+}
+
 #[test]
 fn four_concurrent_claimers_never_share_an_evaluation() {
     let pg = PgServer::start();

@@ -238,8 +238,9 @@ fn written(w: Written) -> impl Iterator<Item = (&'static str, &'static Field)> {
 /// The insert of pending row `e` of study `study` (its status `pending`, whatever `e`'s), leaving an existing
 /// row as it is.
 pub(crate) fn insert_pending(study: &str, e: &Evaluation) -> (String, Vec<Value>) {
-    let (names, mut values): (Vec<&str>, Vec<Value>) =
-        written(Written::Pending).map(|(n, f)| (n, (f.get)(e))).unzip();
+    let (names, mut values): (Vec<&str>, Vec<Value>) = written(Written::Pending)
+        .map(|(n, f)| (n, (f.get)(e)))
+        .unzip();
     values.insert(0, Value::string(study));
     let marks: String = (2..=values.len()).map(|i| format!(", ?{i}")).collect();
     let sql = format!(
