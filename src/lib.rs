@@ -37,9 +37,10 @@
 //! (MPPI, DIAL-MPC), [`episode`] (an episode's result and checkpoint) and [`evaluation`] (closed-loop episodes, a
 //! design on its pairs, a stored row under its lease), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
 //! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
-//! importance), [`store`] (SQLite or PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its
-//! directory holds it) and [`report`] (figures, `summary.md`, `index.html`). Then [`render`] (video and frame
-//! strips), [`bench`], [`progress`] and [`cli`] (the command line).
+//! importance), [`protocol`] (what a stored row is for: its search, controller and objective), [`store`] (SQLite or
+//! PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its directory holds it) and [`report`]
+//! (figures, `summary.md`, `index.html`). Then [`render`] (video and frame strips), [`bench`], [`progress`] and [`cli`]
+//! (the command line).
 
 pub mod bayesopt;
 pub mod bench;
@@ -52,6 +53,7 @@ pub mod hand;
 pub mod hands;
 pub mod pipeline;
 pub mod progress;
+pub mod protocol;
 pub mod render;
 pub mod report;
 pub mod rollout;

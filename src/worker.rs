@@ -101,7 +101,7 @@ pub fn bench_round_trip(store: &Store, n: usize) -> Result<Vec<f64>, WorkerError
     store.pin_config("store round-trip benchmark")?;
     for step in 0..n as i64 {
         store.insert_pending(&Evaluation {
-            search: "bench".into(),
+            search: crate::protocol::SearchId::Bench,
             step,
             ..Evaluation::default()
         })?;

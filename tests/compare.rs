@@ -98,6 +98,8 @@ fn compare_pairs_two_runs_by_held_out_pair_and_refuses_runs_judged_differently()
         "UPDATE evaluations SET controller = ?1 WHERE id = ?2",
         |text| {
             let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+            // The settings a row runs with are its `full` settings (`settings` is a copy for the reader).
+            v["full"]["mppi"]["samples"] = serde_json::json!(99);
             v["settings"]["samples"] = serde_json::json!(99);
             v.to_string()
         },

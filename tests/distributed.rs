@@ -7,6 +7,7 @@ mod common;
 use common::dexco_command;
 use common::pg_server::PgServer;
 use common::tiny::Tiny;
+use dexco::protocol::{ControllerJob, Objective, SearchId, Stage1Of};
 use dexco::settings::{ControllerKind, Settings};
 use dexco::store::{EvalStatus, Evaluation, Store};
 use std::collections::HashSet;
@@ -29,14 +30,17 @@ fn seed_study(store: &Store, n: i64, steps: usize) {
     for step in 0..n {
         store
             .insert_pending(&Evaluation {
-                search: "work".into(),
+                search: SearchId::Stage2,
                 step,
                 stage: 1,
                 design: serde_json::to_value(design.to_map()).unwrap(),
                 seeds: vec![step as u64],
                 objects: vec!["cube".into()],
-                controller: dexco::evaluation::controller_json(ControllerKind::Mppi, &settings),
-                objective: "rotation".into(),
+                controller: ControllerJob {
+                    kind: ControllerKind::Mppi,
+                    settings: settings.clone(),
+                },
+                objective: Objective::Rotation,
                 ..Evaluation::default()
             })
             .unwrap();
@@ -173,7 +177,13 @@ fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
     let a = worker(&url, "stop", 1.0);
     let a_name = host_pid(&a);
     wait_for(60, "worker A to claim", || {
-        store.get("work", 0).unwrap().unwrap().worker.as_deref() == Some(&a_name)
+        store
+            .get(SearchId::Stage2, 0)
+            .unwrap()
+            .unwrap()
+            .worker
+            .as_deref()
+            == Some(&a_name)
     });
     signal(&a, "-STOP");
     std::thread::sleep(Duration::from_millis(2500)); // well past the 1 s lease
@@ -186,7 +196,7 @@ fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
     store.set_finished(true).unwrap();
     let a_out = finish(a, 60);
     let b_out = finish(b, 30);
-    let row = store.get("work", 0).unwrap().unwrap();
+    let row = store.get(SearchId::Stage2, 0).unwrap().unwrap();
     assert_eq!((row.status, row.attempts), (EvalStatus::Ok, 2));
     assert_eq!(
         row.worker.as_deref(),
@@ -235,7 +245,7 @@ fn four_concurrent_claimers_never_share_an_evaluation() {
     for step in 0..400 {
         store
             .insert_pending(&Evaluation {
-                search: "work".into(),
+                search: SearchId::Stage2,
                 step,
                 ..Evaluation::default()
             })
@@ -334,7 +344,7 @@ fn results(store: &Store) -> Vec<(String, i64, String, Option<f64>, String)> {
         .into_iter()
         .map(|r| {
             (
-                r.search,
+                r.search.to_string(),
                 r.step,
                 r.status.to_string(),
                 r.score,
@@ -566,7 +576,7 @@ fn proposals_with_steps_in_flight_record_what_they_were_based_on() {
         .all()
         .unwrap()
         .into_iter()
-        .filter(|r| r.search.starts_with("stage1/") && !r.search.contains("baseline"))
+        .filter(|r| matches!(r.search, SearchId::Stage1(Stage1Of::Param(_))))
         .collect();
     assert_eq!(rows.len(), 4 * 6, "four searches of six steps");
     assert!(rows.iter().all(|r| r.status.is_done()));

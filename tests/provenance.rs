@@ -68,3 +68,62 @@ fn the_committed_study_is_made_on_todays_evaluator() {
         "{stdout}"
     );
 }
+
+/// Whether every key of `part` is in `whole` with the same value (nested objects likewise).
+fn is_within(part: &serde_json::Value, whole: &serde_json::Value) -> bool {
+    match (part, whole) {
+        (serde_json::Value::Object(p), serde_json::Value::Object(w)) => p
+            .iter()
+            .all(|(k, v)| w.get(k).is_some_and(|x| is_within(v, x))),
+        _ => part == whole,
+    }
+}
+
+/// Every row of every committed run reads back typed (its search, controller and objective), and the typed
+/// columns written again are the stored text, byte for byte — except that a run made on an older evaluator
+/// (`study-2026-12-15`) reads settings it did not have yet at today's defaults, so its controller text gains
+/// those keys and keeps every one it had.
+#[test]
+fn every_committed_runs_rows_read_back_typed_and_store_the_same_text() {
+    for (name, current) in [
+        ("study", true),
+        ("study-long", true),
+        ("study-return", true),
+        ("study-2026-12-15", false),
+    ] {
+        let dir = committed_run(name);
+        let rows = dexco::store::Store::open(dir.path())
+            .unwrap()
+            .all()
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let conn = rusqlite::Connection::open(dir.path().join("runs.sqlite")).unwrap();
+        let mut stmt = conn
+            .prepare("SELECT id, search, controller, objective FROM evaluations ORDER BY id")
+            .unwrap();
+        let stored: Vec<(i64, String, String, String)> = stmt
+            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        assert_eq!(rows.len(), stored.len(), "{name}");
+        assert!(rows.len() > 100, "{name}: {}", rows.len());
+        for (row, (id, search, controller, objective)) in rows.iter().zip(&stored) {
+            assert_eq!(row.id, *id);
+            assert_eq!(&row.search.to_string(), search, "{name} #{id}");
+            assert_eq!(row.objective.name(), objective, "{name} #{id}");
+            let written = serde_json::to_string(&row.controller).unwrap();
+            if current {
+                assert_eq!(&written, controller, "{name} #{id}");
+            } else {
+                let (old, new) = (
+                    serde_json::from_str(controller).unwrap(),
+                    serde_json::from_str(&written).unwrap(),
+                );
+                assert!(
+                    is_within(&old, &new),
+                    "{name} #{id}: {controller} → {written}"
+                );
+            }
+        }
+    }
+}

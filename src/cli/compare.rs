@@ -56,7 +56,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     for r in rows {
         println!(
             "{} A − B, {}: {:+.3} over {} pairs (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
-            r.controller,
+            crate::protocol::controller_name(r.controller),
             crate::run::results::metric_label(&r.metric),
             r.diff.mean,
             r.diff.n,

@@ -17,7 +17,7 @@ pub use files::{
     EvaluationCheckpoint, checkpoint_path, report_json, request_json, temporary_path, write_whole,
 };
 pub use job::{Job, Observer, Outcome, Unwatched, rotation_score};
-pub use row::{apply_outcome, controller_json, job_of, run_leased};
+pub use row::{apply_outcome, job_of, run_leased};
 
 use std::path::PathBuf;
 
@@ -27,15 +27,6 @@ pub enum EvaluationError {
     /// The store refused or could not be reached.
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
-    /// A stored row names a controller dexco does not have.
-    #[error("unknown controller {0:?}")]
-    UnknownController(Option<String>),
-    /// A stored row's settings are not ones dexco reads.
-    #[error("stored settings: {0}")]
-    StoredSettings(serde_json::Error),
-    /// A stored row names an objective dexco does not have.
-    #[error("{0}")]
-    Objective(String),
     /// A checkpoint file exists but cannot be read.
     #[error("cannot read the checkpoint {}: {source}", path.display())]
     CheckpointUnreadable {

@@ -16,46 +16,11 @@ use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// The controller description stored with a row: its name and the full settings (threads excluded: they do not
-/// change results).
-pub fn controller_json(kind: ControllerKind, settings: &Settings) -> serde_json::Value {
-    let mut full = serde_json::to_value(settings).unwrap_or_default();
-    if let Some(m) = full.as_object_mut() {
-        m.remove("threads");
-    }
-    let name = match kind {
-        ControllerKind::Mppi => "mppi",
-        ControllerKind::Dial => "dial",
-    };
-    let own = match kind {
-        ControllerKind::Mppi => serde_json::to_value(&settings.mppi),
-        ControllerKind::Dial => serde_json::to_value(&settings.dial),
-    }
-    .unwrap_or_default();
-    serde_json::json!({"name": name, "settings": own, "steps": settings.episode.steps, "plan": settings.plan,
-        "full": full})
-}
-
 /// The controller, settings (with `threads`) and objective a stored row is evaluated with.
-pub fn job_of(
-    row: &Evaluation,
-    threads: usize,
-) -> Result<(ControllerKind, Settings, Objective), EvaluationError> {
-    let kind = match row.controller["name"].as_str() {
-        Some("mppi") => ControllerKind::Mppi,
-        Some("dial") => ControllerKind::Dial,
-        other => {
-            return Err(EvaluationError::UnknownController(other.map(str::to_owned)));
-        }
-    };
-    let mut full = row.controller["full"].clone();
-    if let Some(m) = full.as_object_mut() {
-        m.insert("threads".into(), threads.max(1).into());
-    }
-    let settings: Settings =
-        serde_json::from_value(full).map_err(EvaluationError::StoredSettings)?;
-    let objective = Objective::from_name(&row.objective).map_err(EvaluationError::Objective)?;
-    Ok((kind, settings, objective))
+pub fn job_of(row: &Evaluation, threads: usize) -> (ControllerKind, Settings, Objective) {
+    let mut settings = row.controller.settings.clone();
+    settings.threads = threads.max(1);
+    (row.controller.kind, settings, row.objective)
 }
 
 /// Copies an outcome into a row's result fields.
@@ -82,8 +47,9 @@ pub fn run_leased(
 ) -> Result<bool, EvaluationError> {
     let mut done = row.clone();
     let mut journal = StoreJournal::of(store, row);
-    match (crate::run::try_design_from_row(row), job_of(row, threads)) {
-        (Ok(design), Ok((controller, settings, objective))) => {
+    match crate::run::try_design_from_row(row) {
+        Ok(design) => {
+            let (controller, settings, objective) = job_of(row, threads);
             let stop = AtomicBool::new(false);
             let out = std::thread::scope(|s| {
                 s.spawn(|| heartbeat(store, lease, &stop));
@@ -102,8 +68,7 @@ pub fn run_leased(
             apply_outcome(&mut done, out);
         }
         // A row that cannot be evaluated is recorded as failed, with the reason, rather than retried forever.
-        (Err(e), _) => fail(&mut done, format!("stored design: {e}")),
-        (_, Err(e)) => fail(&mut done, e.to_string()),
+        Err(e) => fail(&mut done, format!("stored design: {e}")),
     }
     let stored = store.complete_leased(lease, &done)?;
     if stored {
@@ -131,7 +96,7 @@ impl<'a> StoreJournal<'a> {
     fn of(store: &'a Store, row: &Evaluation) -> StoreJournal<'a> {
         StoreJournal {
             store,
-            key: Store::checkpoint_key(&row.search, row.step),
+            key: row.search.checkpoint_key(row.step),
             tag: serde_json::json!({
                 "design": row.design,
                 "objects": row.objects,

@@ -8,6 +8,7 @@
 use super::search::Fixed;
 use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
+use crate::protocol::{CandidateSource, RaceArm, SearchId, Stage1Of};
 use crate::run::config::race_pairs;
 use crate::run::race::{self, RaceResult};
 use crate::run::{
@@ -19,11 +20,11 @@ use crate::store::Evaluation;
 /// One hand in a race.
 pub(super) struct Arm {
     /// Its rows: step k holds pair k.
-    search: String,
+    search: SearchId,
     design: Design,
     /// Another search whose row at the same step stands in when it is the very same evaluation (the same design,
     /// pair and settings: [`Fixed::is_done_as`]), so that a hand stage 1 ran on those pairs is not run again.
-    reuse: Option<String>,
+    reuse: Option<SearchId>,
 }
 
 /// Races `arms` (the first is the incumbent) on `objects` × the confirmation seeds under the config's rule,
@@ -45,8 +46,9 @@ fn run_race(
         let rows = evaluate_batch(ctx, arms, &pairs, need, &settings, parallel)?;
         // A race to 64 pairs runs for many minutes between the stages' own progress lines.
         total += rows.len();
-        let mut racing: Vec<&str> = need.iter().map(|&(a, _)| arms[a].search.as_str()).collect();
+        let mut racing: Vec<SearchId> = need.iter().map(|&(a, _)| arms[a].search).collect();
         racing.dedup();
+        let racing: Vec<String> = racing.iter().map(SearchId::to_string).collect();
         let upto = need.iter().map(|&(_, k)| k + 1).max().unwrap_or(0);
         println!(
             "race: {} on {upto} pairs ({total} evaluations in this race so far)",
@@ -66,7 +68,7 @@ fn evaluate_one(
 ) -> Result<Evaluation, PipelineError> {
     let (o, s) = &pairs[k];
     let fixed = Fixed::new(
-        &arm.search,
+        arm.search,
         5,
         &arm.design,
         &ctx.base,
@@ -76,7 +78,7 @@ fn evaluate_one(
         settings,
         ctx.cfg.objective,
     );
-    if let Some(alias) = &arm.reuse
+    if let Some(alias) = arm.reuse
         && let Some(row) = ctx.store.get(alias, k as i64)?
         && fixed.is_done_as(&row)?
     {
@@ -100,16 +102,6 @@ fn evaluate_batch(
     })
 }
 
-/// The baseline's search on the confirmation pairs of parameter `p` (the friction parameters race on the
-/// friction objects).
-fn stage1_baseline(p: Param) -> &'static str {
-    if is_friction(p) {
-        "confirm1/baseline-friction"
-    } else {
-        "confirm1/baseline"
-    }
-}
-
 /// A stage-1 search's pick (its best posterior mean) races the baseline on the confirmation pairs (the
 /// friction parameters' on the friction objects), as `confirm1/<param>` against `confirm1/baseline`: the
 /// baseline's rows are shared by every parameter's race on those pairs.
@@ -130,12 +122,12 @@ pub(super) fn stage1_pick(
     };
     let arms = [
         Arm {
-            search: stage1_baseline(p).into(),
+            search: SearchId::Confirm1(Stage1Of::baseline_of(p)),
             design: ctx.base.clone(),
             reuse: None,
         },
         Arm {
-            search: format!("confirm1/{}", p.name()),
+            search: SearchId::Confirm1(Stage1Of::Param(p)),
             design: design_from_row(&rows[i]),
             reuse: None,
         },
@@ -161,9 +153,9 @@ pub(super) fn choose(
 ) -> Result<(Choice, Design), PipelineError> {
     let (cfg, store, base) = (ctx.cfg, ctx.store, &ctx.base);
     let mut arms = vec![Arm {
-        search: "race2/baseline".into(),
+        search: SearchId::Race2(RaceArm::Baseline),
         design: base.clone(),
-        reuse: Some("confirm1/baseline".into()),
+        reuse: Some(SearchId::Confirm1(Stage1Of::Baseline)),
     }];
     let mut candidates: Vec<Candidate> = Vec::new();
     let mut add = |arm: Arm, candidate: Candidate| {
@@ -175,9 +167,9 @@ pub(super) fn choose(
             candidates.push(candidate);
         }
     };
-    let known = |source: &str, design: &Design| Candidate {
+    let known = |source: CandidateSource, design: &Design| Candidate {
         search_step: -1,
-        source: source.into(),
+        source,
         design: design.differences(),
         posterior_mean: None,
         search_score: None,
@@ -186,24 +178,24 @@ pub(super) fn choose(
         pairs: 0,
         ending: None,
     };
-    for (label, design) in ctx.known_designs()? {
+    for (hand, design) in ctx.known_designs()? {
         add(
             Arm {
-                search: format!("race2/{label}"),
+                search: SearchId::Race2(RaceArm::Known(hand)),
                 design: design.clone(),
                 reuse: None,
             },
-            known(&format!("known/{label}"), &design),
+            known(CandidateSource::Known(hand), &design),
         );
     }
-    for (r, design) in stage1_picks(results, base)? {
-        let mut c = known(&format!("stage1/{}", r.param), &design);
+    for (r, p, design) in stage1_picks(results, base)? {
+        let mut c = known(CandidateSource::Stage1(p), &design);
         c.posterior_mean = r.best_score;
         add(
             Arm {
-                search: format!("race2/stage1-{}", r.param),
+                search: SearchId::Race2(RaceArm::Stage1(p)),
                 design,
-                reuse: Some(format!("confirm1/{}", r.param)),
+                reuse: Some(SearchId::Confirm1(Stage1Of::Param(p))),
             },
             c,
         );
@@ -214,12 +206,12 @@ pub(super) fn choose(
         .enumerate()
     {
         let design = design_from_row(&rows2[i]);
-        let mut c = known("", &design);
+        let mut c = known(CandidateSource::Stage2, &design);
         (c.search_step, c.posterior_mean, c.search_score) =
             (rows2[i].step, Some(posterior), rows2[i].score);
         add(
             Arm {
-                search: format!("race2/stage2-{k}"),
+                search: SearchId::Race2(RaceArm::Stage2(k)),
                 design,
                 reuse: None,
             },
@@ -267,14 +259,14 @@ pub(super) fn choose(
 fn stage1_picks<'a>(
     results: &'a [ParamResult],
     base: &Design,
-) -> Result<Vec<(&'a ParamResult, Design)>, PipelineError> {
+) -> Result<Vec<(&'a ParamResult, Param, Design)>, PipelineError> {
     results
         .iter()
         .filter(|r| r.active)
         .filter_map(|r| Some((r, Param::parse(&r.param).ok()?, r.best_value?)))
         .map(|(r, p, value)| {
             base.with(p, value)
-                .map(|d| (r, d))
+                .map(|d| (r, p, d))
                 .map_err(|e| PipelineError::Config(e.to_string()))
         })
         .collect()
@@ -306,17 +298,21 @@ mod tests {
         test(&ctx, &settings);
     }
 
+    /// Joint damping's confirmation race, and its pick's arm in the choice.
+    const DAMPING: SearchId = SearchId::Confirm1(Stage1Of::Param(Param::JointDamping));
+    const DAMPING_PICK: SearchId = SearchId::Race2(RaceArm::Stage1(Param::JointDamping));
+
     /// Stage 1's race of joint damping 0.57 against the baseline: `confirm1/baseline`, then
     /// `confirm1/joint_damping`.
     fn damping_race(ctx: &Ctx) -> [Arm; 2] {
         [
             Arm {
-                search: "confirm1/baseline".into(),
+                search: SearchId::Confirm1(Stage1Of::Baseline),
                 design: ctx.base.clone(),
                 reuse: None,
             },
             Arm {
-                search: "confirm1/joint_damping".into(),
+                search: DAMPING,
                 design: ctx.base.with(Param::JointDamping, 0.57).unwrap(),
                 reuse: None,
             },
@@ -333,7 +329,7 @@ mod tests {
             assert_eq!(rows.len(), first.evaluations);
             let pairs = race_pairs(objects, &ctx.cfg.confirm.seeds);
             for arm in &arms {
-                for (k, r) in ctx.store.search(&arm.search).unwrap().iter().enumerate() {
+                for (k, r) in ctx.store.search(arm.search).unwrap().iter().enumerate() {
                     assert_eq!(r.step, k as i64);
                     assert_eq!(
                         (r.objects[0].as_str(), r.seeds[0]),
@@ -342,8 +338,8 @@ mod tests {
                 }
             }
             // Every hand ran on the first pairs of the list, the challenger on no pair the incumbent lacks.
-            let n = |s: &str| ctx.store.search(s).unwrap().len();
-            assert!(n("confirm1/joint_damping") <= n("confirm1/baseline"));
+            let n = |s: SearchId| ctx.store.search(s).unwrap().len();
+            assert!(n(DAMPING) <= n(SearchId::Confirm1(Stage1Of::Baseline)));
             // Resumed: the same race from the stored rows, nothing evaluated again.
             let again = run_race(ctx, &arms, objects, settings, 1).unwrap();
             assert_eq!(again, first);
@@ -362,22 +358,19 @@ mod tests {
             threads.threads = 2;
             let pairs = race_pairs(&ctx.cfg.confirm.objects, &ctx.cfg.confirm.seeds);
             let arm = Arm {
-                search: "race2/stage1-joint_damping".into(),
+                search: DAMPING_PICK,
                 design: arms[1].design.clone(),
-                reuse: Some("confirm1/joint_damping".into()),
+                reuse: Some(DAMPING),
             };
             let row = evaluate_one(ctx, &arm, &pairs, 0, &threads).unwrap();
-            assert_eq!(row.search, "confirm1/joint_damping");
+            assert_eq!(row.search, DAMPING);
             assert_eq!(ctx.store.all().unwrap().len(), before);
             // Other controller settings are another evaluation.
             let mut other = settings.clone();
             other.mppi.samples = 3;
             let row = evaluate_one(ctx, &arm, &pairs, 0, &other).unwrap();
-            assert_eq!(
-                (row.search.as_str(), row.step),
-                ("race2/stage1-joint_damping", 0)
-            );
-            assert_eq!(row.controller["settings"]["samples"], 3);
+            assert_eq!((row.search, row.step), (DAMPING_PICK, 0));
+            assert_eq!(row.controller.settings.mppi.samples, 3);
         });
     }
 
@@ -391,16 +384,16 @@ mod tests {
             ParamResult::picked("kp", None, true),
         ];
         let picks = stage1_picks(&results, &base).unwrap();
-        let names: Vec<&str> = picks.iter().map(|(r, _)| r.param.as_str()).collect();
+        let names: Vec<&str> = picks.iter().map(|(r, _, _)| r.param.as_str()).collect();
         assert_eq!(names, ["joint_damping", "tip_length_scale"]);
         // Each pick changes its own parameter only.
-        let damping = &picks[0].1;
+        let damping = &picks[0].2;
         assert_eq!(damping.get(Param::JointDamping), 0.57);
         assert_eq!(
             damping.get(Param::TipFriction),
             base.get(Param::TipFriction)
         );
-        let lengths = picks[1].1.differences();
+        let lengths = picks[1].2.differences();
         assert!(
             lengths.keys().all(|k| k.starts_with("tip_length_scale")) && lengths.len() == 4,
             "{lengths:?}"

@@ -22,7 +22,7 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
         let param = Param::TipLengthScale(finger);
         let dim = Dimension::full(param);
         let spec = SearchSpec {
-            name: crate::run::fingertip_search(finger),
+            search: crate::protocol::SearchId::Fingertips(finger),
             stage: 4,
             dims: vec![dim],
             objects: &cfg.stage1.objects,

@@ -18,7 +18,7 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
     let cfg = ctx.cfg;
     let n = cfg.grid.points;
     let spec = SearchSpec {
-        name: "grid/damping-friction".into(),
+        search: crate::protocol::SearchId::Grid,
         stage: 4,
         dims: vec![
             Dimension::full(Param::JointDamping),

@@ -33,6 +33,7 @@ pub use outputs::{chosen_design, write_outputs};
 pub use stage3::paper_best;
 
 use crate::design::Design;
+use crate::protocol::{CandidateSource, KnownHand};
 use crate::store::{Evaluation, Store};
 use std::path::Path;
 use std::sync::Mutex;
@@ -127,14 +128,14 @@ impl Ctx<'_> {
     /// The known designs a run tries besides its own finds, in the order they race: the paper's published hand
     /// (`paper`), then the user's `--start` design (`start`) when one is given. They challenge the baseline
     /// first in the choice and are stage 2's first points besides stage 1's choices.
-    fn known_designs(&self) -> Result<Vec<(&'static str, Design)>, PipelineError> {
-        let mut known = vec![("paper", paper_best(&self.base))];
+    fn known_designs(&self) -> Result<Vec<(KnownHand, Design)>, PipelineError> {
+        let mut known = vec![(KnownHand::Paper, paper_best(&self.base))];
         if !self.cfg.start.is_empty() {
             let mut start = Design::baseline();
             start
                 .apply_assignments(&self.cfg.start)
                 .map_err(|e| PipelineError::Config(e.to_string()))?;
-            known.push(("start", start));
+            known.push((KnownHand::Start, start));
         }
         Ok(known)
     }
@@ -176,10 +177,12 @@ fn bar(total: usize, stage: &str) -> crate::progress::Stage {
 fn chosen_text(choice: &crate::run::Choice) -> String {
     match choice.chosen.map(|k| &choice.candidates[k]) {
         None => "the baseline (no candidate was shown better)".into(),
-        Some(c) if c.source == "known/paper" => "the paper's published hand".into(),
-        Some(c) if c.source == "known/start" => "the --start design".into(),
-        Some(c) if c.source.is_empty() => format!("stage 2's step {}", c.search_step),
-        Some(c) => format!("{}'s pick", c.source),
+        Some(c) => match c.source {
+            CandidateSource::Known(KnownHand::Paper) => "the paper's published hand".into(),
+            CandidateSource::Known(KnownHand::Start) => "the --start design".into(),
+            CandidateSource::Stage2 => format!("stage 2's step {}", c.search_step),
+            CandidateSource::Stage1(_) => format!("{}'s pick", c.source),
+        },
     }
 }
 
@@ -357,7 +360,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     for t in crate::run::stage3_tests(&store)? {
         println!(
             "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
-            t.controller,
+            crate::protocol::controller_name(t.controller),
             t.comparison,
             t.metric_label(),
             t.diff.mean,

@@ -5,6 +5,7 @@ use super::{Ctx, PipelineError};
 use crate::bayesopt::{self, Dimension};
 use crate::control::mppi::MppiConfig;
 use crate::design::{Design, Param};
+use crate::protocol::{ControllerJob, SearchId};
 use crate::run::config::{CodesignConfig, Objective};
 use crate::run::training_data;
 use crate::settings::{ControllerKind, Settings};
@@ -13,7 +14,7 @@ use std::collections::BTreeMap;
 
 /// A search (stage-1 parameter, stage 2, the grid, a confirmation, a stage-3 cell) as the store sees it.
 pub(super) struct SearchSpec<'a> {
-    pub name: String,
+    pub search: SearchId,
     pub stage: i64,
     pub dims: Vec<Dimension>,
     pub objects: &'a [String],
@@ -36,7 +37,7 @@ pub(super) fn run_step(
 ) -> Result<Evaluation, PipelineError> {
     match ensure_row(ctx.store, spec, base, step, &mut || (choose(), None))? {
         Some(done) => Ok(done),
-        None => await_row(ctx, &spec.name, step, spec.settings.threads),
+        None => await_row(ctx, spec.search, step, spec.settings.threads),
     }
 }
 
@@ -63,7 +64,7 @@ fn ensure_row_or(
     stand_in: &mut dyn FnMut() -> Result<Option<Evaluation>, PipelineError>,
     choose: &mut dyn FnMut() -> (Vec<f64>, Option<serde_json::Value>),
 ) -> Result<Option<Evaluation>, PipelineError> {
-    match store.get(&spec.name, step)? {
+    match store.get(spec.search, step)? {
         Some(row) if row.status.is_done() => return Ok(Some(row)),
         Some(_) => {}
         None => {
@@ -88,15 +89,18 @@ fn pending_row(
     let design = bayesopt::design_at(base, &spec.dims, &x)
         .map_err(|e| PipelineError::Config(e.to_string()))?;
     Ok(Evaluation {
-        search: spec.name.clone(),
+        search: spec.search,
         step,
         stage: spec.stage,
         design: serde_json::to_value(design.to_map()).unwrap_or_default(),
         x,
         seeds: spec.seeds.to_vec(),
         objects: spec.objects.to_vec(),
-        controller: crate::evaluation::controller_json(spec.kind, &spec.settings),
-        objective: spec.objective.name().into(),
+        controller: ControllerJob {
+            kind: spec.kind,
+            settings: spec.settings.clone(),
+        },
+        objective: spec.objective,
         proposal,
         ..Evaluation::default()
     })
@@ -107,7 +111,7 @@ fn pending_row(
 /// expired lease (a killed worker's, or this coordinator's before it was restarted).
 pub(super) fn await_row(
     ctx: &Ctx,
-    search: &str,
+    search: SearchId,
     step: i64,
     threads: usize,
 ) -> Result<Evaluation, PipelineError> {
@@ -197,7 +201,7 @@ pub(super) fn run_search(
             return (x, Some(serde_json::json!({ "warm_start": true })));
         }
         let stored: Vec<Evaluation> = store
-            .search_light(&spec.name)
+            .search_light(spec.search)
             .unwrap_or_default()
             .into_iter()
             .filter(|r| r.step < step)
@@ -230,7 +234,7 @@ pub(super) fn run_search(
                     None => {
                         let tx = tx.clone();
                         s.spawn(move || {
-                            let r = await_row(ctx, &spec.name, step, spec.settings.threads);
+                            let r = await_row(ctx, spec.search, step, spec.settings.threads);
                             let _ = tx.send((step, r));
                         });
                         flying += 1;
@@ -290,11 +294,11 @@ pub(super) struct Fixed<'a> {
 }
 
 impl<'a> Fixed<'a> {
-    /// `design` (on the run's baseline `base`) as a row of search `name` of stage `stage`, evaluated on
+    /// `design` (on the run's baseline `base`) as a row of search `search` of stage `stage`, evaluated on
     /// `objects` × `seeds` with controller `kind` and `settings`, scored by `objective`.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn new(
-        name: &str,
+        search: SearchId,
         stage: i64,
         design: &Design,
         base: &'a Design,
@@ -307,7 +311,7 @@ impl<'a> Fixed<'a> {
         let dims = fixed_dims(design, base);
         let x = coords_of(design, &dims);
         let spec = SearchSpec {
-            name: name.into(),
+            search,
             stage,
             dims,
             objects,
@@ -326,7 +330,7 @@ impl<'a> Fixed<'a> {
         &self,
         ctx: &Ctx,
         step: i64,
-        twin: Option<&str>,
+        twin: Option<SearchId>,
     ) -> Result<Evaluation, PipelineError> {
         let store = ctx.store;
         let mut copy = || -> Result<Option<Evaluation>, PipelineError> {
@@ -335,7 +339,7 @@ impl<'a> Fixed<'a> {
             };
             match store.get(twin, step)? {
                 Some(row) if self.is_done_as(&row)? => {
-                    Ok(Some(store.copy_done(&row, &self.spec.name)?))
+                    Ok(Some(store.copy_done(&row, self.spec.search)?))
                 }
                 _ => Ok(None),
             }
@@ -343,7 +347,7 @@ impl<'a> Fixed<'a> {
         let choose = &mut || (self.x.clone(), None);
         match ensure_row_or(store, &self.spec, self.base, step, &mut copy, choose)? {
             Some(done) => Ok(done),
-            None => await_row(ctx, &self.spec.name, step, self.spec.settings.threads),
+            None => await_row(ctx, self.spec.search, step, self.spec.settings.threads),
         }
     }
 
@@ -365,11 +369,11 @@ impl<'a> Fixed<'a> {
 /// The baseline design's evaluation at the stage-1 settings, on `objects`.
 pub(super) fn baseline_spec<'a>(
     cfg: &'a CodesignConfig,
-    name: &str,
+    search: SearchId,
     objects: &'a [String],
 ) -> SearchSpec<'a> {
     SearchSpec {
-        name: name.into(),
+        search,
         stage: 1,
         dims: vec![],
         objects,

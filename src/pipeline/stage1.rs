@@ -5,6 +5,7 @@ use super::search::{SearchSpec, baseline_spec, run_pair, run_search, run_step, s
 use super::{Ctx, PipelineError, confirm};
 use crate::bayesopt::Dimension;
 use crate::design::Param;
+use crate::protocol::{SearchId, Stage1Of};
 use crate::run::results::fxhash;
 use crate::run::{ParamResult, is_friction, stage1_results};
 use crate::settings::ControllerKind;
@@ -42,8 +43,8 @@ pub(super) fn search(
     let objects1: &[String] = &cfg.stage1.objects;
     let objects_f: &[String] = &cfg.friction_objects;
     let side_by_side = cfg.parallel_designs >= 2;
-    let baseline = |name: &str, objects| {
-        let mut spec = baseline_spec(cfg, name, objects);
+    let baseline = |of: Stage1Of, objects| {
+        let mut spec = baseline_spec(cfg, SearchId::Stage1(of), objects);
         if side_by_side {
             spec.settings.threads = per_worker;
         }
@@ -53,8 +54,8 @@ pub(super) fn search(
     };
     run_pair(
         side_by_side,
-        || baseline("stage1/baseline", objects1),
-        || baseline("stage1/baseline-friction", objects_f),
+        || baseline(Stage1Of::Baseline, objects1),
+        || baseline(Stage1Of::BaselineFriction, objects_f),
     )?;
     let queue = Mutex::new(params.iter().copied().collect::<VecDeque<_>>());
     let failure: Mutex<Option<PipelineError>> = Mutex::new(None);
@@ -67,7 +68,7 @@ pub(super) fn search(
                         break;
                     };
                     let spec = SearchSpec {
-                        name: format!("stage1/{}", p.name()),
+                        search: SearchId::stage1(p),
                         stage: 1,
                         dims: vec![Dimension::full(p)],
                         objects: if is_friction(p) { objects_f } else { objects1 },
@@ -76,7 +77,7 @@ pub(super) fn search(
                         settings: s1.clone(),
                         objective: cfg.objective,
                     };
-                    let seed = cfg.seed ^ fxhash(&spec.name);
+                    let seed = cfg.seed ^ fxhash(&spec.search.to_string());
                     let run = run_search(
                         ctx,
                         &spec,

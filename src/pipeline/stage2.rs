@@ -5,6 +5,7 @@ use super::search::{SearchSpec, coords_of, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
 use crate::bayesopt::Dimension;
 use crate::design::{Design, Param};
+use crate::protocol::SearchId;
 use crate::run::ParamResult;
 use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
@@ -37,10 +38,10 @@ pub(super) fn settings(ctx: &Ctx) -> Settings {
     settings_for(cfg, &cfg.stage2.mppi, cfg.stage2.steps, cfg.threads)
 }
 
-fn spec<'a>(ctx: &Ctx<'a>, name: &str, dims: &[Dimension]) -> SearchSpec<'a> {
+fn spec<'a>(ctx: &Ctx<'a>, search: SearchId, dims: &[Dimension]) -> SearchSpec<'a> {
     let cfg = ctx.cfg;
     SearchSpec {
-        name: name.into(),
+        search,
         stage: 2,
         dims: dims.to_vec(),
         objects: &cfg.stage2.objects,
@@ -111,7 +112,7 @@ pub(super) fn search(
     let known: Vec<Design> = ctx.known_designs()?.into_iter().map(|(_, d)| d).collect();
     run_search(
         ctx,
-        &spec(ctx, "stage2", dims),
+        &spec(ctx, SearchId::Stage2, dims),
         &ctx.base,
         cfg.stage2.samples,
         cfg.stage2.random_starts,
@@ -125,7 +126,7 @@ pub(super) fn search(
 pub(super) fn baseline(ctx: &Ctx) -> Result<Evaluation, PipelineError> {
     run_step(
         ctx,
-        &spec(ctx, "stage2/baseline", &[]),
+        &spec(ctx, SearchId::Stage2Baseline, &[]),
         &ctx.base,
         0,
         &mut Vec::new,

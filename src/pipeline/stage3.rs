@@ -4,6 +4,7 @@
 use super::search::{Fixed, settings_for};
 use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
+use crate::protocol::{SearchId, Stage3Hand};
 use crate::settings::ControllerKind;
 use crate::store::Evaluation;
 
@@ -25,17 +26,10 @@ pub fn paper_best(base: &Design) -> Design {
     d
 }
 
-fn kind_name(kind: ControllerKind) -> &'static str {
-    match kind {
-        ControllerKind::Dial => "dial",
-        ControllerKind::Mppi => "mppi",
-    }
-}
-
 /// One search of stage 3: a hand under one controller on its held-out pairs.
 pub(super) struct Cell {
-    /// `stage3/<hand>/<controller>`.
-    name: String,
+    /// [`SearchId::Stage3`] of its hand and controller.
+    search: SearchId,
     design: Design,
     kind: ControllerKind,
     pairs: Vec<(String, u64)>,
@@ -57,9 +51,12 @@ pub fn dial_pairs(objects: &[String], seeds: &[u64], n: usize) -> Vec<(String, u
 /// ~10–30× an MPPI one, so its check spends its pairs on the verdict that matters: best − baseline).
 pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
     let f = &ctx.cfg.stage3;
-    let mut hands = vec![("best", best.clone()), ("baseline", ctx.base.clone())];
+    let mut hands = vec![
+        (Stage3Hand::Best, best.clone()),
+        (Stage3Hand::Baseline, ctx.base.clone()),
+    ];
     if f.paper_reference {
-        hands.push(("paper", paper_best(&ctx.base)));
+        hands.push((Stage3Hand::Paper, paper_best(&ctx.base)));
     }
     let pairs: Vec<(String, u64)> = f
         .objects
@@ -74,12 +71,12 @@ pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
     };
     let mut cells = Vec::new();
     for &kind in kinds {
-        for (label, design) in &hands {
-            if kind == ControllerKind::Dial && *label == "paper" {
+        for &(hand, ref design) in &hands {
+            if kind == ControllerKind::Dial && hand == Stage3Hand::Paper {
                 continue;
             }
             cells.push(Cell {
-                name: format!("stage3/{label}/{}", kind_name(kind)),
+                search: SearchId::stage3(hand, kind),
                 design: design.clone(),
                 kind,
                 pairs: match kind {
@@ -112,7 +109,7 @@ pub(super) fn run(
     let parallel = cfg.parallel_designs.max(1);
     let mut settings = settings_for(cfg, &f.mppi, f.steps, ctx.threads_each(parallel));
     settings.dial = f.dial.clone();
-    let twins: Vec<Option<&str>> = cells
+    let twins: Vec<Option<SearchId>> = cells
         .iter()
         .enumerate()
         .map(|(i, cell)| {
@@ -123,7 +120,7 @@ pub(super) fn run(
                         && c.pairs == cell.pairs
                         && c.design.to_map() == cell.design.to_map()
                 })
-                .map(|t| t.name.as_str())
+                .map(|t| t.search)
         })
         .collect();
     // MPPI's cells, then DIAL-MPC's, so that MPPI's verdict is whole before the long DIAL-MPC episodes begin;
@@ -142,7 +139,7 @@ pub(super) fn run(
             let (i, k) = jobs[j];
             let (cell, (o, s)) = (&cells[i], &cells[i].pairs[k]);
             let fixed = Fixed::new(
-                &cell.name,
+                cell.search,
                 3,
                 &cell.design,
                 &ctx.base,
@@ -181,7 +178,7 @@ mod tests {
         let mut cfg = crate::run::config::CodesignConfig::preset("study").unwrap();
         let dir = tempfile::tempdir().unwrap();
         let store = crate::store::Store::open(dir.path()).unwrap();
-        let names = |cfg: &crate::run::config::CodesignConfig| -> Vec<(String, usize)> {
+        let names = |cfg: &crate::run::config::CodesignConfig| -> Vec<(SearchId, usize)> {
             let ctx = Ctx {
                 cfg,
                 store: &store,
@@ -190,23 +187,24 @@ mod tests {
             };
             cells(&ctx, &Design::baseline())
                 .into_iter()
-                .map(|c| (c.name, c.pairs.len()))
+                .map(|c| (c.search, c.pairs.len()))
                 .collect()
         };
-        let mppi = |hand: &str| (format!("stage3/{hand}/mppi"), 40);
-        let dial = |hand: &str| (format!("stage3/{hand}/dial"), 20);
+        let mppi = |hand| (SearchId::stage3(hand, ControllerKind::Mppi), 40);
+        let dial = |hand| (SearchId::stage3(hand, ControllerKind::Dial), 20);
+        let [best, baseline, paper] = Stage3Hand::ALL;
         assert_eq!(
             names(&cfg),
             [
-                mppi("best"),
-                mppi("baseline"),
-                mppi("paper"),
-                dial("best"),
-                dial("baseline")
+                mppi(best),
+                mppi(baseline),
+                mppi(paper),
+                dial(best),
+                dial(baseline)
             ]
         );
         cfg.stage3.dial_check = false;
-        assert_eq!(names(&cfg), [mppi("best"), mppi("baseline"), mppi("paper")]);
+        assert_eq!(names(&cfg), [mppi(best), mppi(baseline), mppi(paper)]);
     }
 
     #[test]

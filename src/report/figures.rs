@@ -4,6 +4,7 @@
 
 use super::{R, e, ramp};
 use crate::design::{Finger, Param};
+use crate::protocol::{Objective, SearchId, Stage1Of};
 use crate::run::{self, ParamResult};
 use crate::scene::{ObjectSpec, Shape};
 use crate::sensitivity::{HALF_SAMPLE_REFITS, SurrogateImportance, surrogate_importance};
@@ -15,16 +16,12 @@ const FAILED: RGBColor = RGBColor(190, 190, 190);
 
 /// What the rows' scores are (the run's objective), for titles and legends.
 pub fn score_name(rows: &[Evaluation]) -> &'static str {
-    objective_name(
-        rows.iter()
-            .map(|r| r.objective.as_str())
-            .find(|o| !o.is_empty()),
-    )
+    objective_name(rows.first().map(|r| r.objective))
 }
 
-fn objective_name(objective: Option<&str>) -> &'static str {
+fn objective_name(objective: Option<Objective>) -> &'static str {
     match objective {
-        Some("rotation") => "mean rotation score (rad)",
+        Some(Objective::Rotation) => "mean rotation score (rad)",
         _ => "mean return",
     }
 }
@@ -329,16 +326,16 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
     let points = tip_damping_points(store)?;
     let n2 = points.iter().filter(|p| p.3).count();
     let objective = store
-        .search("stage2")
+        .search(SearchId::Stage2)
         .map_err(e)?
         .first()
-        .map(|r| r.objective.clone());
+        .map(|r| r.objective);
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(40));
     scatter_by_score(
         &body,
         "Fig. 2: fingertip length scale × fingertip contact time constant",
         (px, py),
-        objective_name(objective.as_deref()),
+        objective_name(objective),
         &points,
     )?;
     let varied_x = points.iter().any(|p| (p.0 - 1.0).abs() > 1e-9);
@@ -369,17 +366,13 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
 fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, String> {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let mut points = Vec::new();
-    for search in [
-        "stage2",
-        "stage1/tip_length_scale",
-        "stage1/tip_solref_timeconst",
-    ] {
+    for search in [SearchId::Stage2, SearchId::stage1(px), SearchId::stage1(py)] {
         for r in store.search(search).map_err(e)? {
-            if r.status == EvalStatus::Pending || (search == "stage2" && r.search != "stage2") {
+            if r.status == EvalStatus::Pending {
                 continue;
             }
             let d = run::design_from_row(&r);
-            points.push((d.get(px), d.get(py), r.score, search == "stage2"));
+            points.push((d.get(px), d.get(py), r.score, search == SearchId::Stage2));
         }
     }
     Ok(points)
@@ -396,16 +389,18 @@ pub fn tip_damping_drawn(store: &Store) -> Result<bool, String> {
 /// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
 /// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
 pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let base_row = store.get("stage1/baseline", 0).map_err(e)?;
+    let base_row = store
+        .get(SearchId::Stage1(Stage1Of::Baseline), 0)
+        .map_err(e)?;
     let base = base_row.as_ref().and_then(|r| r.score);
     let (title, body) = root.split_vertically(40);
     let swept: Vec<Vec<Evaluation>> = Finger::ALL
         .iter()
         .map(|&f| -> Result<Vec<Evaluation>, String> {
             let p = Param::TipLengthScale(f);
-            let mut rows = store.search(&run::fingertip_search(f)).map_err(e)?;
-            rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
-            rows.retain(|r| r.status.is_done() && r.search != "stage1/baseline");
+            let mut rows = store.search(SearchId::Fingertips(f)).map_err(e)?;
+            rows.extend(store.search(SearchId::stage1(p)).map_err(e)?);
+            rows.retain(|r| r.status.is_done());
             Ok(rows)
         })
         .collect::<Result<_, _>>()?;
@@ -529,10 +524,10 @@ pub fn importance_method(imp: &SurrogateImportance) -> String {
 /// Fits the search's GP to the stored stage-2 evaluations and reads each parameter's importance from it.
 pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, String> {
     let rows: Vec<Evaluation> = store
-        .search("stage2")
+        .search(SearchId::Stage2)
         .map_err(e)?
         .into_iter()
-        .filter(|r| r.search == "stage2" && r.status.is_done())
+        .filter(|r| r.status.is_done())
         .collect();
     let params = run::searched_params(&rows)
         .into_iter()
@@ -938,7 +933,9 @@ pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 /// The stage-1 `tip_friction` sweep split by object, on the run's objective (each pair's score as the search
 /// saw it: rotation with a drop counted only when negative, or return), and the objective's name.
 pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), String> {
-    let rows = store.search("stage1/tip_friction").map_err(e)?;
+    let rows = store
+        .search(SearchId::stage1(Param::TipFriction))
+        .map_err(e)?;
     let score = score_name(&rows);
     let key = if score.contains("rotation") {
         "rotation"
@@ -1083,12 +1080,9 @@ pub fn friction_objects_drawn(store: &Store) -> Result<bool, String> {
 pub fn fingertips_drawn(store: &Store) -> Result<bool, String> {
     for f in Finger::ALL {
         let p = Param::TipLengthScale(f);
-        let mut rows = store.search(&run::fingertip_search(f)).map_err(e)?;
-        rows.extend(store.search(&format!("stage1/{}", p.name())).map_err(e)?);
-        if rows
-            .iter()
-            .any(|r| r.status.is_done() && r.search != "stage1/baseline")
-        {
+        let mut rows = store.search(SearchId::Fingertips(f)).map_err(e)?;
+        rows.extend(store.search(SearchId::stage1(p)).map_err(e)?);
+        if rows.iter().any(|r| r.status.is_done()) {
             return Ok(true);
         }
     }

@@ -5,7 +5,9 @@ pub mod html;
 pub mod media;
 
 use crate::design::{Design, Param};
+use crate::protocol::{CandidateSource, KnownHand, SearchId, Stage3Hand, controller_name};
 use crate::run::{self, CodesignConfig, ParamResult};
+use crate::settings::ControllerKind;
 use crate::store::{EvalStatus, Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -278,7 +280,7 @@ fn stage1_panels<DB: DrawingBackend>(
         let Ok(p) = Param::parse(&r.param) else {
             continue;
         };
-        let evals = store.search(&format!("stage1/{}", r.param)).map_err(e)?;
+        let evals = store.search(SearchId::stage1(p)).map_err(e)?;
         let pts: Vec<(f64, f64)> = evals
             .iter()
             .filter_map(|ev| ev.score.map(|s| (run::design_from_row(ev).get(p), s)))
@@ -498,11 +500,9 @@ type Cell = (String, Vec<f64>, Vec<f64>, usize, usize);
 /// The stage-3 cells: (label, summary over the cell's episodes).
 fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
     let mut out = Vec::new();
-    for ctrl in ["mppi", "dial"] {
-        for design in ["baseline", "best", "paper"] {
-            let rows = store
-                .search(&format!("stage3/{design}/{ctrl}"))
-                .map_err(e)?;
+    for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
+        for hand in [Stage3Hand::Baseline, Stage3Hand::Best, Stage3Hand::Paper] {
+            let rows = store.search(SearchId::stage3(hand, kind)).map_err(e)?;
             if rows.is_empty() {
                 continue;
             }
@@ -533,7 +533,7 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
                 .filter(|e| e["dropped"].as_bool() == Some(true))
                 .count();
             out.push((
-                format!("{} {design}", ctrl.to_uppercase()),
+                format!("{} {}", controller_name(kind).to_uppercase(), hand.name()),
                 ret,
                 rot,
                 drops,
@@ -679,9 +679,9 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
     figure!(&out, "stage1", stage1_size, |a| {
         stage1_panels(a, store, &results, cfg.delta)
     })?;
-    let rows2 = store.search("stage2").map_err(e)?;
+    let rows2 = store.search(SearchId::Stage2).map_err(e)?;
     let base2 = store
-        .get("stage2/baseline", 0)
+        .get(SearchId::Stage2Baseline, 0)
         .map_err(e)?
         .and_then(|r| r.score);
     let active: Vec<String> = results
@@ -718,7 +718,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
             a, &rows2, base2, &searched
         ))?;
     }
-    let grid = store.search("grid/damping-friction").map_err(e)?;
+    let grid = store.search(SearchId::Grid).map_err(e)?;
     if !skip("damping_friction") {
         figure!(&out, "damping_friction", (900, 720), |a| {
             figures::damping_friction(a, &grid)
@@ -773,10 +773,10 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
 /// of drawing an empty figure).
 pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, String> {
     let mut out = Vec::new();
-    if store.search("stage2").map_err(e)?.is_empty() {
+    if store.search(SearchId::Stage2).map_err(e)?.is_empty() {
         out.push(("convergence", "stage 2 has not run".to_string()));
     }
-    if store.search("grid/damping-friction").map_err(e)?.is_empty() {
+    if store.search(SearchId::Grid).map_err(e)?.is_empty() {
         out.push((
             "damping_friction",
             "no joint damping × fingertip friction grid in this run (`grid.points` is 0)"
@@ -993,11 +993,11 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} ± {} | {} | {} | {} |",
-            match c.source.as_str() {
-                "" => format!("stage 2, step {}", c.search_step),
-                "known/paper" => "the paper's hand".into(),
-                "known/start" => "the --start design".into(),
-                other => format!("{other} pick"),
+            match c.source {
+                CandidateSource::Stage2 => format!("stage 2, step {}", c.search_step),
+                CandidateSource::Known(KnownHand::Paper) => "the paper's hand".into(),
+                CandidateSource::Known(KnownHand::Start) => "the --start design".into(),
+                CandidateSource::Stage1(_) => format!("{} pick", c.source),
             },
             design,
             opt(c.posterior_mean, 3),
@@ -1016,7 +1016,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String>
     }
     if choice
         .chosen
-        .is_some_and(|k| choice.candidates[k].source == "known/paper")
+        .is_some_and(|k| choice.candidates[k].source == CandidateSource::Known(KnownHand::Paper))
     {
         let _ = writeln!(
             s,
@@ -1101,7 +1101,7 @@ pub fn stage3_row(t: &run::Stage3Test) -> [String; 10] {
     let d = &t.diff;
     let digits = if t.metric == "return" { 0 } else { 3 };
     [
-        t.controller.to_uppercase(),
+        controller_name(t.controller).to_uppercase(),
         t.comparison.clone(),
         t.metric_label().into(),
         d.n.to_string(),
@@ -1122,7 +1122,9 @@ const STAGE3_RULE: &str = "Per pair: the first hand's score − the second's; me
 pub fn conclusion(tests: &[run::Stage3Test]) -> Option<String> {
     let find = |comparison: &str| {
         tests.iter().find(|t| {
-            t.controller == "mppi" && t.comparison == comparison && t.metric == "rotation"
+            t.controller == ControllerKind::Mppi
+                && t.comparison == comparison
+                && t.metric == "rotation"
         })
     };
     let best = find("best − baseline")?;
@@ -1237,7 +1239,7 @@ fn stage3_differences<DB: DrawingBackend>(
             .map(|t| {
                 format!(
                     "{} {} (n = {}): {}",
-                    t.controller.to_uppercase(),
+                    controller_name(t.controller).to_uppercase(),
                     t.comparison,
                     t.diff.n,
                     t.diff.verdict.text()
@@ -1366,7 +1368,7 @@ mod tests {
     fn candidate(confirmed: f64) -> run::Candidate {
         run::Candidate {
             search_step: 0,
-            source: String::new(),
+            source: CandidateSource::Stage2,
             design: Default::default(),
             posterior_mean: Some(1.0),
             search_score: Some(1.0),

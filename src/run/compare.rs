@@ -7,6 +7,8 @@
 
 use super::evaluator::recorded;
 use super::results::{RAW_ROTATION, fxhash, paired};
+use crate::protocol::{SearchId, Stage3Hand, controller_name};
+use crate::settings::ControllerKind;
 use crate::stats::{PairedDifference, Verdict, holm};
 use crate::store::{Evaluation, Store, StoreError};
 
@@ -23,8 +25,8 @@ pub enum CompareError {
 /// One row of the comparison: A's chosen hand − B's, under one controller, in one metric.
 #[derive(Debug, Clone)]
 pub struct RunDifference {
-    /// `mppi` or `dial`.
-    pub controller: String,
+    /// The controller both hands ran under.
+    pub controller: ControllerKind,
     /// `rotation`, `return` or [`RAW_ROTATION`].
     pub metric: String,
     pub diff: PairedDifference,
@@ -34,9 +36,9 @@ pub struct RunDifference {
     pub verdict: Verdict,
 }
 
-/// The stage-3 rows of a run's chosen hand under `ctrl`.
-fn best_rows(store: &Store, ctrl: &str) -> Result<Vec<Evaluation>, StoreError> {
-    store.search(&format!("stage3/best/{ctrl}"))
+/// The stage-3 rows of a run's chosen hand under `kind`.
+fn best_rows(store: &Store, kind: ControllerKind) -> Result<Vec<Evaluation>, StoreError> {
+    store.search(SearchId::stage3(Stage3Hand::Best, kind))
 }
 
 /// A's chosen hand − B's on the held-out pairs both ran, per controller both ran, in rotation, return and
@@ -59,8 +61,9 @@ pub fn compare_runs(a: &Store, b: &Store) -> Result<Vec<RunDifference>, CompareE
         }
     }
     let mut out = Vec::new();
-    for ctrl in ["mppi", "dial"] {
-        let (ra, rb) = (best_rows(a, ctrl)?, best_rows(b, ctrl)?);
+    for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
+        let ctrl = controller_name(kind);
+        let (ra, rb) = (best_rows(a, kind)?, best_rows(b, kind)?);
         if ra.is_empty() || rb.is_empty() {
             continue;
         }
@@ -68,7 +71,9 @@ pub fn compare_runs(a: &Store, b: &Store) -> Result<Vec<RunDifference>, CompareE
         let (sa, sb) = (&ra[0].controller, &rb[0].controller);
         if sa != sb {
             return Err(CompareError::NotComparable(format!(
-                "stage 3 under {ctrl} used different settings: {sa} against {sb}"
+                "stage 3 under {ctrl} used different settings: {} against {}",
+                sa.to_value(),
+                sb.to_value()
             )));
         }
         for metric in ["rotation", "return", RAW_ROTATION] {
@@ -84,7 +89,7 @@ pub fn compare_runs(a: &Store, b: &Store) -> Result<Vec<RunDifference>, CompareE
                 )));
             }
             out.push(RunDifference {
-                controller: ctrl.into(),
+                controller: kind,
                 metric: metric.into(),
                 p_holm: diff.p,
                 verdict: Verdict::NoDifferenceShown,

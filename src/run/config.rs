@@ -635,53 +635,12 @@ fn merge(base: &mut toml::Table, user: toml::Table) {
     }
 }
 
-/// What dexco's searches maximise. Default: the rotation score, every preset's objective (what
-/// [`RunView`](crate::run::RunView) takes a config without the key to mean).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Objective {
-    /// The episode return (the reward's sum): dominated by the contact and fingertip-distance terms, so long
-    /// fingertips earn it without turning the object more (docs/method.md, "Why rotation is the default objective").
-    Return,
-    /// The rotation score: signed rotation about z (rad); a dropped episode counts its rotation only when it
-    /// is negative (so dropping never pays, and turning the wrong way before a drop still costs).
-    #[default]
-    Rotation,
-}
-
-impl Objective {
-    /// The name stored with every evaluation.
-    pub fn name(self) -> &'static str {
-        match self {
-            Objective::Return => "return",
-            Objective::Rotation => "rotation",
-        }
-    }
-
-    /// The objective a stored name stands for (the inverse of [`Objective::name`]).
-    pub fn from_name(name: &str) -> Result<Objective, String> {
-        [Objective::Return, Objective::Rotation]
-            .into_iter()
-            .find(|o| o.name() == name)
-            .ok_or_else(|| format!("unknown objective '{name}'"))
-    }
-}
+pub use crate::protocol::Objective;
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::store::Store;
-
-    #[test]
-    fn objective_names_round_trip_and_unknown_names_are_errors() {
-        for o in [Objective::Return, Objective::Rotation] {
-            assert_eq!(Objective::from_name(o.name()), Ok(o));
-        }
-        assert_eq!(
-            Objective::from_name("speed"),
-            Err("unknown objective 'speed'".to_string())
-        );
-    }
 
     fn load(text: &str) -> Result<CodesignConfig, ConfigError> {
         let dir = tempfile::tempdir().unwrap();

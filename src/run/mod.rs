@@ -13,6 +13,7 @@ pub mod lock;
 pub mod race;
 pub mod results;
 
+pub use crate::protocol::is_friction;
 pub use config::{CodesignConfig, Objective};
 pub use lock::{DirLock, LockError};
 pub use results::{
@@ -76,11 +77,6 @@ impl RunView {
     }
 }
 
-/// Whether a parameter is studied over the friction objects.
-pub fn is_friction(p: Param) -> bool {
-    matches!(p, Param::TipFriction | Param::LinkFriction)
-}
-
 /// The design a stored row holds.
 pub fn design_from_row(row: &Evaluation) -> Design {
     try_design_from_row(row).unwrap_or_else(|_| Design::baseline())
@@ -119,7 +115,7 @@ pub fn best_design(store: &Store, dir: &Path) -> Design {
         return d;
     }
     store
-        .search("stage2")
+        .search(crate::protocol::SearchId::Stage2)
         .unwrap_or_default()
         .iter()
         .filter(|r| r.score.is_some())
@@ -157,10 +153,4 @@ pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
             })
         })
         .collect()
-}
-
-/// The search a finger's own length sweep is stored under (`fingertips.values` of the codesign config; the
-/// paper's Fig. 4).
-pub fn fingertip_search(finger: crate::design::Finger) -> String {
-    format!("fingertips/{}", Param::TipLengthScale(finger).name())
 }

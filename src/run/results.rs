@@ -7,6 +7,8 @@ use super::config::Objective;
 use super::{design_from_row, is_friction};
 use crate::bayesopt;
 use crate::design::Param;
+use crate::protocol::{CandidateSource, SearchId, Stage1Of, Stage3Hand, controller_name};
+use crate::settings::ControllerKind;
 use crate::store::{Evaluation, Store, StoreError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -103,9 +105,9 @@ pub fn ranked_by_posterior(rows: &[Evaluation]) -> Vec<(usize, f64)> {
 pub struct Candidate {
     /// Its step in the stage-2 search (−1 for the others).
     pub search_step: i64,
-    /// Where it came from: empty for stage 2, `known/paper`, `known/start` or `stage1/<param>`.
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub source: String,
+    /// Where it came from (stored as empty for stage 2, `known/paper`, `known/start` or `stage1/<param>`).
+    #[serde(default, skip_serializing_if = "CandidateSource::is_stage2")]
+    pub source: CandidateSource,
     /// Its parameters that differ from the baseline.
     pub design: BTreeMap<String, f64>,
     /// The GP's posterior mean at it (its search's pairs; none for a known design).
@@ -220,28 +222,28 @@ pub fn stage1_results(
     delta: f64,
     objective: Objective,
 ) -> Result<Vec<ParamResult>, StoreError> {
-    let score = |name: &str| -> Result<f64, StoreError> {
+    let score = |of: Stage1Of| -> Result<f64, StoreError> {
         Ok(store
-            .get(name, 0)?
+            .get(SearchId::Stage1(of), 0)?
             .and_then(|r| r.score)
             .unwrap_or(f64::NAN))
     };
     let (base, base_f) = (
-        score("stage1/baseline")?,
-        score("stage1/baseline-friction")?,
+        score(Stage1Of::Baseline)?,
+        score(Stage1Of::BaselineFriction)?,
     );
     let (cbase, cbase_f) = (
-        store.search("confirm1/baseline")?,
-        store.search("confirm1/baseline-friction")?,
+        store.search(SearchId::Confirm1(Stage1Of::Baseline))?,
+        store.search(SearchId::Confirm1(Stage1Of::BaselineFriction))?,
     );
     let key = objective.name();
     let mut out = Vec::new();
     for name in params {
         let Ok(p) = Param::parse(name) else { continue };
-        let rows = store.search(&format!("stage1/{name}"))?;
+        let rows = store.search(SearchId::stage1(p))?;
         let b = if is_friction(p) { base_f } else { base };
         let pick = ranked_by_posterior(&rows).first().copied();
-        let confirm = store.search(&format!("confirm1/{name}"))?;
+        let confirm = store.search(SearchId::Confirm1(Stage1Of::Param(p)))?;
         let cb = if is_friction(p) { &cbase_f } else { &cbase };
         // Over the pairs the pick raced on (the baseline's rows are shared by every parameter's race, so it
         // may have more); a pick that failed on a pair is not confirmed.
@@ -305,8 +307,8 @@ pub(crate) fn decide_active(results: &mut [ParamResult], delta: f64) {
 /// One stage-3 test: a hand against another under one controller, in one metric, over the held-out pairs.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Stage3Test {
-    /// `mppi` or `dial`.
-    pub controller: String,
+    /// The controller both hands ran under.
+    pub controller: ControllerKind,
     /// `best − baseline`, `paper − baseline` or `best − paper`.
     pub comparison: String,
     /// `rotation` (rad), `return` or [`RAW_ROTATION`] (rad, the other drop rule: a robustness row).
@@ -348,9 +350,14 @@ pub fn metric_label(metric: &str) -> &'static str {
 /// them. One computation for the summary, the page and the log.
 pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
     let mut out = Vec::new();
-    for ctrl in ["mppi", "dial"] {
-        let rows_of = |hand: &str| store.search(&format!("stage3/{hand}/{ctrl}"));
-        let (best, base, paper) = (rows_of("best")?, rows_of("baseline")?, rows_of("paper")?);
+    for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
+        let rows_of = |hand| store.search(SearchId::stage3(hand, kind));
+        let (best, base, paper) = (
+            rows_of(Stage3Hand::Best)?,
+            rows_of(Stage3Hand::Baseline)?,
+            rows_of(Stage3Hand::Paper)?,
+        );
+        let ctrl = controller_name(kind);
         for (a, b, label) in [
             (&best, &base, "best − baseline"),
             (&paper, &base, "paper − baseline"),
@@ -369,7 +376,7 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
                 };
                 let diff = paired(a, b, metric, seed);
                 out.push(Stage3Test {
-                    controller: ctrl.into(),
+                    controller: kind,
                     comparison: label.into(),
                     metric: metric.into(),
                     verdict: diff.verdict,
@@ -402,9 +409,11 @@ pub struct ControllerComparison {
 /// For each hand that ran under both controllers in stage 3, DIAL-MPC against MPPI on their shared pairs.
 pub fn controller_comparisons(store: &Store) -> Result<Vec<ControllerComparison>, StoreError> {
     let mut out = Vec::new();
-    for hand in ["best", "baseline"] {
-        let dial = pair_map(&store.search(&format!("stage3/{hand}/dial"))?, "rotation");
-        let mppi = pair_map(&store.search(&format!("stage3/{hand}/mppi"))?, "rotation");
+    for hand in [Stage3Hand::Best, Stage3Hand::Baseline] {
+        let rows_of = |kind| store.search(SearchId::stage3(hand, kind));
+        let dial = pair_map(&rows_of(ControllerKind::Dial)?, "rotation");
+        let mppi = pair_map(&rows_of(ControllerKind::Mppi)?, "rotation");
+        let hand = hand.name();
         let (a, b): (Vec<f64>, Vec<f64>) = dial
             .iter()
             .filter_map(|(k, d)| mppi.get(k).map(|m| (*d, *m)))
@@ -498,14 +507,14 @@ mod tests {
     }
 
     /// A stored stage-3 row of `hand` on pair (cube, `seed`): rotation `rot` (dropped or not), return `ret`.
-    fn stage3_row(store: &Store, hand: &str, seed: u64, rot: f64, dropped: bool, ret: f64) {
+    fn stage3_row(store: &Store, hand: Stage3Hand, seed: u64, rot: f64, dropped: bool, ret: f64) {
         let mut e = Evaluation {
-            search: format!("stage3/{hand}/mppi"),
+            search: SearchId::stage3(hand, ControllerKind::Mppi),
             step: seed as i64,
             stage: 3,
             objects: vec!["cube".into()],
             seeds: vec![seed],
-            objective: "rotation".into(),
+            objective: Objective::Rotation,
             ..Evaluation::default()
         };
         store.insert_pending(&e).unwrap();
@@ -532,14 +541,14 @@ mod tests {
             // The baseline drops the object on pair 0 after turning it 2 rad: 0 under the chosen rule, 2 raw.
             stage3_row(
                 &store,
-                "baseline",
+                Stage3Hand::Baseline,
                 seed,
                 1.0 + x + if seed == 0 { 1.0 } else { 0.0 },
                 seed == 0,
                 10.0,
             );
-            stage3_row(&store, "best", seed, 1.5 + x, false, 12.0 + x);
-            stage3_row(&store, "paper", seed, 1.4 + 2.0 * x, false, 11.0);
+            stage3_row(&store, Stage3Hand::Best, seed, 1.5 + x, false, 12.0 + x);
+            stage3_row(&store, Stage3Hand::Paper, seed, 1.4 + 2.0 * x, false, 11.0);
         }
         let tests = stage3_tests(&store).unwrap();
         let labels: Vec<(&str, &str)> = tests

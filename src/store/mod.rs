@@ -19,6 +19,7 @@ mod rows;
 mod sqlite;
 mod storage;
 
+use crate::protocol::{ControllerJob, Objective, ProtocolError, SearchId};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -43,6 +44,22 @@ pub enum StoreError {
     /// The file is not a dexco run store: not SQLite, damaged, or another program's database.
     #[error("{path} is not a dexco run store ({problem}); use another --out directory")]
     NotAStore { path: String, problem: String },
+    /// A stored row whose search, controller or objective this dexco cannot read.
+    #[error("run store {path}: evaluation {id}: {problem}")]
+    Row {
+        path: String,
+        id: i64,
+        problem: RowError,
+    },
+}
+
+/// Why a stored row's typed columns do not read back.
+#[derive(Debug, thiserror::Error)]
+pub enum RowError {
+    #[error(transparent)]
+    Name(#[from] ProtocolError),
+    #[error("stored controller: {0}")]
+    Controller(#[from] serde_json::Error),
 }
 
 impl StoreError {
@@ -122,8 +139,8 @@ impl std::fmt::Display for EvalStatus {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
     pub id: i64,
-    /// Which search it belongs to: `stage1/kp`, `stage1/baseline`, `stage2`, `fig1`, `stage3/best/dial`, …
-    pub search: String,
+    /// Which search it belongs to (stored as its text: `stage1/kp`, `stage2`, `stage3/best/dial`, …).
+    pub search: SearchId,
     /// Index within the search.
     pub step: i64,
     pub stage: i64,
@@ -133,11 +150,11 @@ pub struct Evaluation {
     pub x: Vec<f64>,
     pub seeds: Vec<u64>,
     pub objects: Vec<String>,
-    /// The controller (`name`) and everything an evaluator needs to run it (`full`: the settings).
-    pub controller: serde_json::Value,
+    /// The controller and everything an evaluator needs to run it.
+    pub controller: ControllerJob,
     pub status: EvalStatus,
-    /// The objective this row was scored by (`return` or `rotation`).
-    pub objective: String,
+    /// The objective this row was scored by.
+    pub objective: Objective,
     /// The score the search maximises: the objective's mean over the row's (object, seed) pairs (none for a
     /// failed or diverged design; the search gives it a penalty).
     pub score: Option<f64>,
@@ -238,11 +255,6 @@ impl Store {
         self.checkpoint_every_s
     }
 
-    /// The meta key under which the evaluation `search#step` keeps its progress while it runs.
-    pub fn checkpoint_key(search: &str, step: i64) -> String {
-        format!("checkpoint {search}#{step}")
-    }
-
     /// The count of changes seen so far, to pass to [`Store::wait_for_change`] after looking at the store. On
     /// PostgreSQL the first call starts a thread that listens for other processes' changes.
     pub fn changes_seen(&self) -> u64 {
@@ -340,24 +352,26 @@ impl Store {
     }
 
     /// The evaluation at (`search`, `step`), if stored.
-    pub fn get(&self, search: &str, step: i64) -> Result<Option<Evaluation>, StoreError> {
+    pub fn get(&self, search: SearchId, step: i64) -> Result<Option<Evaluation>, StoreError> {
+        let name = search.to_string();
         Ok(self
             .storage
-            .select(&self.study, Rows::Step(search, step), false)?
+            .select(&self.study, Rows::Step(&name, step), false)?
             .pop())
     }
 
     /// Every evaluation of a search, by step.
-    pub fn search(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
-        self.storage
-            .select(&self.study, Rows::Search(search), false)
+    pub fn search(&self, search: SearchId) -> Result<Vec<Evaluation>, StoreError> {
+        let name = search.to_string();
+        self.storage.select(&self.study, Rows::Search(&name), false)
     }
 
     /// Every evaluation of a search, by step, without the large fields (`metrics`, `episodes`, `pair_values`
     /// and `proposal` are `None`): what a proposal reads, which at thousands of rows would otherwise be megabytes
     /// of per-episode JSON each time.
-    pub fn search_light(&self, search: &str) -> Result<Vec<Evaluation>, StoreError> {
-        self.storage.select(&self.study, Rows::Search(search), true)
+    pub fn search_light(&self, search: SearchId) -> Result<Vec<Evaluation>, StoreError> {
+        let name = search.to_string();
+        self.storage.select(&self.study, Rows::Search(&name), true)
     }
 
     /// Every evaluation, by id.
@@ -421,7 +435,7 @@ impl Store {
     /// Records the result of an evaluation that is not done yet, without a lease (one-process use: tests and
     /// tools). An error when the row is already done.
     pub fn complete(&self, e: &Evaluation) -> Result<(), StoreError> {
-        let row = self.get(&e.search, e.step)?;
+        let row = self.get(e.search, e.step)?;
         let lease = match row {
             Some(r) if !r.status.is_done() => self.claim_any_holder(r.id)?,
             _ => None,
@@ -438,12 +452,12 @@ impl Store {
     /// Stores done row `row` again as the same step of search `search` and returns the stored copy: the very
     /// evaluation under a second name, so that a deterministic evaluation is not run twice. A no-op when that
     /// row is already done.
-    pub fn copy_done(&self, row: &Evaluation, search: &str) -> Result<Evaluation, StoreError> {
+    pub fn copy_done(&self, row: &Evaluation, search: SearchId) -> Result<Evaluation, StoreError> {
         if let Some(done) = self.get(search, row.step)?.filter(|r| r.status.is_done()) {
             return Ok(done);
         }
         let mut copy = row.clone();
-        copy.search = search.into();
+        copy.search = search;
         self.insert_pending(&copy)?;
         self.complete(&copy)?;
         self.get(search, row.step)?
@@ -475,18 +489,24 @@ impl Store {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::protocol::Stage3Hand;
+    use crate::settings::ControllerKind;
+
+    const BEST_MPPI: SearchId = SearchId::Stage3 {
+        hand: Stage3Hand::Best,
+        controller: ControllerKind::Mppi,
+    };
 
     fn pending(step: i64) -> Evaluation {
         Evaluation {
-            search: "stage2".into(),
+            search: SearchId::Stage2,
             step,
             stage: 2,
             design: serde_json::json!({"kp": 12.0}),
             x: vec![0.5],
             seeds: vec![1, 2],
             objects: vec!["cube".into()],
-            controller: serde_json::json!({"name": "mppi"}),
-            objective: "rotation".into(),
+            objective: Objective::Rotation,
             ..Evaluation::default()
         }
     }
@@ -514,19 +534,19 @@ mod tests {
         store.insert_pending(&pending(0)).unwrap();
         drop(store);
         let store = Store::open(dir.path()).unwrap();
-        let row = store.get("stage2", 0).unwrap().unwrap();
+        let row = store.get(SearchId::Stage2, 0).unwrap().unwrap();
         assert_eq!(
             (row.status, row.score, row.x.clone()),
             (EvalStatus::Ok, Some(-3.5), vec![0.5])
         );
         // The per-pair values and the standard error come back as written, with the objective of the pending row.
         assert_eq!(
-            (row.score_se, row.objective.as_str()),
-            (Some(0.5), "rotation")
+            (row.score_se, row.objective),
+            (Some(0.5), Objective::Rotation)
         );
         // A proposal's read: the same row without its large fields.
         assert_eq!(
-            store.search_light("stage2").unwrap(),
+            store.search_light(SearchId::Stage2).unwrap(),
             vec![Evaluation {
                 metrics: None,
                 episodes: None,
@@ -551,18 +571,18 @@ mod tests {
         done.pair_values =
             Some(serde_json::json!([{"object": "cube", "seed": 1, "rotation": 1.25}]));
         store.complete(&done).unwrap();
-        let original = store.get("stage2", 3).unwrap().unwrap();
-        let copy = store.copy_done(&original, "stage3/best/mppi").unwrap();
+        let original = store.get(SearchId::Stage2, 3).unwrap().unwrap();
+        let copy = store.copy_done(&original, BEST_MPPI).unwrap();
         assert_eq!(
-            (copy.search.as_str(), copy.step, copy.status, copy.score),
-            ("stage3/best/mppi", 3, EvalStatus::Ok, Some(1.25))
+            (copy.search, copy.step, copy.status, copy.score),
+            (BEST_MPPI, 3, EvalStatus::Ok, Some(1.25))
         );
         assert_eq!(copy.pair_values, original.pair_values);
         assert_ne!(copy.id, original.id, "a row of its own");
         // Again (a resumed run): the stored copy, not a second row.
-        let again = store.copy_done(&original, "stage3/best/mppi").unwrap();
+        let again = store.copy_done(&original, BEST_MPPI).unwrap();
         assert_eq!(again.id, copy.id);
-        assert_eq!(store.search("stage3/best/mppi").unwrap().len(), 1);
+        assert_eq!(store.search(BEST_MPPI).unwrap().len(), 1);
     }
 
     #[test]
@@ -570,7 +590,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
         store.insert_pending(&pending(0)).unwrap();
-        let id = store.get("stage2", 0).unwrap().unwrap().id;
+        let id = store.get(SearchId::Stage2, 0).unwrap().unwrap().id;
         let first = store.claim(id, 60.0).unwrap().unwrap();
         assert!(store.heartbeat(&first).unwrap());
         // A second claim (SQLite: an interrupted run's row is taken over) invalidates the first token.
@@ -579,7 +599,7 @@ mod tests {
             store.claim_next(60.0).unwrap().is_none(),
             "a held row is not handed out"
         );
-        let row = store.get("stage2", 0).unwrap().unwrap();
+        let row = store.get(SearchId::Stage2, 0).unwrap().unwrap();
         assert_eq!((row.attempts, row.status), (2, EvalStatus::Running));
         let mut done = pending(0);
         done.status = EvalStatus::Ok;
@@ -592,7 +612,7 @@ mod tests {
         assert!(store.complete_leased(&second, &done).unwrap());
         assert!(!store.complete_leased(&second, &done).unwrap(), "done once");
         assert!(store.claim_next(60.0).unwrap().is_none());
-        let row = store.get("stage2", 0).unwrap().unwrap();
+        let row = store.get(SearchId::Stage2, 0).unwrap().unwrap();
         assert_eq!(
             (row.status, row.score, row.attempts),
             (EvalStatus::Ok, Some(1.0), 2)
@@ -634,6 +654,48 @@ mod tests {
         let new = tempfile::tempdir().unwrap();
         drop(Store::open(new.path()).unwrap());
         assert_eq!(schema(new.path()), schema(old.path()));
+    }
+
+    #[test]
+    fn a_stored_row_whose_search_controller_or_objective_is_unknown_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        store.insert_pending(&pending(0)).unwrap();
+        store.insert_pending(&pending(1)).unwrap();
+        // Another program writing the table.
+        let other = rusqlite::Connection::open(dir.path().join("runs.sqlite")).unwrap();
+        let set = |sql: &str| {
+            other.execute(sql, []).unwrap();
+        };
+        set("UPDATE evaluations SET search = 'fig1' WHERE step = 1");
+        let err = store.all().unwrap_err();
+        assert!(
+            matches!(&err, StoreError::Row { problem: RowError::Name(ProtocolError::Search(s)), .. } if s == "fig1"),
+            "{err}"
+        );
+        assert!(err.to_string().contains("unknown search 'fig1'"), "{err}");
+        assert!(err.is_input());
+        assert!(
+            store.get(SearchId::Stage2, 0).unwrap().is_some(),
+            "the other rows read"
+        );
+        set("UPDATE evaluations SET search = 'stage2', objective = 'speed' WHERE step = 1");
+        let err = store.search(SearchId::Stage2).unwrap_err();
+        assert!(
+            err.to_string().contains("unknown objective 'speed'"),
+            "{err}"
+        );
+        set(
+            r#"UPDATE evaluations SET objective = 'rotation', controller = '{"name": "pid"}' WHERE step = 1"#,
+        );
+        assert!(matches!(
+            store.get(SearchId::Stage2, 1).unwrap_err(),
+            StoreError::Row {
+                id: 2,
+                problem: RowError::Controller(_),
+                ..
+            }
+        ));
     }
 
     #[test]

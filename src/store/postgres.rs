@@ -172,12 +172,13 @@ impl Storage for Postgres {
         columns: &[&'static Column],
     ) -> Result<Vec<Evaluation>, StoreError> {
         let sql = DIALECT.sql(sql);
-        self.with(|c| {
+        let rows = self.with(|c| {
             c.query(&sql, &bind(params))?
                 .iter()
                 .map(|r| rows::evaluation(columns, |i, kind| read(r, i, kind)))
                 .collect()
-        })
+        })?;
+        rows::typed(self.path(), rows)
     }
 
     fn text(&self, sql: &str, params: &[Value]) -> Result<Option<String>, StoreError> {

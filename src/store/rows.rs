@@ -3,7 +3,7 @@
 //! row either back end returns are derived from [`COLUMNS`], so a new column is one entry here (and a field of
 //! [`Evaluation`]).
 
-use super::{EvalStatus, Evaluation};
+use super::{EvalStatus, Evaluation, RowError, StoreError};
 
 /// A value as it crosses between an [`Evaluation`] and a back end: one of the three column types the tables
 /// use. Each back end binds and reads these with its own driver.
@@ -67,7 +67,8 @@ pub(crate) struct Field {
     /// Left out of a light read ([`super::Store::search_light`]): large, and not needed to propose.
     heavy: bool,
     get: fn(&Evaluation) -> Value,
-    set: fn(&mut Evaluation, Value),
+    /// Sets the field from its column, or says why the stored value is not one (the typed columns).
+    set: fn(&mut Evaluation, Value) -> std::result::Result<(), RowError>,
 }
 
 /// One column of `evaluations`.
@@ -81,9 +82,11 @@ pub(crate) struct Column {
 
 /// A [`Column`] of the table: `column!(name, type)` for one without a field, else
 /// `column!(name, type, written, codec field)` (and `heavy` for one a light read leaves out), where the codec
-/// says how the field converts: `int` (`i64`), `real` (`Option<f64>`), `string` (`String`), `text`
-/// (`Option<String>`), `json` (any serde type, stored as JSON text, its default when unreadable), `opt_json`
-/// (`Option<serde_json::Value>`) or `status` ([`EvalStatus`], as its text).
+/// says how the field converts: `int` (`i64`), `real` (`Option<f64>`), `text` (`Option<String>`), `json` (any
+/// serde type, stored as JSON text, its default when unreadable), `opt_json` (`Option<serde_json::Value>`),
+/// `status` ([`EvalStatus`], as its text), `named` (a type of [`crate::protocol`] stored as its `Display` and
+/// read by `FromStr`) or `typed_json` (a serde type stored as JSON text); the last two are errors when
+/// unreadable ([`RowError`]).
 macro_rules! column {
     ($name:literal, $ty:literal) => {
         Column { name: $name, ty: $ty, field: None }
@@ -97,7 +100,10 @@ macro_rules! column {
                 written: Written::$written,
                 heavy: column!(@heavy $($heavy)?),
                 get: |e| column!(@get $codec, e.$f),
-                set: |e, v| e.$f = column!(@set $codec, v),
+                set: |e, v| {
+                    e.$f = column!(@set $codec, v);
+                    Ok(())
+                },
             }),
         }
     };
@@ -108,14 +114,16 @@ macro_rules! column {
     (@kind $other:ident) => { Kind::Text };
     (@get int, $v:expr) => { Value::Int($v) };
     (@get real, $v:expr) => { Value::Real($v) };
-    (@get string, $v:expr) => { Value::Text(Some($v.to_string())) };
+    (@get named, $v:expr) => { Value::Text(Some($v.to_string())) };
     (@get text, $v:expr) => { Value::Text($v.clone()) };
     (@get json, $v:expr) => { Value::Text(Some(serde_json::to_string(&$v).unwrap_or_default())) };
+    (@get typed_json, $v:expr) => { column!(@get json, $v) };
     (@get opt_json, $v:expr) => { Value::Text($v.as_ref().map(|v| v.to_string())) };
     (@get status, $v:expr) => { Value::Text(Some($v.as_str().into())) };
     (@set int, $v:expr) => { $v.int() };
     (@set real, $v:expr) => { $v.real() };
-    (@set string, $v:expr) => { $v.text().unwrap_or_default() };
+    (@set named, $v:expr) => { $v.text().unwrap_or_default().parse()? };
+    (@set typed_json, $v:expr) => { serde_json::from_str(&$v.text().unwrap_or_default())? };
     (@set text, $v:expr) => { $v.text() };
     (@set json, $v:expr) => { json($v.text()) };
     (@set opt_json, $v:expr) => { opt_json($v.text()) };
@@ -130,17 +138,17 @@ macro_rules! column {
 pub(crate) const COLUMNS: &[Column] = &[
     column!("id", "{ID}", Neither, int id),
     column!("study", "TEXT NOT NULL"),
-    column!("search", "TEXT NOT NULL", Pending, string search),
+    column!("search", "TEXT NOT NULL", Pending, named search),
     column!("step", "BIGINT NOT NULL", Pending, int step),
     column!("stage", "BIGINT NOT NULL", Pending, int stage),
     column!("design", "TEXT NOT NULL", Pending, json design),
     column!("x", "TEXT NOT NULL", Pending, json x),
     column!("seeds", "TEXT NOT NULL", Pending, json seeds),
     column!("objects", "TEXT NOT NULL", Pending, json objects),
-    column!("controller", "TEXT NOT NULL", Pending, json controller),
+    column!("controller", "TEXT NOT NULL", Pending, typed_json controller),
     // Written `pending` by the insert whatever the row's (see [`insert_pending`]).
     column!("status", "TEXT NOT NULL", Result, status status),
-    column!("objective", "TEXT NOT NULL DEFAULT ''", Pending, string objective),
+    column!("objective", "TEXT NOT NULL DEFAULT ''", Pending, named objective),
     column!("score", "{REAL}", Result, real score),
     column!("score_se", "{REAL}", Result, real score_se),
     column!("return_mean", "{REAL}", Result, real return_mean),
@@ -211,19 +219,40 @@ pub(crate) fn all_names() -> String {
     names(&COLUMNS.iter().collect::<Vec<_>>())
 }
 
-/// The evaluation a row holds, its columns (`columns`, in order) read by `read(index, kind)`; the fields of
-/// columns not read keep their defaults.
+/// A row as read: its evaluation, or the row's id and why its typed columns do not read back.
+pub(crate) type Read = std::result::Result<Evaluation, (i64, RowError)>;
+
+/// The evaluation a row holds, its columns (`columns`, in order, the id first) read by `read(index, kind)`; the
+/// fields of columns not read keep their defaults.
 pub(crate) fn evaluation<E>(
     columns: &[&Column],
     mut read: impl FnMut(usize, Kind) -> std::result::Result<Value, E>,
-) -> std::result::Result<Evaluation, E> {
+) -> std::result::Result<Read, E> {
     let mut e = Evaluation::default();
     for (i, c) in columns.iter().enumerate() {
-        if let Some(f) = &c.field {
-            (f.set)(&mut e, read(i, f.kind)?);
+        if let Some(f) = &c.field
+            && let Err(problem) = (f.set)(&mut e, read(i, f.kind)?)
+        {
+            return Ok(Err((e.id, problem)));
         }
     }
-    Ok(e)
+    Ok(Ok(e))
+}
+
+/// The rows a back end read from store `path`, or the error of the first whose typed columns do not read back.
+pub(crate) fn typed(
+    path: &str,
+    rows: Vec<Read>,
+) -> std::result::Result<Vec<Evaluation>, StoreError> {
+    rows.into_iter()
+        .map(|r| {
+            r.map_err(|(id, problem)| StoreError::Row {
+                path: path.into(),
+                id,
+                problem,
+            })
+        })
+        .collect()
 }
 
 fn written(w: Written) -> impl Iterator<Item = (&'static str, &'static Field)> {
@@ -274,16 +303,16 @@ mod tests {
     fn a_row_written_and_read_through_the_columns_comes_back_whole() {
         let e = Evaluation {
             id: 7,
-            search: "stage2".into(),
+            search: crate::protocol::SearchId::Stage2,
             step: 3,
             stage: 2,
             design: serde_json::json!({"kp": 12.0}),
             x: vec![0.5],
             seeds: vec![1, 2],
             objects: vec!["cube".into()],
-            controller: serde_json::json!({"name": "mppi"}),
+            controller: Default::default(),
             status: EvalStatus::Diverged,
-            objective: "rotation".into(),
+            objective: crate::protocol::Objective::Return,
             score: Some(1.0),
             score_se: Some(2.0),
             return_mean: Some(3.0),
@@ -306,7 +335,9 @@ mod tests {
             .iter()
             .map(|c| (c.field.as_ref().unwrap().get)(&e))
             .collect();
-        let back = evaluation(&all, |i, _| Ok::<_, ()>(row[i].clone())).unwrap();
+        let back = evaluation(&all, |i, _| Ok::<_, ()>(row[i].clone()))
+            .unwrap()
+            .unwrap();
         assert_eq!(back, e);
         let light = read_columns(true);
         let names: Vec<&str> = light.iter().map(|c| c.name).collect();

@@ -140,13 +140,14 @@ impl Storage for Sqlite {
         params: &[Value],
         columns: &[&'static Column],
     ) -> Result<Vec<Evaluation>, StoreError> {
-        self.with(|c| {
+        let rows = self.with(|c| {
             let mut stmt = c.prepare_cached(&DIALECT.sql(sql))?;
             let rows = stmt.query_map(&bind(params)[..], |r| {
                 rows::evaluation(columns, |i, kind| read(r, i, kind))
             })?;
             rows.collect()
-        })
+        })?;
+        rows::typed(&self.path, rows)
     }
 
     fn text(&self, sql: &str, params: &[Value]) -> Result<Option<String>, StoreError> {
