@@ -416,18 +416,34 @@ fn a_run_directory_in_use_is_refused_naming_the_holder() {
     assert!(again.is_ok(), "the lock outlived its holder");
 }
 
-/// `evaluate --help` names every key `--set` accepts (the weights as `reward.w_*`), so no setting is hidden.
+/// `evaluate --help` lists every key `--set` accepts with its range, so no setting is hidden.
 #[test]
 fn evaluate_help_names_every_setting_key() {
     let (code, stdout, _) = dexco(&["evaluate", "--help"]);
     assert_eq!(code, 0);
-    let help: String = stdout.split_whitespace().collect::<Vec<_>>().join(" ");
-    let missing: Vec<&str> = dexco::settings::SETTING_KEYS
+    let missing: Vec<&str> = dexco::settings::SETTINGS
         .iter()
-        .copied()
-        .filter(|k| {
-            !(help.contains(k) || (k.starts_with("reward.w_") && help.contains("reward.w_*")))
+        .filter(|s| {
+            let range = s.range.map(|(lo, hi)| format!("[{lo}, {hi}]"));
+            !stdout.lines().any(|l| {
+                l.trim_start().starts_with(&format!("{} ", s.key))
+                    && range.as_ref().is_none_or(|r| l.contains(r.as_str()))
+            })
         })
+        .map(|s| s.key)
         .collect();
     assert!(missing.is_empty(), "not in `evaluate --help`: {missing:?}");
+}
+
+/// An unknown `--set` key is bad input: exit code 2, one line naming the known keys.
+#[test]
+fn an_unknown_setting_key_names_the_known_ones() {
+    let (code, _, err) = dexco(&["evaluate", "--set", "mppi.samplez=3"]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("setting 'mppi.samplez': unknown key; known keys: mppi.samples,")
+            && dexco::settings::setting_keys().all(|k| err.contains(k)),
+        "{err}"
+    );
 }

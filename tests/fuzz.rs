@@ -12,7 +12,7 @@ use dexco::pipeline::CodesignConfig;
 use dexco::scene::{
     OBJECT_FRICTION_RANGE, OBJECT_MASS_RANGE, OBJECT_SIZE_RANGE, ObjectSpec, Shape,
 };
-use dexco::settings::{LIMITS, SETTING_KEYS, Settings};
+use dexco::settings::{Settings, setting_keys};
 use proptest::prelude::*;
 use proptest::test_runner::Config;
 
@@ -137,7 +137,7 @@ proptest! {
 
     #[test]
     fn settings_keys_parse_or_fail_with_one_line(
-        key in prop_oneof![4 => proptest::sample::select(SETTING_KEYS.to_vec()).prop_map(String::from),
+        key in prop_oneof![4 => proptest::sample::select(setting_keys().collect::<Vec<_>>()).prop_map(String::from),
                            1 => "(?s).{0,20}"],
         value in prop_oneof![number(), Just("cubic".to_string()), Just("zero".to_string()), "(?s).{0,8}"],
         junk in "(?s).{0,40}"
@@ -323,9 +323,4 @@ fn corpus_of_past_failures() {
     for e in errors {
         assert!(!e.contains('\n') && e.contains("\\n"), "{e:?}");
     }
-    assert!(
-        LIMITS
-            .iter()
-            .all(|(k, lo, hi)| SETTING_KEYS.contains(k) && lo <= hi)
-    );
 }

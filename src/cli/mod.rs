@@ -111,21 +111,9 @@ pub enum Command {
     Scene(scene::Args),
     /// Run closed-loop episodes of a design under MPPI or DIAL-MPC and write their metrics (JSON).
     ///
-    /// Each episode starts from the scene's settled state; episode i of object o uses seed SEED + i. Settings
-    /// keys for --set: mppi.samples (K), mppi.horizon (H, control steps), mppi.iterations (N), mppi.sigma
-    /// (noise std as a fraction of each joint's range), mppi.temperature (λ as a multiple of the cost std),
-    /// mppi.knots (0 = per step), mppi.interpolation (zero|linear|cubic|quadratic), mppi.control_cost (R),
-    /// mppi.home_tail (0–1, the plan's end pulled toward the home grasp), mppi.regrasp_gap (m, 0 = off: re-grasp
-    /// the object where it lies once the fingertips' mean distance to it has stayed above this for
-    /// mppi.regrasp_after control steps), mppi.regrasp_lift (0–1, how far the fingers lift toward the open
-    /// posture on the way), mppi.regrasp_far_side (m, the new grasp's preference for contacts away from the palm
-    /// centre), episode.steps (0.02 s each), threads,
-    /// plan.dt, plan.iterations, plan.ls_iterations (the controllers' planning model), reward.w_* (weights of
-    /// eq. 1, w_goal of the moving yaw goal, w_offset of the linear centre term, w_slide of the object's
-    /// horizontal speed), reward.twist_cap (rad/s), reward.goal_max_lead (rad), reward.omega_target (rad/s
-    /// about z), reward.finger_margin (m), reward.drop_radius (m); for DIAL-MPC
-    /// dial.samples, dial.horizon, dial.nodes, dial.iterations, dial.iterations_init, dial.temperature,
-    /// dial.horizon_factor, dial.trajectory_factor, dial.sigma.
+    /// Each episode starts from the scene's settled state; episode i of object o uses seed SEED + i. The
+    /// settings `--set` takes are listed below.
+    #[command(after_long_help = crate::settings::settings_help())]
     Evaluate(evaluate::Args),
     /// Render an episode: an H.264 video, a frame strip and the episode's metrics.
     ///
@@ -215,11 +203,23 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
 
 /// Parses `--set` settings over the defaults.
 pub fn load_settings(preset: Preset, set: &[String]) -> Result<Settings, Failure> {
-    let mut settings = preset.settings();
+    let base = preset.settings();
+    let mut settings = base.clone();
     for s in set {
         settings.set(s).map_err(Failure::input)?;
     }
     settings.check().map_err(Failure::input)?;
+    for spec in crate::settings::SETTINGS {
+        let value = spec.get(&settings);
+        if value != spec.get(&base) {
+            tracing::debug!(
+                "setting {} = {value} (the {} preset's is {})",
+                spec.key,
+                preset.name(),
+                spec.get(&base)
+            );
+        }
+    }
     Ok(settings)
 }
 

@@ -19,18 +19,35 @@ pub enum Interpolation {
     Quadratic,
 }
 
-impl std::str::FromStr for Interpolation {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zero" => Ok(Interpolation::Zero),
-            "linear" => Ok(Interpolation::Linear),
-            "cubic" => Ok(Interpolation::Cubic),
-            "quadratic" => Ok(Interpolation::Quadratic),
-            _ => Err(format!(
-                "'{s}' is not an interpolation (zero, linear, cubic, quadratic)"
-            )),
+impl Interpolation {
+    /// The name `--set` and configs give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interpolation::Zero => "zero",
+            Interpolation::Linear => "linear",
+            Interpolation::Cubic => "cubic",
+            Interpolation::Quadratic => "quadratic",
         }
+    }
+}
+
+/// A name that is no interpolation's.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("'{0}' is not an interpolation (zero, linear, cubic, quadratic)")]
+pub struct UnknownInterpolation(pub String);
+
+impl std::str::FromStr for Interpolation {
+    type Err = UnknownInterpolation;
+    fn from_str(s: &str) -> Result<Self, UnknownInterpolation> {
+        [
+            Interpolation::Zero,
+            Interpolation::Linear,
+            Interpolation::Cubic,
+            Interpolation::Quadratic,
+        ]
+        .into_iter()
+        .find(|i| i.name() == s)
+        .ok_or_else(|| UnknownInterpolation(s.to_string()))
     }
 }
 
