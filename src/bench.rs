@@ -105,11 +105,22 @@ pub fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// Why the benchmark could not run: its scene or planning model could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
+    #[error(transparent)]
+    Sim(#[from] crate::sim::SimError),
+    #[error(transparent)]
+    Plan(#[from] crate::rollout::PlanError),
+}
+
 /// Model generation, compilation and in-place design edits: medians over `n` repetitions.
-fn model_times(n: usize) -> Result<(), String> {
+fn model_times(n: usize) -> Result<(), BenchError> {
     let design = Design::baseline();
     let object = ObjectSpec::cube();
-    let scene = Scene::build(&design, &object).map_err(|e| e.to_string())?;
+    let scene = Scene::build(&design, &object)?;
     let mut edited = design.clone();
     edited.kp = 20.0;
     edited.tip_friction = 0.7;
@@ -118,14 +129,14 @@ fn model_times(n: usize) -> Result<(), String> {
     for _ in 0..n {
         let t = Instant::now();
         let xml = crate::scene::scene_xml(&design, &object, None);
-        let m = crate::sim::Model::from_xml(&xml).map_err(|e| e.to_string())?;
+        let m = crate::sim::Model::from_xml(&xml)?;
         gen_compile.push(t.elapsed().as_secs_f64());
         let mut m2 = m.duplicate();
         let t = Instant::now();
         crate::scene::apply_runtime(&mut m2, &scene.ids, &edited, &object);
         apply.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        Scene::build(&design, &object).map_err(|e| e.to_string())?;
+        Scene::build(&design, &object)?;
         build.push(t.elapsed().as_secs_f64());
     }
     println!(
@@ -202,10 +213,9 @@ impl Rates {
 }
 
 /// Runs the benchmark and prints its table.
-pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), String> {
+pub fn run(settings: &Settings, repeats: usize, dial: bool) -> Result<(), BenchError> {
     model_times(50)?;
-    let scene =
-        Scene::build(&Design::baseline(), &ObjectSpec::cube()).map_err(|e| e.to_string())?;
+    let scene = Scene::build(&Design::baseline(), &ObjectSpec::cube())?;
     let task = Task::new(&scene, settings.reward.clone());
     let world = PlanModel::new(&scene.model, &PlanConfig::world())?;
     let plan = PlanModel::new(&scene.model, &settings.plan)?;

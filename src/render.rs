@@ -90,6 +90,29 @@ pub enum RenderFailure {
     /// Something else went wrong (the encoder failed mid-way, a frame failed): exit code 1.
     #[error("{0}")]
     Internal(String),
+    /// A frame could not be captioned or the strip written: exit code 1.
+    #[error(transparent)]
+    Image(#[from] ImageError),
+}
+
+/// Why an image could not be drawn on or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The PNG file could not be created.
+    #[error("{}: {source}", path.display())]
+    Create {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The PNG could not be encoded into it.
+    #[error("{}: {source}", path.display())]
+    Encode {
+        path: PathBuf,
+        source: png::EncodingError,
+    },
+    /// Text could not be drawn: plotters' error, as its debug text.
+    #[error("{0}")]
+    Draw(String),
 }
 
 /// What was written and what it cost.
@@ -154,7 +177,7 @@ impl Controller for Recording<'_> {
     fn save(&self) -> serde_json::Value {
         self.inner.save()
     }
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), crate::control::StateError> {
         self.inner.load(state)
     }
 }
@@ -268,8 +291,15 @@ impl Image {
     }
 
     /// Writes a PNG.
-    pub fn save_png(&self, path: &Path) -> Result<(), String> {
-        let file = std::fs::File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn save_png(&self, path: &Path) -> Result<(), ImageError> {
+        let encode = |source| ImageError::Encode {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::File::create(path).map_err(|source| ImageError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut enc = png::Encoder::new(
             std::io::BufWriter::new(file),
             self.width as u32,
@@ -278,15 +308,13 @@ impl Image {
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Balanced);
-        let mut w = enc
-            .write_header()
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        w.write_image_data(&self.rgb)
-            .map_err(|e| format!("{}: {e}", path.display()))
+        let mut w = enc.write_header().map_err(encode)?;
+        w.write_image_data(&self.rgb).map_err(encode)
     }
 
     /// Draws lines of text at the top left on a dark band, so they read on any background.
-    pub fn caption(&mut self, lines: &[String], size: u32) -> Result<(), String> {
+    pub fn caption(&mut self, lines: &[String], size: u32) -> Result<(), ImageError> {
+        let draw = |e| ImageError::Draw(format!("{e:?}"));
         let (w, h) = (self.width as u32, self.height as u32);
         let root = BitMapBackend::with_buffer(&mut self.rgb, (w, h)).into_drawing_area();
         let line_h = size as i32 + size as i32 / 3;
@@ -295,16 +323,16 @@ impl Image {
             [(0, 0), (w as i32, band)],
             RGBAColor(0, 0, 0, 0.55).filled(),
         ))
-        .map_err(|e| format!("{e:?}"))?;
+        .map_err(draw)?;
         for (i, line) in lines.iter().enumerate() {
             root.draw(&Text::new(
                 line.clone(),
                 (size as i32 / 2, size as i32 / 4 + i as i32 * line_h),
                 ("sans-serif", size).into_font().color(&WHITE),
             ))
-            .map_err(|e| format!("{e:?}"))?;
+            .map_err(draw)?;
         }
-        root.present().map_err(|e| format!("{e:?}"))
+        root.present().map_err(draw)
     }
 }
 
@@ -488,9 +516,7 @@ impl<'s> Player<'s> {
         if first {
             lines.insert(0, self.name.to_string());
         }
-        small
-            .caption(&lines, text)
-            .map_err(RenderFailure::Internal)?;
+        small.caption(&lines, text)?;
         Ok(small)
     }
 }
@@ -775,10 +801,7 @@ fn draw(
         for (i, (player, feed)) in players.iter_mut().zip(&feeds).enumerate() {
             let panel = player.frame(feed, k)?;
             let text = frame_text(player.name, &panel, feed.result.as_ref());
-            player
-                .image
-                .caption(&text, 20)
-                .map_err(RenderFailure::Internal)?;
+            player.image.caption(&text, 20)?;
             let mut frame = Image {
                 width: WIDTH * feeds.len(),
                 height: HEIGHT,
@@ -803,9 +826,7 @@ fn draw(
             strip.blit(&small, slot * fw, i * fh);
         }
     }
-    strip
-        .save_png(&out.join("strip.png"))
-        .map_err(RenderFailure::Internal)?;
+    strip.save_png(&out.join("strip.png"))?;
     busy += started.elapsed().as_secs_f64();
     encoder.finish()?;
     Ok(Drawn {

@@ -74,18 +74,26 @@ pub struct PlanModel {
     pub config: PlanConfig,
 }
 
+/// Why a planning model cannot be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// The time step does not split the control period into whole physics steps.
+    #[error("plan.dt {0} s must divide the control period {CONTROL_DT} s into whole steps")]
+    TimeStep(f64),
+    /// MuJoCo's options refused a value.
+    #[error(transparent)]
+    Options(#[from] crate::sim::SimError),
+}
+
 impl PlanModel {
     /// A copy of `world` (design edits included: it is copied after them) with the planning options.
-    pub fn new(world: &Model, config: &PlanConfig) -> Result<PlanModel, String> {
+    pub fn new(world: &Model, config: &PlanConfig) -> Result<PlanModel, PlanError> {
         let substeps = CONTROL_DT / config.dt;
         if !(substeps.is_finite()
             && substeps >= 0.999
             && (substeps - substeps.round()).abs() < 1e-6)
         {
-            return Err(format!(
-                "plan.dt {} s must divide the control period {CONTROL_DT} s into whole steps",
-                config.dt
-            ));
+            return Err(PlanError::TimeStep(config.dt));
         }
         let mut model = world.duplicate();
         model.set_options(config.dt, config.iterations, config.ls_iterations)?;

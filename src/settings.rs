@@ -745,8 +745,10 @@ mod tests {
             "a refused value leaves the settings as they were"
         );
         // Values read from a file: the same ranges, under the name the file gives the group.
-        let mut m = MppiConfig::default();
-        m.horizon = 0;
+        let m = MppiConfig {
+            horizon: 0,
+            ..MppiConfig::default()
+        };
         assert_eq!(
             check_mppi(&m, "stage1.mppi").unwrap_err().to_string(),
             "setting 'stage1.mppi.horizon': 0 is out of range [1, 2000]"

@@ -42,6 +42,12 @@ pub enum SimError {
     /// A name was not found in the model.
     #[error("the model has no {kind} named '{name}'")]
     UnknownName { kind: &'static str, name: String },
+    /// A physics time step that is not positive and finite.
+    #[error("time step {0} must be positive and finite")]
+    TimeStep(f64),
+    /// A solver iteration limit outside MuJoCo's range.
+    #[error("{what} {n} must be between 1 and {}", i32::MAX)]
+    Iterations { what: &'static str, n: usize },
 }
 
 /// Kinds of named model elements that dexco looks up.
@@ -265,15 +271,15 @@ impl Model {
         timestep: f64,
         iterations: usize,
         ls_iterations: usize,
-    ) -> Result<(), String> {
+    ) -> Result<(), SimError> {
         if !(timestep.is_finite() && timestep > 0.0) {
-            return Err(format!("time step {timestep} must be positive and finite"));
+            return Err(SimError::TimeStep(timestep));
         }
-        let count = |n: usize, what: &str| {
+        let count = |n: usize, what: &'static str| {
             i32::try_from(n)
                 .ok()
                 .filter(|&n| n >= 1)
-                .ok_or_else(|| format!("{what} {n} must be between 1 and {}", i32::MAX))
+                .ok_or(SimError::Iterations { what, n })
         };
         let (iterations, ls_iterations) = (
             count(iterations, "solver iterations")?,

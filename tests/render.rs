@@ -266,7 +266,7 @@ impl Controller for Keep<'_> {
     fn save(&self) -> serde_json::Value {
         self.inner.save()
     }
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), dexco::control::StateError> {
         self.inner.load(state)
     }
 }

@@ -75,9 +75,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
         cfg.start = design.differences();
     }
     crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
-        crate::pipeline::PipelineError::Config(_) | crate::pipeline::PipelineError::OutDir(_) => {
-            Failure::input(e)
-        }
+        crate::pipeline::PipelineError::Config(_)
+        | crate::pipeline::PipelineError::Design(_)
+        | crate::pipeline::PipelineError::OutDir { .. } => Failure::input(e),
         crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
         crate::pipeline::PipelineError::Lock(l) if l.is_input() => Failure::input(e),
         _ => Failure::internal(e),

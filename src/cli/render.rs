@@ -81,7 +81,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
     };
     let outcome = crate::render::render(&job, &out, &mut |line| eprintln!("{line}")).map_err(
         |e| match e {
-            crate::render::RenderFailure::Internal(_) => Failure::internal(e),
+            crate::render::RenderFailure::Internal(_) | crate::render::RenderFailure::Image(_) => {
+                Failure::internal(e)
+            }
             _ => Failure::input(e),
         },
     )?;

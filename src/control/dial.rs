@@ -297,7 +297,7 @@ impl Controller for Dial {
         .unwrap_or_default()
     }
 
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), super::StateError> {
         let s: DialState = super::parse_state(
             "dial",
             state,

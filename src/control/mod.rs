@@ -25,7 +25,34 @@ pub trait Controller {
     /// an episode checkpoint: [`Controller::load`] of it continues the episode as if it had not stopped.
     fn save(&self) -> serde_json::Value;
     /// Takes up the state [`Controller::save`] wrote, after [`Controller::reset`] for the same episode.
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), String>;
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), StateError>;
+}
+
+/// Why a controller's saved state cannot be taken up.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// The state is not the controller's JSON.
+    #[error("{controller} state: {source}")]
+    Unreadable {
+        controller: &'static str,
+        source: serde_json::Error,
+    },
+    /// The saved plan has another size than this controller's.
+    #[error("{controller} state: the plan has {got} values, this controller's has {want}")]
+    PlanSize {
+        controller: &'static str,
+        got: usize,
+        want: usize,
+    },
+    /// The saved plan holds NaN or an infinity.
+    #[error("{controller} state: the plan has a non-finite value")]
+    NonFinitePlan { controller: &'static str },
+    /// MPPI's saved home controls are not one finite value per actuator.
+    #[error("mppi state: the home controls must be {0} finite values")]
+    Home(usize),
+    /// The random stream's position is not a number.
+    #[error("random stream position {0:?} is not a number")]
+    RngPosition(String),
 }
 
 /// A ChaCha8 random stream's position, exactly: the stream continues from it bit for bit. The word position is a
@@ -48,11 +75,11 @@ impl RngState {
     }
 
     /// The stream at this position.
-    pub fn to_rng(&self) -> Result<ChaCha8Rng, String> {
+    pub fn to_rng(&self) -> Result<ChaCha8Rng, StateError> {
         let pos: u128 = self
             .word_pos
             .parse()
-            .map_err(|_| format!("random stream position {:?} is not a number", self.word_pos))?;
+            .map_err(|_| StateError::RngPosition(self.word_pos.clone()))?;
         let mut rng = ChaCha8Rng::from_seed(self.seed);
         rng.set_stream(self.stream);
         rng.set_word_pos(pos);
@@ -62,24 +89,23 @@ impl RngState {
 
 /// Reads a controller's saved state, checking that its plan has `plan_len` finite values.
 pub fn parse_state<T: for<'de> Deserialize<'de>>(
-    controller: &str,
+    controller: &'static str,
     state: &serde_json::Value,
     plan: impl Fn(&T) -> &[f64],
     plan_len: usize,
-) -> Result<T, String> {
-    let parsed: T =
-        serde_json::from_value(state.clone()).map_err(|e| format!("{controller} state: {e}"))?;
+) -> Result<T, StateError> {
+    let parsed: T = serde_json::from_value(state.clone())
+        .map_err(|source| StateError::Unreadable { controller, source })?;
     let p = plan(&parsed);
     if p.len() != plan_len {
-        return Err(format!(
-            "{controller} state: the plan has {} values, this controller's has {plan_len}",
-            p.len()
-        ));
+        return Err(StateError::PlanSize {
+            controller,
+            got: p.len(),
+            want: plan_len,
+        });
     }
     if p.iter().any(|v| !v.is_finite()) {
-        return Err(format!(
-            "{controller} state: the plan has a non-finite value"
-        ));
+        return Err(StateError::NonFinitePlan { controller });
     }
     Ok(parsed)
 }

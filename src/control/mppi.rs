@@ -357,7 +357,7 @@ impl Controller for Mppi {
         .unwrap_or_default()
     }
 
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
+    fn load(&mut self, state: &serde_json::Value) -> Result<(), super::StateError> {
         let s: MppiState = super::parse_state(
             "mppi",
             state,
@@ -365,10 +365,7 @@ impl Controller for Mppi {
             self.spline.knots * self.nu,
         )?;
         if s.home.len() != self.nu || s.home.iter().any(|v| !v.is_finite()) {
-            return Err(format!(
-                "mppi state: the home controls must be {} finite values",
-                self.nu
-            ));
+            return Err(super::StateError::Home(self.nu));
         }
         self.rng = s.rng.to_rng()?;
         (self.plan, self.home) = (s.plan, s.home);

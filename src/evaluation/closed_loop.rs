@@ -161,7 +161,9 @@ impl<'a, 'e> Episode<'a, 'e> {
                 // The planning model is copied from this scene's model, so a design's in-place edits are in both.
                 let plan = match PlanModel::new(&scene.model, &settings.plan) {
                     Ok(p) => p,
-                    Err(e) => return EpisodeResult::failed(&scene.object.name, seed, e),
+                    Err(e) => {
+                        return EpisodeResult::failed(&scene.object.name, seed, e.to_string());
+                    }
                 };
                 let engine = RolloutEngine::with_plan(scene, &plan, &task, settings.threads);
                 closed_loop(
@@ -218,7 +220,7 @@ fn closed_loop(
             return fail(e.to_string());
         }
         if let Err(e) = controller.load(&c.controller) {
-            return fail(e);
+            return fail(e.to_string());
         }
         task.set_goal_anchor(c.goal);
         u_prev.clone_from(&c.u_prev);

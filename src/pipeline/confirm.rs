@@ -267,7 +267,7 @@ fn stage1_picks<'a>(
         .map(|(r, p, value)| {
             base.with(p, value)
                 .map(|d| (r, p, d))
-                .map_err(|e| PipelineError::Config(e.to_string()))
+                .map_err(PipelineError::from)
         })
         .collect()
 }

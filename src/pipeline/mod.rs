@@ -42,8 +42,11 @@ use std::time::Instant;
 /// Why a codesign run could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("config {}", crate::design::printable(.0))]
-    Config(String),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A design the config gives (stage 1's parameters, `start`, a choice) is not a valid design.
+    #[error("config {}", crate::design::printable(&.0.to_string()))]
+    Design(#[from] crate::design::DesignError),
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
     #[error(transparent)]
@@ -52,10 +55,22 @@ pub enum PipelineError {
     #[error(transparent)]
     Lock(#[from] crate::run::LockError),
     #[error("{0}")]
-    Io(String),
-    /// The run directory cannot be created (bad input: the user's path).
+    Io(#[from] std::io::Error),
+    /// The report could not be written.
+    #[error(transparent)]
+    Report(#[from] crate::report::ReportError),
+    /// An evaluation the run waited for is no longer in the store.
+    #[error("evaluation {search}#{step} vanished")]
+    Vanished { search: String, step: i64 },
+    /// A job or thread ended without its result, or the store refused a row it had offered.
     #[error("{0}")]
-    OutDir(String),
+    Lost(&'static str),
+    /// The run directory cannot be created (bad input: the user's path).
+    #[error("cannot create {}: {source}", path.display())]
+    OutDir {
+        path: std::path::PathBuf,
+        source: std::io::Error,
+    },
 }
 
 impl From<crate::evaluation::EvaluationError> for PipelineError {
@@ -65,12 +80,6 @@ impl From<crate::evaluation::EvaluationError> for PipelineError {
             crate::evaluation::EvaluationError::Store(s) => PipelineError::Store(s),
             other => PipelineError::Evaluation(other),
         }
-    }
-}
-
-impl From<ConfigError> for PipelineError {
-    fn from(e: ConfigError) -> PipelineError {
-        PipelineError::Config(e.0)
     }
 }
 
@@ -105,7 +114,7 @@ fn in_parallel<T: Send>(
     out.into_inner()
         .unwrap_or_else(|e| e.into_inner())
         .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Io("a job did not run".into()))))
+        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Lost("a job did not run"))))
         .collect()
 }
 
@@ -132,9 +141,7 @@ impl Ctx<'_> {
         let mut known = vec![(KnownHand::Paper, paper_best(&self.base))];
         if !self.cfg.start.is_empty() {
             let mut start = Design::baseline();
-            start
-                .apply_assignments(&self.cfg.start)
-                .map_err(|e| PipelineError::Config(e.to_string()))?;
+            start.apply_assignments(&self.cfg.start)?;
             known.push((KnownHand::Start, start));
         }
         Ok(known)
@@ -236,15 +243,18 @@ pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
 
 /// [`run`] on the store and with the evaluation share `opts` give.
 pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| PipelineError::OutDir(format!("cannot create {}: {e}", dir.display())))?;
+    std::fs::create_dir_all(dir).map_err(|source| PipelineError::OutDir {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let _lock = crate::run::DirLock::take(dir)?;
     let mut store = open_store(dir, opts)?;
     if let Some(s) = opts.checkpoint_every_s {
         store.set_checkpoint_every(s);
     }
     store.pin_config(&cfg.pinned_toml())?;
-    crate::hands::record(&store, &crate::hands::chosen()).map_err(PipelineError::Config)?;
+    crate::hands::record(&store, &crate::hands::chosen())
+        .map_err(|e| PipelineError::Config(ConfigError(e)))?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {
         println!(
@@ -253,8 +263,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         );
     }
     store.set_finished(false)?;
-    std::fs::write(dir.join("config.toml"), cfg.to_toml())
-        .map_err(|e| PipelineError::Io(e.to_string()))?;
+    std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
     let began = Instant::now();
     let ctx = Ctx {
         cfg,

@@ -15,8 +15,7 @@ pub fn chosen_design(store: &Store, cfg: &CodesignConfig) -> Result<Design, Pipe
     let mut d = Design::baseline();
     {
         let choice: Choice = serde_json::from_value(v).unwrap_or_default();
-        d.apply_assignments(&choice.best)
-            .map_err(|e| PipelineError::Config(e.to_string()))?;
+        d.apply_assignments(&choice.best)?;
     }
     Ok(d)
 }
@@ -24,11 +23,10 @@ pub fn chosen_design(store: &Store, cfg: &CodesignConfig) -> Result<Design, Pipe
 /// `best_design.toml`, `best_scene.xml`, `report/` (figures, `summary.md`).
 pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
     let best = chosen_design(store, cfg)?;
-    let io = |e: std::io::Error| PipelineError::Io(e.to_string());
-    std::fs::write(dir.join("best_design.toml"), best.to_toml()).map_err(io)?;
+    std::fs::write(dir.join("best_design.toml"), best.to_toml())?;
     match Scene::build(&best, &ObjectSpec::cube()) {
-        Ok(scene) => std::fs::write(dir.join("best_scene.xml"), scene.to_xml()).map_err(io)?,
+        Ok(scene) => std::fs::write(dir.join("best_scene.xml"), scene.to_xml())?,
         Err(e) => eprintln!("dexco: the best design's scene could not be built: {e}"),
     }
-    crate::report::write(store, cfg, dir, &best).map_err(PipelineError::Io)
+    Ok(crate::report::write(store, cfg, dir, &best)?)
 }

@@ -86,8 +86,7 @@ fn pending_row(
     x: Vec<f64>,
     proposal: Option<serde_json::Value>,
 ) -> Result<Evaluation, PipelineError> {
-    let design = bayesopt::design_at(base, &spec.dims, &x)
-        .map_err(|e| PipelineError::Config(e.to_string()))?;
+    let design = bayesopt::design_at(base, &spec.dims, &x)?;
     Ok(Evaluation {
         search: spec.search,
         step,
@@ -120,7 +119,10 @@ pub(super) fn await_row(
         let seen = store.changes_seen();
         let row = store
             .get(search, step)?
-            .ok_or_else(|| PipelineError::Io(format!("evaluation {search}#{step} vanished")))?;
+            .ok_or_else(|| PipelineError::Vanished {
+                search: search.to_string(),
+                step,
+            })?;
         if row.status.is_done() {
             return Ok(row);
         }
@@ -244,9 +246,9 @@ pub(super) fn run_search(
             if flying == 0 {
                 return Ok(());
             }
-            let (step, row) = rx.recv().map_err(|_| {
-                PipelineError::Io("an evaluation thread ended without a result".into())
-            })?;
+            let (step, row) = rx
+                .recv()
+                .map_err(|_| PipelineError::Lost("an evaluation thread ended without a result"))?;
             flying -= 1;
             let row = row?;
             tick(&row);

@@ -26,7 +26,7 @@ pub(super) fn params(ctx: &Ctx) -> Result<Vec<Param>, PipelineError> {
         .iter()
         .map(|p| Param::parse(p))
         .collect::<Result<_, _>>()
-        .map_err(|e| PipelineError::Config(e.to_string()))
+        .map_err(PipelineError::from)
 }
 
 /// The baselines on the search pairs (side by side when `parallel_designs` ≥ 2), then every parameter's search

@@ -2,6 +2,7 @@
 //! contact time constant), Fig. 4 (per-finger length sweeps), parameter importance, the friction study per
 //! object and shape, and stage 3's paired differences. A figure drawn from fewer points than it needs says so.
 
+use super::ReportError;
 use super::{R, e, ramp};
 use crate::design::{Finger, Param};
 use crate::protocol::{Objective, SearchId, Stage1Of};
@@ -325,11 +326,7 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let points = tip_damping_points(store)?;
     let n2 = points.iter().filter(|p| p.3).count();
-    let objective = store
-        .search(SearchId::Stage2)
-        .map_err(e)?
-        .first()
-        .map(|r| r.objective);
+    let objective = store.search(SearchId::Stage2)?.first().map(|r| r.objective);
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(40));
     scatter_by_score(
         &body,
@@ -363,11 +360,11 @@ pub fn tip_damping<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Sto
 }
 
 /// The designs Fig. 2 draws: stage 2's and the stage-1 sweeps of either parameter.
-fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, String> {
+fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, ReportError> {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let mut points = Vec::new();
     for search in [SearchId::Stage2, SearchId::stage1(px), SearchId::stage1(py)] {
-        for r in store.search(search).map_err(e)? {
+        for r in store.search(search)? {
             if r.status == EvalStatus::Pending {
                 continue;
             }
@@ -379,7 +376,7 @@ fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, String> {
 }
 
 /// Whether Fig. 2 has anything to show: some design that moves either parameter off the baseline.
-pub fn tip_damping_drawn(store: &Store) -> Result<bool, String> {
+pub fn tip_damping_drawn(store: &Store) -> Result<bool, ReportError> {
     Ok(tip_damping_points(store)?
         .iter()
         .any(|p| (p.0 - 1.0).abs() > 1e-9 || (p.1 - 0.02).abs() > 1e-9))
@@ -389,17 +386,15 @@ pub fn tip_damping_drawn(store: &Store) -> Result<bool, String> {
 /// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
 /// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
 pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let base_row = store
-        .get(SearchId::Stage1(Stage1Of::Baseline), 0)
-        .map_err(e)?;
+    let base_row = store.get(SearchId::Stage1(Stage1Of::Baseline), 0)?;
     let base = base_row.as_ref().and_then(|r| r.score);
     let (title, body) = root.split_vertically(40);
     let swept: Vec<Vec<Evaluation>> = Finger::ALL
         .iter()
-        .map(|&f| -> Result<Vec<Evaluation>, String> {
+        .map(|&f| -> Result<Vec<Evaluation>, ReportError> {
             let p = Param::TipLengthScale(f);
-            let mut rows = store.search(SearchId::Fingertips(f)).map_err(e)?;
-            rows.extend(store.search(SearchId::stage1(p)).map_err(e)?);
+            let mut rows = store.search(SearchId::Fingertips(f))?;
+            rows.extend(store.search(SearchId::stage1(p))?);
             rows.retain(|r| r.status.is_done());
             Ok(rows)
         })
@@ -522,10 +517,9 @@ pub fn importance_method(imp: &SurrogateImportance) -> String {
 }
 
 /// Fits the search's GP to the stored stage-2 evaluations and reads each parameter's importance from it.
-pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, String> {
+pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, ReportError> {
     let rows: Vec<Evaluation> = store
-        .search(SearchId::Stage2)
-        .map_err(e)?
+        .search(SearchId::Stage2)?
         .into_iter()
         .filter(|r| r.status.is_done())
         .collect();
@@ -798,7 +792,7 @@ fn hbar_axes<'a, DB: DrawingBackend>(
     (lo, hi): (f64, f64),
     xlabel: &str,
     x_labels: Option<usize>,
-) -> Result<super::Chart<'a, DB>, String> {
+) -> Result<super::Chart<'a, DB>, ReportError> {
     let n = names.len().max(1);
     let mut chart = ChartBuilder::on(area)
         .margin(15)
@@ -932,10 +926,8 @@ pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 
 /// The stage-1 `tip_friction` sweep split by object, on the run's objective (each pair's score as the search
 /// saw it: rotation with a drop counted only when negative, or return), and the objective's name.
-pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), String> {
-    let rows = store
-        .search(SearchId::stage1(Param::TipFriction))
-        .map_err(e)?;
+pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), ReportError> {
+    let rows = store.search(SearchId::stage1(Param::TipFriction))?;
     let score = score_name(&rows);
     let key = if score.contains("rotation") {
         "rotation"
@@ -1072,16 +1064,16 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
 }
 
 /// Whether the friction study has anything to draw: a `tip_friction` sweep with per-pair values.
-pub fn friction_objects_drawn(store: &Store) -> Result<bool, String> {
+pub fn friction_objects_drawn(store: &Store) -> Result<bool, ReportError> {
     Ok(friction_series(store)?.0.iter().any(|s| !s.3.is_empty()))
 }
 
 /// Whether Fig. 4 has anything to draw: some finger's length swept (its own sweep or a stage-1 search).
-pub fn fingertips_drawn(store: &Store) -> Result<bool, String> {
+pub fn fingertips_drawn(store: &Store) -> Result<bool, ReportError> {
     for f in Finger::ALL {
         let p = Param::TipLengthScale(f);
-        let mut rows = store.search(SearchId::Fingertips(f)).map_err(e)?;
-        rows.extend(store.search(SearchId::stage1(p)).map_err(e)?);
+        let mut rows = store.search(SearchId::Fingertips(f))?;
+        rows.extend(store.search(SearchId::stage1(p))?);
         if rows.iter().any(|r| r.status.is_done()) {
             return Ok(true);
         }

@@ -2,6 +2,7 @@
 //! from elsewhere): the config, the stage-1 table, the active parameters, best against baseline, stage 3,
 //! every figure, the rendered strips and video of the best and baseline hands, links to the best design.
 
+use super::ReportError;
 use crate::design::{Design, Param};
 use crate::run::{self, RunView};
 use crate::store::{EvalStatus, Store};
@@ -67,10 +68,10 @@ figure{margin:1.5em 0}figcaption{color:#444;font-size:.95em}pre{background:#f6f6
 .note{color:#8a4b00}video{max-width:100%}";
 
 /// Writes `dir/report/index.html` from the run store and the files beside it.
-pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
+pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
     let cfg = RunView::from_store(store)?;
     let out = dir.join("report");
-    std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&out)?;
     let results = run::stage1_of_run(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
     let best = run::best_design(store, dir);
     let mut h = String::new();
@@ -92,10 +93,10 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         },
         esc(&provenance.line())
     );
-    if let Some(c) = super::conclusion(&run::stage3_tests(store).map_err(|e| e.to_string())?) {
+    if let Some(c) = super::conclusion(&run::stage3_tests(store)?) {
         let _ = writeln!(h, "<p><b>{}</b></p>", esc(&c));
     }
-    let all = store.all().map_err(|e| e.to_string())?;
+    let all = store.all()?;
     let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();
     for (file, what) in [
@@ -254,5 +255,5 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), String> {
         "<h2>Config</h2>\n<details><summary>config.toml (resolved)</summary><pre>{}</pre></details>\n{CHECK}</body></html>",
         esc(&cfg.text)
     );
-    std::fs::write(out.join("index.html"), h).map_err(|e| e.to_string())
+    Ok(std::fs::write(out.join("index.html"), h)?)
 }

@@ -1,7 +1,8 @@
 //! The rendered episodes of a run's report: the best hand and the baseline side by side, on the first
 //! held-out object and seed of stage 3, with MPPI at stage 3's settings, in `report/media/`.
 
-use crate::render::{Entrant, RenderFailure, RenderJob, RenderOutcome};
+use super::ReportError;
+use crate::render::{Entrant, RenderJob, RenderOutcome};
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Preset, Settings};
 use crate::store::Store;
@@ -12,28 +13,32 @@ use std::path::Path;
 pub const CLIP_STEPS: usize = 200;
 
 /// The render job of a run: best and baseline, the first stage-3 object and seed, stage 3's MPPI settings.
-pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, String> {
+pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> {
     let text = store
-        .config()
-        .map_err(|e| e.to_string())?
-        .ok_or("the run store has no config")?;
-    let cfg: toml::Value = toml::from_str(&text).map_err(|e| e.to_string())?;
+        .config()?
+        .ok_or(crate::run::StoredConfigError::Missing)?;
+    let cfg: toml::Value = toml::from_str(&text)?;
     let get = |path: &[&str]| {
         path.iter()
             .try_fold(&cfg, |v, k| v.get(k))
             .cloned()
-            .ok_or_else(|| format!("the stored config has no {}", path.join(".")))
+            .ok_or_else(|| ReportError::MissingKey(path.join(".")))
     };
     let preset: Preset = get(&["evaluator"])
-        .and_then(|v| v.try_into().map_err(|e: toml::de::Error| e.to_string()))
+        .and_then(|v| {
+            v.try_into()
+                .map_err(|e: toml::de::Error| ReportError::from(e))
+        })
         .unwrap_or(Preset::Default);
     let mut settings: Settings = preset.settings();
     if let Ok(v) = get(&["reward"]) {
-        settings.reward = v.try_into().map_err(|e: toml::de::Error| e.to_string())?;
+        settings.reward = v
+            .try_into()
+            .map_err(|e: toml::de::Error| ReportError::from(e))?;
     }
     settings.mppi = get(&["stage3", "mppi"])?
         .try_into()
-        .map_err(|e: toml::de::Error| e.to_string())?;
+        .map_err(|e: toml::de::Error| ReportError::from(e))?;
     if let Some(t) = get(&["threads"]).ok().and_then(|v| v.as_integer()) {
         settings.threads = t.max(1) as usize;
     }
@@ -67,7 +72,7 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, String> {
     }
     Ok(RenderJob {
         entrants,
-        object: ObjectSpec::named(&object).map_err(|e| e.to_string())?,
+        object: ObjectSpec::named(&object)?,
         controller: ControllerKind::Mppi,
         settings,
         seed,
@@ -82,11 +87,8 @@ pub fn render_for_run(store: &Store, dir: &Path, progress: &mut dyn FnMut(&str))
     let media = dir.join("report").join("media");
     let _ = std::fs::create_dir_all(&media);
     let _ = std::fs::remove_file(media.join("missing.txt"));
-    let outcome: Result<RenderOutcome, String> = job_for_run(store, dir).and_then(|job| {
-        let out = crate::render::render(&job, &media, progress).map_err(|e| match e {
-            RenderFailure::Missing(m) => m,
-            other => other.to_string(),
-        })?;
+    let outcome: Result<RenderOutcome, ReportError> = job_for_run(store, dir).and_then(|job| {
+        let out = crate::render::render(&job, &media, progress)?;
         let caption = format!(
             "{} on {} (seed {}), MPPI at stage 3's settings (K = {}, H = {}), {} control steps ({:.1} s){}.",
             job.entrants
@@ -119,7 +121,7 @@ pub fn render_for_run(store: &Store, dir: &Path, progress: &mut dyn FnMut(&str))
         )),
         Err(why) => {
             eprintln!("dexco: the report has no rendered episode: {why}");
-            let _ = std::fs::write(media.join("missing.txt"), &why);
+            let _ = std::fs::write(media.join("missing.txt"), why.to_string());
         }
     }
     if let Err(e) = super::html::write(store, dir) {

@@ -14,7 +14,33 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
-type R = Result<(), String>;
+type R = Result<(), ReportError>;
+
+/// Why the report, or a part of it, could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{0}")]
+    Store(#[from] crate::store::StoreError),
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    #[error("{0}")]
+    Toml(#[from] toml::de::Error),
+    #[error(transparent)]
+    StoredConfig(#[from] crate::run::StoredConfigError),
+    #[error(transparent)]
+    Object(#[from] crate::scene::ObjectError),
+    /// The episode could not be rendered.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderFailure),
+    /// The stored config lacks a key the report reads.
+    #[error("the stored config has no {0}")]
+    MissingKey(String),
+    /// A figure could not be drawn: plotters' error, generic over its backend, as its debug text.
+    #[error("{0}")]
+    Draw(String),
+}
 
 const GREY_LINE: RGBColor = RGBColor(140, 140, 140);
 
@@ -35,8 +61,9 @@ fn ramp(t: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-fn e<E: std::fmt::Debug>(err: E) -> String {
-    format!("{err:?}")
+/// A drawing error of any backend as a [`ReportError`].
+fn e<E: std::error::Error + Send + Sync>(err: DrawingAreaErrorKind<E>) -> ReportError {
+    ReportError::Draw(format!("{err:?}"))
 }
 
 /// A chart on two `f64` axes, as the report's figures draw them.
@@ -280,7 +307,7 @@ fn stage1_panels<DB: DrawingBackend>(
         let Ok(p) = Param::parse(&r.param) else {
             continue;
         };
-        let evals = store.search(SearchId::stage1(p)).map_err(e)?;
+        let evals = store.search(SearchId::stage1(p))?;
         let pts: Vec<(f64, f64)> = evals
             .iter()
             .filter_map(|ev| ev.score.map(|s| (run::design_from_row(ev).get(p), s)))
@@ -498,11 +525,11 @@ fn convergence<DB: DrawingBackend>(
 type Cell = (String, Vec<f64>, Vec<f64>, usize, usize);
 
 /// The stage-3 cells: (label, summary over the cell's episodes).
-fn stage3_cells(store: &Store) -> Result<Vec<Cell>, String> {
+fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
     let mut out = Vec::new();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
         for hand in [Stage3Hand::Baseline, Stage3Hand::Best, Stage3Hand::Paper] {
-            let rows = store.search(SearchId::stage3(hand, kind)).map_err(e)?;
+            let rows = store.search(SearchId::stage3(hand, kind))?;
             if rows.is_empty() {
                 continue;
             }
@@ -665,11 +692,15 @@ fn stage3_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, cells: &[Cell
 }
 
 /// Writes every figure and `summary.md` into `dir/report/`.
-pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> Result<(), String> {
+pub fn write(
+    store: &Store,
+    cfg: &CodesignConfig,
+    dir: &Path,
+    best: &Design,
+) -> Result<(), ReportError> {
     let out = dir.join("report");
-    std::fs::create_dir_all(&out).map_err(e)?;
-    let results = run::stage1_results(store, &cfg.stage1.params, cfg.delta, cfg.objective)
-        .map_err(|x| x.to_string())?;
+    std::fs::create_dir_all(&out)?;
+    let results = run::stage1_results(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
     let cols = (results.len().max(1) as f64).sqrt().ceil() as u32;
     let rows_n = (results.len().max(1) as u32).div_ceil(cols);
     let stage1_size = (
@@ -679,10 +710,9 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
     figure!(&out, "stage1", stage1_size, |a| {
         stage1_panels(a, store, &results, cfg.delta)
     })?;
-    let rows2 = store.search(SearchId::Stage2).map_err(e)?;
+    let rows2 = store.search(SearchId::Stage2)?;
     let base2 = store
-        .get(SearchId::Stage2Baseline, 0)
-        .map_err(e)?
+        .get(SearchId::Stage2Baseline, 0)?
         .and_then(|r| r.score);
     let active: Vec<String> = results
         .iter()
@@ -718,7 +748,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
             a, &rows2, base2, &searched
         ))?;
     }
-    let grid = store.search(SearchId::Grid).map_err(e)?;
+    let grid = store.search(SearchId::Grid)?;
     if !skip("damping_friction") {
         figure!(&out, "damping_friction", (900, 720), |a| {
             figures::damping_friction(a, &grid)
@@ -745,7 +775,7 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
         })?;
     }
     let cells = stage3_cells(store)?;
-    let tests = run::stage3_tests(store).map_err(|x| x.to_string())?;
+    let tests = run::stage3_tests(store)?;
     if !skip("stage3") {
         figure!(
             &out,
@@ -762,21 +792,19 @@ pub fn write(store: &Store, cfg: &CodesignConfig, dir: &Path, best: &Design) -> 
     let mut text = summary(store, cfg, &results, best, &cells, &omitted)?;
     text.push_str(&importance_summary(&imp));
     text.push_str(&stage3_summary(cfg, &tests));
-    text.push_str(&controller_summary(
-        &run::controller_comparisons(store).map_err(|x| x.to_string())?,
-    ));
-    std::fs::write(out.join("summary.md"), text).map_err(e)?;
+    text.push_str(&controller_summary(&run::controller_comparisons(store)?));
+    std::fs::write(out.join("summary.md"), text)?;
     html::write(store, dir)
 }
 
 /// The figures a run's store cannot fill, each with the reason (said in `summary.md` and on the page instead
 /// of drawing an empty figure).
-pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, String> {
+pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, ReportError> {
     let mut out = Vec::new();
-    if store.search(SearchId::Stage2).map_err(e)?.is_empty() {
+    if store.search(SearchId::Stage2)?.is_empty() {
         out.push(("convergence", "stage 2 has not run".to_string()));
     }
-    if store.search(SearchId::Grid).map_err(e)?.is_empty() {
+    if store.search(SearchId::Grid)?.is_empty() {
         out.push((
             "damping_friction",
             "no joint damping × fingertip friction grid in this run (`grid.points` is 0)"
@@ -802,10 +830,7 @@ pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, String> {
             "stage 1 did not sweep `tip_friction` in this run".to_string(),
         ));
     }
-    if run::stage3_tests(store)
-        .map_err(|x| x.to_string())?
-        .is_empty()
-    {
+    if run::stage3_tests(store)?.is_empty() {
         out.push(("stage3", "stage 3 has no finished pair yet".to_string()));
     }
     if stage3_cells(store)?.is_empty() {
@@ -824,12 +849,12 @@ fn summary(
     best: &Design,
     cells: &[Cell],
     omitted: &[(&'static str, String)],
-) -> Result<String, String> {
+) -> Result<String, ReportError> {
     let mut s = String::new();
-    let all = store.all().map_err(e)?;
+    let all = store.all()?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
     let _ = writeln!(s, "{}\n", run::evaluator::provenance(store)?.line());
-    if let Some(c) = conclusion(&run::stage3_tests(store).map_err(e)?) {
+    if let Some(c) = conclusion(&run::stage3_tests(store)?) {
         let _ = writeln!(s, "**{c}**\n");
     }
     let _ = writeln!(
@@ -956,12 +981,12 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
 }
 
 /// Stage 2's choice: the top designs by posterior mean and their confirmed means.
-fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, String> {
+fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportError> {
     let mut s = String::new();
-    let Some(v) = store.meta("choice").map_err(e)? else {
+    let Some(v) = store.meta("choice")? else {
         return Ok(s);
     };
-    let choice: run::Choice = serde_json::from_value(v).map_err(e)?;
+    let choice: run::Choice = serde_json::from_value(v)?;
     let rule = &cfg.confirm.race;
     let _ = writeln!(
         s,
@@ -1326,7 +1351,7 @@ fn stage3_differences<DB: DrawingBackend>(
 /// Stage 3 as HTML: each cell's mean ± std, then the tests that give the verdict (the same as `summary.md`'s):
 /// per controller and comparison, the paired differences with n, the 95 % bootstrap interval, the Wilcoxon p,
 /// wins and the verdict.
-fn stage3_html(store: &Store) -> Result<String, String> {
+fn stage3_html(store: &Store) -> Result<String, ReportError> {
     let mut h = String::from(
         "<table><tr><th>controller, hand</th><th>return (mean ± std)</th><th>rotation score rad (mean ± std)</th><th>drops</th><th>n</th></tr>\n",
     );
@@ -1347,7 +1372,7 @@ fn stage3_html(store: &Store) -> Result<String, String> {
             .map(|c| format!("<th>{}</th>", html::esc(c)))
             .collect::<String>()
     );
-    for t in run::stage3_tests(store).map_err(e)? {
+    for t in run::stage3_tests(store)? {
         let _ = writeln!(
             h,
             "<tr>{}</tr>",

@@ -175,6 +175,56 @@ pub struct CodesignConfig {
 #[error("config {}", crate::design::printable(.0))]
 pub struct ConfigError(pub String);
 
+/// Why a parsed codesign config cannot run: the key and the problem (what [`CodesignConfig::check`] finds).
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    /// A stage-1 parameter that is not one.
+    #[error(transparent)]
+    Param(#[from] crate::design::DesignError),
+    /// An object name that names none.
+    #[error(transparent)]
+    Object(#[from] crate::scene::ObjectError),
+    /// A controller or reward setting out of its range.
+    #[error(transparent)]
+    Setting(#[from] crate::settings::SettingError),
+    /// A race rule that cannot race.
+    #[error(transparent)]
+    Race(#[from] crate::run::race::RaceRuleError),
+    #[error("'{key}' = {value} is out of range [{lo}, {hi}]")]
+    OutOfRange {
+        key: String,
+        value: f64,
+        lo: f64,
+        hi: f64,
+    },
+    #[error("'{key}' is empty")]
+    Empty { key: String },
+    #[error("'fingertips.values': {0} is out of range [0.5, 2.5]")]
+    FingertipLength(f64),
+    /// The race's last look needs more confirmation pairs than `key` × `confirm.seeds` give.
+    #[error(
+        "'confirm.race.looks' reaches {looks} pairs, but {key} × confirm.seeds give {pairs}: add seeds"
+    )]
+    TooFewPairs {
+        looks: usize,
+        key: &'static str,
+        pairs: usize,
+    },
+    /// The `--start` design is not a valid design.
+    #[error("'start': {0}")]
+    Start(crate::design::DesignError),
+    #[error("confirm.seeds: seed {0} is also a search seed; confirmation pairs must be fresh")]
+    ConfirmSeed(u64),
+    #[error(
+        "stage3.seeds: seed {0} is also a search or confirmation seed; held-out pairs must be disjoint"
+    )]
+    HeldOutSeed(u64),
+    #[error(
+        "stage3.objects: '{0}' is also a search or confirmation object; held-out objects must be disjoint"
+    )]
+    HeldOutObject(String),
+}
+
 fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
     MppiConfig {
         samples,
@@ -486,9 +536,9 @@ impl CodesignConfig {
 
     /// Checks names and counts, and that stage 3's pairs are held out: its objects and seeds are disjoint from
     /// every search's and confirmation's, and the confirmation seeds from the search seeds.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), CheckError> {
         for p in &self.stage1.params {
-            Param::parse(p).map_err(|e| e.to_string())?;
+            Param::parse(p)?;
         }
         for o in self
             .stage1
@@ -499,18 +549,25 @@ impl CodesignConfig {
             .chain(&self.friction_objects)
             .chain(&self.confirm.objects)
         {
-            ObjectSpec::named(o).map_err(|e| e.to_string())?;
+            ObjectSpec::named(o)?;
         }
         let count = |key: &str, v: usize, lo: usize, hi: usize| {
             if (lo..=hi).contains(&v) {
                 Ok(())
             } else {
-                Err(format!("'{key}' = {v} is out of range [{lo}, {hi}]"))
+                Err(CheckError::OutOfRange {
+                    key: key.to_string(),
+                    value: v as f64,
+                    lo: lo as f64,
+                    hi: hi as f64,
+                })
             }
         };
         let nonempty = |key: &str, n: usize| {
             if n == 0 {
-                Err(format!("'{key}' is empty"))
+                Err(CheckError::Empty {
+                    key: key.to_string(),
+                })
             } else {
                 Ok(())
             }
@@ -526,8 +583,7 @@ impl CodesignConfig {
             count(&format!("{name}.steps"), s.steps, 1, 1_000_000)?;
             nonempty(&format!("{name}.objects"), s.objects.len())?;
             nonempty(&format!("{name}.seeds"), s.seeds.len())?;
-            crate::settings::check_mppi(&s.mppi, &format!("{name}.mppi"))
-                .map_err(|e| e.to_string())?;
+            crate::settings::check_mppi(&s.mppi, &format!("{name}.mppi"))?;
         }
         nonempty("friction_objects", self.friction_objects.len())?;
         nonempty("stage3.objects", self.stage3.objects.len())?;
@@ -539,13 +595,13 @@ impl CodesignConfig {
         for v in &self.fingertips.values {
             finger
                 .check(*v)
-                .map_err(|_| format!("'fingertips.values': {v} is out of range [0.5, 2.5]"))?;
+                .map_err(|_| CheckError::FingertipLength(*v))?;
         }
         count("threads", self.threads, 1, 256)?;
         count("parallel_designs", self.parallel_designs, 1, 256)?;
-        crate::settings::check_mppi(&self.stage3.mppi, "stage3.mppi").map_err(|e| e.to_string())?;
-        crate::settings::check_dial(&self.stage3.dial, "stage3.dial").map_err(|e| e.to_string())?;
-        crate::settings::check_reward(&self.reward, "reward").map_err(|e| e.to_string())?;
+        crate::settings::check_mppi(&self.stage3.mppi, "stage3.mppi")?;
+        crate::settings::check_dial(&self.stage3.dial, "stage3.dial")?;
+        crate::settings::check_reward(&self.reward, "reward")?;
         nonempty("confirm.objects", self.confirm.objects.len())?;
         nonempty("confirm.seeds", self.confirm.seeds.len())?;
         count("confirm.top", self.confirm.top, 1, 1000)?;
@@ -556,16 +612,17 @@ impl CodesignConfig {
         ] {
             let pairs = objects.len() * self.confirm.seeds.len();
             if pairs < self.confirm.race.max_pairs() {
-                return Err(format!(
-                    "'confirm.race.looks' reaches {} pairs, but {key} × confirm.seeds give {pairs}: add seeds",
-                    self.confirm.race.max_pairs()
-                ));
+                return Err(CheckError::TooFewPairs {
+                    looks: self.confirm.race.max_pairs(),
+                    key,
+                    pairs,
+                });
             }
         }
         if !self.start.is_empty() {
             let mut d = crate::design::Design::baseline();
             d.apply_assignments(&self.start)
-                .map_err(|e| format!("'start': {e}"))?;
+                .map_err(CheckError::Start)?;
         }
         let search_seeds: Vec<u64> = self
             .stage1
@@ -575,9 +632,7 @@ impl CodesignConfig {
             .copied()
             .collect();
         if let Some(s) = self.confirm.seeds.iter().find(|s| search_seeds.contains(s)) {
-            return Err(format!(
-                "confirm.seeds: seed {s} is also a search seed; confirmation pairs must be fresh"
-            ));
+            return Err(CheckError::ConfirmSeed(*s));
         }
         if let Some(s) = self
             .stage3
@@ -585,9 +640,7 @@ impl CodesignConfig {
             .iter()
             .find(|s| search_seeds.contains(s) || self.confirm.seeds.contains(s))
         {
-            return Err(format!(
-                "stage3.seeds: seed {s} is also a search or confirmation seed; held-out pairs must be disjoint"
-            ));
+            return Err(CheckError::HeldOutSeed(*s));
         }
         let seen: Vec<&String> = self
             .stage1
@@ -598,12 +651,15 @@ impl CodesignConfig {
             .chain(&self.confirm.objects)
             .collect();
         if let Some(o) = self.stage3.objects.iter().find(|o| seen.contains(o)) {
-            return Err(format!(
-                "stage3.objects: '{o}' is also a search or confirmation object; held-out objects must be disjoint"
-            ));
+            return Err(CheckError::HeldOutObject(o.to_string()));
         }
         if !(0.0..=10.0).contains(&self.delta) {
-            return Err(format!("'delta' = {} is out of range [0, 10]", self.delta));
+            return Err(CheckError::OutOfRange {
+                key: "delta".into(),
+                value: self.delta,
+                lo: 0.0,
+                hi: 10.0,
+            });
         }
         Ok(())
     }

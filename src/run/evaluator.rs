@@ -214,20 +214,16 @@ impl Provenance {
 
 /// Whether the run in `store` was made on today's evaluator of its name. Reads only the store (its records and
 /// the evaluator and reward of its pinned config, tolerantly: a run written by another dexco still reads).
-pub fn provenance(store: &Store) -> Result<Provenance, String> {
-    let text = store
-        .config()
-        .map_err(|e| e.to_string())?
-        .ok_or_else(|| "the run store has no config".to_string())?;
-    let table: toml::Table = text
-        .parse()
-        .map_err(|e: toml::de::Error| format!("the stored config: {}", e.message()))?;
+pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigError> {
+    use crate::run::StoredConfigError;
+    let text = store.config()?.ok_or(StoredConfigError::Missing)?;
+    let table: toml::Table = text.parse().map_err(StoredConfigError::NotToml)?;
     let evaluator: Preset = table
         .get("evaluator")
         .and_then(|v| v.clone().try_into().ok())
         .unwrap_or(Preset::Default);
     let today = EvaluatorRecord::today(evaluator);
-    let records = recorded(store).map_err(|e| e.to_string())?;
+    let records = recorded(store)?;
     let freshness = if records.is_empty() {
         // What the config shows: the reward it pinned against today's.
         let differences = match table

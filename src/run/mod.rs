@@ -63,15 +63,26 @@ pub struct RunView {
     pub text: String,
 }
 
+/// Why a run's pinned config cannot be read from its store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoredConfigError {
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error("the run store has no config")]
+    Missing,
+    /// Not TOML, or not a config's (with the parser's whole message).
+    #[error("the stored config: {0}")]
+    Unreadable(toml::de::Error),
+    /// Not TOML (with the first line of the parser's message).
+    #[error("the stored config: {}", .0.message())]
+    NotToml(toml::de::Error),
+}
+
 impl RunView {
     /// Reads the config pinned in the store.
-    pub fn from_store(store: &Store) -> Result<RunView, String> {
-        let text = store
-            .config()
-            .map_err(|e| e.to_string())?
-            .ok_or_else(|| "the run store has no config".to_string())?;
-        let mut view: RunView =
-            toml::from_str(&text).map_err(|e| format!("the stored config: {e}"))?;
+    pub fn from_store(store: &Store) -> Result<RunView, StoredConfigError> {
+        let text = store.config()?.ok_or(StoredConfigError::Missing)?;
+        let mut view: RunView = toml::from_str(&text).map_err(StoredConfigError::Unreadable)?;
         view.text = text;
         Ok(view)
     }
@@ -98,13 +109,13 @@ pub fn stage1_of_run(
     params: &[String],
     delta: f64,
     objective: Objective,
-) -> Result<Vec<ParamResult>, String> {
-    if let Some(v) = store.meta("stage1_results").map_err(|e| e.to_string())?
+) -> Result<Vec<ParamResult>, crate::store::StoreError> {
+    if let Some(v) = store.meta("stage1_results")?
         && let Ok(stored) = serde_json::from_value::<Vec<ParamResult>>(v)
     {
         return Ok(stored);
     }
-    stage1_results(store, params, delta, objective).map_err(|e| e.to_string())
+    stage1_results(store, params, delta, objective)
 }
 
 /// The best design of the run: `best_design.toml` in the run directory when it is there (the pipeline's

@@ -60,29 +60,52 @@ impl RaceRule {
         self.looks.last().copied().unwrap_or(0)
     }
 
-    /// Checks that the looks increase from at least 2 pairs and that a challenger can be accepted at all.
-    pub fn check(&self, at: &str) -> Result<(), String> {
+    /// Checks that the looks increase from at least 2 pairs and that a challenger can be accepted at all; `at`
+    /// names the rule in the error (`confirm.race`).
+    pub fn check(&self, at: &str) -> Result<(), RaceRuleError> {
+        let at = at.to_string();
         if self.looks.is_empty() || self.looks[0] < 2 || self.looks.windows(2).any(|w| w[1] <= w[0])
         {
-            return Err(format!(
-                "'{at}.looks' must increase from at least 2 pairs (e.g. [4, 8, 16, 32])"
-            ));
+            return Err(RaceRuleError::Looks { at });
         }
         if self.min_accept > self.max_pairs() {
-            return Err(format!(
-                "'{at}.min_accept' = {} exceeds the last look's {} pairs",
-                self.min_accept,
-                self.max_pairs()
-            ));
+            return Err(RaceRuleError::MinAccept {
+                at,
+                min_accept: self.min_accept,
+                pairs: self.max_pairs(),
+            });
         }
         if !(self.alpha > 0.0 && self.alpha < 1.0) {
-            return Err(format!("'{at}.alpha' = {} must be in (0, 1)", self.alpha));
+            return Err(RaceRuleError::Alpha {
+                at,
+                alpha: self.alpha,
+            });
         }
         if !(self.drop_z.is_finite() && self.drop_z >= 0.0) {
-            return Err(format!("'{at}.drop_z' = {} must be ≥ 0", self.drop_z));
+            return Err(RaceRuleError::DropZ {
+                at,
+                drop_z: self.drop_z,
+            });
         }
         Ok(())
     }
+}
+
+/// A race rule that cannot work; `at` is where the rule was read (`confirm.race`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RaceRuleError {
+    #[error("'{at}.looks' must increase from at least 2 pairs (e.g. [4, 8, 16, 32])")]
+    Looks { at: String },
+    #[error("'{at}.min_accept' = {min_accept} exceeds the last look's {pairs} pairs")]
+    MinAccept {
+        at: String,
+        min_accept: usize,
+        pairs: usize,
+    },
+    #[error("'{at}.alpha' = {alpha} must be in (0, 1)")]
+    Alpha { at: String, alpha: f64 },
+    #[error("'{at}.drop_z' = {drop_z} must be ≥ 0")]
+    DropZ { at: String, drop_z: f64 },
 }
 
 /// How one challenger's race ended.
@@ -292,7 +315,7 @@ mod tests {
         let bad = |f: &dyn Fn(&mut RaceRule)| {
             let mut r = RaceRule::default();
             f(&mut r);
-            r.check("race").unwrap_err()
+            r.check("race").unwrap_err().to_string()
         };
         assert!(bad(&|r| r.looks = vec![8, 4]).contains("race.looks"));
         assert!(bad(&|r| r.looks = vec![1, 4]).contains("race.looks"));
