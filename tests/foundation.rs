@@ -534,7 +534,7 @@ fn scene_command_writes_a_loadable_file() {
 #[test]
 fn verbose_logs_debug_events_to_stderr_and_quiet_logs_none() {
     let run = |verbose: bool, rust_log: Option<&str>| {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_dexco"));
+        let mut cmd = common::dexco_command();
         if verbose {
             cmd.arg("--verbose");
         }

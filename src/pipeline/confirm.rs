@@ -202,7 +202,7 @@ pub(super) fn choose(
     }
     for (k, &(i, posterior)) in ranked_by_posterior(rows2)
         .iter()
-        .take(cfg.confirm.top)
+        .take(cfg.confirm.top.get())
         .enumerate()
     {
         let design = design_from_row(&rows2[i]);

@@ -991,7 +991,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportE
     let _ = writeln!(
         s,
         "\n## Choosing the best: a race on the confirmation pairs\n\nThe known designs first (the paper's published hand, and the `--start` design if given), then each active parameter's stage-1 pick and the top {} stage-2 designs by posterior mean, race the incumbent (at first the baseline) on the confirmation pairs ({:?} × seeds {:?}, every hand on the same pairs), looking at {:?} pairs: a challenger more than {} SE worse is dropped; it replaces the incumbent when better with Wilcoxon p < {:.4} on at least {} pairs (a level of {} split over the looks). The final incumbent is the chosen hand. These means chose it and so overstate it: its improvement is estimated on stage 3's held-out pairs. Baseline on {} pairs: {} ± {} (SE); {} evaluations in the race.\n",
-        cfg.confirm.top,
+        cfg.confirm.top.get(),
         cfg.confirm.objects,
         cfg.confirm.seeds,
         rule.looks,

@@ -72,11 +72,60 @@ pub struct ConfirmConfig {
     /// Seeds of the confirmation pairs: disjoint from every search seed. The race's pairs run seed by seed,
     /// every object with the first seed first ([`race_pairs`]).
     pub seeds: Vec<u64>,
-    /// Stage-2 designs (best posterior means) that race for the best.
-    pub top: usize,
+    /// Stage-2 designs (best posterior means) that race for the best (1–1000, checked as the config is read).
+    pub top: Count<1, 1000>,
     /// How candidates race the incumbent on the confirmation pairs.
     #[serde(default)]
     pub race: crate::run::race::RaceRule,
+}
+
+/// A whole number in `[LO, HI]`, checked when the config is read, so that a config holding another cannot be
+/// built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "usize", into = "usize")]
+pub struct Count<const LO: usize, const HI: usize>(usize);
+
+impl<const LO: usize, const HI: usize> Count<LO, HI> {
+    /// `n`, which must be in range (for the presets' own values).
+    pub const fn of(n: usize) -> Self {
+        assert!(LO <= n && n <= HI, "count out of range");
+        Count(n)
+    }
+
+    /// The number.
+    pub fn get(self) -> usize {
+        self.0
+    }
+}
+
+/// A count outside its range.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{value} is out of range [{lo}, {hi}]")]
+pub struct CountError {
+    pub value: usize,
+    pub lo: usize,
+    pub hi: usize,
+}
+
+impl<const LO: usize, const HI: usize> TryFrom<usize> for Count<LO, HI> {
+    type Error = CountError;
+    fn try_from(value: usize) -> Result<Self, CountError> {
+        if (LO..=HI).contains(&value) {
+            Ok(Count(value))
+        } else {
+            Err(CountError {
+                value,
+                lo: LO,
+                hi: HI,
+            })
+        }
+    }
+}
+
+impl<const LO: usize, const HI: usize> From<Count<LO, HI>> for usize {
+    fn from(c: Count<LO, HI>) -> usize {
+        c.0
+    }
 }
 
 /// The pairs a race runs on, in order: every object with the first seed, then with the second, …
@@ -311,7 +360,7 @@ impl CodesignConfig {
                 confirm: ConfirmConfig {
                     objects: names("set10", 3..9),
                     seeds: (500..506).collect(),
-                    top: 3,
+                    top: Count::of(3),
                     race: RaceRule::default(),
                 },
                 grid: GridConfig { points: 8 },
@@ -378,7 +427,7 @@ impl CodesignConfig {
                 confirm: ConfirmConfig {
                     objects: names("set10", 4..10),
                     seeds: (500..511).collect(),
-                    top: 3,
+                    top: Count::of(3),
                     race: RaceRule::default(),
                 },
                 grid: GridConfig { points: 0 },
@@ -440,7 +489,7 @@ impl CodesignConfig {
                 confirm: ConfirmConfig {
                     objects: vec!["set10:3".into(), "set10:4".into()],
                     seeds: vec![500, 501, 502],
-                    top: 2,
+                    top: Count::of(2),
                     race: RaceRule {
                         looks: vec![2, 4, 6],
                         min_accept: 6,
@@ -604,7 +653,6 @@ impl CodesignConfig {
         crate::settings::check_reward(&self.reward, "reward")?;
         nonempty("confirm.objects", self.confirm.objects.len())?;
         nonempty("confirm.seeds", self.confirm.seeds.len())?;
-        count("confirm.top", self.confirm.top, 1, 1000)?;
         self.confirm.race.check("confirm.race")?;
         for (key, objects) in [
             ("confirm.objects", &self.confirm.objects),
@@ -761,6 +809,21 @@ mod tests {
             }
         }
         assert_eq!(CodesignConfig::preset("study").unwrap().stage1.steps, 200);
+    }
+
+    #[test]
+    fn a_count_out_of_range_is_refused_as_the_config_is_read() {
+        let e = load("[confirm]\ntop = 0\n").unwrap_err().to_string();
+        assert!(
+            e.ends_with("'confirm.top': 0 is out of range [1, 1000]"),
+            "{e}"
+        );
+        assert!(load("[confirm]\ntop = 1001\n").is_err());
+        assert_eq!(
+            load("[confirm]\ntop = 1000\n").unwrap().confirm.top.get(),
+            1000
+        );
+        assert!(Count::<1, 1000>::try_from(0).is_err());
     }
 
     #[test]
