@@ -447,3 +447,59 @@ fn an_unknown_setting_key_names_the_known_ones() {
         "{err}"
     );
 }
+
+#[test]
+fn bad_input_gets_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.xml");
+    let out = out.to_str().unwrap();
+    let bad_toml = dir.path().join("bad.toml");
+    std::fs::write(&bad_toml, "kp = = 3\n").unwrap();
+    let range_toml = dir.path().join("range.toml");
+    std::fs::write(&range_toml, "kp = 900\n").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["scene", "--out", out, "--param", "tip_fricton=0.5"],
+            "tip_fricton",
+        ),
+        (
+            vec!["scene", "--out", out, "--param", "kp=900"],
+            "out of range",
+        ),
+        (
+            vec![
+                "scene",
+                "--out",
+                out,
+                "--design",
+                bad_toml.to_str().unwrap(),
+            ],
+            "not valid TOML",
+        ),
+        (
+            vec![
+                "scene",
+                "--out",
+                out,
+                "--design",
+                range_toml.to_str().unwrap(),
+            ],
+            "'kp' = 900",
+        ),
+        (
+            vec!["scene", "--out", out, "--design", "/no/such/design.toml"],
+            "/no/such/design.toml",
+        ),
+        (
+            vec!["scene", "--out", out, "--object", "ball"],
+            "unknown object 'ball'",
+        ),
+    ];
+    for (args, needle) in cases {
+        let (code, _, err) = dexco(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

@@ -2,7 +2,7 @@
 //! files are bad input (one line naming the input, exit code 2); a run refuses a resume on another hand file.
 
 mod common;
-use common::dexco;
+use common::{dexco, max_deviation_over};
 use dexco::design::Design;
 use dexco::hands::HandSpec;
 use dexco::scene::{self, ObjectSpec, Scene};
@@ -15,26 +15,6 @@ fn leap_xml() -> PathBuf {
 
 fn leap() -> Arc<HandSpec> {
     Arc::new(HandSpec::from_file(&leap_xml(), None).unwrap())
-}
-
-/// The object's largest displacement (m) and rotation (rad) while the hand holds its home posture.
-fn max_deviation_over(scene: &Scene, seconds: f64) -> (f64, f64) {
-    let mut sim = scene.sim_at_home();
-    let o = scene.ids.object_qpos;
-    let q0 = sim.qpos()[o..o + 7].to_vec();
-    let (mut dmax, mut amax) = (0.0f64, 0.0f64);
-    for _ in 0..(seconds / scene.model.timestep()).round() as usize {
-        sim.step();
-        let q = &sim.qpos()[o..o + 7];
-        dmax = dmax
-            .max(((q[0] - q0[0]).powi(2) + (q[1] - q0[1]).powi(2) + (q[2] - q0[2]).powi(2)).sqrt());
-        let dot = (q[3] * q0[3] + q[4] * q0[4] + q[5] * q0[5] + q[6] * q0[6])
-            .abs()
-            .min(1.0);
-        amax = amax.max(2.0 * dot.acos());
-    }
-    assert!(sim.divergence().is_none());
-    (dmax, amax)
 }
 
 #[test]

@@ -1,25 +1,10 @@
 //! Custom objects (`SHAPE:key=value,...`): they build with the values given, settle and stay put; each bad spec
 //! is refused with its own message.
 
+mod common;
+use common::max_deviation_over;
 use dexco::design::Design;
-use dexco::scene::{ObjectSpec, Scene, Shape, contact_friction};
-
-/// The largest displacement (m) and turn (rad) of the object over `seconds` from the settled state.
-fn drift(scene: &Scene, seconds: f64) -> (f64, f64) {
-    let mut sim = scene.sim_at_home();
-    let o = scene.ids.object_qpos;
-    let q0 = sim.qpos()[o..o + 7].to_vec();
-    let (mut d, mut a) = (0.0f64, 0.0f64);
-    for _ in 0..(seconds / scene.model.timestep()).round() as usize {
-        sim.step();
-        let q = &sim.qpos()[o..o + 7];
-        d = d.max((0..3).map(|k| (q[k] - q0[k]).powi(2)).sum::<f64>().sqrt());
-        let dot = (3..7).map(|k| q[k] * q0[k]).sum::<f64>().abs().min(1.0);
-        a = a.max(2.0 * dot.acos());
-    }
-    assert!(sim.divergence().is_none());
-    (d, a)
-}
+use dexco::scene::{self, ObjectSpec, Scene, Shape, contact_friction};
 
 #[test]
 fn custom_objects_build_settle_and_stay_put() {
@@ -87,7 +72,7 @@ fn custom_objects_build_settle_and_stay_put() {
                 "{spec}: pair friction"
             );
         }
-        let (d, a) = drift(&scene, 5.0);
+        let (d, a) = max_deviation_over(&scene, 5.0);
         eprintln!("{spec}: moved {:.2} mm, turned {a:.4} rad in 5 s", d * 1e3);
         assert!(d < 0.002 && a < 0.05, "{spec} moved {d} m / {a} rad");
     }
@@ -139,4 +124,33 @@ fn each_bad_object_spec_gives_its_message() {
     }
     // Set members keep working next to the custom syntax.
     assert_eq!(ObjectSpec::named("set10:3").unwrap().name, "set10:3");
+}
+
+#[test]
+fn object_set_is_seeded_and_within_the_spec() {
+    let a = scene::object_set("set10").unwrap();
+    assert_eq!(a, scene::object_set("set10").unwrap());
+    assert_ne!(a, scene::object_set("heldout10").unwrap());
+    assert_eq!(a.len(), 10);
+    for o in &a {
+        assert!((0.15..=0.8).contains(&o.friction), "{o:?}");
+        if let scene::Shape::Cube { edge } = o.shape {
+            assert!((0.05..=0.07).contains(&edge));
+        }
+        let s = Scene::build(&Design::baseline(), o).unwrap();
+        let (d, _) = max_deviation_over(&s, 2.0);
+        assert!(d < 0.002, "{} moved {d} m", o.name);
+    }
+    let shapes: std::collections::BTreeSet<_> = a
+        .iter()
+        .map(|o| {
+            format!("{:?}", o.shape)
+                .split(' ')
+                .next()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    assert_eq!(shapes.len(), 3);
+    assert_eq!(ObjectSpec::named("set10:3").unwrap(), a[3]);
 }

@@ -1,6 +1,8 @@
-//! MuJoCo's `mju_error` inside an evaluation becomes that evaluation's `failed` status with MuJoCo's message, and
-//! the process goes on (src/sim.rs, "MuJoCo errors").
+//! The MuJoCo boundary (src/sim.rs): saved states replay bit for bit, a diverging simulation is detected and
+//! cleared, and MuJoCo's `mju_error` inside an evaluation becomes that evaluation's `failed` status with MuJoCo's
+//! message while the process goes on.
 
+mod common;
 use dexco::design::Design;
 use dexco::episode::Status;
 use dexco::evaluation::{Episode, Unobserved};
@@ -78,4 +80,41 @@ fn mujoco_errors_are_contained_and_leave_no_trace() {
     assert_eq!(after.status, Status::Ok);
     assert_eq!(before.return_, after.return_);
     assert_eq!(before.rotation_z_rad, after.rotation_z_rad);
+}
+
+#[test]
+fn saved_states_replay_identically() {
+    let s = common::cube_scene();
+    let mut sim = s.sim_at_home();
+    let mut start = Vec::new();
+    sim.save_state(&mut start);
+    let run = |sim: &mut Sim| {
+        for i in 0..200 {
+            sim.ctrl_mut()[i % 16] += 0.01;
+            sim.step();
+        }
+        sim.qpos().to_vec()
+    };
+    let first = run(&mut sim);
+    sim.restore_state(&start).unwrap();
+    let second = run(&mut sim);
+    assert_eq!(first, second);
+    assert!(sim.restore_state(&start[1..]).is_err());
+}
+
+#[test]
+fn divergence_is_detected_and_cleared() {
+    let s = common::cube_scene();
+    let mut sim = s.sim_at_home();
+    assert!(sim.divergence().is_none());
+    sim.qvel_mut()[0] = f64::NAN;
+    sim.step();
+    assert!(
+        sim.divergence().is_some(),
+        "a NaN velocity must be reported"
+    );
+    sim.clear_warnings();
+    s.reset_to_home(&mut sim);
+    sim.step();
+    assert!(sim.divergence().is_none());
 }
