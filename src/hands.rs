@@ -25,6 +25,65 @@ pub enum HandError {
     Mapping { path: PathBuf, problem: String },
 }
 
+/// What the small tag scanner found wrong with a hand file's XML.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MalformedMjcf(&'static str);
+
+/// A design that sets a parameter family the hand cannot take.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{param} cannot apply to hand '{hand}': {why}")]
+pub struct UnsupportedDesign {
+    /// The family's name.
+    pub param: &'static str,
+    /// The hand's name.
+    pub hand: String,
+    /// Why the family cannot apply.
+    pub why: String,
+}
+
+/// A hand that does not fit the run or the process it is given to.
+#[derive(Debug, thiserror::Error)]
+pub enum RunHandError {
+    /// The process already runs another hand.
+    #[error("this process already runs on hand '{chosen}'; one process runs one hand")]
+    AlreadyChosen { chosen: String },
+    /// The run was begun on another hand file.
+    #[error(
+        "this run was begun on another hand file (sha256 {had}); hand {name} has sha256 {hash}: resuming with another hand is refused"
+    )]
+    AnotherHandFile {
+        had: String,
+        name: String,
+        hash: String,
+    },
+    /// A worker was given another hand than the study's file.
+    #[error(
+        "the study runs on a hand file with sha256 {had}, not on hand {name} (sha256 {hash}): give its --hand"
+    )]
+    NotTheStudysHand {
+        had: String,
+        name: String,
+        hash: String,
+    },
+    /// A worker was given a file hand for a study on the built-in hand.
+    #[error("the study runs on the built-in Allegro hand, not on hand {name}")]
+    StudyOnAllegro { name: String },
+    /// The run's store could not be read or written.
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+}
+
+impl RunHandError {
+    /// Whether the user's input caused it (exit code 2), not the store.
+    pub fn is_input(&self) -> bool {
+        match self {
+            RunHandError::Store(e) => e.is_input(),
+            _ => true,
+        }
+    }
+}
+
 /// One finger of a hand description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FingerSpec {
@@ -281,7 +340,7 @@ struct Element {
 
 /// The children of the root element, found by a small tag scanner (comments and declarations skipped). MuJoCo
 /// parses the result, so a scanner that is wrong about odd XML gives a compile error, never a silent change.
-fn top_elements(text: &str) -> Result<Vec<Element>, String> {
+fn top_elements(text: &str) -> Result<Vec<Element>, MalformedMjcf> {
     let b = text.as_bytes();
     let mut i = 0;
     let mut depth = 0usize;
@@ -290,14 +349,22 @@ fn top_elements(text: &str) -> Result<Vec<Element>, String> {
     while let Some(off) = text[i..].find('<') {
         let at = i + off;
         if text[at..].starts_with("<!--") {
-            i = at + text[at..].find("-->").ok_or("an unclosed comment")? + 3;
+            i = at
+                + text[at..]
+                    .find("-->")
+                    .ok_or(MalformedMjcf("an unclosed comment"))?
+                + 3;
             continue;
         }
         if text[at..].starts_with("<?") || text[at..].starts_with("<!") {
-            i = at + text[at..].find('>').ok_or("an unclosed declaration")? + 1;
+            i = at
+                + text[at..]
+                    .find('>')
+                    .ok_or(MalformedMjcf("an unclosed declaration"))?
+                + 1;
             continue;
         }
-        let close = at + tag_end(&text[at..]).ok_or("an unclosed tag")?;
+        let close = at + tag_end(&text[at..]).ok_or(MalformedMjcf("an unclosed tag"))?;
         let closing = b.get(at + 1) == Some(&b'/');
         let self_closing = b[close - 1] == b'/';
         let name: String = text[at + 1 + closing as usize..close]
@@ -305,7 +372,9 @@ fn top_elements(text: &str) -> Result<Vec<Element>, String> {
             .take_while(|c| !c.is_whitespace() && *c != '/' && *c != '>')
             .collect();
         if closing {
-            depth = depth.checked_sub(1).ok_or("a stray end tag")?;
+            depth = depth
+                .checked_sub(1)
+                .ok_or(MalformedMjcf("a stray end tag"))?;
             if depth == 1
                 && let Some((tag, start, inner)) = open.take()
             {
@@ -334,7 +403,7 @@ fn top_elements(text: &str) -> Result<Vec<Element>, String> {
         i = close + 1;
     }
     if depth != 0 {
-        return Err("unbalanced tags".into());
+        return Err(MalformedMjcf("unbalanced tags"));
     }
     Ok(out)
 }
@@ -819,14 +888,15 @@ fn build_from_file(
 
 impl HandSpec {
     /// Why `design` cannot be built on this hand, if it cannot (a family that does not apply is set).
-    pub fn check_design(&self, design: &Design) -> Result<(), String> {
+    pub fn check_design(&self, design: &Design) -> Result<(), UnsupportedDesign> {
         if let Some(why) = &self.no_tip_length
             && design.tip_length_scale != [1.0; 4]
         {
-            return Err(format!(
-                "tip_length_scale cannot apply to hand '{}': {why}",
-                self.name
-            ));
+            return Err(UnsupportedDesign {
+                param: "tip_length_scale",
+                hand: self.name.clone(),
+                why: why.clone(),
+            });
         }
         Ok(())
     }
@@ -837,16 +907,15 @@ impl HandSpec {
 static CHOSEN: OnceLock<Arc<HandSpec>> = OnceLock::new();
 
 /// Chooses the hand of this process. A second choice of another hand is refused (the first stays).
-pub fn choose(hand: HandSpec) -> Result<(), String> {
+pub fn choose(hand: HandSpec) -> Result<(), RunHandError> {
     let hash = hand.hash.clone();
     let chosen = CHOSEN.get_or_init(|| Arc::new(hand));
     if chosen.hash == hash {
         Ok(())
     } else {
-        Err(format!(
-            "this process already runs on hand '{}'; one process runs one hand",
-            chosen.name
-        ))
+        Err(RunHandError::AlreadyChosen {
+            chosen: chosen.name.clone(),
+        })
     }
 }
 
@@ -885,41 +954,38 @@ impl HandSpec {
 const HAND_META: &str = "hand_sha256";
 
 /// Records the hand of a run in its store (a file hand's hash), or refuses a resume on another hand file.
-pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), String> {
+pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHandError> {
     let had = store
-        .meta(HAND_META)
-        .map_err(|e| e.to_string())?
+        .meta(HAND_META)?
         .and_then(|v| v.as_str().map(String::from));
     match had {
-        Some(h) if h != hand.hash => Err(format!(
-            "this run was begun on another hand file (sha256 {h}); hand {} has sha256 {}: resuming with another hand is refused",
-            hand.name, hand.hash
-        )),
+        Some(had) if had != hand.hash => Err(RunHandError::AnotherHandFile {
+            had,
+            name: hand.name.clone(),
+            hash: hand.hash.clone(),
+        }),
         Some(_) => Ok(()),
         None if hand.is_generated() => Ok(()),
-        None => store
-            .set_meta(HAND_META, &serde_json::Value::String(hand.hash.clone()))
-            .map_err(|e| e.to_string()),
+        None => Ok(store.set_meta(HAND_META, &serde_json::Value::String(hand.hash.clone()))?),
     }
 }
 
 /// Checks that `hand` is the hand a run's store recorded ([`record`]), without recording anything: for a
 /// worker joining a study.
-pub fn verify(store: &crate::store::Store, hand: &HandSpec) -> Result<(), String> {
+pub fn verify(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHandError> {
     let had = store
-        .meta(HAND_META)
-        .map_err(|e| e.to_string())?
+        .meta(HAND_META)?
         .and_then(|v| v.as_str().map(String::from));
     match had {
         Some(h) if h == hand.hash => Ok(()),
         None if hand.is_generated() => Ok(()),
-        Some(h) => Err(format!(
-            "the study runs on a hand file with sha256 {h}, not on hand {} (sha256 {}): give its --hand",
-            hand.name, hand.hash
-        )),
-        None => Err(format!(
-            "the study runs on the built-in Allegro hand, not on hand {}",
-            hand.name
-        )),
+        Some(had) => Err(RunHandError::NotTheStudysHand {
+            had,
+            name: hand.name.clone(),
+            hash: hand.hash.clone(),
+        }),
+        None => Err(RunHandError::StudyOnAllegro {
+            name: hand.name.clone(),
+        }),
     }
 }

@@ -640,8 +640,8 @@ pub enum SceneError {
     #[error("{0} (while the scene settled)")]
     Mujoco(#[from] crate::sim::MujocoError),
     /// The design sets a parameter family that cannot apply to the hand.
-    #[error("{0}")]
-    Unsupported(String),
+    #[error(transparent)]
+    Unsupported(#[from] crate::hands::UnsupportedDesign),
     #[error("the {object} does not settle on the hand of this design ({problem})")]
     Unsettled { object: String, problem: String },
     #[error(
@@ -680,7 +680,7 @@ impl Scene {
         design: &Design,
         object: &ObjectSpec,
     ) -> Result<Scene, SceneError> {
-        hand.check_design(design).map_err(SceneError::Unsupported)?;
+        hand.check_design(design)?;
         let xml = hand_scene_xml(&hand, design, object, None);
         let mut model =
             Model::from_xml(&xml).map_err(|e| crate::hands::scene_compile_error(&hand, e))?;

@@ -4,7 +4,7 @@
 mod common;
 use common::{dexco, max_deviation_over};
 use dexco::design::Design;
-use dexco::hands::HandSpec;
+use dexco::hands::{HandSpec, RunHandError};
 use dexco::scene::{self, ObjectSpec, Scene};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -235,7 +235,19 @@ fn a_run_refuses_a_resume_on_another_hand_file() {
     let other = HandSpec::from_file(Path::new(&other), None).unwrap();
     assert_ne!(other.hash, first.hash);
     let e = dexco::hands::record(&store, &other).unwrap_err();
-    assert!(e.contains("resuming with another hand is refused"), "{e}");
+    assert!(
+        matches!(&e, RunHandError::AnotherHandFile { had, .. } if *had == first.hash)
+            && e.is_input(),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .contains("resuming with another hand is refused"),
+        "{e}"
+    );
     // The built-in hand on a run begun on a file hand is refused too.
-    assert!(dexco::hands::record(&store, &HandSpec::allegro()).is_err());
+    assert!(matches!(
+        dexco::hands::record(&store, &HandSpec::allegro()),
+        Err(RunHandError::AnotherHandFile { .. })
+    ));
 }

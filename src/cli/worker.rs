@@ -59,7 +59,13 @@ pub fn run(args: Args) -> Result<(), Failure> {
     .map_err(Failure::internal)?;
     s.set_checkpoint_every(checkpoint_every);
     super::choose_hand(hand.as_deref(), None)?;
-    crate::hands::verify(&s, &crate::hands::chosen()).map_err(Failure::input)?;
+    crate::hands::verify(&s, &crate::hands::chosen()).map_err(|e| {
+        if e.is_input() {
+            Failure::input(e)
+        } else {
+            Failure::internal(e)
+        }
+    })?;
     let opts = crate::worker::WorkerOptions {
         threads,
         lease_s: lease,
