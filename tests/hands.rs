@@ -4,7 +4,8 @@
 mod common;
 use common::{dexco, max_deviation_over};
 use dexco::design::Design;
-use dexco::hands::{HandSpec, RunHandError};
+use dexco::hands::HandSpec;
+use dexco::run::hand_file::RunHandError;
 use dexco::scene::{self, ObjectSpec, Scene};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -224,8 +225,8 @@ fn a_run_refuses_a_resume_on_another_hand_file() {
     let t = tmp.path();
     let store = dexco::store::Store::open(t).unwrap();
     let first = leap();
-    dexco::hands::record(&store, &first).unwrap();
-    dexco::hands::record(&store, &first).unwrap();
+    dexco::run::hand_file::record(&store, &first).unwrap();
+    dexco::run::hand_file::record(&store, &first).unwrap();
     let other = leap_copy(
         t,
         "other",
@@ -234,7 +235,7 @@ fn a_run_refuses_a_resume_on_another_hand_file() {
     );
     let other = HandSpec::from_file(Path::new(&other), None).unwrap();
     assert_ne!(other.hash, first.hash);
-    let e = dexco::hands::record(&store, &other).unwrap_err();
+    let e = dexco::run::hand_file::record(&store, &other).unwrap_err();
     assert!(
         matches!(&e, RunHandError::AnotherHandFile { had, .. } if *had == first.hash)
             && e.is_input(),
@@ -247,7 +248,7 @@ fn a_run_refuses_a_resume_on_another_hand_file() {
     );
     // The built-in hand on a run begun on a file hand is refused too.
     assert!(matches!(
-        dexco::hands::record(&store, &HandSpec::allegro()),
+        dexco::run::hand_file::record(&store, &HandSpec::allegro()),
         Err(RunHandError::AnotherHandFile { .. })
     ));
 }

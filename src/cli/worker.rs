@@ -59,7 +59,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     .map_err(Failure::internal)?;
     s.set_checkpoint_every(checkpoint_every);
     super::choose_hand(hand.as_deref(), None)?;
-    crate::hands::verify(&s, &crate::hands::chosen()).map_err(|e| {
+    crate::run::hand_file::verify(&s, &crate::hands::chosen()).map_err(|e| {
         if e.is_input() {
             Failure::input(e)
         } else {

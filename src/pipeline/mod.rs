@@ -46,7 +46,7 @@ pub enum PipelineError {
     Config(#[from] ConfigError),
     /// The hand does not fit the run (a resume on another hand file).
     #[error(transparent)]
-    Hand(#[from] crate::hands::RunHandError),
+    Hand(#[from] crate::run::hand_file::RunHandError),
     /// A design the config gives (stage 1's parameters, `start`, a choice) is not a valid design.
     #[error("config {}", crate::design::printable(&.0.to_string()))]
     Design(#[from] crate::design::DesignError),
@@ -256,7 +256,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         store.set_checkpoint_every(s);
     }
     store.pin_config(&cfg.pinned_toml())?;
-    crate::hands::record(&store, &crate::hands::chosen())?;
+    crate::run::hand_file::record(&store, &crate::hands::chosen())?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {
         println!(

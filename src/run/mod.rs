@@ -9,6 +9,7 @@
 pub mod compare;
 pub mod config;
 pub mod evaluator;
+pub mod hand_file;
 pub mod lock;
 pub mod race;
 pub mod results;
