@@ -114,10 +114,13 @@ def test_ctrl_c_stops_the_episodes_and_leaves_no_threads():
     timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
 
     def seen(done, total):
-        # Once the episodes are under way, SIGINT from another thread, as a terminal's Ctrl-C comes.
+        # Once the episodes are under way, SIGINT from another thread, as a terminal's Ctrl-C comes. The callback
+        # waits for it: the call cannot return while its callback runs, so the signal lands mid-call however fast
+        # the episodes go (an episode ends early when the cube drops; under load all four could end first).
         progress.append(done)
         if done >= 10 and not timer.is_alive() and not timer.finished.is_set():
             timer.start()
+            time.sleep(30)
 
     with pytest.raises(KeyboardInterrupt):
         # Four long episodes (minutes): only Ctrl-C ends this call early.
