@@ -45,12 +45,16 @@ impl RunHandError {
 /// The store key of the hand file's hash.
 const HAND_META: &str = "hand_sha256";
 
+/// The hand file's hash a run's store recorded, if any.
+fn recorded_hash(store: &crate::store::Store) -> Result<Option<String>, RunHandError> {
+    Ok(store
+        .meta(HAND_META)?
+        .and_then(|v| v.as_str().map(String::from)))
+}
+
 /// Records the hand of a run in its store (a file hand's hash), or refuses a resume on another hand file.
 pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHandError> {
-    let had = store
-        .meta(HAND_META)?
-        .and_then(|v| v.as_str().map(String::from));
-    match had {
+    match recorded_hash(store)? {
         Some(had) if had != hand.hash => Err(RunHandError::AnotherHandFile {
             had,
             name: hand.name.clone(),
@@ -65,10 +69,7 @@ pub fn record(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHan
 /// Checks that `hand` is the hand a run's store recorded ([`record`]), without recording anything: for a
 /// worker joining a study.
 pub fn verify(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHandError> {
-    let had = store
-        .meta(HAND_META)?
-        .and_then(|v| v.as_str().map(String::from));
-    match had {
+    match recorded_hash(store)? {
         Some(h) if h == hand.hash => Ok(()),
         None if hand.is_generated() => Ok(()),
         Some(had) => Err(RunHandError::NotTheStudysHand {
