@@ -32,16 +32,17 @@
 //! ```
 //!
 //! The modules, in the order an evaluation uses them: [`design`] (the design space), [`hands`] (a hand: its MJCF and
-//! the names dexco needs), [`hand`] and [`scene`] (the generated Allegro MJCF, objects, the settled start), [`sim`]
+//! the names dexco needs), [`allegro`] and [`scene`] (the generated Allegro MJCF, objects, the settled start), [`sim`]
 //! (the MuJoCo boundary, the only `unsafe`), [`task`] (the reward), [`rollout`] (parallel rollouts), [`control`]
 //! (MPPI, DIAL-MPC), [`episode`] (an episode's result and checkpoint) and [`evaluation`] (closed-loop episodes, a
 //! design on its pairs, a stored row under its lease), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
 //! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
 //! importance), [`protocol`] (what a stored row is for: its search, controller and objective), [`store`] (SQLite or
 //! PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its directory holds it) and [`report`]
-//! (figures, `summary.md`, `index.html`). Then [`render`] (video and frame strips), [`bench`], [`progress`] and [`cli`]
+//! (figures, `summary.md`, `index.html`). Then [`render`] (video and frame strips), [`bench`](mod@bench), [`progress`] and [`cli`]
 //! (the command line).
 
+pub mod allegro;
 pub mod bayesopt;
 pub mod bench;
 pub mod cli;
@@ -49,7 +50,6 @@ pub mod control;
 pub mod design;
 pub mod episode;
 pub mod evaluation;
-pub mod hand;
 pub mod hands;
 pub mod pipeline;
 pub mod progress;

@@ -5,8 +5,8 @@
 //! behind a grippy object. Every geom has `contype = conaffinity = 0`, so the pairs listed here are the only
 //! contacts MuJoCo ever tests (collision filtering).
 
+use crate::allegro::{self, fmt_num};
 use crate::design::Design;
-use crate::hand::{self, fmt_num};
 use crate::hands::{HandSource, HandSpec};
 use crate::sim::{Model, ObjKind, Sim, SimError};
 use rand::{Rng, SeedableRng};
@@ -376,7 +376,7 @@ pub fn hand_scene_xml(
     x.push_str("    <light pos=\"0 0 1\" dir=\"0 0 -1\" directional=\"true\"/>\n");
     x.push_str("    <geom name=\"floor\" type=\"plane\" size=\"0.5 0.5 0.01\" pos=\"0 0 -0.15\" rgba=\"0.8 0.85 0.9 1\"/>\n");
     match &hand.source {
-        HandSource::Allegro => x.push_str(&hand::hand_body_xml(design)),
+        HandSource::Allegro => x.push_str(&allegro::hand_body_xml(design)),
         HandSource::Mjcf(m) => {
             let (p, q) = m.mount;
             let _ = writeln!(
@@ -464,7 +464,7 @@ pub fn hand_scene_xml(
     }
     x.push_str("  </contact>\n");
     match &hand.source {
-        HandSource::Allegro => x.push_str(&hand::actuators_xml(design)),
+        HandSource::Allegro => x.push_str(&allegro::actuators_xml(design)),
         HandSource::Mjcf(m) => x.push_str(&m.after),
     }
     if let Some(home) = home {

@@ -6,8 +6,8 @@ use common::reference::{
     ReferenceFigures, figures_of, fixture_path, poses, reference_model, reference_path,
 };
 use common::{dexco, max_deviation_over};
+use dexco::allegro;
 use dexco::design::{Design, Finger, Param};
-use dexco::hand;
 use dexco::scene::{self, ObjectSpec, Scene};
 use dexco::sim::{Model, ObjKind, Sim};
 use std::process::Command;
@@ -84,7 +84,7 @@ fn model_has_the_hand_sizes_and_names() {
         }
         assert!(
             s.model
-                .find(ObjKind::Site, &hand::tip_site_name(f))
+                .find(ObjKind::Site, &allegro::tip_site_name(f))
                 .is_some()
         );
     }
