@@ -210,7 +210,7 @@ fn mean_square(v: &[f64]) -> f64 {
 impl Surrogate {
     /// Fits the GP to `(xs, scores)`. `ses` are the scores' standard errors (NaN where unknown, e.g. a single
     /// pair or a failed design's penalty): when any is known, the nugget comes from them, otherwise from the
-    /// likelihood over [`NUGGET_GRID`]. `None` when the data cannot be fitted (too few or degenerate points).
+    /// likelihood over `NUGGET_GRID`. `None` when the data cannot be fitted (too few or degenerate points).
     /// Above [`EXACT_MAX`] points, the GP is fitted to the bounded [`subset`] of them.
     pub fn fit(xs: &[Vec<f64>], scores: &[f64], ses: &[f64]) -> Option<Surrogate> {
         if xs.len() > EXACT_MAX && scores.len() == xs.len() && ses.len() == xs.len() {

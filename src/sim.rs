@@ -8,7 +8,7 @@
 //!
 //! **MuJoCo errors.** `mju_error` ends the process unless a user error handler is installed, and MuJoCo must not
 //! continue after an error (a handler that returns lets the step go on with a failed allocation). dexco's handler
-//! ([`on_mujoco_error`]) unwinds instead: it is an `extern "C-unwind"` function that raises a Rust panic carrying
+//! (`on_mujoco_error`) unwinds instead: it is an `extern "C-unwind"` function that raises a Rust panic carrying
 //! MuJoCo's message, and every MuJoCo call that can raise an error is declared `extern "C-unwind"` here (below),
 //! so the unwind crosses the FFI boundary under the ABI that permits it. [`contain`] catches it and returns the
 //! message as a [`MujocoError`]. Why this is sound:

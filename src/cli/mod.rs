@@ -90,8 +90,7 @@ impl SharedStore {
             study: self.study.clone(),
             evaluators,
             lease_s: self.lease,
-            in_flight: None,
-            checkpoint_every_s: None,
+            ..Default::default()
         })
     }
 }
@@ -307,7 +306,7 @@ pub fn write_file(path: &Path, text: &str) -> Result<(), Failure> {
         .map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
 }
 
-/// Whether [`write_file`] could write `path`, found out without touching it: [`prepare_to_write`], then writes and
+/// Whether [`write_file`] could write `path`, found out without touching it: `prepare_to_write`, then writes and
 /// removes the temporary file beside it.
 pub fn check_writable(path: &Path) -> Result<(), Failure> {
     prepare_to_write(path)?;

@@ -3,7 +3,7 @@
 //! Per iteration: K noise sequences ε_k ~ N(0, Σ) (Σ diagonal, σ a fraction of each joint's control range), the
 //! cost S_k = −Σ_t r_t of u + ε_k from the current state, w_k = softmax(−(S_k − min S)/λ), u ← u + Σ_k w_k ε_k.
 //! λ is `temperature × std(S)`, so one temperature works whatever the reward's scale. Sample 0 is the nominal
-//! itself (ε = 0), so an update never loses a plan that was already the best. After N iterations u[0] is applied
+//! itself (ε = 0), so an update never loses a plan that was already the best. After N iterations `u[0]` is applied
 //! and the plan shifts by one control step (the last step repeats, or with `home_tail` moves toward the home
 //! controls).
 //!
