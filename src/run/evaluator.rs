@@ -26,7 +26,8 @@ pub fn build_commit() -> Option<&'static str> {
 pub struct EvaluatorRecord {
     /// The named evaluator (`default` or `paper`).
     pub evaluator: String,
-    /// FNV-1a (hex) of `settings` as JSON: equal fingerprints, equal evaluators.
+    /// FNV-1a (hex) of the part of `settings` that decides a run's results (all but DIAL-MPC's defaults) as JSON: equal
+    /// fingerprints, equal evaluators.
     pub fingerprint: String,
     /// `hand` (every design parameter of the starting hand), `reward` (the reward weights and task numbers),
     /// `defaults` (the controller, episode and planning-model settings that a run's config leaves to dexco).
@@ -51,7 +52,7 @@ impl EvaluatorRecord {
         });
         EvaluatorRecord {
             evaluator: evaluator.name().into(),
-            fingerprint: fingerprint(&settings),
+            fingerprint: fingerprint(&deciding(&settings)),
             settings,
             commit: build_commit().map(String::from),
         }
@@ -68,12 +69,18 @@ impl EvaluatorRecord {
         EvaluatorRecord::new(evaluator, &evaluator.settings().reward)
     }
 
-    /// Every setting in which `self` differs from `other`, as `key: this → other` (keys flattened with dots;
-    /// a key only one side has shows `—` on the other).
+    /// The fingerprint of this record's deciding settings, computed now: a record written by an older dexco
+    /// stored a fingerprint over all of its settings, DIAL-MPC's defaults included.
+    pub fn deciding_fingerprint(&self) -> String {
+        fingerprint(&deciding(&self.settings))
+    }
+
+    /// Every deciding setting in which `self` differs from `other`, as `key: this → other` (keys flattened
+    /// with dots; a key only one side has shows `—` on the other).
     pub fn differences(&self, other: &EvaluatorRecord) -> Vec<String> {
         let (mut a, mut b) = (BTreeMap::new(), BTreeMap::new());
-        flatten("", &self.settings, &mut a);
-        flatten("", &other.settings, &mut b);
+        flatten("", &deciding(&self.settings), &mut a);
+        flatten("", &deciding(&other.settings), &mut b);
         let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
         keys.into_iter()
             .filter(|k| a.get(*k) != b.get(*k))
@@ -83,6 +90,18 @@ impl EvaluatorRecord {
             })
             .collect()
     }
+}
+
+/// The settings of a record that decide a co-design run's results: all of them but DIAL-MPC's defaults
+/// (`defaults.dial`). No run reads those: stage 3 runs DIAL-MPC on the settings its config pins (`stage3.dial`),
+/// and a run whose pinned DIAL-MPC settings change is another config, refused or rerun
+/// (`--redo-dial-check`). So a new DIAL-MPC default leaves the MPPI stages of earlier runs current.
+fn deciding(settings: &serde_json::Value) -> serde_json::Value {
+    let mut s = settings.clone();
+    if let Some(d) = s.get_mut("defaults").and_then(|d| d.as_object_mut()) {
+        d.remove("dial");
+    }
+    s
 }
 
 /// FNV-1a (hex) of a JSON value's text (serde_json orders object keys, so equal settings give equal text).
@@ -122,7 +141,9 @@ pub fn recorded(store: &Store) -> Result<Vec<EvaluatorRecord>, StoreError> {
 pub fn record(store: &Store, cfg: &CodesignConfig) -> Result<(EvaluatorRecord, bool), StoreError> {
     let now = EvaluatorRecord::of_run(cfg);
     let mut all = recorded(store)?;
-    let changed = all.iter().any(|r| r.fingerprint != now.fingerprint);
+    let changed = all
+        .iter()
+        .any(|r| r.deciding_fingerprint() != now.fingerprint);
     if all.last() != Some(&now) {
         all.push(now.clone());
         store.set_meta(
@@ -240,9 +261,12 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
         };
         Freshness::Unrecorded { differences }
     } else {
-        match records.iter().find(|r| r.fingerprint != today.fingerprint) {
+        match records
+            .iter()
+            .find(|r| r.deciding_fingerprint() != today.fingerprint)
+        {
             Some(r) => Freshness::Stale {
-                fingerprint: r.fingerprint.clone(),
+                fingerprint: r.deciding_fingerprint(),
                 differences: r.differences(&today),
             },
             None => Freshness::Current {
@@ -318,7 +342,7 @@ mod tests {
         // A record of another evaluator (as an older dexco wrote it) makes the run stale, naming the keys.
         let mut old = rec.clone();
         old.settings["defaults"]["plan"]["dt"] = serde_json::json!(0.005);
-        old.fingerprint = fingerprint(&old.settings);
+        old.fingerprint = old.deciding_fingerprint();
         store
             .set_meta(META_KEY, &serde_json::to_value([&old, &rec]).unwrap())
             .unwrap();
@@ -329,6 +353,32 @@ mod tests {
         // Resuming on the current binary says the evaluator changed during the run.
         let (_, changed) = record(&store, &cfg).unwrap();
         assert!(changed);
+    }
+
+    #[test]
+    fn another_dial_default_leaves_a_run_current() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        let cfg = quick();
+        store.pin_config(&cfg.pinned_toml()).unwrap();
+        // A record as a dexco with another DIAL-MPC default wrote it, its fingerprint over all its settings.
+        let mut old = EvaluatorRecord::of_run(&cfg);
+        old.settings["defaults"]["dial"]["samples"] = serde_json::json!(2048);
+        old.fingerprint = fingerprint(&old.settings);
+        store
+            .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
+            .unwrap();
+        let f = provenance(&store).unwrap();
+        assert!(!f.is_stale(), "{f:?}");
+        assert!(old.differences(&EvaluatorRecord::of_run(&cfg)).is_empty());
+        let (_, changed) = record(&store, &cfg).unwrap();
+        assert!(!changed);
+        // Any other default still makes it stale.
+        old.settings["defaults"]["mppi"]["samples"] = serde_json::json!(7);
+        store
+            .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
+            .unwrap();
+        assert!(provenance(&store).unwrap().is_stale());
     }
 
     #[test]
