@@ -213,7 +213,12 @@ impl SearchId {
 
     /// The meta key under which the evaluation at step `step` of this search keeps its progress while it runs.
     pub fn checkpoint_key(self, step: i64) -> String {
-        format!("checkpoint {self}#{step}")
+        format!("{}{step}", self.checkpoint_prefix())
+    }
+
+    /// What the checkpoint keys of every step of this search begin with.
+    pub fn checkpoint_prefix(self) -> String {
+        format!("checkpoint {self}#")
     }
 }
 

@@ -195,6 +195,98 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
     assert_eq!(episodes(&killed), episodes(&straight));
 }
 
+/// A config whose DIAL-MPC check settings (`stage3.dial`) changed is refused on a run with one line naming
+/// `--redo-dial-check`; with it, the check runs again on the new settings and every row before it is kept.
+#[test]
+fn a_changed_dial_setting_reruns_only_the_dial_check() {
+    let tiny = Tiny {
+        threads: 2,
+        parallel_designs: 1,
+        friction_objects: &["set10:0", "set10:1"],
+        params: &["kp"],
+        steps: 10,
+        stage3_steps: 5,
+        fingertips: &[],
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, _) = tiny.run_in(tmp.path());
+    let before = rows(&run);
+    let is_dial = |r: &&Row| r.1.starts_with("stage3/") && r.1.ends_with("/dial");
+    let dial_rows = before.iter().filter(is_dial).count();
+    assert!(dial_rows > 0, "{before:?}");
+    let changed = tmp.path().join("changed.toml");
+    std::fs::write(
+        &changed,
+        tiny.toml().replace(
+            "samples = 8, iterations_init = 2",
+            "samples = 12, iterations_init = 2",
+        ),
+    )
+    .unwrap();
+    let codesign = |extra: &[&str]| {
+        dexco_command()
+            .args(["codesign", "--config"])
+            .arg(&changed)
+            .arg("--out")
+            .arg(&run)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let refused = codesign(&[]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("stage3.dial")
+            && err.contains("--redo-dial-check")
+            && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    assert_eq!(rows(&run), before, "a refused resume changed the store");
+
+    let redone = codesign(&["--redo-dial-check"]);
+    assert!(
+        redone.status.success(),
+        "{}",
+        String::from_utf8_lossy(&redone.stderr)
+    );
+    let after = rows(&run);
+    let kept =
+        |rows: &[Row]| -> Vec<Row> { rows.iter().filter(|r| !is_dial(r)).cloned().collect() };
+    assert_eq!(
+        kept(&after),
+        kept(&before),
+        "a row before the DIAL-MPC check changed"
+    );
+    let last_before = before.iter().map(|r| r.0).max().unwrap();
+    let new: Vec<&Row> = after.iter().filter(is_dial).collect();
+    assert_eq!(new.len(), dial_rows);
+    assert!(
+        new.iter().all(|r| r.0 > last_before && finished(&r.3)),
+        "{new:?}"
+    );
+    let conn = Connection::open(run.join("runs.sqlite")).unwrap();
+    let samples: Vec<i64> = conn
+        .prepare("SELECT controller FROM evaluations WHERE search LIKE 'stage3/%/dial'")
+        .unwrap()
+        .query_map([], |r| r.get::<_, String>(0))
+        .unwrap()
+        .map(|c| {
+            serde_json::from_str::<serde_json::Value>(&c.unwrap()).unwrap()["settings"]["samples"]
+                .as_i64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(samples, vec![12; dial_rows]);
+    // The evaluator line names the tiny run's own reward as ever, and no DIAL-MPC setting.
+    let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
+    let evaluator = summary.lines().find(|l| l.contains("evaluator")).unwrap();
+    assert!(
+        evaluator.contains("reward.w_center") && !evaluator.contains("dial"),
+        "{evaluator}"
+    );
+}
+
 #[test]
 fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
     let tmp = tempfile::tempdir().unwrap();

@@ -38,6 +38,10 @@ pub struct Args {
     /// step): a killed run goes on from the last one, inside the episode, bit for bit.
     #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
     pub checkpoint_every: f64,
+    /// Run stage 3's DIAL-MPC check again, on the config's `stage3.dial` (which may differ from the run's):
+    /// its rows are deleted first, everything before it is kept.
+    #[arg(long)]
+    pub redo_dial_check: bool,
 }
 
 /// Runs `dexco codesign`.
@@ -52,12 +56,14 @@ pub fn run(args: Args) -> Result<(), Failure> {
         hand,
         in_flight,
         checkpoint_every,
+        redo_dial_check,
     } = args;
     if in_flight == Some(0) {
         return Err(Failure::input("--in-flight: must be at least 1"));
     }
     let mut opts = shared.options(evaluators)?;
     opts.in_flight = in_flight;
+    opts.redo_dial_check = redo_dial_check;
     opts.checkpoint_every_s = Some(seconds_at_least_zero(
         "--checkpoint-every",
         checkpoint_every,

@@ -218,6 +218,9 @@ pub struct RunOptions {
     /// Seconds of an evaluation's work between two checkpoints of it in the store (default
     /// [`crate::store::CHECKPOINT_EVERY_S`]).
     pub checkpoint_every_s: Option<f64>,
+    /// Runs stage 3's DIAL-MPC check again: its rows and checkpoints are deleted first, and the run may resume
+    /// with a config that differs from its own in `stage3.dial` only.
+    pub redo_dial_check: bool,
 }
 
 /// The study name a run directory gives: its last component.
@@ -255,7 +258,22 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     if let Some(s) = opts.checkpoint_every_s {
         store.set_checkpoint_every(s);
     }
-    store.pin_config(&cfg.pinned_toml())?;
+    let pinned = cfg.pinned_toml();
+    if opts.redo_dial_check {
+        let deleted = stage3::redo_dial_check(&store, &pinned)?;
+        println!("stage 3: the DIAL-MPC check runs again ({deleted} rows deleted)");
+    }
+    if let Err(e) = store.pin_config(&pinned) {
+        return Err(match store.config()? {
+            Some(had) if stage3::differs_only_in_dial(&had, &pinned) => {
+                PipelineError::Config(ConfigError(format!(
+                    "{}: this run's config differs from the given one only in stage3.dial; pass --redo-dial-check to run its DIAL-MPC check again on the new settings",
+                    dir.display()
+                )))
+            }
+            _ => e.into(),
+        });
+    }
     crate::run::hand_file::record(&store, &crate::hands::chosen())?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {

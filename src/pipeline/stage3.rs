@@ -157,6 +157,40 @@ pub(super) fn run(
     Ok(())
 }
 
+/// Whether two pinned configs (TOML) differ, and only in `stage3.dial`: the DIAL-MPC check's settings, which
+/// nothing before it reads.
+pub fn differs_only_in_dial(had: &str, new: &str) -> bool {
+    let without_dial = |t: &str| -> Option<toml::Table> {
+        let mut t: toml::Table = t.parse().ok()?;
+        t.get_mut("stage3")?.as_table_mut()?.remove("dial");
+        Some(t)
+    };
+    had != new && without_dial(had).is_some_and(|a| Some(a) == without_dial(new))
+}
+
+/// Makes the store of a run ready to run its DIAL-MPC check again on the config `pinned` (TOML): deletes every
+/// DIAL-MPC row of stage 3 and its checkpoints, and pins `pinned` when the run's config differs from it only
+/// in `stage3.dial`. A config that differs in anything else is left for [`crate::store::Store::pin_config`] to
+/// refuse, with nothing deleted. The number of rows deleted.
+pub(super) fn redo_dial_check(
+    store: &crate::store::Store,
+    pinned: &str,
+) -> Result<usize, PipelineError> {
+    let had = store.config()?;
+    let same = had.as_deref().is_none_or(|h| h == pinned);
+    if !same && !differs_only_in_dial(had.as_deref().unwrap_or_default(), pinned) {
+        return Ok(0);
+    }
+    let mut deleted = 0;
+    for hand in Stage3Hand::ALL {
+        deleted += store.delete_search(SearchId::stage3(hand, ControllerKind::Dial))?;
+    }
+    if !same {
+        store.repin_config(pinned)?;
+    }
+    Ok(deleted)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

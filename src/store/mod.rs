@@ -317,6 +317,23 @@ impl Store {
         }))
     }
 
+    /// Replaces the pinned config (a run whose config changed where only later stages read it, which are then
+    /// run again: `--redo-dial-check`).
+    pub fn repin_config(&self, config_toml: &str) -> Result<(), StoreError> {
+        self.storage.set_meta(&self.study, "config", config_toml)
+    }
+
+    /// Deletes search `search`: its rows and its evaluations' checkpoints; the number of rows deleted.
+    pub fn delete_search(&self, search: SearchId) -> Result<usize, StoreError> {
+        let n = self.storage.delete_search(
+            &self.study,
+            &search.to_string(),
+            &search.checkpoint_prefix(),
+        )?;
+        self.announce();
+        Ok(n)
+    }
+
     /// Stores a named JSON document (e.g. the stage-1 results), replacing an older one.
     pub fn set_meta(&self, key: &str, value: &serde_json::Value) -> Result<(), StoreError> {
         self.storage.set_meta(&self.study, key, &value.to_string())

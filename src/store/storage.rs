@@ -134,6 +134,30 @@ pub(crate) trait Storage: Send + Sync {
         )
     }
 
+    /// Deletes every row of search `search` of `study` and every meta key that begins with `key_prefix`; the
+    /// number of rows deleted.
+    fn delete_search(
+        &self,
+        study: &str,
+        search: &str,
+        key_prefix: &str,
+    ) -> Result<usize, StoreError> {
+        let n = self.execute(
+            "DELETE FROM evaluations WHERE study = ?1 AND search = ?2",
+            &[text(study), text(search)],
+        )?;
+        let pattern = key_prefix
+            .replace('\\', "\\\\")
+            .replace('%', "\\%")
+            .replace('_', "\\_")
+            + "%";
+        self.execute(
+            "DELETE FROM meta WHERE study = ?1 AND key LIKE ?2 ESCAPE '\\'",
+            &[text(study), text(&pattern)],
+        )?;
+        Ok(n)
+    }
+
     /// Whether every study in the store is finished (and there is at least one).
     fn every_study_finished(&self) -> Result<bool, StoreError> {
         let all = self.text(
