@@ -31,6 +31,9 @@ pub struct WorkerOptions {
     pub poll_s: f64,
     /// Stop after this many evaluations (for tests and benchmarks; `None`: until the study is done).
     pub max_evaluations: Option<usize>,
+    /// Seconds of an evaluation's work between two of its checkpoints in the store (0: after every control
+    /// step).
+    pub checkpoint_every_s: f64,
 }
 
 impl Default for WorkerOptions {
@@ -40,6 +43,7 @@ impl Default for WorkerOptions {
             lease_s: 60.0,
             poll_s: 0.5,
             max_evaluations: None,
+            checkpoint_every_s: crate::evaluation::CHECKPOINT_EVERY_S,
         }
     }
 }
@@ -73,7 +77,7 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, WorkerEr
                     row.step,
                     row.attempts
                 );
-                if run_leased(store, &lease, &row, opts.threads)? {
+                if run_leased(store, &lease, &row, opts.threads, opts.checkpoint_every_s)? {
                     report.completed += 1;
                 } else {
                     eprintln!(

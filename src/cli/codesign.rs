@@ -36,7 +36,7 @@ pub struct Args {
     pub in_flight: Option<usize>,
     /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
     /// step): a killed run goes on from the last one, inside the episode, bit for bit.
-    #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+    #[arg(long, value_name = "S", default_value_t = crate::evaluation::CHECKPOINT_EVERY_S)]
     pub checkpoint_every: f64,
     /// Run stage 3's DIAL-MPC check again, on the config's `stage3.dial` (which may differ from the run's):
     /// its rows are deleted first, everything before it is kept.

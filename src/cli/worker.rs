@@ -22,7 +22,7 @@ pub struct Args {
     pub max_evaluations: Option<usize>,
     /// Seconds of an evaluation's work between two checkpoints of it in the store (0: after every control
     /// step): whoever claims it next goes on from the last one.
-    #[arg(long, value_name = "S", default_value_t = crate::store::CHECKPOINT_EVERY_S)]
+    #[arg(long, value_name = "S", default_value_t = crate::evaluation::CHECKPOINT_EVERY_S)]
     pub checkpoint_every: f64,
     /// The study's hand, when it is not the built-in one: the MJCF its codesign was given (the worker checks it
     /// against the hash the study recorded).
@@ -51,13 +51,12 @@ pub fn run(args: Args) -> Result<(), Failure> {
     if threads == 0 {
         return Err(Failure::input("--threads: must be at least 1"));
     }
-    let mut s = crate::store::Store::connect(
+    let s = crate::store::Store::connect(
         &store,
         study.as_deref().unwrap_or(""),
         std::time::Duration::from_secs(120),
     )
     .map_err(Failure::internal)?;
-    s.set_checkpoint_every(checkpoint_every);
     super::choose_hand(hand.as_deref(), None)?;
     crate::run::hand_file::verify(&s, &crate::hands::chosen()).map_err(|e| {
         if e.is_input() {
@@ -70,6 +69,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         threads,
         lease_s: lease,
         max_evaluations,
+        checkpoint_every_s: checkpoint_every,
         ..Default::default()
     };
     let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;

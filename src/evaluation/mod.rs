@@ -17,7 +17,7 @@ pub use files::{
     EvaluationCheckpoint, checkpoint_path, report_json, request_json, temporary_path, write_whole,
 };
 pub use job::{Job, Observer, Outcome, Unwatched, rotation_score};
-pub use row::{apply_outcome, job_of, run_leased};
+pub use row::{CHECKPOINT_EVERY_S, apply_outcome, job_of, run_leased};
 
 use std::path::PathBuf;
 

@@ -16,6 +16,10 @@ use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+/// How often an evaluation under way keeps its progress in the store, by default (s): a kill loses at most this
+/// much of an evaluation's work, and a checkpoint costs one small write.
+pub const CHECKPOINT_EVERY_S: f64 = 30.0;
+
 /// The controller, settings (with `threads`) and objective a stored row is evaluated with.
 pub fn job_of(row: &Evaluation, threads: usize) -> (ControllerKind, Settings, Objective) {
     let mut settings = row.controller.settings.clone();
@@ -37,16 +41,18 @@ pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
     row.error = out.error;
 }
 
-/// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, and stores the
-/// result if the lease still holds. Returns whether it was stored.
+/// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, keeping its
+/// progress in the store at most every `checkpoint_every_s` seconds, and stores the result if the lease still
+/// holds. Returns whether it was stored.
 pub fn run_leased(
     store: &Store,
     lease: &Lease,
     row: &Evaluation,
     threads: usize,
+    checkpoint_every_s: f64,
 ) -> Result<bool, EvaluationError> {
     let mut done = row.clone();
-    let mut journal = StoreJournal::of(store, row);
+    let mut journal = StoreJournal::of(store, row, checkpoint_every_s);
     match crate::run::try_design_from_row(row) {
         Ok(design) => {
             let (controller, settings, objective) = job_of(row, threads);
@@ -80,7 +86,7 @@ pub fn run_leased(
 /// An evaluation's progress kept in the store's meta table under its row's key, so that whoever claims the row
 /// next (this process after a restart, or another worker) goes on from it. The progress is tagged with the row's
 /// design, pairs, controller and objective, and taken up only by the same evaluation. A checkpoint is written
-/// at most every [`Store::checkpoint_every`] seconds of an episode, and after an episode once the evaluation has
+/// at most every `every_s` seconds of an episode, and after an episode once the evaluation has
 /// run that long.
 struct StoreJournal<'a> {
     store: &'a Store,
@@ -93,7 +99,7 @@ struct StoreJournal<'a> {
 }
 
 impl<'a> StoreJournal<'a> {
-    fn of(store: &'a Store, row: &Evaluation) -> StoreJournal<'a> {
+    fn of(store: &'a Store, row: &Evaluation, every_s: f64) -> StoreJournal<'a> {
         StoreJournal {
             store,
             key: row.search.checkpoint_key(row.step),
@@ -105,7 +111,7 @@ impl<'a> StoreJournal<'a> {
                 "objective": row.objective,
             }),
             written: false,
-            every_s: store.checkpoint_every(),
+            every_s: every_s.max(0.0),
             began: Instant::now(),
             last: Instant::now(),
         }

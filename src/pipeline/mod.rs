@@ -216,7 +216,7 @@ pub struct RunOptions {
     /// Evaluations of one search in flight at once (default 1: each step proposed after the previous is done).
     pub in_flight: Option<usize>,
     /// Seconds of an evaluation's work between two checkpoints of it in the store (default
-    /// [`crate::store::CHECKPOINT_EVERY_S`]).
+    /// [`crate::evaluation::CHECKPOINT_EVERY_S`]).
     pub checkpoint_every_s: Option<f64>,
     /// Runs stage 3's DIAL-MPC check again: its rows and checkpoints are deleted first, and the run may resume
     /// with a config that differs from its own in `stage3.dial` only.
@@ -254,10 +254,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         source,
     })?;
     let _lock = crate::run::DirLock::take(dir)?;
-    let mut store = open_store(dir, opts)?;
-    if let Some(s) = opts.checkpoint_every_s {
-        store.set_checkpoint_every(s);
-    }
+    let store = open_store(dir, opts)?;
     let pinned = cfg.pinned_toml();
     if opts.redo_dial_check {
         let deleted = stage3::redo_dial_check(&store, &pinned)?;
@@ -293,6 +290,8 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             opts.evaluators.unwrap_or(cfg.parallel_designs),
             opts.lease_s.unwrap_or(60.0),
             opts.in_flight.unwrap_or(1),
+            opts.checkpoint_every_s
+                .unwrap_or(crate::evaluation::CHECKPOINT_EVERY_S),
         ),
     };
     let objective = cfg.objective;

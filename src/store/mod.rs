@@ -197,13 +197,7 @@ pub struct Store {
     /// The study the store reads and writes (`""` for a SQLite run directory, which holds one study).
     study: String,
     changes: Arc<Changes>,
-    /// Seconds of an evaluation's work between two checkpoints of it in the store.
-    checkpoint_every_s: f64,
 }
-
-/// How often an evaluation under way keeps its progress in the store, by default (s): a kill loses at most this
-/// much of an evaluation's work, and a checkpoint costs one small write.
-pub const CHECKPOINT_EVERY_S: f64 = 30.0;
 
 /// `host:pid`, to say who holds a lease.
 pub fn worker_name() -> String {
@@ -226,7 +220,6 @@ impl Store {
             storage,
             study: study.into(),
             changes: Arc::default(),
-            checkpoint_every_s: CHECKPOINT_EVERY_S,
         }
     }
 
@@ -242,17 +235,6 @@ impl Store {
             Box::new(postgres::Postgres::connect(url, patience)?),
             study,
         ))
-    }
-
-    /// Sets how many seconds of an evaluation's work pass between two of its checkpoints (0: after every control
-    /// step).
-    pub fn set_checkpoint_every(&mut self, seconds: f64) {
-        self.checkpoint_every_s = seconds.max(0.0);
-    }
-
-    /// Seconds of an evaluation's work between two of its checkpoints.
-    pub fn checkpoint_every(&self) -> f64 {
-        self.checkpoint_every_s
     }
 
     /// The count of changes seen so far, to pass to [`Store::wait_for_change`] after looking at the store. On
