@@ -252,3 +252,23 @@ fn a_run_refuses_a_resume_on_another_hand_file() {
         Err(RunHandError::AnotherHandFile { .. })
     ));
 }
+
+/// A config file's `hand` is found beside the file, wherever dexco runs; an absolute path is kept.
+#[test]
+fn a_configs_hand_path_is_relative_to_the_config_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("configs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("leap.toml");
+    std::fs::write(&config, "hand = \"../hands/leap.xml\"\n").unwrap();
+    let cfg = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap();
+    assert_eq!(cfg.hand, Some(dir.join("../hands/leap.xml")));
+    let absolute = leap_xml();
+    std::fs::write(
+        &config,
+        format!("hand = {:?}\n", absolute.to_str().unwrap()),
+    )
+    .unwrap();
+    let cfg = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap();
+    assert_eq!(cfg.hand, Some(absolute));
+}

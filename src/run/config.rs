@@ -214,7 +214,8 @@ pub struct CodesignConfig {
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub start: std::collections::BTreeMap<String, f64>,
     /// The hand, as an MJCF file with its mapping beside it (`FILE.toml`); absent for the built-in Allegro hand.
-    /// A path relative to the directory dexco runs in.
+    /// In a config file, a relative path is relative to the file's directory; `--hand` is relative to where
+    /// dexco runs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hand: Option<std::path::PathBuf>,
 }
@@ -535,7 +536,15 @@ impl CodesignConfig {
         };
         let text = std::fs::read_to_string(path)
             .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
-        CodesignConfig::from_toml_over(preset, &text, &path.display().to_string())
+        let mut cfg = CodesignConfig::from_toml_over(preset, &text, &path.display().to_string())?;
+        // A hand named in a config file is found beside the file, wherever dexco runs.
+        if let Some(hand) = cfg.hand.take() {
+            let beside = path
+                .parent()
+                .filter(|d| hand.is_relative() && !d.as_os_str().is_empty());
+            cfg.hand = Some(beside.map_or(hand.clone(), |d| d.join(&hand)));
+        }
+        Ok(cfg)
     }
 
     /// The preset with TOML `text` merged over it; `source` names the text in errors (a file's path).
