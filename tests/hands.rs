@@ -272,3 +272,88 @@ fn a_configs_hand_path_is_relative_to_the_config_file() {
     let cfg = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap();
     assert_eq!(cfg.hand, Some(absolute));
 }
+
+/// A worker joins a study made on a file hand only with that hand: without `--hand`, one line naming what to
+/// give and exit code 2; with it, it evaluates the study's rows on that hand (PostgreSQL, where workers run).
+#[test]
+fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
+    use dexco::protocol::{ControllerJob, Objective, SearchId};
+    use dexco::settings::{ControllerKind, Settings};
+    use dexco::store::{EvalStatus, Evaluation, Store};
+    let pg = common::pg_server::PgServer::start();
+    let url = pg.url();
+    let mut settings = Settings::default();
+    (
+        settings.mppi.samples,
+        settings.mppi.horizon,
+        settings.episode.steps,
+    ) = (8, 8, 5);
+    let study = |name: &str, hand: Option<&HandSpec>| -> Store {
+        let store = Store::connect(&url, name, std::time::Duration::from_secs(60)).unwrap();
+        store.pin_config("test study").unwrap();
+        if let Some(hand) = hand {
+            dexco::run::hand_file::record(&store, hand).unwrap();
+        }
+        store
+            .insert_pending(&Evaluation {
+                search: SearchId::Stage2,
+                stage: 1,
+                design: serde_json::to_value(Design::baseline().to_map()).unwrap(),
+                seeds: vec![0],
+                objects: vec!["cube".into()],
+                controller: ControllerJob {
+                    kind: ControllerKind::Mppi,
+                    settings: settings.clone(),
+                },
+                objective: Objective::Rotation,
+                ..Evaluation::default()
+            })
+            .unwrap();
+        store
+    };
+    let on_leap = study("leap", Some(&leap()));
+    let on_allegro = study("allegro", None);
+    let worker = |name: &str, hand: &[&str]| {
+        common::dexco_command()
+            .args([
+                "worker",
+                "--store",
+                &url,
+                "--study",
+                name,
+                "--max-evaluations",
+                "1",
+            ])
+            .args(hand)
+            .output()
+            .unwrap()
+    };
+    let refused = worker("leap", &[]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("give its --hand") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    assert_eq!(on_leap.all().unwrap()[0].status, EvalStatus::Pending);
+    let leap_path = leap_xml();
+    for (store, name, hand) in [
+        (
+            &on_leap,
+            "leap",
+            vec!["--hand", leap_path.to_str().unwrap()],
+        ),
+        (&on_allegro, "allegro", vec![]),
+    ] {
+        let out = worker(name, &hand);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(store.all().unwrap()[0].status, EvalStatus::Ok);
+    }
+    // The same row on two hands: two different episodes.
+    let episodes = |s: &Store| s.all().unwrap()[0].episodes.clone();
+    assert_ne!(episodes(&on_leap), episodes(&on_allegro));
+}
