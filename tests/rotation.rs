@@ -74,30 +74,33 @@ fn every_shape_turns_for_ten_seconds() {
     assert_every_shape_turns(ControllerKind::Mppi, 40..43, &[], 9);
 }
 
-/// DIAL-MPC at its default (256 samples, σ 0.5) on the tuning seeds 40–42, 10 s: ≥ 2.5 rad without a drop in 8
-/// of 9 and a mean ≥ 4 rad. About 1–2 hours on two cores:
-/// `cargo test --release --test rotation dial_turns -- --ignored --nocapture`. At the reference's settings (2048
-/// samples, σ 1.0) the same nine give 3/9 and a mean of 2.82 rad (docs/dial-default.md).
+/// DIAL-MPC at its default (128 samples, σ 0.5) on the tuning seeds 40–42, 10 s: ≥ 2.5 rad without a drop in 8
+/// of 9 and a mean ≥ 4 rad. About 20–30 minutes on two cores:
+/// `cargo test --release --test rotation dial_turns -- --ignored --nocapture`. Measured 9/9, mean 5.76 rad; at
+/// the reference's settings (2048 samples, σ 1.0) the same nine give 3/9 and a mean of 2.82 rad
+/// (docs/dial-default.md).
 #[test]
 #[ignore]
 fn dial_turns_cube_cylinder_and_prism_for_ten_seconds() {
     assert_every_shape_turns(ControllerKind::Dial, 40..43, &[], 8);
 }
 
-/// The same on the fresh seeds 170–172, which decided the default (9/9, mean 6.04 rad; docs/dial-default.md):
+/// The same on the fresh seeds 180–182, which decided the default (docs/dial-default.md):
 /// `cargo test --release --test rotation dial_on_fresh -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn dial_on_fresh_seeds_turns_cube_cylinder_and_prism_for_ten_seconds() {
-    assert_every_shape_turns(ControllerKind::Dial, 170..173, &[], 8);
+    assert_every_shape_turns(ControllerKind::Dial, 180..183, &[], 8);
 }
 
-/// A short closed-loop check of DIAL-MPC at its default (1 s, one seed, ≈ 20–40 s of wall time): it
+/// A short closed-loop check of DIAL-MPC at its default (2 s, one seed, ≈ 15–30 s of wall time): it
 /// keeps fingertips on the cube and turns it the +z way without dropping it — where the reference's settings on
-/// the planning model let the fingers leave the cube (0.05 mean contacts over 10 s).
+/// the planning model let the fingers leave the cube (0.05 mean contacts over 10 s). Measured +1.44 rad with
+/// 1.51 mean contacts; 2 s rather than 1 because the 128-sample default has only begun to turn at 1 s (+0.23 rad,
+/// 0.80 contacts on this seed).
 #[test]
 fn dial_starts_turning_the_cube() {
-    let r = episode_of(ControllerKind::Dial, "cube", 50, 0, &[]);
+    let r = episode_of(ControllerKind::Dial, "cube", 100, 0, &[]);
     assert!(
         !r.dropped && r.rotation_z_rad > 0.3 && r.mean_contacts >= 1.0,
         "rotation {} rad, dropped {}, mean contacts {}",

@@ -42,14 +42,14 @@ pub struct DialConfig {
     pub sigma: f64,
 }
 
-/// dexco's default: the reference's settings with 256 samples and σ 0.5. Measured on the default evaluator
+/// dexco's default: the reference's settings with 128 samples and σ 0.5. Measured on the default evaluator
 /// (docs/dial-default.md): it turns cube, cylinder and prism ≥ 2.5 rad in 10 s without a drop on 9 of 9 fresh
-/// episodes (mean 6.04 rad), where the reference's settings stall the cube and the prism (3 of 9, mean 2.82), at
-/// an eighth of the rollouts per control step.
+/// episodes, where the reference's settings stall the cube and the prism (3 of 9, mean 2.82), at a sixteenth of
+/// the rollouts per control step: cheap enough for stage 3's DIAL-MPC check on 20 held-out pairs.
 impl Default for DialConfig {
     fn default() -> Self {
         DialConfig {
-            samples: 256,
+            samples: 128,
             sigma: 0.5,
             ..DialConfig::reference()
         }
