@@ -20,6 +20,17 @@ const TINY: Tiny = Tiny {
     fingertips: &[],
 };
 
+/// One stage-1 parameter, one evaluation at a time: the least run that reaches stage 3's DIAL-MPC check.
+const ONE_PARAM: Tiny = Tiny {
+    threads: 2,
+    parallel_designs: 1,
+    friction_objects: &["set10:0", "set10:1"],
+    params: &["kp"],
+    steps: 10,
+    stage3_steps: 5,
+    fingertips: &[],
+};
+
 fn tiny_toml() -> String {
     TINY.toml()
 }
@@ -127,13 +138,8 @@ fn dial_checkpoints(dir: &Path) -> Vec<(String, u64)> {
 #[test]
 fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
     let tiny = Tiny {
-        threads: 2,
-        parallel_designs: 1,
-        friction_objects: &["set10:0", "set10:1"],
-        params: &["kp"],
-        steps: 10,
         stage3_steps: 60,
-        fingertips: &[],
+        ..ONE_PARAM
     };
     let toml = tiny.toml().replace(
         "samples = 8, iterations_init = 2",
@@ -199,15 +205,7 @@ fn a_run_killed_inside_a_dial_episode_goes_on_from_it() {
 /// `--redo-dial-check`; with it, the check runs again on the new settings and every row before it is kept.
 #[test]
 fn a_changed_dial_setting_reruns_only_the_dial_check() {
-    let tiny = Tiny {
-        threads: 2,
-        parallel_designs: 1,
-        friction_objects: &["set10:0", "set10:1"],
-        params: &["kp"],
-        steps: 10,
-        stage3_steps: 5,
-        fingertips: &[],
-    };
+    let tiny = ONE_PARAM;
     let tmp = tempfile::tempdir().unwrap();
     let (run, _) = tiny.run_in(tmp.path());
     let before = rows(&run);

@@ -7,8 +7,8 @@ mod common;
 use common::dexco_command;
 use common::pg_server::PgServer;
 use common::tiny::Tiny;
-use dexco::protocol::{ControllerJob, Objective, SearchId, Stage1Of};
-use dexco::settings::{ControllerKind, Settings};
+use dexco::protocol::{SearchId, Stage1Of};
+use dexco::settings::Settings;
 use dexco::store::{EvalStatus, Evaluation, Store};
 use std::collections::HashSet;
 use std::process::{Child, Command, Stdio};
@@ -26,23 +26,9 @@ fn seed_study(store: &Store, n: i64, steps: usize) {
     settings.mppi.samples = 16;
     settings.mppi.horizon = 12;
     settings.episode.steps = steps;
-    let design = dexco::design::Design::baseline();
     for step in 0..n {
         store
-            .insert_pending(&Evaluation {
-                search: SearchId::Stage2,
-                step,
-                stage: 1,
-                design: serde_json::to_value(design.to_map()).unwrap(),
-                seeds: vec![step as u64],
-                objects: vec!["cube".into()],
-                controller: ControllerJob {
-                    kind: ControllerKind::Mppi,
-                    settings: settings.clone(),
-                },
-                objective: Objective::Rotation,
-                ..Evaluation::default()
-            })
+            .insert_pending(&common::pending_cube_row(step, step as u64, &settings))
             .unwrap();
     }
 }

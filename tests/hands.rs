@@ -277,9 +277,8 @@ fn a_configs_hand_path_is_relative_to_the_config_file() {
 /// give and exit code 2; with it, it evaluates the study's rows on that hand (PostgreSQL, where workers run).
 #[test]
 fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
-    use dexco::protocol::{ControllerJob, Objective, SearchId};
-    use dexco::settings::{ControllerKind, Settings};
-    use dexco::store::{EvalStatus, Evaluation, Store};
+    use dexco::settings::Settings;
+    use dexco::store::{EvalStatus, Store};
     let pg = common::pg_server::PgServer::start();
     let url = pg.url();
     let mut settings = Settings::default();
@@ -295,19 +294,7 @@ fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
             dexco::run::hand_file::record(&store, hand).unwrap();
         }
         store
-            .insert_pending(&Evaluation {
-                search: SearchId::Stage2,
-                stage: 1,
-                design: serde_json::to_value(Design::baseline().to_map()).unwrap(),
-                seeds: vec![0],
-                objects: vec!["cube".into()],
-                controller: ControllerJob {
-                    kind: ControllerKind::Mppi,
-                    settings: settings.clone(),
-                },
-                objective: Objective::Rotation,
-                ..Evaluation::default()
-            })
+            .insert_pending(&common::pending_cube_row(0, 0, &settings))
             .unwrap();
         store
     };

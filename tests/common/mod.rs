@@ -32,6 +32,29 @@ pub fn cube_scene() -> Scene {
     .unwrap()
 }
 
+/// A pending row of stage 2 (step `step`): the baseline hand under MPPI at `settings` on the cube, seed
+/// `seed` — for tests that fill a store by hand for workers to evaluate.
+pub fn pending_cube_row(
+    step: i64,
+    seed: u64,
+    settings: &dexco::settings::Settings,
+) -> dexco::store::Evaluation {
+    dexco::store::Evaluation {
+        search: dexco::protocol::SearchId::Stage2,
+        step,
+        stage: 1,
+        design: serde_json::to_value(dexco::design::Design::baseline().to_map()).unwrap(),
+        seeds: vec![seed],
+        objects: vec!["cube".into()],
+        controller: dexco::protocol::ControllerJob {
+            kind: dexco::settings::ControllerKind::Mppi,
+            settings: settings.clone(),
+        },
+        objective: dexco::protocol::Objective::Rotation,
+        ..dexco::store::Evaluation::default()
+    }
+}
+
 /// The `dexco` binary built with the tests.
 pub const DEXCO_BIN: &str = env!("CARGO_BIN_EXE_dexco");
 
