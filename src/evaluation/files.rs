@@ -1,13 +1,16 @@
-//! The files of an evaluation: the JSON report `dexco evaluate --out` writes, and the checkpoint an evaluation
-//! under way keeps.
+//! The files of an evaluation: the JSON report `dexco evaluate --out` writes, the checkpoint an evaluation
+//! under way keeps, and the journal that keeps it in a file.
 
 use super::EvaluationError;
+use super::job::{Job, Observer, Outcome};
 use crate::design::Design;
 use crate::episode::{EpisodeCheckpoint, EpisodeResult, Summary};
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Settings};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// The JSON document `dexco evaluate --out` writes.
 pub fn report_json(
@@ -132,6 +135,144 @@ impl EvaluationCheckpoint {
     }
 }
 
+/// An evaluation's progress kept in a checkpoint file ([`checkpoint_path`] of `dexco evaluate --out`), so that
+/// the same evaluation run again after a kill or crash goes on from it, to the same results: the finished
+/// episodes after each one, and the episode under way at most every `every_s` seconds of it. What the store's
+/// journal (`row.rs`) is to a stored row, tagged with the request ([`request_json`]) instead of the row.
+pub struct FileJournal {
+    path: PathBuf,
+    request: serde_json::Value,
+    every_s: f64,
+    /// The checkpoint found and checked by [`FileJournal::open`], until the evaluation takes it up.
+    kept: Option<EvaluationCheckpoint>,
+    last_write: Instant,
+    /// The first checkpoint that could not be written: it ends the evaluation.
+    error: Option<EvaluationError>,
+}
+
+impl FileJournal {
+    /// The journal of `job`, asked for as `request`, in the file `path`. A checkpoint already there is gone on
+    /// from; one that cannot be read, is not dexco's, is of another request or lists episodes `job` does not
+    /// run in that order is refused (and left in place: the user decides whether to delete it).
+    pub fn open(
+        path: PathBuf,
+        request: serde_json::Value,
+        job: &Job,
+        every_s: f64,
+    ) -> Result<FileJournal, EvaluationError> {
+        let kept = EvaluationCheckpoint::read(&path)?;
+        if let Some(found) = &kept {
+            if let Some(key) = found.mismatch(&request) {
+                return Err(EvaluationError::CheckpointOfAnotherRequest { path, key });
+            }
+            // The same request lists the same episodes, so the finished ones are a prefix of the job's pairs.
+            if !found.fits(&job.pairs()) {
+                return Err(EvaluationError::CheckpointOutOfOrder { path });
+            }
+        }
+        Ok(FileJournal {
+            path,
+            request,
+            every_s,
+            kept,
+            last_write: Instant::now(),
+            error: None,
+        })
+    }
+
+    /// The checkpoint file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The checkpoint the evaluation goes on from, until [`FileJournal::run`] takes it up.
+    pub fn kept(&self) -> Option<&EvaluationCheckpoint> {
+        self.kept.as_ref()
+    }
+
+    /// Runs `job` (the one the journal was opened for) from the kept checkpoint, keeping its progress in the
+    /// file; `progress` is told the progress too. A checkpoint that cannot be written stops the evaluation
+    /// after the episode under way, with its error.
+    pub fn run(
+        &mut self,
+        job: &Job,
+        progress: &mut dyn Observer,
+    ) -> Result<Outcome, EvaluationError> {
+        let outcome = job.run(&mut Journaled {
+            journal: self,
+            progress,
+        });
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(outcome),
+        }
+    }
+
+    /// Removes the file once the evaluation's result is written: a checkpoint left behind would resume a
+    /// finished evaluation.
+    pub fn clear(self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+
+    /// Keeps `done` and `current` in place of what the file held; the first failure is kept in `error`.
+    fn write(&mut self, done: &[EpisodeResult], current: Option<EpisodeCheckpoint>) {
+        let checkpoint = EvaluationCheckpoint {
+            request: self.request.clone(),
+            done: done.to_vec(),
+            current,
+        };
+        if let Err(source) = checkpoint.write(&self.path) {
+            self.error = Some(EvaluationError::CheckpointUnwritable {
+                path: self.path.clone(),
+                source,
+            });
+        }
+    }
+}
+
+/// A job run by a [`FileJournal`]: the journal keeps the checkpoints, `progress` is told everything else.
+struct Journaled<'j, 'p> {
+    journal: &'j mut FileJournal,
+    progress: &'p mut dyn Observer,
+}
+
+impl Observer for Journaled<'_, '_> {
+    fn load(&mut self) -> Option<EvaluationCheckpoint> {
+        self.journal.kept.take()
+    }
+
+    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
+        self.progress.episode(index, object, seed, from_step);
+        self.journal.last_write = Instant::now();
+    }
+
+    fn step(&mut self, steps: usize) {
+        self.progress.step(steps);
+    }
+
+    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        self.progress.checkpoint(done, current);
+        let journal = &mut *self.journal;
+        if journal.error.is_some() || journal.last_write.elapsed().as_secs_f64() < journal.every_s {
+            return;
+        }
+        journal.write(done, Some(current()));
+        journal.last_write = Instant::now();
+    }
+
+    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        let progress = self.progress.finished(done);
+        if self.journal.error.is_none() {
+            self.journal.write(done, None);
+        }
+        if self.journal.error.is_some() {
+            ControlFlow::Break(())
+        } else {
+            progress
+        }
+    }
+}
+
 /// The temporary file [`write_whole`] writes before renaming it: `path` with `.tmp` appended.
 pub fn temporary_path(path: &Path) -> PathBuf {
     let mut tmp = path.as_os_str().to_owned();
@@ -145,4 +286,90 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = temporary_path(path);
     std::fs::write(&tmp, bytes)?;
     std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluation::Unwatched;
+    use crate::run::Objective;
+
+    /// A job whose object has no scene: its pairs fail at once, with no simulation, each told as finished.
+    fn sceneless<'a>(design: &'a Design, settings: &'a Settings, objects: &'a [String]) -> Job<'a> {
+        Job {
+            design,
+            objects,
+            seeds: &[4, 5],
+            controller: ControllerKind::Mppi,
+            settings,
+            objective: Objective::Rotation,
+        }
+    }
+
+    #[test]
+    fn a_file_journal_keeps_the_finished_episodes_and_refuses_what_it_cannot_go_on_from() {
+        let (design, settings) = (Design::baseline(), Settings::default());
+        let objects = ["nonesuch".to_string()];
+        let job = sceneless(&design, &settings, &objects);
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("e.checkpoint.json");
+        let request = serde_json::json!({ "seeds": [4, 5] });
+
+        let mut journal = FileJournal::open(path.clone(), request.clone(), &job, 0.0).unwrap();
+        assert!(journal.kept().is_none());
+        let out = journal.run(&job, &mut Unwatched).unwrap();
+        let kept = EvaluationCheckpoint::read(&path).unwrap().unwrap();
+        assert_eq!((kept.done, kept.current), (out.episodes, None));
+        let journal = FileJournal::open(path.clone(), request.clone(), &job, 0.0).unwrap();
+        assert_eq!(journal.kept().map(|k| k.done.len()), Some(2));
+
+        let other = FileJournal::open(path.clone(), serde_json::json!({ "seeds": [6] }), &job, 0.0);
+        assert!(
+            matches!(&other, Err(EvaluationError::CheckpointOfAnotherRequest { key, .. }) if key == "seeds"),
+            "{:?}",
+            other.err()
+        );
+        let reordered = ["cube".to_string(), "nonesuch".to_string()];
+        let other = FileJournal::open(
+            path.clone(),
+            request,
+            &sceneless(&design, &settings, &reordered),
+            0.0,
+        );
+        assert!(
+            matches!(other, Err(EvaluationError::CheckpointOutOfOrder { .. })),
+            "{:?}",
+            other.err()
+        );
+        assert!(path.exists(), "a refused checkpoint was deleted");
+        journal.clear();
+        assert!(!path.exists());
+    }
+
+    #[test]
+    fn a_checkpoint_that_cannot_be_written_stops_the_evaluation_with_its_error() {
+        let (design, settings) = (Design::baseline(), Settings::default());
+        let objects = ["nonesuch".to_string()];
+        let job = sceneless(&design, &settings, &objects);
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("no such folder").join("e.checkpoint.json");
+        let mut journal = FileJournal::open(path, serde_json::Value::Null, &job, 0.0).unwrap();
+        let mut told = Vec::new();
+        struct Told<'a>(&'a mut Vec<usize>);
+        impl Observer for Told<'_> {
+            fn episode(&mut self, index: usize, _object: &str, _seed: u64, _from_step: usize) {
+                self.0.push(index);
+            }
+        }
+        let error = journal.run(&job, &mut Told(&mut told)).err();
+        assert!(
+            matches!(&error, Some(e @ EvaluationError::CheckpointUnwritable { .. }) if e.is_input()),
+            "{error:?}"
+        );
+        assert_eq!(
+            told,
+            [0],
+            "the evaluation went on past the checkpoint it could not write"
+        );
+    }
 }

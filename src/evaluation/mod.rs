@@ -5,7 +5,7 @@
 //!
 //! [`Episode::run`] (`closed_loop.rs`) is the only code that runs an episode; [`Job::run`] (`job.rs`) runs a
 //! design's pairs through it; `row.rs` evaluates a stored row under its lease and writes the outcome back;
-//! `files.rs` holds the JSON report and the checkpoint an evaluation keeps.
+//! `files.rs` holds the JSON report, the checkpoint an evaluation keeps and the journal that keeps it in a file.
 
 mod closed_loop;
 mod files;
@@ -14,7 +14,8 @@ mod row;
 
 pub use closed_loop::{Episode, EpisodeObserver, Unobserved, make_controller, scene_failure};
 pub use files::{
-    EvaluationCheckpoint, checkpoint_path, report_json, request_json, temporary_path, write_whole,
+    EvaluationCheckpoint, FileJournal, checkpoint_path, report_json, request_json, temporary_path,
+    write_whole,
 };
 pub use job::{Job, Observer, Outcome, Unwatched, rotation_score};
 pub use row::{CHECKPOINT_EVERY_S, apply_outcome, job_of, run_leased};
@@ -39,4 +40,31 @@ pub enum EvaluationError {
         path: PathBuf,
         source: serde_json::Error,
     },
+    /// A checkpoint file is of another request: `key` is its first top-level setting that differs.
+    #[error("the checkpoint {} is of another evaluation (its {key} differs); delete it to start over", path.display())]
+    CheckpointOfAnotherRequest { path: PathBuf, key: String },
+    /// A checkpoint file's finished episodes are not the first pairs of the evaluation, in its order.
+    #[error("the checkpoint {} lists episodes this evaluation does not run in that order; delete it to start over", path.display())]
+    CheckpointOutOfOrder { path: PathBuf },
+    /// A checkpoint file cannot be written: the evaluation stops rather than run on unprotected.
+    #[error("cannot write the checkpoint {}: {source}", path.display())]
+    CheckpointUnwritable {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+}
+
+impl EvaluationError {
+    /// Whether the input caused it: a checkpoint file at the path the user gave, or a store's bad input (not a
+    /// store that cannot be reached).
+    pub fn is_input(&self) -> bool {
+        match self {
+            EvaluationError::Store(s) => s.is_input(),
+            EvaluationError::CheckpointUnreadable { .. }
+            | EvaluationError::CheckpointForeign { .. }
+            | EvaluationError::CheckpointOfAnotherRequest { .. }
+            | EvaluationError::CheckpointOutOfOrder { .. }
+            | EvaluationError::CheckpointUnwritable { .. } => true,
+        }
+    }
 }
