@@ -1,9 +1,19 @@
 //! Progress of long work: a bar per stage on a terminal (done/total, rate, ETA), one line per finished item
-//! when the output is not a terminal (a log file, CI), where a bar would print nothing or garbage.
+//! when the output is not a terminal (a log file, CI), where a bar would print nothing or garbage; and the
+//! control steps of an evaluation's episodes, drawn alike.
 
+use crate::episode::EpisodeResult;
 use std::io::IsTerminal;
+use std::ops::ControlFlow;
 use std::sync::Mutex;
 use std::time::Instant;
+
+/// A bar's style: `template` (indicatif's), drawn with `=>`.
+fn bar_style(template: &str) -> indicatif::ProgressStyle {
+    indicatif::ProgressStyle::with_template(template)
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ")
+}
 
 /// One stage's progress, shared by the threads that finish its items.
 pub struct Stage {
@@ -21,13 +31,9 @@ impl Stage {
     pub fn new(total: usize, name: &str, unit: &str) -> Stage {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(total as u64);
-            b.set_style(
-                indicatif::ProgressStyle::with_template(&format!(
-                    "{name} [{{bar:25}}] {{pos}}/{{len}} {unit}, {{msg}}, {{per_sec}}, ETA {{eta}}"
-                ))
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
-            );
+            b.set_style(bar_style(&format!(
+                "{name} [{{bar:25}}] {{pos}}/{{len}} {unit}, {{msg}}, {{per_sec}}, ETA {{eta}}"
+            )));
             b
         });
         Stage {
@@ -89,5 +95,73 @@ impl Stage {
         if let Some(b) = &self.bar {
             b.finish_and_clear();
         }
+    }
+}
+
+/// The progress of an evaluation's episodes in control steps, as an [`Observer`](crate::evaluation::Observer)
+/// of its job: a bar on a terminal (the episode under way, steps done of all, rate, ETA); off a terminal, where
+/// there is no bar (a batch job's log), a line on stderr at most every `line_every_s` seconds of an episode.
+pub struct EpisodeProgress {
+    bar: indicatif::ProgressBar,
+    /// Control steps per episode.
+    steps: u64,
+    episodes: usize,
+    line_every_s: f64,
+    /// The episode under way: its index, object and seed.
+    at: (usize, String, u64),
+    last_line: Instant,
+}
+
+impl EpisodeProgress {
+    /// The progress of `episodes` episodes of `steps` control steps each.
+    pub fn new(episodes: usize, steps: usize, line_every_s: f64) -> EpisodeProgress {
+        let bar = indicatif::ProgressBar::new(episodes as u64 * steps as u64);
+        bar.set_style(bar_style(
+            "{msg} [{bar:30}] {pos}/{len} control steps, {per_sec}, ETA {eta}",
+        ));
+        EpisodeProgress {
+            bar,
+            steps: steps as u64,
+            episodes,
+            line_every_s,
+            at: (0, String::new(), 0),
+            last_line: Instant::now(),
+        }
+    }
+
+    /// Removes the bar.
+    pub fn finish_and_clear(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl crate::evaluation::Observer for EpisodeProgress {
+    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
+        self.bar.set_message(format!("{object} seed {seed}"));
+        self.bar
+            .set_position(index as u64 * self.steps + from_step as u64);
+        // The rate and ETA count only the work this run does, not the steps taken up from a checkpoint.
+        self.bar.reset_eta();
+        self.at = (index, object.to_owned(), seed);
+        self.last_line = Instant::now();
+    }
+
+    fn step(&mut self, t: usize) {
+        let (index, object, seed) = &self.at;
+        self.bar.set_position(*index as u64 * self.steps + t as u64);
+        if self.bar.is_hidden() && self.last_line.elapsed().as_secs_f64() >= self.line_every_s {
+            eprintln!(
+                "{object} seed {seed}: control step {t}/{} (episode {} of {})",
+                self.steps,
+                index + 1,
+                self.episodes
+            );
+            self.last_line = Instant::now();
+        }
+    }
+
+    fn finished(&mut self, _done: &[EpisodeResult]) -> ControlFlow<()> {
+        self.bar.set_position((self.at.0 as u64 + 1) * self.steps);
+        ControlFlow::Continue(())
     }
 }
