@@ -2,16 +2,15 @@
 
 use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
 use crate::design::Design;
-use crate::episode::{EpisodeCheckpoint, EpisodeResult, Summary};
+use crate::episode::{EpisodeResult, Summary};
 use crate::evaluation::{
-    EvaluationCheckpoint, Job, Observer, checkpoint_path, report_json, request_json,
+    EvaluationError, FileJournal, Job, checkpoint_path, report_json, request_json,
 };
+use crate::progress::EpisodeProgress;
 use crate::run::Objective;
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Preset, Settings};
-use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The arguments of `dexco evaluate`.
 #[derive(Debug, clap::Args)]
@@ -113,15 +112,6 @@ fn evaluate_command(
     settings: &Settings,
     (out, checkpoint_every): (Option<&Path>, f64),
 ) -> Result<(), Failure> {
-    let request = request_json(
-        preset,
-        design,
-        controller,
-        settings,
-        objects,
-        (episodes, seed),
-    );
-    let checkpoint_file = out.map(checkpoint_path);
     let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
     let seeds: Vec<u64> = (0..episodes as u64).map(|e| seed + e).collect();
     let job = Job {
@@ -132,65 +122,41 @@ fn evaluate_command(
         settings,
         objective: Objective::default(),
     };
-    // Object by object, seed by seed: the order of the results and of a checkpoint's finished episodes.
-    let pairs = job.pairs();
-    let mut resume = None;
-    if let Some(path) = &checkpoint_file
-        && let Some(found) = EvaluationCheckpoint::read(path).map_err(Failure::input)?
+    let mut journal = out
+        .map(|out| {
+            let request = request_json(
+                preset,
+                design,
+                controller,
+                settings,
+                objects,
+                (episodes, seed),
+            );
+            FileJournal::open(checkpoint_path(out), request, &job, checkpoint_every)
+        })
+        .transpose()
+        .map_err(failure)?;
+    let pairs = job.pairs().len();
+    if let Some(journal) = &journal
+        && let Some(kept) = journal.kept()
     {
-        if let Some(key) = found.mismatch(&request) {
-            return Err(Failure::input(format!(
-                "the checkpoint {} is of another evaluation (its {key} differs); delete it to start over",
-                path.display()
-            )));
-        }
-        // The same request lists the same episodes, so the finished ones are a prefix of `pairs`.
-        if !found.fits(&pairs) {
-            return Err(Failure::input(format!(
-                "the checkpoint {} lists episodes this evaluation does not run in that order; delete it to start over",
-                path.display()
-            )));
-        }
-        let at = found
+        let at = kept
             .current
             .as_ref()
             .map(|c| format!(", {} seed {} at control step {}", c.object, c.seed, c.steps))
             .unwrap_or_default();
         println!(
-            "resuming from {}: {} of {} episodes done{at}",
-            path.display(),
-            found.done.len(),
-            pairs.len()
+            "resuming from {}: {} of {pairs} episodes done{at}",
+            journal.path().display(),
+            kept.done.len(),
         );
-        resume = Some(found);
     }
-    let steps = settings.episode.steps as u64;
-    let bar = indicatif::ProgressBar::new(pairs.len() as u64 * steps);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} [{bar:30}] {pos}/{len} control steps, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    let mut watch = Watch {
-        request: &request,
-        file: checkpoint_file.as_deref(),
-        every_s: checkpoint_every,
-        resume,
-        bar,
-        steps,
-        pairs: pairs.len(),
-        at: (0, String::new(), 0),
-        last_write: Instant::now(),
-        last_line: Instant::now(),
-        error: None,
+    let mut progress = EpisodeProgress::new(pairs, settings.episode.steps, checkpoint_every);
+    let outcome = match &mut journal {
+        Some(journal) => journal.run(&job, &mut progress).map_err(failure)?,
+        None => job.run(&mut progress),
     };
-    let outcome = job.run(&mut watch);
-    if let Some(e) = watch.error {
-        return Err(e);
-    }
-    watch.bar.finish_and_clear();
+    progress.finish_and_clear();
     let results = outcome.episodes;
     let summary = Summary::of(&results);
     print_results(preset, &results, &summary);
@@ -202,103 +168,18 @@ fn evaluate_command(
         )?;
         println!("wrote {}", path.display());
     }
-    if let Some(path) = &checkpoint_file {
-        // The results are in `out` now; a checkpoint left behind would resume a finished evaluation.
-        let _ = std::fs::remove_file(path);
+    if let Some(journal) = journal {
+        journal.clear();
     }
     Ok(())
 }
 
-/// `dexco evaluate` watching its evaluation: a progress bar (a progress line off a terminal) and the checkpoint
-/// file, written every `every_s` seconds inside an episode and after every episode.
-struct Watch<'a> {
-    request: &'a serde_json::Value,
-    /// The checkpoint file (none without `--out`).
-    file: Option<&'a Path>,
-    every_s: f64,
-    /// The checkpoint found and checked before the run, to go on from.
-    resume: Option<EvaluationCheckpoint>,
-    bar: indicatif::ProgressBar,
-    /// Control steps per episode.
-    steps: u64,
-    pairs: usize,
-    /// The episode under way: its index, object and seed.
-    at: (usize, String, u64),
-    last_write: Instant,
-    last_line: Instant,
-    /// The first checkpoint that could not be written: it ends the evaluation.
-    error: Option<Failure>,
-}
-
-impl Watch<'_> {
-    fn write(&mut self, done: &[EpisodeResult], current: Option<EpisodeCheckpoint>) {
-        let Some(path) = self.file else { return };
-        let c = EvaluationCheckpoint {
-            request: self.request.clone(),
-            done: done.to_vec(),
-            current,
-        };
-        if let Err(e) = c.write(path) {
-            self.error = Some(Failure::input(format!(
-                "cannot write the checkpoint {}: {e}",
-                path.display()
-            )));
-        }
-    }
-}
-
-impl Observer for Watch<'_> {
-    fn load(&mut self) -> Option<EvaluationCheckpoint> {
-        self.resume.take()
-    }
-
-    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
-        let base = index as u64 * self.steps;
-        self.bar.set_message(format!("{object} seed {seed}"));
-        self.bar.set_position(base + from_step as u64);
-        // The rate and ETA count only the work this run does, not the steps taken up from the checkpoint.
-        self.bar.reset_eta();
-        self.at = (index, object.to_owned(), seed);
-        self.last_write = Instant::now();
-        self.last_line = Instant::now();
-    }
-
-    fn step(&mut self, t: usize) {
-        let (index, object, seed) = &self.at;
-        self.bar.set_position(*index as u64 * self.steps + t as u64);
-        // No bar off a terminal (a batch job's log): a line as often as a checkpoint instead.
-        if self.bar.is_hidden() && self.last_line.elapsed().as_secs_f64() >= self.every_s {
-            eprintln!(
-                "{object} seed {seed}: control step {t}/{} (episode {} of {})",
-                self.steps,
-                index + 1,
-                self.pairs
-            );
-            self.last_line = Instant::now();
-        }
-    }
-
-    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
-        if self.file.is_none()
-            || self.error.is_some()
-            || self.last_write.elapsed().as_secs_f64() < self.every_s
-        {
-            return;
-        }
-        self.write(done, Some(current()));
-        self.last_write = Instant::now();
-    }
-
-    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
-        if self.error.is_none() {
-            self.bar.set_position((self.at.0 as u64 + 1) * self.steps);
-            self.write(done, None);
-        }
-        if self.error.is_some() {
-            ControlFlow::Break(())
-        } else {
-            ControlFlow::Continue(())
-        }
+/// An evaluation's error as the command's: bad input (exit code 2) when the input caused it.
+fn failure(e: EvaluationError) -> Failure {
+    if e.is_input() {
+        Failure::input(e)
+    } else {
+        Failure::internal(e)
     }
 }
 
