@@ -849,4 +849,45 @@ mod tests {
             CodesignConfig::preset(preset).unwrap().check().unwrap();
         }
     }
+
+    /// The pinned text of each preset and of the committed long study's file over `study`, as written before the
+    /// config's values became types: a stored run compares it on resume, so it must not change by a byte.
+    #[test]
+    fn the_pinned_config_text_is_what_it_was() {
+        let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/config");
+        let fixture = |name: &str| std::fs::read_to_string(fixtures.join(name)).unwrap();
+        for preset in ["quick", "study", "paper"] {
+            let cfg = CodesignConfig::preset(preset).unwrap();
+            assert_eq!(
+                cfg.pinned_toml(),
+                fixture(&format!("{preset}.pinned.toml")),
+                "{preset}"
+            );
+        }
+        let user = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/study-long/study-long.toml");
+        let cfg = CodesignConfig::load("study", Some(&user)).unwrap();
+        assert_eq!(cfg.pinned_toml(), fixture("study-long.pinned.toml"));
+        // It sets threads and parallel_designs, so the whole config.toml is fixed too.
+        assert_eq!(cfg.to_toml(), fixture("study-long.toml"));
+    }
+
+    /// The configs the committed runs pinned read back and pin to the same text (not the stale run of
+    /// 2026-12-15: keys added since then fill in with their defaults).
+    #[test]
+    fn the_committed_runs_pinned_configs_read_back_to_the_same_text() {
+        for run in ["study", "study-long", "study-return"] {
+            let dir = tempfile::tempdir().unwrap();
+            std::fs::copy(
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("results")
+                    .join(run)
+                    .join("runs.sqlite"),
+                dir.path().join("runs.sqlite"),
+            )
+            .unwrap();
+            let pinned = Store::open(dir.path()).unwrap().config().unwrap().unwrap();
+            let cfg: CodesignConfig = toml::from_str(&pinned).unwrap();
+            assert_eq!(cfg.pinned_toml(), pinned, "{run}");
+        }
+    }
 }
