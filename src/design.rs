@@ -4,7 +4,7 @@
 //! parsed form and [`Design`] a full assignment. Every value is checked against its range when it is set: an
 //! unknown name or an out-of-range value is an error, never a clamp.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
@@ -223,6 +223,21 @@ impl Param {
 impl fmt::Display for Param {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.name())
+    }
+}
+
+/// As its canonical name, which [`Param::parse`] reads back: a list of parameters in a config is a list of the
+/// names users type.
+impl Serialize for Param {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for Param {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(d)?;
+        Param::parse(&name).map_err(serde::de::Error::custom)
     }
 }
 
@@ -589,6 +604,10 @@ mod tests {
         let base = Design::baseline();
         for p in Param::all() {
             assert_eq!(Param::parse(&p.name()).unwrap(), p);
+            // Serialised as the name, read back from it.
+            let json = serde_json::to_value(p).unwrap();
+            assert_eq!(json, serde_json::Value::String(p.name()));
+            assert_eq!(serde_json::from_value::<Param>(json).unwrap(), p);
             p.check(base.get(p))
                 .unwrap_or_else(|e| panic!("baseline of {p}: {e}"));
         }
