@@ -14,6 +14,9 @@ use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod values;
+pub use values::{Count, CountError, EmptyList, NonEmpty, ObjectName};
+
 /// One search stage's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -77,55 +80,6 @@ pub struct ConfirmConfig {
     /// How candidates race the incumbent on the confirmation pairs.
     #[serde(default)]
     pub race: crate::run::race::RaceRule,
-}
-
-/// A whole number in `[LO, HI]`, checked when the config is read, so that a config holding another cannot be
-/// built.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(try_from = "usize", into = "usize")]
-pub struct Count<const LO: usize, const HI: usize>(usize);
-
-impl<const LO: usize, const HI: usize> Count<LO, HI> {
-    /// `n`, which must be in range (for the presets' own values).
-    pub const fn of(n: usize) -> Self {
-        assert!(LO <= n && n <= HI, "count out of range");
-        Count(n)
-    }
-
-    /// The number.
-    pub fn get(self) -> usize {
-        self.0
-    }
-}
-
-/// A count outside its range.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{value} is out of range [{lo}, {hi}]")]
-pub struct CountError {
-    pub value: usize,
-    pub lo: usize,
-    pub hi: usize,
-}
-
-impl<const LO: usize, const HI: usize> TryFrom<usize> for Count<LO, HI> {
-    type Error = CountError;
-    fn try_from(value: usize) -> Result<Self, CountError> {
-        if (LO..=HI).contains(&value) {
-            Ok(Count(value))
-        } else {
-            Err(CountError {
-                value,
-                lo: LO,
-                hi: HI,
-            })
-        }
-    }
-}
-
-impl<const LO: usize, const HI: usize> From<Count<LO, HI>> for usize {
-    fn from(c: Count<LO, HI>) -> usize {
-        c.0
-    }
 }
 
 /// The pairs a race runs on, in order: every object with the first seed, then with the second, …
