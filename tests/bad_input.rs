@@ -88,24 +88,27 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
         ),
         (
             cfg("c7.toml", "[stage2]\nobjects = []\n"),
-            "'stage2.objects' is empty",
+            "'stage2.objects': must not be empty",
         ),
         (
             cfg("c8.toml", "friction_objects = []\n"),
-            "'friction_objects' is empty",
+            "'friction_objects': must not be empty",
         ),
         (
             cfg("c9.toml", "[stage3]\nseeds = []\n"),
-            "'stage3.seeds' is empty",
+            "'stage3.seeds': must not be empty",
         ),
-        (cfg("c10.toml", "threads = 0\n"), "'threads' = 0"),
+        (
+            cfg("c10.toml", "threads = 0\n"),
+            "'threads': 0 is out of range [1, 256]",
+        ),
         (
             cfg("c11.toml", "parallel_designs = 1000\n"),
-            "'parallel_designs' = 1000",
+            "'parallel_designs': 1000 is out of range [1, 256]",
         ),
         (
             cfg("c12.toml", "[grid]\npoints = 1000\n"),
-            "'grid.points' = 1000",
+            "'grid.points': 1000 is out of range [0, 100]",
         ),
         (
             cfg("c12f.toml", "[fingertips]\nvalues = [0.6, 3.0]\n"),
@@ -145,7 +148,7 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
         (cfg("c22.toml", "delta = = 1\n"), "not valid TOML"),
         (
             cfg("c23.toml", "[stage1]\nsteps = 0\n"),
-            "'stage1.steps' = 0",
+            "'stage1.steps': 0 is out of range [1, 1000000]",
         ),
         (
             cfg(

@@ -1,7 +1,7 @@
 //! `dexco codesign`: co-design the hand: stages 1–3 and the report; the same command again resumes.
 
 use super::{Failure, SharedStore, seconds_at_least_zero};
-use crate::design::Design;
+use crate::design::{Design, Param};
 use std::path::PathBuf;
 
 /// The arguments of `dexco codesign`.
@@ -99,7 +99,7 @@ fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig) {
         let before = cfg.stage1.params.len() + cfg.fingertips.values.len();
         cfg.stage1
             .params
-            .retain(|p| !p.starts_with("tip_length_scale"));
+            .retain(|p| !matches!(p, Param::TipLengthScaleAll | Param::TipLengthScale(_)));
         cfg.fingertips.values.clear();
         if cfg.stage1.params.len() + cfg.fingertips.values.len() != before {
             println!("hand {}: no fingertip-length search ({why})", hand.name);

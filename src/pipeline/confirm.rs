@@ -9,7 +9,7 @@ use super::search::Fixed;
 use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
 use crate::protocol::{CandidateSource, RaceArm, SearchId, Stage1Of};
-use crate::run::config::race_pairs;
+use crate::run::config::{ObjectName, race_pairs};
 use crate::run::race::{self, RaceResult};
 use crate::run::{
     Candidate, Choice, ParamResult, design_from_row, is_friction, ranked_by_posterior,
@@ -32,7 +32,7 @@ pub(super) struct Arm {
 fn run_race(
     ctx: &Ctx,
     arms: &[Arm],
-    objects: &[String],
+    objects: &[ObjectName],
     settings: &Settings,
     parallel: usize,
 ) -> Result<RaceResult, PipelineError> {
@@ -62,7 +62,7 @@ fn run_race(
 fn evaluate_one(
     ctx: &Ctx,
     arm: &Arm,
-    pairs: &[(String, u64)],
+    pairs: &[(ObjectName, u64)],
     k: usize,
     settings: &Settings,
 ) -> Result<Evaluation, PipelineError> {
@@ -91,7 +91,7 @@ fn evaluate_one(
 fn evaluate_batch(
     ctx: &Ctx,
     arms: &[Arm],
-    pairs: &[(String, u64)],
+    pairs: &[(ObjectName, u64)],
     need: &[(usize, usize)],
     settings: &Settings,
     parallel: usize,
@@ -115,7 +115,7 @@ pub(super) fn stage1_pick(
         return Ok(());
     };
     let cfg = ctx.cfg;
-    let objects: &[String] = if is_friction(p) {
+    let objects: &[ObjectName] = if is_friction(p) {
         &cfg.friction_objects
     } else {
         &cfg.confirm.objects
@@ -223,7 +223,7 @@ pub(super) fn choose(
         &arms,
         &cfg.confirm.objects,
         settings,
-        cfg.parallel_designs,
+        cfg.parallel_designs.get(),
     )?;
     let mean_se = result.mean_se();
     let pairs_of = |arm: usize| result.values[arm].iter().flatten().count();
@@ -283,7 +283,10 @@ mod tests {
     /// 5 control steps, one rollout thread).
     fn on_small_run(test: impl FnOnce(&Ctx, &Settings)) {
         let mut cfg = CodesignConfig::preset("quick").unwrap();
-        cfg.friction_objects = vec!["set10:0".into(), "set10:1".into()];
+        cfg.friction_objects = crate::run::config::NonEmpty::of(vec![
+            ObjectName::of("set10:0"),
+            ObjectName::of("set10:1"),
+        ]);
         let mut mppi = cfg.stage1.mppi.clone();
         (mppi.samples, mppi.horizon, mppi.knots) = (4, 4, 2);
         let settings = super::super::search::settings_for(&cfg, &mppi, 5, 1);

@@ -28,7 +28,12 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
             objects: &cfg.stage1.objects,
             seeds: &cfg.stage1.seeds,
             kind: ControllerKind::Mppi,
-            settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+            settings: settings_for(
+                cfg,
+                &cfg.stage1.mppi,
+                cfg.stage1.steps.get(),
+                cfg.threads.get(),
+            ),
             objective: cfg.objective,
         };
         for (k, &v) in cfg.fingertips.values.iter().enumerate() {

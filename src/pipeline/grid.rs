@@ -16,7 +16,7 @@ pub(super) fn evaluations(points: usize) -> usize {
 /// Evaluates (or resumes) every point of the grid, row by row. `tick` sees each row.
 pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineError> {
     let cfg = ctx.cfg;
-    let n = cfg.grid.points;
+    let n = cfg.grid.points.get();
     let spec = SearchSpec {
         search: crate::protocol::SearchId::Grid,
         stage: 4,
@@ -27,7 +27,12 @@ pub(super) fn run(ctx: &Ctx, tick: &dyn Fn(&Evaluation)) -> Result<(), PipelineE
         objects: &cfg.stage1.objects,
         seeds: &cfg.stage1.seeds,
         kind: ControllerKind::Mppi,
-        settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+        settings: settings_for(
+            cfg,
+            &cfg.stage1.mppi,
+            cfg.stage1.steps.get(),
+            cfg.threads.get(),
+        ),
         objective: cfg.objective,
     };
     // A point's normalised coordinate on an axis of n points (the middle when there is one).

@@ -134,7 +134,7 @@ impl Ctx<'_> {
     /// Rollout threads of each evaluation when `parallel` evaluations run at once: the run's threads shared out,
     /// at least one each.
     fn threads_each(&self, parallel: usize) -> usize {
-        (self.cfg.threads / parallel.max(1)).max(1)
+        (self.cfg.threads.get() / parallel.max(1)).max(1)
     }
 
     /// The known designs a run tries besides its own finds, in the order they race: the paper's published hand
@@ -287,7 +287,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         store: &store,
         base: cfg.evaluator.hand(),
         share: share::Share::new(
-            opts.evaluators.unwrap_or(cfg.parallel_designs),
+            opts.evaluators.unwrap_or(cfg.parallel_designs.get()),
             opts.lease_s.unwrap_or(60.0),
             opts.in_flight.unwrap_or(1),
             opts.checkpoint_every_s
@@ -297,13 +297,13 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let objective = cfg.objective;
 
     // Stage 1, each pick confirmed as its search ends; then the baselines on the confirmation pairs.
-    let params = stage1::params(&ctx)?;
+    let params = &cfg.stage1.params;
     let p1 = Progress::new(
-        stage1::evaluations(&params, cfg.stage1.samples),
+        stage1::evaluations(params, cfg.stage1.samples.get()),
         "stage 1",
         objective,
     );
-    stage1::search(&ctx, &params, &|r| p1.tick(r))?;
+    stage1::search(&ctx, params, &|r| p1.tick(r))?;
     p1.stage.finish_and_clear();
     let (results, active) = stage1::verdict(&ctx)?;
     for r in &results {
@@ -340,7 +340,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
 
     // Stage 2, then the choice of the best among its top designs on fresh pairs.
     let dims = stage2::dims(&results, &active);
-    let p2 = Progress::new(cfg.stage2.samples, "stage 2", objective);
+    let p2 = Progress::new(cfg.stage2.samples.get(), "stage 2", objective);
     let rows2 = stage2::search(&ctx, &dims, &results, &|r| p2.tick(r))?;
     p2.stage.finish_and_clear();
     let stage2_base = stage2::baseline(&ctx)?;
@@ -363,8 +363,8 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     );
 
     // The damping × friction grid (paper Fig. 1).
-    if cfg.grid.points > 0 {
-        let bg = bar(grid::evaluations(cfg.grid.points), "grid   ");
+    if cfg.grid.points.get() > 0 {
+        let bg = bar(grid::evaluations(cfg.grid.points.get()), "grid   ");
         grid::run(&ctx, &|_| bg.inc(1))?;
         bg.finish_and_clear();
     }

@@ -6,7 +6,7 @@ use crate::bayesopt::{self, Dimension};
 use crate::control::mppi::MppiConfig;
 use crate::design::{Design, Param};
 use crate::protocol::{ControllerJob, SearchId};
-use crate::run::config::{CodesignConfig, Objective};
+use crate::run::config::{CodesignConfig, ObjectName, Objective};
 use crate::run::training_data;
 use crate::settings::{ControllerKind, Settings};
 use crate::store::{Evaluation, Store};
@@ -17,7 +17,7 @@ pub(super) struct SearchSpec<'a> {
     pub search: SearchId,
     pub stage: i64,
     pub dims: Vec<Dimension>,
-    pub objects: &'a [String],
+    pub objects: &'a [ObjectName],
     pub seeds: &'a [u64],
     pub kind: ControllerKind,
     pub settings: Settings,
@@ -94,7 +94,7 @@ fn pending_row(
         design: serde_json::to_value(design.to_map()).unwrap_or_default(),
         x,
         seeds: spec.seeds.to_vec(),
-        objects: spec.objects.to_vec(),
+        objects: spec.objects.iter().map(ObjectName::to_string).collect(),
         controller: ControllerJob {
             kind: spec.kind,
             settings: spec.settings.clone(),
@@ -304,7 +304,7 @@ impl<'a> Fixed<'a> {
         stage: i64,
         design: &Design,
         base: &'a Design,
-        objects: &'a [String],
+        objects: &'a [ObjectName],
         seeds: &'a [u64],
         kind: ControllerKind,
         settings: &Settings,
@@ -372,7 +372,7 @@ impl<'a> Fixed<'a> {
 pub(super) fn baseline_spec<'a>(
     cfg: &'a CodesignConfig,
     search: SearchId,
-    objects: &'a [String],
+    objects: &'a [ObjectName],
 ) -> SearchSpec<'a> {
     SearchSpec {
         search,
@@ -381,7 +381,12 @@ pub(super) fn baseline_spec<'a>(
         objects,
         seeds: &cfg.stage1.seeds,
         kind: ControllerKind::Mppi,
-        settings: settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, cfg.threads),
+        settings: settings_for(
+            cfg,
+            &cfg.stage1.mppi,
+            cfg.stage1.steps.get(),
+            cfg.threads.get(),
+        ),
         objective: cfg.objective,
     }
 }

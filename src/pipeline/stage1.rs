@@ -6,6 +6,7 @@ use super::{Ctx, PipelineError, confirm};
 use crate::bayesopt::Dimension;
 use crate::design::Param;
 use crate::protocol::{SearchId, Stage1Of};
+use crate::run::config::ObjectName;
 use crate::run::results::fxhash;
 use crate::run::{ParamResult, is_friction, stage1_results};
 use crate::settings::ControllerKind;
@@ -18,17 +19,6 @@ pub(super) fn evaluations(params: &[Param], samples: usize) -> usize {
     params.len() * samples + 2
 }
 
-/// The stage-1 parameters of the config.
-pub(super) fn params(ctx: &Ctx) -> Result<Vec<Param>, PipelineError> {
-    ctx.cfg
-        .stage1
-        .params
-        .iter()
-        .map(|p| Param::parse(p))
-        .collect::<Result<_, _>>()
-        .map_err(PipelineError::from)
-}
-
 /// The baselines on the search pairs (side by side when `parallel_designs` ≥ 2), then every parameter's search
 /// and the confirmation of its pick, up to `parallel_designs` parameters at once. `tick` sees each search row
 /// (not the confirmations).
@@ -38,11 +28,11 @@ pub(super) fn search(
     tick: &(dyn Fn(&Evaluation) + Sync),
 ) -> Result<(), PipelineError> {
     let (cfg, base) = (ctx.cfg, &ctx.base);
-    let per_worker = ctx.threads_each(cfg.parallel_designs);
-    let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps, per_worker);
-    let objects1: &[String] = &cfg.stage1.objects;
-    let objects_f: &[String] = &cfg.friction_objects;
-    let side_by_side = cfg.parallel_designs >= 2;
+    let per_worker = ctx.threads_each(cfg.parallel_designs.get());
+    let s1 = settings_for(cfg, &cfg.stage1.mppi, cfg.stage1.steps.get(), per_worker);
+    let objects1: &[ObjectName] = &cfg.stage1.objects;
+    let objects_f: &[ObjectName] = &cfg.friction_objects;
+    let side_by_side = cfg.parallel_designs.get() >= 2;
     let baseline = |of: Stage1Of, objects| {
         let mut spec = baseline_spec(cfg, SearchId::Stage1(of), objects);
         if side_by_side {
@@ -60,7 +50,7 @@ pub(super) fn search(
     let queue = Mutex::new(params.iter().copied().collect::<VecDeque<_>>());
     let failure: Mutex<Option<PipelineError>> = Mutex::new(None);
     std::thread::scope(|scope| {
-        for _ in 0..cfg.parallel_designs.min(params.len().max(1)) {
+        for _ in 0..cfg.parallel_designs.get().min(params.len().max(1)) {
             scope.spawn(|| {
                 loop {
                     let Some(p) = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front()
@@ -82,8 +72,8 @@ pub(super) fn search(
                         ctx,
                         &spec,
                         base,
-                        cfg.stage1.samples,
-                        cfg.stage1.random_starts,
+                        cfg.stage1.samples.get(),
+                        cfg.stage1.random_starts.get(),
                         seed,
                         &[],
                         tick,

@@ -35,7 +35,12 @@ pub(super) fn dims(results: &[ParamResult], active: &[Param]) -> Vec<Dimension> 
 /// Stage 2's settings (all rollout threads: one design at a time).
 pub(super) fn settings(ctx: &Ctx) -> Settings {
     let cfg = ctx.cfg;
-    settings_for(cfg, &cfg.stage2.mppi, cfg.stage2.steps, cfg.threads)
+    settings_for(
+        cfg,
+        &cfg.stage2.mppi,
+        cfg.stage2.steps.get(),
+        cfg.threads.get(),
+    )
 }
 
 fn spec<'a>(ctx: &Ctx<'a>, search: SearchId, dims: &[Dimension]) -> SearchSpec<'a> {
@@ -114,8 +119,8 @@ pub(super) fn search(
         ctx,
         &spec(ctx, SearchId::Stage2, dims),
         &ctx.base,
-        cfg.stage2.samples,
-        cfg.stage2.random_starts,
+        cfg.stage2.samples.get(),
+        cfg.stage2.random_starts.get(),
         cfg.seed ^ 2,
         &first_points(results, dims, &ctx.base, &known),
         tick,

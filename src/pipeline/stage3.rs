@@ -5,6 +5,7 @@ use super::search::{Fixed, settings_for};
 use super::{Ctx, PipelineError, in_parallel};
 use crate::design::{Design, Param};
 use crate::protocol::{SearchId, Stage3Hand};
+use crate::run::config::ObjectName;
 use crate::settings::ControllerKind;
 use crate::store::Evaluation;
 
@@ -32,13 +33,13 @@ pub(super) struct Cell {
     search: SearchId,
     design: Design,
     kind: ControllerKind,
-    pairs: Vec<(String, u64)>,
+    pairs: Vec<(ObjectName, u64)>,
 }
 
 /// The held-out pairs DIAL-MPC runs on: the first `n` (0: all) in seed-major order — every object with the first
 /// seed, then every object with the next — so that a subset spreads over the objects before it repeats one.
-pub fn dial_pairs(objects: &[String], seeds: &[u64], n: usize) -> Vec<(String, u64)> {
-    let all: Vec<(String, u64)> = seeds
+pub fn dial_pairs(objects: &[ObjectName], seeds: &[u64], n: usize) -> Vec<(ObjectName, u64)> {
+    let all: Vec<(ObjectName, u64)> = seeds
         .iter()
         .flat_map(|s| objects.iter().map(move |o| (o.clone(), *s)))
         .collect();
@@ -58,7 +59,7 @@ pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
     if f.paper_reference {
         hands.push((Stage3Hand::Paper, paper_best(&ctx.base)));
     }
-    let pairs: Vec<(String, u64)> = f
+    let pairs: Vec<(ObjectName, u64)> = f
         .objects
         .iter()
         .flat_map(|o| f.seeds.iter().map(move |s| (o.clone(), *s)))
@@ -106,8 +107,8 @@ pub(super) fn run(
     tick: &(dyn Fn(&Evaluation) + Sync),
 ) -> Result<(), PipelineError> {
     let (cfg, f) = (ctx.cfg, &ctx.cfg.stage3);
-    let parallel = cfg.parallel_designs.max(1);
-    let mut settings = settings_for(cfg, &f.mppi, f.steps, ctx.threads_each(parallel));
+    let parallel = cfg.parallel_designs.get();
+    let mut settings = settings_for(cfg, &f.mppi, f.steps.get(), ctx.threads_each(parallel));
     settings.dial = f.dial.clone();
     let twins: Vec<Option<SearchId>> = cells
         .iter()
@@ -197,13 +198,16 @@ mod tests {
 
     #[test]
     fn dial_pairs_cover_every_object_before_a_second_seed() {
-        let objects: Vec<String> = (0..10).map(|i| format!("heldout10:{i}")).collect();
+        let objects: Vec<ObjectName> = (0..10)
+            .map(|i| ObjectName::of(&format!("heldout10:{i}")))
+            .collect();
         let pairs = dial_pairs(&objects, &[3000, 3001, 3002, 3003], 20);
         assert_eq!(pairs.len(), 20);
-        let distinct: std::collections::BTreeSet<&String> = pairs.iter().map(|(o, _)| o).collect();
+        let distinct: std::collections::BTreeSet<&ObjectName> =
+            pairs.iter().map(|(o, _)| o).collect();
         assert_eq!(distinct.len(), 10);
         assert!(pairs[..10].iter().all(|(_, s)| *s == 3000));
-        assert_eq!(pairs[10], ("heldout10:0".to_string(), 3001));
+        assert_eq!(pairs[10], (ObjectName::of("heldout10:0"), 3001));
         assert_eq!(dial_pairs(&objects, &[1], 0).len(), 10);
     }
 

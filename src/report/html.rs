@@ -72,7 +72,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
     let cfg = RunView::from_store(store)?;
     let out = dir.join("report");
     std::fs::create_dir_all(&out)?;
-    let results = run::stage1_of_run(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
+    let results = run::stage1_of_run(store, &cfg.stage1_params(), cfg.delta, cfg.objective)?;
     let best = run::best_design(store, dir);
     let mut h = String::new();
     let _ = write!(

@@ -9,7 +9,6 @@ use crate::control::mppi::MppiConfig;
 use crate::control::spline::Interpolation;
 use crate::design::Param;
 use crate::run::race::RaceRule;
-use crate::scene::ObjectSpec;
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -23,19 +22,19 @@ pub use values::{Count, CountError, EmptyList, NonEmpty, ObjectName};
 pub struct StageConfig {
     /// Stage 1: the parameters searched one at a time (ignored in stage 2, which takes the active ones).
     #[serde(default)]
-    pub params: Vec<String>,
+    pub params: Vec<Param>,
     /// Evaluations per search (per parameter in stage 1).
-    pub samples: usize,
+    pub samples: Count<1, 100_000>,
     /// Random starts before expected improvement takes over (in stage 2 the first of them is the warm start at
     /// stage 1's choices).
-    pub random_starts: usize,
+    pub random_starts: Count<1, 100_000>,
     /// Objects each design is evaluated on. The stage's (object, seed) pairs are `objects` × `seeds`: every
     /// design of the stage and its baseline run on the same pairs (common random numbers).
-    pub objects: Vec<String>,
+    pub objects: NonEmpty<ObjectName>,
     /// Controller seeds each design is evaluated with (one episode per object and seed).
-    pub seeds: Vec<u64>,
+    pub seeds: NonEmpty<u64>,
     /// Episode length (control steps).
-    pub steps: usize,
+    pub steps: Count<1, 1_000_000>,
     pub mppi: MppiConfig,
 }
 
@@ -44,7 +43,7 @@ pub struct StageConfig {
 #[serde(deny_unknown_fields)]
 pub struct GridConfig {
     /// Points per axis (0 skips the grid).
-    pub points: usize,
+    pub points: Count<0, 100>,
 }
 
 /// The per-finger fingertip-length sweep (the paper's Fig. 4): each finger's `tip_length_scale.<finger>` at
@@ -71,10 +70,10 @@ impl FingertipsConfig {
 #[serde(deny_unknown_fields)]
 pub struct ConfirmConfig {
     /// Objects of the confirmation pairs (the friction parameters use `friction_objects` with these seeds).
-    pub objects: Vec<String>,
+    pub objects: NonEmpty<ObjectName>,
     /// Seeds of the confirmation pairs: disjoint from every search seed. The race's pairs run seed by seed,
     /// every object with the first seed first ([`race_pairs`]).
-    pub seeds: Vec<u64>,
+    pub seeds: NonEmpty<u64>,
     /// Stage-2 designs (best posterior means) that race for the best (1–1000, checked as the config is read).
     pub top: Count<1, 1000>,
     /// How candidates race the incumbent on the confirmation pairs.
@@ -83,7 +82,7 @@ pub struct ConfirmConfig {
 }
 
 /// The pairs a race runs on, in order: every object with the first seed, then with the second, …
-pub fn race_pairs(objects: &[String], seeds: &[u64]) -> Vec<(String, u64)> {
+pub fn race_pairs(objects: &[ObjectName], seeds: &[u64]) -> Vec<(ObjectName, u64)> {
     seeds
         .iter()
         .flat_map(|s| objects.iter().map(move |o| (o.clone(), *s)))
@@ -95,10 +94,11 @@ pub fn race_pairs(objects: &[String], seeds: &[u64]) -> Vec<(String, u64)> {
 #[serde(deny_unknown_fields)]
 pub struct FinalConfig {
     /// Held-out objects, disjoint from every search and confirmation object.
-    pub objects: Vec<String>,
+    pub objects: NonEmpty<ObjectName>,
     /// Held-out seeds, disjoint from every search and confirmation seed.
-    pub seeds: Vec<u64>,
-    pub steps: usize,
+    pub seeds: NonEmpty<u64>,
+    /// Episode length (control steps).
+    pub steps: Count<1, 1_000_000>,
     pub dial: DialConfig,
     pub mppi: MppiConfig,
     /// Also test the paper's reported best hand (a reference row).
@@ -122,10 +122,16 @@ fn is_true(b: &bool) -> bool {
     *b
 }
 
-fn cores() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
+/// Rollout threads, or designs evaluated at once.
+pub type Threads = Count<1, 256>;
+
+/// All cores, up to [`Threads`]' limit.
+fn cores() -> Threads {
+    Count::saturating(
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+    )
 }
 
 /// The whole run's resolved config, written to `config.toml` in the run directory.
@@ -145,14 +151,14 @@ pub struct CodesignConfig {
     /// Rollout threads in all (default: all cores). Not part of the pinned config: results do not depend on it,
     /// so a run resumes on a machine with another core count.
     #[serde(default = "cores")]
-    pub threads: usize,
+    pub threads: Threads,
     /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads); not pinned.
     #[serde(default = "cores")]
-    pub parallel_designs: usize,
+    pub parallel_designs: Threads,
     /// Seed of the searches' random starts.
     pub seed: u64,
     /// Objects of the friction study (tip_friction and link_friction are searched over these).
-    pub friction_objects: Vec<String>,
+    pub friction_objects: NonEmpty<ObjectName>,
     pub reward: TaskConfig,
     pub stage1: StageConfig,
     pub stage2: StageConfig,
@@ -182,12 +188,6 @@ pub struct ConfigError(pub String);
 /// Why a parsed codesign config cannot run: the key and the problem (what [`CodesignConfig::check`] finds).
 #[derive(Debug, thiserror::Error)]
 pub enum CheckError {
-    /// A stage-1 parameter that is not one.
-    #[error(transparent)]
-    Param(#[from] crate::design::DesignError),
-    /// An object name that names none.
-    #[error(transparent)]
-    Object(#[from] crate::scene::ObjectError),
     /// A controller or reward setting out of its range.
     #[error(transparent)]
     Setting(#[from] crate::settings::SettingError),
@@ -201,8 +201,6 @@ pub enum CheckError {
         lo: f64,
         hi: f64,
     },
-    #[error("'{key}' is empty")]
-    Empty { key: String },
     #[error("'fingertips.values': {0} is out of range [0.5, 2.5]")]
     FingertipLength(f64),
     /// The race's last look needs more confirmation pairs than `key` × `confirm.seeds` give.
@@ -250,26 +248,41 @@ fn study_mppi() -> MppiConfig {
     mppi(16, 40, 6)
 }
 
-fn names(prefix: &str, range: std::ops::Range<usize>) -> Vec<String> {
-    range.map(|i| format!("{prefix}:{i}")).collect()
+/// Members `range` of object set `set`.
+fn names(set: &str, range: std::ops::Range<usize>) -> NonEmpty<ObjectName> {
+    NonEmpty::of(
+        range
+            .map(|i| ObjectName::of(&format!("{set}:{i}")))
+            .collect(),
+    )
+}
+
+/// Members `members` of `set10`.
+fn set10(members: &[usize]) -> NonEmpty<ObjectName> {
+    NonEmpty::of(
+        members
+            .iter()
+            .map(|i| ObjectName::of(&format!("set10:{i}")))
+            .collect(),
+    )
 }
 
 /// A search stage over `objects` × `seeds`.
 fn stage(
-    params: Vec<String>,
+    params: Vec<Param>,
     (samples, random_starts): (usize, usize),
-    objects: Vec<String>,
+    objects: NonEmpty<ObjectName>,
     seeds: Vec<u64>,
     steps: usize,
     mppi: MppiConfig,
 ) -> StageConfig {
     StageConfig {
         params,
-        samples,
-        random_starts,
+        samples: Count::of(samples),
+        random_starts: Count::of(random_starts),
         objects,
-        seeds,
-        steps,
+        seeds: NonEmpty::of(seeds),
+        steps: Count::of(steps),
         mppi,
     }
 }
@@ -283,7 +296,7 @@ impl CodesignConfig {
     /// with seeds from 1000 (`study`: 4000–4003), disjoint from both.
     pub fn preset(name: &str) -> Result<CodesignConfig, ConfigError> {
         let threads = cores();
-        let all: Vec<String> = Param::all().into_iter().map(|p| p.name()).collect();
+        let all = Param::all();
         let search_objects = names("set10", 0..3);
         match name {
             "paper" => Ok(CodesignConfig {
@@ -292,7 +305,7 @@ impl CodesignConfig {
                 objective: Objective::Rotation,
                 delta: 0.1,
                 threads,
-                parallel_designs: 1,
+                parallel_designs: Count::of(1),
                 seed: 0,
                 friction_objects: names("set10", 0..10),
                 reward: TaskConfig::default(),
@@ -314,17 +327,19 @@ impl CodesignConfig {
                 ),
                 confirm: ConfirmConfig {
                     objects: names("set10", 3..9),
-                    seeds: (500..506).collect(),
+                    seeds: NonEmpty::of((500..506).collect()),
                     top: Count::of(3),
                     race: RaceRule::default(),
                 },
-                grid: GridConfig { points: 8 },
+                grid: GridConfig {
+                    points: Count::of(8),
+                },
                 // Stage 1 searches every tip_length_scale.<finger> already (Fig. 4 reads those searches).
                 fingertips: FingertipsConfig::default(),
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
-                    seeds: vec![1000, 1001, 1002],
-                    steps: 200,
+                    seeds: NonEmpty::of(vec![1000, 1001, 1002]),
+                    steps: Count::of(200),
                     dial: DialConfig::default(),
                     mppi: mppi(20, 60, 6),
                     paper_reference: true,
@@ -342,25 +357,18 @@ impl CodesignConfig {
                 threads,
                 parallel_designs: threads,
                 seed: 0,
-                friction_objects: vec!["set10:0".into(), "set10:4".into(), "set10:8".into()],
+                friction_objects: set10(&[0, 4, 8]),
                 reward: TaskConfig::default(),
                 // The levers the paper and the quick runs point at; 4 pairs per design (3 shapes).
                 stage1: stage(
-                    [
-                        "tip_friction",
-                        "tip_length_scale",
-                        "tip_solref_timeconst",
-                        "joint_damping",
-                    ]
-                    .map(String::from)
-                    .to_vec(),
-                    (6, 3),
                     vec![
-                        "set10:0".into(),
-                        "set10:1".into(),
-                        "set10:2".into(),
-                        "set10:3".into(),
+                        Param::TipFriction,
+                        Param::TipLengthScaleAll,
+                        Param::TipSolrefTimeconst,
+                        Param::JointDamping,
                     ],
+                    (6, 3),
+                    names("set10", 0..4),
                     vec![0],
                     STUDY_STEPS,
                     study_mppi(),
@@ -368,12 +376,7 @@ impl CodesignConfig {
                 stage2: stage(
                     vec![],
                     (16, 5),
-                    vec![
-                        "set10:0".into(),
-                        "set10:1".into(),
-                        "set10:2".into(),
-                        "set10:3".into(),
-                    ],
+                    names("set10", 0..4),
                     vec![0],
                     STUDY_STEPS,
                     study_mppi(),
@@ -381,11 +384,13 @@ impl CodesignConfig {
                 // Pairs for races of up to 32 on the confirmation objects and on the three friction objects.
                 confirm: ConfirmConfig {
                     objects: names("set10", 4..10),
-                    seeds: (500..511).collect(),
+                    seeds: NonEmpty::of((500..511).collect()),
                     top: Count::of(3),
                     race: RaceRule::default(),
                 },
-                grid: GridConfig { points: 0 },
+                grid: GridConfig {
+                    points: Count::of(0),
+                },
                 fingertips: FingertipsConfig::default(),
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
@@ -393,8 +398,8 @@ impl CodesignConfig {
                     // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Runs 3 and 4 used seeds
                     // 2000–2003 and 3000–3003 and their verdicts were seen; 4000–4003 are fresh, fixed before the
                     // fifth run.
-                    seeds: vec![4000, 4001, 4002, 4003],
-                    steps: STUDY_STEPS,
+                    seeds: NonEmpty::of(vec![4000, 4001, 4002, 4003]),
+                    steps: Count::of(STUDY_STEPS),
                     // DIAL-MPC at its default on 20 pairs: every held-out object with seeds 4000 and 4001.
                     dial: DialConfig::default(),
                     mppi: study_mppi(),
@@ -413,21 +418,19 @@ impl CodesignConfig {
                 threads,
                 parallel_designs: threads,
                 seed: 0,
-                friction_objects: vec!["set10:0".into(), "set10:1".into()],
+                friction_objects: set10(&[0, 1]),
                 reward: TaskConfig::default(),
                 stage1: stage(
-                    [
-                        "joint_damping",
-                        "kp",
-                        "tip_friction",
-                        "tip_solref_timeconst",
-                        "mass_scale",
-                        "tip_length_scale",
-                    ]
-                    .map(String::from)
-                    .to_vec(),
+                    vec![
+                        Param::JointDamping,
+                        Param::Kp,
+                        Param::TipFriction,
+                        Param::TipSolrefTimeconst,
+                        Param::MassScale,
+                        Param::TipLengthScaleAll,
+                    ],
                     (5, 2),
-                    vec!["set10:0".into(), "set10:1".into()],
+                    set10(&[0, 1]),
                     vec![0],
                     100,
                     mppi(10, 20, 4),
@@ -435,15 +438,15 @@ impl CodesignConfig {
                 stage2: stage(
                     vec![],
                     (12, 4),
-                    vec!["set10:0".into(), "set10:2".into()],
+                    set10(&[0, 2]),
                     vec![0],
                     100,
                     mppi(10, 20, 4),
                 ),
                 // A short race: 2 → 4 → 6 pairs, accepted only at 6 (all six pairs better: Wilcoxon p 1/32).
                 confirm: ConfirmConfig {
-                    objects: vec!["set10:3".into(), "set10:4".into()],
-                    seeds: vec![500, 501, 502],
+                    objects: set10(&[3, 4]),
+                    seeds: NonEmpty::of(vec![500, 501, 502]),
                     top: Count::of(2),
                     race: RaceRule {
                         looks: vec![2, 4, 6],
@@ -451,19 +454,17 @@ impl CodesignConfig {
                         ..RaceRule::default()
                     },
                 },
-                grid: GridConfig { points: 4 },
+                grid: GridConfig {
+                    points: Count::of(4),
+                },
                 // Fig. 4 with the baseline's 1: four lengths per finger, 12 evaluations on stage 1's pairs.
                 fingertips: FingertipsConfig {
                     values: vec![0.6, 1.6, 2.4],
                 },
                 stage3: FinalConfig {
-                    objects: vec![
-                        "heldout10:0".into(),
-                        "heldout10:1".into(),
-                        "heldout10:2".into(),
-                    ],
-                    seeds: vec![1000],
-                    steps: 100,
+                    objects: names("heldout10", 0..3),
+                    seeds: NonEmpty::of(vec![1000]),
+                    steps: Count::of(100),
                     dial: DialConfig {
                         samples: 128,
                         ..DialConfig::default()
@@ -546,76 +547,35 @@ impl CodesignConfig {
         Ok(cfg)
     }
 
-    /// Checks names and counts, and that stage 3's pairs are held out: its objects and seeds are disjoint from
-    /// every search's and confirmation's, and the confirmation seeds from the search seeds.
+    /// What the types of the config's values cannot say, checked once it is read. Counts, non-empty lists,
+    /// stage-1 parameters and object names are checked as they are deserialised ([`Count`], [`NonEmpty`],
+    /// [`Param`], [`ObjectName`]); left here are the rules that span keys (stage 3's pairs held out: its
+    /// objects and seeds disjoint from every search's and confirmation's, and the confirmation seeds from the
+    /// search seeds; the race's last look against the pairs there are; the `start` design), the fingertip
+    /// lengths and `delta`, and the MPPI, DIAL-MPC, reward and race settings, whose ranges are shared with
+    /// `--set` and the race ([`crate::settings`], [`RaceRule::check`]).
     pub fn check(&self) -> Result<(), CheckError> {
-        for p in &self.stage1.params {
-            Param::parse(p)?;
-        }
-        for o in self
-            .stage1
-            .objects
-            .iter()
-            .chain(&self.stage2.objects)
-            .chain(&self.stage3.objects)
-            .chain(&self.friction_objects)
-            .chain(&self.confirm.objects)
-        {
-            ObjectSpec::named(o)?;
-        }
-        let count = |key: &str, v: usize, lo: usize, hi: usize| {
-            if (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(CheckError::OutOfRange {
-                    key: key.to_string(),
-                    value: v as f64,
-                    lo: lo as f64,
-                    hi: hi as f64,
-                })
-            }
-        };
-        let nonempty = |key: &str, n: usize| {
-            if n == 0 {
-                Err(CheckError::Empty {
-                    key: key.to_string(),
-                })
-            } else {
-                Ok(())
-            }
-        };
         for (name, s) in [("stage1", &self.stage1), ("stage2", &self.stage2)] {
-            count(&format!("{name}.samples"), s.samples, 1, 100_000)?;
-            count(
-                &format!("{name}.random_starts"),
-                s.random_starts,
-                1,
-                100_000,
-            )?;
-            count(&format!("{name}.steps"), s.steps, 1, 1_000_000)?;
-            nonempty(&format!("{name}.objects"), s.objects.len())?;
-            nonempty(&format!("{name}.seeds"), s.seeds.len())?;
             crate::settings::check_mppi(&s.mppi, &format!("{name}.mppi"))?;
         }
-        nonempty("friction_objects", self.friction_objects.len())?;
-        nonempty("stage3.objects", self.stage3.objects.len())?;
-        nonempty("stage3.seeds", self.stage3.seeds.len())?;
-        count("stage3.steps", self.stage3.steps, 1, 1_000_000)?;
-        count("grid.points", self.grid.points, 0, 100)?;
-        count("fingertips.values", self.fingertips.values.len(), 0, 100)?;
+        let lengths = self.fingertips.values.len();
+        if lengths > 100 {
+            return Err(CheckError::OutOfRange {
+                key: "fingertips.values".into(),
+                value: lengths as f64,
+                lo: 0.0,
+                hi: 100.0,
+            });
+        }
         let finger = Param::TipLengthScale(crate::design::Finger::Ff);
         for v in &self.fingertips.values {
             finger
                 .check(*v)
                 .map_err(|_| CheckError::FingertipLength(*v))?;
         }
-        count("threads", self.threads, 1, 256)?;
-        count("parallel_designs", self.parallel_designs, 1, 256)?;
         crate::settings::check_mppi(&self.stage3.mppi, "stage3.mppi")?;
         crate::settings::check_dial(&self.stage3.dial, "stage3.dial")?;
         crate::settings::check_reward(&self.reward, "reward")?;
-        nonempty("confirm.objects", self.confirm.objects.len())?;
-        nonempty("confirm.seeds", self.confirm.seeds.len())?;
         self.confirm.race.check("confirm.race")?;
         for (key, objects) in [
             ("confirm.objects", &self.confirm.objects),
@@ -653,7 +613,7 @@ impl CodesignConfig {
         {
             return Err(CheckError::HeldOutSeed(*s));
         }
-        let seen: Vec<&String> = self
+        let seen: Vec<&ObjectName> = self
             .stage1
             .objects
             .iter()
@@ -771,7 +731,10 @@ mod tests {
                 assert_eq!((steps, mppi), (c.stage1.steps, &c.stage1.mppi), "{preset}");
             }
         }
-        assert_eq!(CodesignConfig::preset("study").unwrap().stage1.steps, 200);
+        assert_eq!(
+            CodesignConfig::preset("study").unwrap().stage1.steps.get(),
+            200
+        );
     }
 
     #[test]
@@ -787,6 +750,43 @@ mod tests {
             1000
         );
         assert!(Count::<1, 1000>::try_from(0).is_err());
+        // Every count, list and name is read into its type: the error is one line naming the key.
+        for (text, end) in [
+            (
+                "[stage1]\nsamples = 0\n",
+                "'stage1.samples': 0 is out of range [1, 100000]",
+            ),
+            (
+                "[stage3]\nsteps = 1000001\n",
+                "'stage3.steps': 1000001 is out of range [1, 1000000]",
+            ),
+            ("threads = 257\n", "'threads': 257 is out of range [1, 256]"),
+            (
+                "[confirm]\nseeds = []\n",
+                "'confirm.seeds': must not be empty",
+            ),
+            (
+                "[stage3]\nobjects = []\n",
+                "'stage3.objects': must not be empty",
+            ),
+        ] {
+            let e = load(text).unwrap_err().to_string();
+            assert!(e.ends_with(end) && !e.contains('\n'), "{text}: {e}");
+        }
+        let e = load("[stage1]\nparams = [\"kp\", \"kq\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("'stage1.params[1]': unknown design parameter 'kq'"),
+            "{e}"
+        );
+        let e = load("[stage2]\nobjects = [\"set10:1\", \"ball\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("'stage2.objects[1]': unknown object 'ball'"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -308,7 +308,7 @@ mod tests {
         assert_eq!(b.differences(&a), ["reward.w_center: 100.0 → 100000.0"]);
         // Threads do not decide results.
         let mut cfg = quick();
-        cfg.threads = 1;
+        cfg.threads = crate::run::config::Count::of(1);
         assert_eq!(EvaluatorRecord::of_run(&cfg).fingerprint, a.fingerprint);
         // The paper's evaluator is another evaluator.
         let paper = EvaluatorRecord::today(Preset::Paper);

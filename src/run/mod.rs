@@ -87,6 +87,15 @@ impl RunView {
         view.text = text;
         Ok(view)
     }
+
+    /// The stage-1 parameters the config names that this dexco knows (a run's view is read leniently).
+    pub fn stage1_params(&self) -> Vec<Param> {
+        self.stage1
+            .params
+            .iter()
+            .filter_map(|p| Param::parse(p).ok())
+            .collect()
+    }
 }
 
 /// The design a stored row holds.
@@ -107,7 +116,7 @@ pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::De
 /// them active when it ran), else recomputed from the rows by [`stage1_results`].
 pub fn stage1_of_run(
     store: &Store,
-    params: &[String],
+    params: &[Param],
     delta: f64,
     objective: Objective,
 ) -> Result<Vec<ParamResult>, crate::store::StoreError> {

@@ -218,7 +218,7 @@ fn common_pairs(a: &[Evaluation], b: &[Evaluation], key: &str) -> (Vec<f64>, Vec
 /// "active" about one run in five).
 pub fn stage1_results(
     store: &Store,
-    params: &[String],
+    params: &[Param],
     delta: f64,
     objective: Objective,
 ) -> Result<Vec<ParamResult>, StoreError> {
@@ -238,8 +238,8 @@ pub fn stage1_results(
     );
     let key = objective.name();
     let mut out = Vec::new();
-    for name in params {
-        let Ok(p) = Param::parse(name) else { continue };
+    for &p in params {
+        let name = p.name();
         let rows = store.search(SearchId::stage1(p))?;
         let b = if is_friction(p) { base_f } else { base };
         let pick = ranked_by_posterior(&rows).first().copied();
@@ -251,7 +251,7 @@ pub fn stage1_results(
         let (confirmed, confirmed_baseline) = if ok(&confirm) && ok(cb) {
             let (_, xb) = common_pairs(&confirm, cb, key);
             (
-                Some(paired(&confirm, cb, key, fxhash(name))),
+                Some(paired(&confirm, cb, key, fxhash(&name))),
                 Some(crate::stats::mean_se(&xb).0).filter(|m| m.is_finite()),
             )
         } else {
@@ -262,7 +262,7 @@ pub fn stage1_results(
             _ => None,
         };
         out.push(ParamResult {
-            param: name.clone(),
+            param: name,
             baseline_score: b,
             best_score: pick.map(|(_, m)| m),
             best_value: pick.map(|(i, _)| design_from_row(&rows[i]).get(p)),
