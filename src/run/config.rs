@@ -148,11 +148,12 @@ pub struct CodesignConfig {
     pub objective: Objective,
     /// δ: the relative improvement (of |baseline|, confirmed on fresh pairs) that makes a parameter active.
     pub delta: f64,
-    /// Rollout threads in all (default: all cores). Not part of the pinned config: results do not depend on it,
-    /// so a run resumes on a machine with another core count.
+    /// Rollout threads in all (1–256; default: all cores, at most 256). Not part of the pinned config: results
+    /// do not depend on it, so a run resumes on a machine with another core count.
     #[serde(default = "cores")]
     pub threads: Threads,
-    /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads); not pinned.
+    /// Designs evaluated at once in stage 1 (each with threads / parallel_designs rollout threads; 1–256, default
+    /// as `threads`); not pinned.
     #[serde(default = "cores")]
     pub parallel_designs: Threads,
     /// Seed of the searches' random starts.
