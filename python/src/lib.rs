@@ -475,7 +475,7 @@ fn read_run(
             .map_err(|e| input(format!("the run's stored config: {}", e.message().trim())))?;
         let view = dexco::run::RunView::from_store(&store).map_err(input)?;
         let stage1 =
-            dexco::run::stage1_of_run(&store, &view.stage1.params, view.delta, view.objective)
+            dexco::run::stage1_of_run(&store, &view.stage1_params(), view.delta, view.objective)
                 .map_err(runtime)?;
         let stage3 = dexco::run::stage3_tests(&store).map_err(runtime)?;
         Ok(serde_json::json!({
