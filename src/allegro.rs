@@ -176,20 +176,9 @@ pub const PALM_QUAT: [f64; 4] = [
 /// Palm position: chosen so that [`PALM_SURFACE`] is the world origin.
 pub const PALM_POS: [f64; 3] = [-0.0475, 0.0, -0.0111];
 
-/// The open hand (joint targets, rad, in [`JOINT_NAMES`] order): fingers half curled, tips well clear of an object
-/// on the palm.
-pub const OPEN_POSTURE: [f64; 16] = [
-    -0.1, 0.5, 0.8, 0.5, 0.0, 0.5, 0.8, 0.5, 0.1, 0.5, 0.8, 0.5, 0.263, 0.6, 0.3, 0.3,
-];
-/// The grasp of the 5 cm cube: the three fingertips on the cube's −x face at mid-height, the thumb tip on its
-/// +y face (found by a forward-kinematics grid search; the thumb cannot reach the +x face). The home posture of
-/// each scene closes each finger from [`OPEN_POSTURE`] toward this until its tip touches the object.
-pub const GRASP_POSTURE: [f64; 16] = [
-    -0.3, 0.933, 1.709, 1.003, 0.0, 1.083, 1.631, 1.311, 0.3, 0.933, 1.709, 1.003, 0.263, 1.057,
-    1.186, 1.719,
-];
-/// How far past [`GRASP_POSTURE`] a finger may close (1 = the grasp itself), for objects smaller than the cube.
-pub const MAX_CLOSURE: f64 = 1.15;
+/// The built-in hand's mapping (palm, fingers, joints, actuators, tips, home-grasp postures): the same description
+/// a hand file gives, read by the same loader ([`crate::hands::HandSpec::allegro`]).
+pub const MAPPING: &str = include_str!("../hands/allegro.toml");
 
 /// Names of the 20 hand collision geoms (21 with the palm), per finger from base to tip.
 pub fn finger_geom_names(f: Finger) -> [String; 5] {
@@ -357,6 +346,37 @@ pub fn hand_body_xml(design: &Design) -> String {
         }
     }
     x.push_str("    </body>\n");
+    x
+}
+
+/// The hand alone as an MJCF document for a design: its compiler settings, its defaults (the design's joint values
+/// and geom frictions), the palm subtree and its actuators. The scene splices it in as it splices any hand file.
+pub fn hand_mjcf(design: &Design) -> String {
+    let mut x = String::from("<mujoco model=\"allegro_right\">\n");
+    x.push_str("  <compiler angle=\"radian\" autolimits=\"true\"/>\n");
+    x.push_str("  <default>\n");
+    let _ = writeln!(
+        x,
+        "    <joint damping=\"{}\" armature=\"{}\" frictionloss=\"{}\"/>",
+        fmt_num(design.joint_damping),
+        fmt_num(design.armature),
+        fmt_num(design.frictionloss)
+    );
+    let _ = writeln!(
+        x,
+        "    <default class=\"hand\"><geom friction=\"{} 0.005 0.0001\" rgba=\"0.2 0.2 0.2 1\"/></default>",
+        fmt_num(design.link_friction)
+    );
+    let _ = writeln!(
+        x,
+        "    <default class=\"tip\"><geom friction=\"{} 0.005 0.0001\" rgba=\"0.9 0.9 0.9 1\"/></default>",
+        fmt_num(design.tip_friction)
+    );
+    x.push_str("  </default>\n  <worldbody>\n");
+    x.push_str(&hand_body_xml(design));
+    x.push_str("  </worldbody>\n");
+    x.push_str(&actuators_xml(design));
+    x.push_str("</mujoco>\n");
     x
 }
 

@@ -6,7 +6,7 @@
 //! contacts, the task and the controllers read the hand only through [`HandSpec`].
 
 use crate::allegro;
-use crate::design::{Design, Finger};
+use crate::design::Design;
 use crate::sim::{Model, ObjKind, SimError};
 use serde::Deserialize;
 use std::fmt::Write;
@@ -65,32 +65,75 @@ pub struct FingerSpec {
     pub tip_site: String,
 }
 
+/// A frame's pose: position (m) and orientation quaternion (w, x, y, z).
+pub type Pose = ([f64; 3], [f64; 4]);
+
 /// Where a hand's MJCF comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum HandSource {
-    /// The built-in Allegro hand, generated from the design.
+    /// The built-in Allegro hand: its MJCF generated for each design ([`allegro::hand_mjcf`]), with the design's
+    /// values written in.
     Allegro,
-    /// An MJCF file, spliced into the scene.
-    Mjcf(MjcfHand),
+    /// An MJCF file, read once; the design's values are applied to the compiled scene.
+    File(HandFile),
 }
 
-/// A hand from an MJCF file: the pieces of it that go into the scene.
+/// A hand given as an MJCF file.
 #[derive(Debug, Clone, PartialEq)]
-pub struct MjcfHand {
+pub struct HandFile {
     /// The MJCF file.
     pub path: PathBuf,
-    /// The `<compiler>` element for the scene: the file's, its directories made absolute.
+    /// Its mapping TOML.
+    pub map_path: PathBuf,
+    /// The file's text.
+    text: String,
+    /// The file's directory, absolute: where its meshes and textures are found from.
+    dir: PathBuf,
+}
+
+/// The pieces of a hand's MJCF that go into a scene, for one design.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MjcfHand {
+    /// The `<compiler>` element for the scene: the hand's, its directories made absolute.
     pub compiler: String,
-    /// The inner text of the file's root `<default>`.
+    /// The inner text of the hand's root `<default>`.
     pub defaults: String,
     /// The inner text of `<asset>`.
     pub assets: String,
-    /// The inner text of `<worldbody>`, with dexco's palm and fingertip sites inserted.
+    /// The inner text of `<worldbody>`, with dexco's palm and fingertip sites inserted and the fingertips
+    /// stretched to the design's length.
     pub worldbody: String,
     /// `<actuator>`, `<tendon>` and `<equality>` elements, verbatim.
     pub after: String,
-    /// The mount frame's pose (position, quaternion w x y z) that turns the palm up with its centre at the origin.
-    pub mount: ([f64; 3], [f64; 4]),
+}
+
+/// A site dexco adds to a hand that has none where it needs one.
+#[derive(Debug, Clone, PartialEq)]
+struct AddedSite {
+    /// The body it goes on.
+    body: String,
+    name: String,
+    /// Its position in the body frame (m).
+    pos: [f64; 3],
+    size: f64,
+    /// The finger whose fingertip it marks (it moves with that fingertip's length), if any.
+    finger: Option<usize>,
+}
+
+/// A fingertip geom as compiled, for stretching it along its axis: its body-frame pose and half-length, and
+/// the named bodies and sites that hang beyond its centre (they move with its far end).
+#[derive(Debug, Clone, PartialEq)]
+struct TipShape {
+    radius: f64,
+    half_length: f64,
+    pos: [f64; 3],
+    quat: [f64; 4],
+    /// The capsule's axis in the body frame.
+    axis: [f64; 3],
+    /// Child bodies of the tip's body beyond its centre: name and body-frame position.
+    bodies: Vec<(String, [f64; 3])>,
+    /// Sites of the tip's body beyond its centre (dexco's own excepted): name and position.
+    sites: Vec<(String, [f64; 3])>,
 }
 
 /// A hand: its MJCF and what dexco needs to know about it.
@@ -107,7 +150,7 @@ pub struct HandSpec {
     pub palm_site: String,
     /// The palm's collision geoms.
     pub palm_geoms: Vec<String>,
-    /// The fingers, in [`Finger::ALL`] order (the thumb last).
+    /// The fingers, in [`crate::design::Finger::ALL`] order (the thumb last).
     pub fingers: [FingerSpec; 4],
     /// The open hand (joint targets, rad, finger by finger).
     pub open: [f64; 16],
@@ -121,6 +164,13 @@ pub struct HandSpec {
     pub palm_mass: f64,
     /// Why the fingertip length cannot be scaled on this hand, if it cannot.
     pub no_tip_length: Option<String>,
+    /// The mount frame's pose (position, quaternion w x y z) that turns the palm up with its centre at the
+    /// origin; `None` when the hand is already so.
+    mount: Option<Pose>,
+    /// The sites dexco adds.
+    added_sites: Vec<AddedSite>,
+    /// The fingertips' shapes, for stretching (a hand file's; the generator stretches the built-in hand's).
+    tips: Option<[TipShape; 4]>,
 }
 
 /// The fingertip site name dexco adds to a file hand's tip body.
@@ -132,38 +182,27 @@ fn added_tip_site(tip: &str) -> String {
 const ADDED_PALM_SITE: &str = "dexco_palm_center";
 
 impl HandSpec {
-    /// The built-in Allegro hand.
+    /// The built-in Allegro hand: the baseline MJCF of [`allegro::hand_mjcf`] read with its mapping
+    /// ([`allegro::MAPPING`]) by the loader every hand file goes through.
     pub fn allegro() -> Arc<HandSpec> {
         static ALLEGRO: OnceLock<Arc<HandSpec>> = OnceLock::new();
         ALLEGRO
             .get_or_init(|| {
-                let fingers = Finger::ALL.map(|f| {
-                    let names = allegro::finger_geom_names(f);
-                    FingerSpec {
-                        joints: std::array::from_fn(|k| {
-                            crate::design::JOINT_NAMES[f.index() * 4 + k].to_string()
-                        }),
-                        actuators: std::array::from_fn(|k| format!("{}a{k}", f.prefix())),
-                        links: std::array::from_fn(|k| vec![names[k].clone()]),
-                        tip: names[4].clone(),
-                        tip_site: allegro::tip_site_name(f),
-                    }
-                });
-                Arc::new(HandSpec {
-                    name: "allegro".into(),
-                    source: HandSource::Allegro,
-                    hash: "builtin:allegro".into(),
-                    palm_body: "palm".into(),
-                    palm_site: "palm_center".into(),
-                    palm_geoms: vec!["palm".into()],
-                    fingers,
-                    open: allegro::OPEN_POSTURE,
-                    grasp: allegro::GRASP_POSTURE,
-                    max_closure: allegro::MAX_CLOSURE,
-                    ranges: std::array::from_fn(|j| allegro::FINGERS[j / 4][j % 4].range),
-                    palm_mass: allegro::PALM_MASS,
-                    no_tip_length: None,
-                })
+                let text = allegro::hand_mjcf(&Design::baseline());
+                let here = Path::new("src/allegro.rs");
+                let mapping: Mapping =
+                    toml::from_str(allegro::MAPPING).expect("the built-in mapping parses");
+                let spec = describe(
+                    "allegro".into(),
+                    HandSource::Allegro,
+                    "builtin:allegro".into(),
+                    &text,
+                    here,
+                    Path::new("hands/allegro.toml"),
+                    mapping,
+                )
+                .unwrap_or_else(|e| panic!("the built-in hand is described by its mapping: {e}"));
+                Arc::new(spec)
             })
             .clone()
     }
@@ -258,7 +297,22 @@ impl HandSpec {
                 s
             })
         };
-        build_from_file(path, &text, &map_path, mapping, hash)
+        let dir = std::fs::canonicalize(path)
+            .map_err(|e| bad(format!("cannot resolve its directory: {e}")))?
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "hand".into());
+        let source = HandSource::File(HandFile {
+            path: path.to_path_buf(),
+            map_path: map_path.clone(),
+            text: text.clone(),
+            dir,
+        });
+        describe(name, source, hash, &text, path, &map_path, mapping)
     }
 }
 
@@ -277,6 +331,9 @@ struct Mapping {
     /// How far past the grasp a finger may close (default 1.15).
     #[serde(default)]
     max_closure: Option<f64>,
+    /// A site of the palm at its grasping face's centre, if the hand has one (else dexco adds one).
+    #[serde(default)]
+    palm_site: Option<String>,
     /// The four fingers: index (ff), middle (mf), ring (rf), thumb (th), in this order.
     finger: Vec<FingerMapping>,
 }
@@ -289,6 +346,9 @@ struct FingerMapping {
     joints: Vec<String>,
     actuators: Vec<String>,
     tip: String,
+    /// A site at the fingertip, if the hand has one (else dexco adds one at the tip geom's centre).
+    #[serde(default)]
+    tip_site: Option<String>,
     /// The open posture of this finger's joints (rad).
     open: Vec<f64>,
     /// The grasp this finger closes toward (rad).
@@ -518,21 +578,27 @@ fn num3(v: [f64; 3]) -> String {
     v.map(allegro::fmt_num).join(" ")
 }
 
-/// The `<compiler>` for the scene: the hand file's attributes, directories absolute (relative to the file), the
-/// angle unit explicit (MJCF's default is degrees) and `autolimits` on.
-fn scene_compiler(text: &str, elements: &[Element], dir: &Path) -> String {
+fn num4(v: [f64; 4]) -> String {
+    v.map(allegro::fmt_num).join(" ")
+}
+
+/// The `<compiler>` for the scene: the hand's attributes, directories absolute (relative to the file's `dir`,
+/// for a hand file), the angle unit explicit (MJCF's default is degrees) and `autolimits` on.
+fn scene_compiler(text: &str, elements: &[Element], dir: Option<&Path>) -> String {
     let mut attrs: Vec<(String, String)> = elements
         .iter()
         .filter(|e| e.tag == "compiler")
         .flat_map(|e| attributes(&text[e.start..e.end]))
         .collect();
-    for key in ["meshdir", "texturedir", "assetdir"] {
-        if let Some((_, v)) = attrs.iter_mut().find(|(k, _)| k == key) {
-            *v = dir.join(v.as_str()).display().to_string();
+    if let Some(dir) = dir {
+        for key in ["meshdir", "texturedir", "assetdir"] {
+            if let Some((_, v)) = attrs.iter_mut().find(|(k, _)| k == key) {
+                *v = dir.join(v.as_str()).display().to_string();
+            }
         }
-    }
-    if !attrs.iter().any(|(k, _)| k == "assetdir" || k == "meshdir") {
-        attrs.push(("assetdir".into(), dir.display().to_string()));
+        if !attrs.iter().any(|(k, _)| k == "assetdir" || k == "meshdir") {
+            attrs.push(("assetdir".into(), dir.display().to_string()));
+        }
     }
     if !attrs.iter().any(|(k, _)| k == "angle") {
         attrs.push(("angle".into(), "degree".into()));
@@ -557,12 +623,143 @@ fn inner<'a>(text: &'a str, elements: &[Element], tag: &str) -> String {
         .join("\n")
 }
 
-fn build_from_file(
-    path: &Path,
+/// The hand's MJCF alone, as the scene will see it (its compiler, defaults, assets, worldbody, tendons,
+/// equalities and actuators), with `worldbody` in place of the file's.
+fn alone_mjcf(text: &str, elements: &[Element], compiler: &str, worldbody: &str) -> String {
+    let mut x = String::from("<mujoco>\n");
+    x.push_str(compiler);
+    let _ = write!(
+        x,
+        "\n<default>{}</default>\n<asset>{}</asset>\n<worldbody>{worldbody}</worldbody>\n",
+        inner(text, elements, "default"),
+        inner(text, elements, "asset"),
+    );
+    x.push_str(&after_worldbody(text, elements));
+    x.push_str("</mujoco>\n");
+    x
+}
+
+/// The `<tendon>`, `<equality>` and `<actuator>` elements of a hand's MJCF, verbatim.
+fn after_worldbody(text: &str, elements: &[Element]) -> String {
+    let mut after = String::new();
+    for tag in ["tendon", "equality", "actuator"] {
+        for e in elements.iter().filter(|e| e.tag == tag) {
+            after.push_str("  ");
+            after.push_str(&text[e.start..e.end]);
+            after.push('\n');
+        }
+    }
+    after
+}
+
+/// The byte range of the start tag `<{tag} ... name="{name}" ...>` in `text` (from `<` to just past `>`).
+fn start_tag(text: &str, tag: &str, name: &str) -> Option<(usize, usize)> {
+    let open = format!("<{tag}");
+    let mut i = 0;
+    while let Some(off) = text[i..].find(&open) {
+        let at = i + off;
+        let end = at + tag_end(&text[at..])?;
+        let whole_word = text[at + open.len()..]
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_whitespace() || c == '/' || c == '>');
+        if whole_word
+            && attributes(&text[at..end])
+                .iter()
+                .any(|(k, v)| k == "name" && v == name)
+        {
+            return Some((at, end + 1));
+        }
+        i = end;
+    }
+    None
+}
+
+/// Rewrites the start tag `<{tag} name="{name}" ...>` in `text`: the attributes in `drop` are removed and
+/// `set` are written (in place of any the tag had).
+fn rewrite_tag(
+    text: &mut String,
+    tag: &str,
+    name: &str,
+    drop: &[&str],
+    set: &[(&str, String)],
+) -> Option<()> {
+    let (a, b) = start_tag(text, tag, name)?;
+    let old = &text[a..b];
+    let self_closing = old.trim_end_matches('>').ends_with('/');
+    let mut new = format!("<{tag}");
+    for (k, v) in attributes(old) {
+        if !drop.contains(&k.as_str()) && !set.iter().any(|(s, _)| *s == k) {
+            let _ = write!(new, " {k}=\"{v}\"");
+        }
+    }
+    for (k, v) in set {
+        let _ = write!(new, " {k}=\"{v}\"");
+    }
+    new.push_str(if self_closing { "/>" } else { ">" });
+    text.replace_range(a..b, &new);
+    Some(())
+}
+
+/// The orientation attributes MJCF offers for a geom, a body or a site; a rewrite gives `quat` alone.
+const ORIENTATION: [&str; 5] = ["quat", "axisangle", "euler", "xyaxes", "zaxis"];
+
+fn add(a: [f64; 3], b: [f64; 3], s: f64) -> [f64; 3] {
+    std::array::from_fn(|k| a[k] + s * b[k])
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|k| a[k] * b[k]).sum()
+}
+
+/// A fingertip's worldbody text with the tip stretched `scale` times along its axis, its base end fixed, and
+/// what hangs beyond its centre moved with its far end.
+fn stretch_tip(worldbody: &mut String, tip: &str, shape: &TipShape, scale: f64) -> Option<()> {
+    let shift = (scale - 1.0) * shape.half_length;
+    let mut drop = vec!["fromto", "size", "pos"];
+    drop.extend(ORIENTATION);
+    rewrite_tag(
+        worldbody,
+        "geom",
+        tip,
+        &drop,
+        &[
+            (
+                "size",
+                format!(
+                    "{} {}",
+                    allegro::fmt_num(shape.radius),
+                    allegro::fmt_num(scale * shape.half_length)
+                ),
+            ),
+            ("pos", num3(add(shape.pos, shape.axis, shift))),
+            ("quat", num4(shape.quat)),
+        ],
+    )?;
+    for (tag, hangers) in [("body", &shape.bodies), ("site", &shape.sites)] {
+        for (name, pos) in hangers {
+            rewrite_tag(
+                worldbody,
+                tag,
+                name,
+                &["pos"],
+                &[("pos", num3(add(*pos, shape.axis, 2.0 * shift)))],
+            )?;
+        }
+    }
+    Some(())
+}
+
+/// Reads a hand's MJCF with its mapping: checks the mapping against the compiled hand and works out what the
+/// scene needs (links, ranges, the mount, the sites to add, the fingertips' shapes).
+fn describe(
+    name: String,
+    source: HandSource,
+    hash: String,
     text: &str,
+    path: &Path,
     map_path: &Path,
     m: Mapping,
-    hash: String,
 ) -> Result<HandSpec, HandError> {
     let bad = |problem: String| HandError::Bad {
         path: path.to_path_buf(),
@@ -572,33 +769,14 @@ fn build_from_file(
         path: map_path.to_path_buf(),
         problem,
     };
-    let dir = std::fs::canonicalize(path)
-        .map_err(|e| bad(format!("cannot resolve its directory: {e}")))?
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
-    let elements = top_elements(text).map_err(|p| bad(format!("not MJCF ({p})")))?;
-    let compiler = scene_compiler(text, &elements, &dir);
-    // The hand alone, compiled as the scene will see it: what its names and numbers are.
-    let alone = {
-        let mut x = String::from("<mujoco>\n");
-        x.push_str(&compiler);
-        let _ = write!(
-            x,
-            "\n<default>{}</default>\n<asset>{}</asset>\n<worldbody>{}</worldbody>\n",
-            inner(text, &elements, "default"),
-            inner(text, &elements, "asset"),
-            inner(text, &elements, "worldbody")
-        );
-        for tag in ["tendon", "equality", "actuator"] {
-            for e in elements.iter().filter(|e| e.tag == tag) {
-                x.push_str(&text[e.start..e.end]);
-                x.push('\n');
-            }
-        }
-        x.push_str("</mujoco>\n");
-        x
+    let dir = match &source {
+        HandSource::File(f) => Some(f.dir.clone()),
+        HandSource::Allegro => None,
     };
+    let elements = top_elements(text).map_err(|p| bad(format!("not MJCF ({p})")))?;
+    let compiler = scene_compiler(text, &elements, dir.as_deref());
+    let worldbody_text = inner(text, &elements, "worldbody");
+    let alone = alone_mjcf(text, &elements, &compiler, &worldbody_text);
     let model = crate::sim::contain(|| Model::from_xml(&alone))
         .map_err(|e| bad(format!("MuJoCo failed: {e}")))?
         .map_err(|e| bad(format!("does not compile: {e}")))?;
@@ -642,12 +820,39 @@ fn build_from_file(
             m.palm
         )));
     }
+    let site_on = |site: &str, body: usize, what: &str| -> Result<(), HandError> {
+        let s = id(ObjKind::Site, site, what)?;
+        if model.site_bodyid()[s] as usize != body {
+            return Err(bad_map(format!(
+                "{what} '{site}' is not on body '{}'",
+                model.name(ObjKind::Body, body).unwrap_or_default()
+            )));
+        }
+        Ok(())
+    };
+    let mut added_sites = Vec::new();
+    let palm_site = match &m.palm_site {
+        Some(site) => {
+            site_on(site, palm, "palm site")?;
+            site.clone()
+        }
+        None => {
+            added_sites.push(AddedSite {
+                body: m.palm.clone(),
+                name: ADDED_PALM_SITE.into(),
+                pos: m.palm_center,
+                size: 0.004,
+                finger: None,
+            });
+            ADDED_PALM_SITE.into()
+        }
+    };
     let mut open = [0.0; 16];
     let mut grasp = [0.0; 16];
     let mut ranges = [(0.0, 0.0); 16];
-    let mut tip_sites: Vec<(String, String, [f64; 3])> = Vec::new();
     let mut no_tip_length = None;
     let mut fingers: Vec<FingerSpec> = Vec::new();
+    let mut tips: Vec<TipShape> = Vec::new();
     for (f, fm) in m.finger.iter().enumerate() {
         let four = |v: &Vec<String>, what: &str| -> Result<[String; 4], HandError> {
             <[String; 4]>::try_from(v.clone()).map_err(|_| {
@@ -747,39 +952,142 @@ fn build_from_file(
                 links[k].push(name);
             }
         }
-        let type_ = model.geom_type()[tip];
-        if type_ != 3 && no_tip_length.is_none() {
-            no_tip_length = Some(format!(
-                "fingertip '{}' is a {} (only a capsule tip is stretched along the finger)",
-                fm.tip,
-                match type_ {
-                    2 => "sphere",
-                    6 => "box",
-                    7 => "mesh",
-                    _ => "non-capsule geom",
-                }
-            ));
-        }
         let body = model
             .name(ObjKind::Body, tip_body)
             .ok_or_else(|| bad(format!("the body of fingertip '{}' has no name", fm.tip)))?;
         let p = &model.geom_pos()[3 * tip..3 * tip + 3];
-        tip_sites.push((body, added_tip_site(&fm.tip), [p[0], p[1], p[2]]));
+        let p = [p[0], p[1], p[2]];
+        let q = &model.geom_quat()[4 * tip..4 * tip + 4];
+        let q = [q[0], q[1], q[2], q[3]];
+        let axis = apply(quat_mat(q), [0.0, 0.0, 1.0]);
+        let size = &model.geom_size()[3 * tip..3 * tip + 3];
+        let beyond = |pos: [f64; 3]| dot(add(pos, p, -1.0), axis) > 0.0;
+        let mut shape = TipShape {
+            radius: size[0],
+            half_length: size[1],
+            pos: p,
+            quat: q,
+            axis,
+            bodies: Vec::new(),
+            sites: Vec::new(),
+        };
+        let type_ = model.geom_type()[tip];
+        let mut why_not = match type_ {
+            3 | 5 => None,
+            2 => Some("a sphere"),
+            6 => Some("a box"),
+            7 => Some("a mesh"),
+            _ => Some("not a capsule or a cylinder"),
+        }
+        .map(|what| {
+            format!(
+                "fingertip '{}' is {what} (only a capsule or cylinder tip is stretched along its axis)",
+                fm.tip
+            )
+        });
+        for b in (0..model.nbody()).filter(|&b| parents[b] as usize == tip_body) {
+            let pos = &model.body_pos()[3 * b..3 * b + 3];
+            let pos = [pos[0], pos[1], pos[2]];
+            if beyond(pos) {
+                match model.name(ObjKind::Body, b) {
+                    Some(n) => shape.bodies.push((n, pos)),
+                    None => {
+                        why_not.get_or_insert(format!(
+                            "an unnamed body hangs from fingertip '{}'",
+                            fm.tip
+                        ));
+                    }
+                }
+            }
+        }
+        for s in (0..model.nsite()).filter(|&s| model.site_bodyid()[s] as usize == tip_body) {
+            let pos = &model.site_pos()[3 * s..3 * s + 3];
+            let pos = [pos[0], pos[1], pos[2]];
+            if beyond(pos) {
+                match model.name(ObjKind::Site, s) {
+                    Some(n) => shape.sites.push((n, pos)),
+                    None => {
+                        why_not.get_or_insert(format!(
+                            "an unnamed site hangs from fingertip '{}'",
+                            fm.tip
+                        ));
+                    }
+                }
+            }
+        }
+        if no_tip_length.is_none() {
+            no_tip_length = why_not;
+        }
+        let tip_site = match &fm.tip_site {
+            Some(site) => {
+                site_on(site, tip_body, "fingertip site")?;
+                site.clone()
+            }
+            None => {
+                added_sites.push(AddedSite {
+                    body,
+                    name: added_tip_site(&fm.tip),
+                    pos: p,
+                    size: 0.003,
+                    finger: Some(f),
+                });
+                added_tip_site(&fm.tip)
+            }
+        };
+        tips.push(shape);
         fingers.push(FingerSpec {
             joints,
             actuators,
             links,
             tip: fm.tip.clone(),
-            tip_site: added_tip_site(&fm.tip),
+            tip_site,
         });
     }
-    // The mount: palm normal → +z, fingers → −x, palm centre → origin.
-    let n = unit(m.palm_normal).ok_or_else(|| bad_map("palm_normal is zero".into()))?;
-    let d = unit(m.finger_direction).ok_or_else(|| bad_map("finger_direction is zero".into()))?;
-    let side = unit(cross(n, d))
-        .ok_or_else(|| bad_map("palm_normal and finger_direction are parallel".into()))?;
+    let mount = mount_pose(&m, &model, palm).map_err(bad_map)?;
+    let fingers: [FingerSpec; 4] = fingers.try_into().expect("four fingers checked above");
+    let tips: [TipShape; 4] = tips.try_into().expect("four fingers checked above");
+    let mut spec = HandSpec {
+        name,
+        source,
+        hash,
+        palm_body: m.palm,
+        palm_site,
+        palm_geoms,
+        fingers,
+        open,
+        grasp,
+        max_closure: m.max_closure.unwrap_or(DEFAULT_MAX_CLOSURE),
+        ranges,
+        palm_mass: model.body_mass()[palm],
+        no_tip_length,
+        mount,
+        added_sites,
+        tips: None,
+    };
+    if !spec.is_generated() {
+        spec.tips = Some(tips);
+        if spec.no_tip_length.is_none() {
+            spec.no_tip_length = stretch_check(&spec, text, &elements, &compiler, &model);
+        }
+    }
+    // Every site dexco adds must find its body's start tag.
+    let worldbody = spec.worldbody(&worldbody_text, &Design::baseline());
+    if let Err(body) = worldbody {
+        return Err(bad(format!("cannot find the start tag of body '{body}'")));
+    }
+    Ok(spec)
+}
+
+/// How far past the grasp a finger may close when the mapping does not say (1 = the grasp itself).
+const DEFAULT_MAX_CLOSURE: f64 = 1.15;
+
+/// The mount that puts the palm up (its normal along +z, its fingers along −x) with its centre at the origin;
+/// `None` when the hand already stands so (within 1e-12), so that its numbers go into the scene untouched.
+fn mount_pose(m: &Mapping, model: &Model, palm: usize) -> Result<Option<Pose>, String> {
+    let n = unit(m.palm_normal).ok_or("palm_normal is zero")?;
+    let d = unit(m.finger_direction).ok_or("finger_direction is zero")?;
+    let side = unit(cross(n, d)).ok_or("palm_normal and finger_direction are parallel")?;
     let d = cross(side, n);
-    // Palm frame → world: columns are the world images; rows of the palm basis [d, side, n] map to [−x, −y?, z].
     // A palm vector v goes to world (−(d·v), −(side·v), n·v), a proper rotation since side = n × d.
     let palm_to_world = [d.map(|x| -x), side.map(|x| -x), n];
     let bp = &model.body_pos()[3 * palm..3 * palm + 3];
@@ -790,66 +1098,121 @@ fn build_from_file(
     let c = apply(palm_to_world, m.palm_center);
     let mb = apply(mount_rot, [bp[0], bp[1], bp[2]]);
     let mount_pos = [-c[0] - mb[0], -c[1] - mb[1], -c[2] - mb[2]];
-    let mount = (mount_pos, mat_quat(mount_rot));
-    // The worldbody with dexco's sites.
-    let mut worldbody = inner(text, &elements, "worldbody");
-    let mut insert = |body: &str, site: String| -> Result<(), HandError> {
-        let at = body_open_end(&worldbody, body)
-            .ok_or_else(|| bad(format!("cannot find the start tag of body '{body}'")))?;
-        worldbody.insert_str(at, &site);
-        Ok(())
-    };
-    insert(
-        &m.palm,
-        format!(
-            "\n<site name=\"{ADDED_PALM_SITE}\" pos=\"{}\" size=\"0.004\"/>",
-            num3(m.palm_center)
-        ),
-    )?;
-    for (body, site, pos) in &tip_sites {
-        insert(
-            body,
-            format!(
-                "\n<site name=\"{site}\" pos=\"{}\" size=\"0.003\"/>",
-                num3(*pos)
-            ),
-        )?;
-    }
-    let mut after = String::new();
-    for tag in ["tendon", "equality", "actuator"] {
-        for e in elements.iter().filter(|e| e.tag == tag) {
-            after.push_str("  ");
-            after.push_str(&text[e.start..e.end]);
-            after.push('\n');
+    let identity = (0..3).all(|i| {
+        mount_pos[i].abs() < 1e-12
+            && (0..3).all(|j| (mount_rot[i][j] - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12)
+    });
+    Ok((!identity).then(|| (mount_pos, mat_quat(mount_rot))))
+}
+
+/// Why the fingertips of a hand file cannot be stretched faithfully, if they cannot: its worldbody rewritten
+/// at scale 1 must compile to the same tip geoms and hanging bodies and sites (a tip inside a `<frame>`, for
+/// one, would not).
+fn stretch_check(
+    spec: &HandSpec,
+    text: &str,
+    elements: &[Element],
+    compiler: &str,
+    model: &Model,
+) -> Option<String> {
+    let tips = spec.tips.as_ref()?;
+    let mut worldbody = inner(text, elements, "worldbody");
+    for (f, shape) in spec.fingers.iter().zip(tips) {
+        if stretch_tip(&mut worldbody, &f.tip, shape, 1.0).is_none() {
+            return Some(format!(
+                "fingertip '{}' or what hangs from it has no start tag of its own in the file",
+                f.tip
+            ));
         }
     }
-    let fingers: [FingerSpec; 4] = fingers.try_into().expect("four fingers checked above");
-    Ok(HandSpec {
-        name: path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "hand".into()),
-        source: HandSource::Mjcf(MjcfHand {
-            path: path.to_path_buf(),
-            compiler,
+    let again = Model::from_xml(&alone_mjcf(text, elements, compiler, &worldbody)).ok()?;
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+    let same = close(again.geom_pos(), model.geom_pos())
+        && close(again.geom_size(), model.geom_size())
+        && close(again.body_pos(), model.body_pos())
+        && close(again.site_pos(), model.site_pos())
+        && again
+            .geom_quat()
+            .chunks(4)
+            .zip(model.geom_quat().chunks(4))
+            .all(|(a, b)| close(a, b) || a.iter().zip(b).all(|(x, y)| (x + y).abs() < 1e-9));
+    (!same).then(|| {
+        "its fingertips, rewritten at their own length, do not compile to the same geometry (a tip inside a <frame>?)"
+            .to_string()
+    })
+}
+
+impl HandSpec {
+    /// The pieces of the hand's MJCF for a design: the built-in hand generated for it, a hand file with its
+    /// fingertips stretched to the design's lengths; dexco's sites added either way.
+    pub fn mjcf(&self, design: &Design) -> MjcfHand {
+        let generated;
+        let (text, dir) = match &self.source {
+            HandSource::Allegro => {
+                generated = allegro::hand_mjcf(design);
+                (generated.as_str(), None)
+            }
+            HandSource::File(f) => (f.text.as_str(), Some(f.dir.as_path())),
+        };
+        let elements = top_elements(text).expect("the hand's MJCF was scanned when it was read");
+        let worldbody = self
+            .worldbody(&inner(text, &elements, "worldbody"), design)
+            .expect("the hand's sites were placed when it was read");
+        MjcfHand {
+            compiler: scene_compiler(text, &elements, dir),
             defaults: inner(text, &elements, "default"),
             assets: inner(text, &elements, "asset"),
             worldbody,
-            after,
-            mount,
-        }),
-        hash,
-        palm_body: m.palm,
-        palm_site: ADDED_PALM_SITE.into(),
-        palm_geoms,
-        fingers,
-        open,
-        grasp,
-        max_closure: m.max_closure.unwrap_or(allegro::MAX_CLOSURE),
-        ranges,
-        palm_mass: model.body_mass()[palm],
-        no_tip_length,
-    })
+            after: after_worldbody(text, &elements),
+        }
+    }
+
+    /// The mount frame's pose that puts the palm up at the origin, if the hand needs one.
+    pub fn mount(&self) -> Option<Pose> {
+        self.mount
+    }
+
+    /// Where the hand's MJCF comes from, for a scene's comment and messages.
+    pub fn origin(&self) -> String {
+        match &self.source {
+            HandSource::Allegro => "the built-in Allegro right hand".into(),
+            HandSource::File(f) => format!("the hand of {}", f.path.display()),
+        }
+    }
+
+    /// The worldbody text with the design's fingertip lengths (a hand file's) and dexco's sites; the body a
+    /// site could not go on, if any.
+    fn worldbody(&self, text: &str, design: &Design) -> Result<String, String> {
+        let mut w = text.to_string();
+        let mut tip_shift = [[0.0; 3]; 4];
+        if let Some(tips) = &self.tips {
+            for (f, shape) in tips.iter().enumerate() {
+                let s = design.tip_length_scale[f];
+                if s != 1.0 && self.no_tip_length.is_none() {
+                    stretch_tip(&mut w, &self.fingers[f].tip, shape, s)
+                        .ok_or_else(|| self.fingers[f].tip.clone())?;
+                    tip_shift[f] = shape.axis.map(|a| a * (s - 1.0) * shape.half_length);
+                }
+            }
+        }
+        for site in &self.added_sites {
+            let pos = match site.finger {
+                Some(f) => add(site.pos, tip_shift[f], 1.0),
+                None => site.pos,
+            };
+            let at = body_open_end(&w, &site.body).ok_or_else(|| site.body.clone())?;
+            w.insert_str(
+                at,
+                &format!(
+                    "\n<site name=\"{}\" pos=\"{}\" size=\"{}\"/>",
+                    site.name,
+                    num3(pos),
+                    allegro::fmt_num(site.size)
+                ),
+            );
+        }
+        Ok(w)
+    }
 }
 
 impl HandSpec {
@@ -893,8 +1256,8 @@ pub fn chosen() -> Arc<HandSpec> {
 /// Maps a compile error of a model to a [`SimError`] naming the hand (for the scene).
 pub fn scene_compile_error(hand: &HandSpec, e: SimError) -> SimError {
     match (&hand.source, e) {
-        (HandSource::Mjcf(m), SimError::Compile(msg)) => {
-            SimError::Compile(format!("{} (hand {})", msg, m.path.display()))
+        (HandSource::File(f), SimError::Compile(msg)) => {
+            SimError::Compile(format!("{} (hand {})", msg, f.path.display()))
         }
         (_, e) => e,
     }

@@ -218,6 +218,11 @@ impl Model {
         self.raw.ffi()
     }
 
+    /// Number of sites.
+    pub fn nsite(&self) -> usize {
+        self.ffi().nsite as usize
+    }
+
     /// Number of position coordinates.
     pub fn nq(&self) -> usize {
         self.ffi().nq as usize
@@ -428,6 +433,30 @@ impl Model {
         actuator_trntype, actuator_trntype_mut: i32, nu * 1;
         /// Actuator bias type (`mjtBias`: 1 affine, what a position actuator has).
         actuator_biastype, actuator_biastype_mut: i32, nu * 1;
+        /// Geom orientation in the body frame (w, x, y, z).
+        geom_quat, geom_quat_mut: f64, ngeom * 4;
+        /// Site position in the body frame.
+        site_pos, site_pos_mut: f64, nsite * 3;
+        /// Body of each site.
+        site_bodyid, site_bodyid_mut: i32, nsite * 1;
+    }
+
+    /// The model in MuJoCo's binary format (MJB): every array and name, so two models are the same model
+    /// exactly when these bytes are equal.
+    pub fn to_mjb(&self) -> Vec<u8> {
+        // SAFETY: the model pointer is valid; mj_sizeModel only reads it.
+        let size = unsafe { ffi::mj_sizeModel(self.ffi()) };
+        let mut buf = vec![0u8; size as usize];
+        // SAFETY: `buf` has the mj_sizeModel bytes mj_saveModel writes; a NULL file name selects the buffer.
+        unsafe {
+            ffi::mj_saveModel(
+                self.ffi(),
+                std::ptr::null(),
+                buf.as_mut_ptr().cast(),
+                size as _,
+            )
+        };
+        buf
     }
 
     /// Number of keyframes.

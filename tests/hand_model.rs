@@ -147,3 +147,38 @@ fn scene_command_writes_a_loadable_file() {
         _ => eprintln!("SKIPPED the Python check: the mujoco Python package is not installed"),
     }
 }
+
+/// The built-in hand goes through the loader every hand file goes through (its generated MJCF read with
+/// `hands/allegro.toml`). Its scenes compile to the very model the generator's own scene writer made before that
+/// route existed: `tests/fixtures/allegro-scenes/` holds the scenes `dexco scene` wrote then (keyframe `home`
+/// included), at the baseline, the paper's hand and a design that moves every family, on the cube and the prism.
+#[test]
+fn the_built_in_hand_through_the_mjcf_route_is_the_generators_scene_bit_for_bit() {
+    let dir =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/allegro-scenes");
+    let mut seen: Vec<Vec<u8>> = Vec::new();
+    for design_name in ["baseline", "paper", "varied"] {
+        let design = if design_name == "baseline" {
+            Design::baseline()
+        } else {
+            Design::from_file(&dir.join(format!("{design_name}.toml"))).unwrap()
+        };
+        for object in ["cube", "prism"] {
+            let before =
+                std::fs::read_to_string(dir.join(format!("{design_name}_{object}.xml"))).unwrap();
+            let before = Model::from_xml(&before).unwrap();
+            let scene = Scene::build(&design, &ObjectSpec::named(object).unwrap()).unwrap();
+            let now = Model::from_xml(&scene.to_xml()).unwrap();
+            assert!(
+                before.to_mjb() == now.to_mjb(),
+                "{design_name} on the {object}: the scene's compiled model differs from the generator's"
+            );
+            // Six different scenes, so the comparison can tell models apart.
+            assert!(
+                !seen.contains(&now.to_mjb()),
+                "{design_name} on the {object}"
+            );
+            seen.push(now.to_mjb());
+        }
+    }
+}

@@ -344,3 +344,52 @@ fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
     let episodes = |s: &Store| s.all().unwrap()[0].episodes.clone();
     assert_ne!(episodes(&on_leap), episodes(&on_allegro));
 }
+
+/// The built-in hand written out as a hand file (its generated MJCF and `hands/allegro.toml`) and read back by
+/// `--hand`: at the baseline its scene is the built-in hand's scene bit for bit; its capsule fingertips stretch
+/// along their axis, base end fixed, the fingertip site carried with the far end. Where that differs from the
+/// generator's fingertip length (which stretches the distal link and the tip from the distal joint and scales
+/// their masses), the differences are these assertions' (docs/hands.md lists them).
+#[test]
+fn the_built_in_hand_as_a_hand_file_gives_its_scene_and_stretches_its_capsule_tips() {
+    let dir = tempfile::tempdir().unwrap();
+    let xml = dir.path().join("allegro.xml");
+    std::fs::write(&xml, dexco::allegro::hand_mjcf(&Design::baseline())).unwrap();
+    std::fs::write(dir.path().join("allegro.toml"), dexco::allegro::MAPPING).unwrap();
+    let file = Arc::new(HandSpec::from_file(&xml, None).unwrap());
+    assert_eq!(file.no_tip_length, None, "capsule tips can be stretched");
+    let cube = ObjectSpec::cube();
+    let builtin = Scene::build_on(HandSpec::allegro(), &Design::baseline(), &cube).unwrap();
+    let from_file = Scene::build_on(file.clone(), &Design::baseline(), &cube).unwrap();
+    assert!(
+        builtin.model.to_mjb() == from_file.model.to_mjb(),
+        "the baseline hand read as a file compiles to the built-in hand's scene"
+    );
+    assert_eq!(builtin.home, from_file.home);
+
+    let mut longer = Design::baseline();
+    longer.tip_length_scale[0] = 1.6;
+    let gen_scene = Scene::build_on(HandSpec::allegro(), &longer, &cube).unwrap();
+    let file_scene = Scene::build_on(file, &longer, &cube).unwrap();
+    let (g, m) = (&gen_scene.model, &file_scene.model);
+    let tip = file_scene.ids.tip_geoms[0];
+    let site = file_scene.ids.tip_sites[0];
+    let (h, z, site_z) = (0.01, 0.019, 0.029);
+    // The file route: half-length 1.6×, base end (z − h) fixed, the site at the far end moved by 2·0.6·h.
+    assert!((m.geom_size()[3 * tip + 1] - 1.6 * h).abs() < 1e-12);
+    assert!((m.geom_pos()[3 * tip + 2] - (z + 0.6 * h)).abs() < 1e-12);
+    assert!((m.site_pos()[3 * site + 2] - (site_z + 1.2 * h)).abs() < 1e-12);
+    // The generator: the same half-length, the tip and its site scaled from the distal joint instead.
+    assert!((g.geom_size()[3 * tip + 1] - 1.6 * h).abs() < 1e-12);
+    assert!((g.geom_pos()[3 * tip + 2] - 1.6 * z).abs() < 1e-12);
+    // The other fingers are untouched on both routes.
+    for f in 1..4 {
+        let t = file_scene.ids.tip_geoms[f];
+        let base = builtin.model.geom_size()[3 * t + 1];
+        assert_eq!(m.geom_size()[3 * t + 1], base);
+        assert_eq!(g.geom_size()[3 * t + 1], base);
+    }
+    // The generator also stretches the distal box and scales the two links' masses; the file route does not.
+    let distal = m.geom_bodyid()[tip] as usize;
+    assert!(g.body_mass()[distal] > m.body_mass()[distal]);
+}
