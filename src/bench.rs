@@ -128,7 +128,8 @@ fn model_times(n: usize) -> Result<(), BenchError> {
     let (mut gen_compile, mut apply, mut build) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..n {
         let t = Instant::now();
-        let xml = crate::scene::scene_xml(&design, &object, None);
+        let xml =
+            crate::scene::scene_xml(&crate::hands::HandSpec::allegro(), &design, &object, None);
         let m = crate::sim::Model::from_xml(&xml)?;
         gen_compile.push(t.elapsed().as_secs_f64());
         let mut m2 = m.duplicate();

@@ -42,14 +42,6 @@ pub struct UnsupportedDesign {
     pub why: String,
 }
 
-/// A second hand for a process that already runs one.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("this process already runs on hand '{chosen}'; one process runs one hand")]
-pub struct AlreadyChosen {
-    /// The hand the process runs.
-    pub chosen: String,
-}
-
 /// One finger of a hand description.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FingerSpec {
@@ -1231,26 +1223,13 @@ impl HandSpec {
     }
 }
 
-/// The hand the command line chose: set once at the edge (`--hand`, a config's `hand`), read by
-/// [`crate::scene::Scene::build`]. The built-in Allegro hand when nothing was chosen.
-static CHOSEN: OnceLock<Arc<HandSpec>> = OnceLock::new();
-
-/// Chooses the hand of this process. A second choice of another hand is refused (the first stays).
-pub fn choose(hand: HandSpec) -> Result<(), AlreadyChosen> {
-    let hash = hand.hash.clone();
-    let chosen = CHOSEN.get_or_init(|| Arc::new(hand));
-    if chosen.hash == hash {
-        Ok(())
-    } else {
-        Err(AlreadyChosen {
-            chosen: chosen.name.clone(),
-        })
+/// The hand of a command: a hand file with its mapping (`map`, or `FILE.toml` beside it), or the built-in
+/// Allegro hand when no file is given.
+pub fn load(path: Option<&Path>, map: Option<&Path>) -> Result<Arc<HandSpec>, HandError> {
+    match path {
+        Some(path) => Ok(Arc::new(HandSpec::from_file(path, map)?)),
+        None => Ok(HandSpec::allegro()),
     }
-}
-
-/// The hand of this process ([`choose`]), or the built-in Allegro hand.
-pub fn chosen() -> Arc<HandSpec> {
-    CHOSEN.get().cloned().unwrap_or_else(HandSpec::allegro)
 }
 
 /// Maps a compile error of a model to a [`SimError`] naming the hand (for the scene).

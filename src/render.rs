@@ -67,6 +67,8 @@ pub struct Entrant {
 /// What to render: the episode's object, controller, settings and seed, shared by every entrant.
 #[derive(Debug, Clone)]
 pub struct RenderJob {
+    /// The hand every entrant's design is built on.
+    pub hand: std::sync::Arc<crate::hands::HandSpec>,
     pub entrants: Vec<Entrant>,
     pub object: ObjectSpec,
     pub controller: ControllerKind,
@@ -869,7 +871,7 @@ fn render_unguarded(
         .entrants
         .iter()
         .map(|e| {
-            Scene::build(&e.design, &job.object).map_err(|err| {
+            Scene::build_on(job.hand.clone(), &e.design, &job.object).map_err(|err| {
                 RenderFailure::Input(format!("design '{}' on {}: {err}", e.name, job.object.name))
             })
         })
@@ -952,6 +954,7 @@ fn render_unguarded(
             let results = vec![r.clone()];
             let mut doc = crate::evaluation::report_json(
                 job.preset,
+                &job.hand,
                 &e.design,
                 job.controller,
                 &job.settings,

@@ -289,17 +289,11 @@ pub struct HomeState {
     pub ctrl: Vec<f64>,
 }
 
-/// Generates the scene's MJCF on the hand this process runs ([`crate::hands::chosen`]). With `home`, the settled
-/// state is written as keyframe `home`.
-pub fn scene_xml(design: &Design, object: &ObjectSpec, home: Option<&HomeState>) -> String {
-    hand_scene_xml(&crate::hands::chosen(), design, object, home)
-}
-
 /// Generates the scene's MJCF on `hand`: the hand's MJCF for the design ([`HandSpec::mjcf`]) spliced in with
 /// its defaults in a class of their own, mounted palm up, with the object and the explicit contact pairs. With
 /// `home`, the settled state is written as keyframe `home`. A hand file carries its own values, and the design's
 /// runtime values are applied to the compiled model ([`apply_runtime`]); the built-in hand has them written in.
-pub fn hand_scene_xml(
+pub fn scene_xml(
     hand: &HandSpec,
     design: &Design,
     object: &ObjectSpec,
@@ -638,10 +632,9 @@ pub struct Scene {
 pub const SETTLE_TIME: f64 = 2.0;
 
 impl Scene {
-    /// Generates, compiles and settles the scene for a design and an object, on the hand this process runs
-    /// ([`crate::hands::chosen`]: the built-in Allegro hand unless the command line chose another).
+    /// Generates, compiles and settles the scene for a design and an object on the built-in Allegro hand.
     pub fn build(design: &Design, object: &ObjectSpec) -> Result<Scene, SceneError> {
-        Scene::build_on(crate::hands::chosen(), design, object)
+        Scene::build_on(HandSpec::allegro(), design, object)
     }
 
     /// Generates, compiles and settles the scene for a design and an object on `hand`.
@@ -651,7 +644,7 @@ impl Scene {
         object: &ObjectSpec,
     ) -> Result<Scene, SceneError> {
         hand.check_design(design)?;
-        let xml = hand_scene_xml(&hand, design, object, None);
+        let xml = scene_xml(&hand, design, object, None);
         let mut model =
             Model::from_xml(&xml).map_err(|e| crate::hands::scene_compile_error(&hand, e))?;
         if !hand.is_generated() {
@@ -665,16 +658,12 @@ impl Scene {
     /// A compiled model settled into a scene (what [`Scene::build`] does after compiling): for models that are not
     /// generated from a design, e.g. one with a different `<size memory>`.
     pub fn from_model(
+        hand: std::sync::Arc<HandSpec>,
         model: Model,
         design: &Design,
         object: &ObjectSpec,
     ) -> Result<Scene, SceneError> {
-        Scene::settle_into(
-            crate::hands::chosen(),
-            model,
-            design.clone(),
-            object.clone(),
-        )
+        Scene::settle_into(hand, model, design.clone(), object.clone())
     }
 
     /// The same scene with another design: the compiled model is copied and its arrays edited in place when the
@@ -743,7 +732,7 @@ impl Scene {
 
     /// The scene's MJCF with the settled state as keyframe `home`.
     pub fn to_xml(&self) -> String {
-        hand_scene_xml(&self.hand, &self.design, &self.object, Some(&self.home))
+        scene_xml(&self.hand, &self.design, &self.object, Some(&self.home))
     }
 
     /// A simulation at the settled initial state.

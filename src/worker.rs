@@ -34,6 +34,8 @@ pub struct WorkerOptions {
     /// Seconds of an evaluation's work between two of its checkpoints in the store (0: after every control
     /// step).
     pub checkpoint_every_s: f64,
+    /// The hand the study's designs are built on.
+    pub hand: std::sync::Arc<crate::hands::HandSpec>,
 }
 
 impl Default for WorkerOptions {
@@ -44,6 +46,7 @@ impl Default for WorkerOptions {
             poll_s: 0.5,
             max_evaluations: None,
             checkpoint_every_s: crate::evaluation::CHECKPOINT_EVERY_S,
+            hand: crate::hands::HandSpec::allegro(),
         }
     }
 }
@@ -77,7 +80,14 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, WorkerEr
                     row.step,
                     row.attempts
                 );
-                if run_leased(store, &lease, &row, opts.threads, opts.checkpoint_every_s)? {
+                if run_leased(
+                    store,
+                    &lease,
+                    &row,
+                    &opts.hand,
+                    opts.threads,
+                    opts.checkpoint_every_s,
+                )? {
                     report.completed += 1;
                 } else {
                     eprintln!(

@@ -62,9 +62,11 @@ fn sweep(indices: impl Iterator<Item = usize>) -> Vec<(String, Status, String)> 
     let all = corners();
     let settings = settings();
     let mut rows = Vec::new();
+    let hand = dexco::hands::HandSpec::allegro();
     for k in indices {
         let (label, design) = &all[k];
         let r = Job {
+            hand: &hand,
             design,
             objects: &[ObjectSpec::cube().name],
             seeds: &[0],

@@ -295,6 +295,7 @@ fn frames_drawn_alongside_the_episode_are_its_control_steps_in_order() {
         settings.set(s).unwrap();
     }
     let job = RenderJob {
+        hand: dexco::hands::HandSpec::allegro(),
         entrants: vec![Entrant {
             name: "baseline".into(),
             design: Design::baseline(),

@@ -270,6 +270,7 @@ fn a_checkpoint_that_does_not_fit_is_refused_in_one_line() {
     }
     let request = dexco::evaluation::request_json(
         Preset::Default,
+        &dexco::hands::HandSpec::allegro(),
         &Preset::Default.hand(),
         ControllerKind::Dial,
         &settings,
@@ -384,8 +385,10 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
     let settings = small(ControllerKind::Dial);
     let design = Preset::Default.hand();
     let (objects, seeds) = (vec!["cube".to_string()], vec![3, 4]);
+    let hand = dexco::hands::HandSpec::allegro();
     let run = |observer: &mut dyn Observer| {
         Job {
+            hand: &hand,
             design: &design,
             objects: &objects,
             seeds: &seeds,

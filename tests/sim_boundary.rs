@@ -52,6 +52,7 @@ fn mujoco_errors_are_contained_and_leave_no_trace() {
 
     // Settling a scene on it: the build fails with the message, no panic.
     let built = Scene::from_model(
+        dexco::hands::HandSpec::allegro(),
         small_memory_model(&scene, "20K"),
         &Design::baseline(),
         &ObjectSpec::cube(),

@@ -41,15 +41,26 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def params(preset: str = "default") -> Table:
+def _path(p: str | os.PathLike | None) -> str | None:
+    return None if p is None else os.fspath(p)
+
+
+def params(
+    preset: str = "default",
+    *,
+    hand: str | os.PathLike | None = None,
+    hand_map: str | os.PathLike | None = None,
+) -> Table:
     """The design space: each parameter's ``name``, range ``lo`` – ``hi``, ``unit``, the ``baseline`` value of
     the preset's hand (``default``: dexco's baseline; ``paper``: the Menagerie reference hand) and what it
-    changes (``applied_to``). The same table as ``dexco params``."""
+    changes (``applied_to``). The same table as ``dexco params``. With ``hand`` (an MJCF file, its mapping
+    beside it as FILE.toml or ``hand_map``), ``not_applicable`` says why a parameter cannot apply to that hand
+    (``None`` where it can)."""
     rows = [
-        {"name": n, "lo": lo, "hi": hi, "unit": u, "baseline": b, "applied_to": a}
-        for (n, lo, hi, u, a, b) in _dexco.params(preset)
+        {"name": n, "lo": lo, "hi": hi, "unit": u, "baseline": b, "applied_to": a, "not_applicable": w}
+        for (n, lo, hi, u, a, b, w) in _dexco.params(preset, _path(hand), _path(hand_map))
     ]
-    return _table(rows, ["name", "lo", "hi", "unit", "baseline", "applied_to"])
+    return _table(rows, ["name", "lo", "hi", "unit", "baseline", "applied_to", "not_applicable"])
 
 
 class Design:
@@ -123,10 +134,17 @@ def _objects(object: str | Iterable[str]) -> list[str]:
     return [o for name in names for o in objects(name)]
 
 
-def scene_xml(design: Design | Mapping[str, Any] | None = None, object: str = "cube") -> str:
+def scene_xml(
+    design: Design | Mapping[str, Any] | None = None,
+    object: str = "cube",
+    *,
+    hand: str | os.PathLike | None = None,
+    hand_map: str | os.PathLike | None = None,
+) -> str:
     """The MJCF of the scene, hand and object, with the settled initial state as keyframe ``home``: what
-    ``dexco scene`` writes, loadable by ``mujoco.MjModel.from_xml_string``."""
-    return _dexco.scene_xml(_design(design, None)._core, object)
+    ``dexco scene`` writes, loadable by ``mujoco.MjModel.from_xml_string``. ``hand`` is an MJCF hand file (its
+    mapping beside it as FILE.toml, or ``hand_map``), as ``--hand``; by default the built-in Allegro hand."""
+    return _dexco.scene_xml(_design(design, None)._core, object, _path(hand), _path(hand_map))
 
 
 @dataclass(eq=False)
@@ -241,6 +259,8 @@ def evaluate(
     workers: int | None = None,
     record: bool = True,
     progress: bool | Callable[[int, int], Any] | None = True,
+    hand: str | os.PathLike | None = None,
+    hand_map: str | os.PathLike | None = None,
 ) -> Evaluation:
     """Closed-loop episodes of ``controller`` (``mppi`` or ``dial``) on ``design``, as ``dexco evaluate`` runs
     them: for each object (a name, a set such as ``set10``, or a list), one episode per seed (``seeds``: a count
@@ -252,7 +272,9 @@ def evaluate(
     GIL released, each with ``threads`` rollout threads (default: the cores shared out among the workers; the
     results do not depend on either). ``progress`` shows a tqdm bar (``True``) or calls ``progress(done,
     total)`` with control steps. Ctrl-C stops every episode at its next control step and raises
-    ``KeyboardInterrupt`` once their threads have ended.
+    ``KeyboardInterrupt`` once their threads have ended. ``hand`` is an MJCF hand file (its mapping beside it
+    as FILE.toml, or ``hand_map``), as ``--hand``; by default the built-in Allegro hand. One process can
+    evaluate several hands, one call each.
     """
     # Checked in the CLI's order: the design, the settings, the objects.
     d = _design(design, preset)
@@ -273,7 +295,17 @@ def evaluate(
     callback, bar = _progress_callback(progress, total_steps)
     try:
         report, xml, raws = _dexco.evaluate(
-            d._core, names, seed_list, controller, assignments, preset, workers, record, callback
+            d._core,
+            names,
+            seed_list,
+            controller,
+            assignments,
+            preset,
+            workers,
+            record,
+            callback,
+            _path(hand),
+            _path(hand_map),
         )
     finally:
         if bar is not None:
@@ -411,14 +443,15 @@ def codesign(
     config: str | os.PathLike | None = None,
     store: str | None = None,
     study: str | None = None,
+    hand: str | os.PathLike | None = None,
     echo: bool = True,
 ) -> Run:
     """``dexco codesign``: runs the whole pipeline in the run directory ``out``, or resumes it where it stopped
     (the same call again). ``preset`` is ``quick``, ``study`` or ``paper``; ``config`` a TOML file merged over
-    it. It runs in a child process, its output echoed; Ctrl-C stops it (a later call resumes) and raises
+    it; ``hand`` an MJCF hand file (its mapping beside it), as ``--hand``. It runs in a child process, its output echoed; Ctrl-C stops it (a later call resumes) and raises
     ``KeyboardInterrupt``. Returns the run read back (:func:`open_run`)."""
     args = json.dumps(
-        [preset, None if config is None else os.fspath(config), os.fspath(out), store, study]
+        [preset, _path(config), os.fspath(out), store, study, _path(hand)]
     )
     script = (
         "import json, sys\n"

@@ -9,6 +9,7 @@ use dexco::cli::{Failure, load_design, load_settings};
 use dexco::design::{Design, Param};
 use dexco::episode::{EpisodeResult, Summary};
 use dexco::evaluation::{Episode, EpisodeObserver};
+use dexco::hands::HandSpec;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
@@ -18,7 +19,7 @@ use pyo3::types::{PyBytes, PyDict};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Condvar, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
 /// Where the module looks for libmujoco (the checkout's `.mujoco/lib`, as built).
@@ -92,13 +93,25 @@ impl DesignCore {
     }
 }
 
-/// One parameter of the design space: name, lower and upper bound, unit, what it changes, baseline value.
-type ParamRow = (String, f64, f64, String, String, f64);
+/// One parameter of the design space: name, lower and upper bound, unit, what it changes, baseline value, and
+/// why it cannot apply to the hand (if it cannot).
+type ParamRow = (String, f64, f64, String, String, f64, Option<String>);
 
-/// The design space, with the baseline values of the preset's hand.
+/// A hand file with its mapping (`hand_map`, or FILE.toml beside it), or the built-in Allegro hand for `None`.
+fn hand_of(hand: Option<PathBuf>, hand_map: Option<PathBuf>) -> PyResult<Arc<HandSpec>> {
+    dexco::cli::load_hand(hand.as_deref(), hand_map.as_deref()).map_err(raise)
+}
+
+/// The design space, with the baseline values of the preset's hand and what cannot apply to `hand`.
 #[pyfunction]
-fn params(preset_name: &str) -> PyResult<Vec<ParamRow>> {
+#[pyo3(signature = (preset_name, hand=None, hand_map=None))]
+fn params(
+    preset_name: &str,
+    hand: Option<PathBuf>,
+    hand_map: Option<PathBuf>,
+) -> PyResult<Vec<ParamRow>> {
     let base = preset(preset_name)?.hand();
+    let hand = hand_of(hand, hand_map)?;
     Ok(Param::all()
         .into_iter()
         .map(|p| {
@@ -110,6 +123,7 @@ fn params(preset_name: &str) -> PyResult<Vec<ParamRow>> {
                 i.unit.to_string(),
                 i.applied_to.to_string(),
                 base.get(p),
+                hand.why_not(p).map(String::from),
             )
         })
         .collect())
@@ -141,10 +155,18 @@ fn objects(name: &str) -> PyResult<Vec<String>> {
 
 /// The MJCF of the scene (hand and object, settled state as keyframe `home`), as `dexco scene` writes it.
 #[pyfunction]
-fn scene_xml(py: Python<'_>, design: &DesignCore, object: &str) -> PyResult<String> {
+#[pyo3(signature = (design, object, hand=None, hand_map=None))]
+fn scene_xml(
+    py: Python<'_>,
+    design: &DesignCore,
+    object: &str,
+    hand: Option<PathBuf>,
+    hand_map: Option<PathBuf>,
+) -> PyResult<String> {
+    let hand = hand_of(hand, hand_map)?;
     let object = ObjectSpec::named(object).map_err(input)?;
     let design = design.design.clone();
-    py.detach(move || Scene::build(&design, &object).map(|s| s.to_xml()))
+    py.detach(move || Scene::build_on(hand, &design, &object).map(|s| s.to_xml()))
         .map_err(input)
 }
 
@@ -329,7 +351,7 @@ type EvaluateOutput<'py> = (String, Vec<String>, Vec<Option<Bound<'py, PyDict>>>
 /// `record`) a dict of bytes of native f64: `time`, `qpos`, `qvel`, `state` (steps + 1 rows) and `ctrl` (steps
 /// rows), with the row sizes.
 #[pyfunction]
-#[pyo3(signature = (design, objects, seeds, controller_name, assignments, preset_name, workers, record, progress=None))]
+#[pyo3(signature = (design, objects, seeds, controller_name, assignments, preset_name, workers, record, progress=None, hand=None, hand_map=None))]
 #[allow(clippy::too_many_arguments)]
 fn evaluate<'py>(
     py: Python<'py>,
@@ -342,7 +364,10 @@ fn evaluate<'py>(
     workers: usize,
     record: bool,
     progress: Option<Bound<'py, PyAny>>,
+    hand: Option<PathBuf>,
+    hand_map: Option<PathBuf>,
 ) -> PyResult<EvaluateOutput<'py>> {
+    let hand = hand_of(hand, hand_map)?;
     let preset = preset(preset_name)?;
     let kind = controller(controller_name)?;
     let settings = load_settings(preset, &assignments).map_err(raise)?;
@@ -365,7 +390,7 @@ fn evaluate<'py>(
         specs
             .into_iter()
             .map(|o| {
-                let scene = Scene::build(&d, &o);
+                let scene = Scene::build_on(hand.clone(), &d, &o);
                 (o, scene)
             })
             .collect()
@@ -385,8 +410,15 @@ fn evaluate<'py>(
     let (results, trajectories): (Vec<EpisodeResult>, Vec<Option<Trajectory>>) =
         done.into_iter().unzip();
     let summary = Summary::of(&results);
-    let report =
-        dexco::evaluation::report_json(preset, &design.design, kind, &settings, &results, &summary);
+    let report = dexco::evaluation::report_json(
+        preset,
+        &hand,
+        &design.design,
+        kind,
+        &settings,
+        &results,
+        &summary,
+    );
     let xml = scenes
         .iter()
         .map(|(_, s)| s.as_ref().map(|s| s.to_xml()).unwrap_or_default())
@@ -493,7 +525,7 @@ fn read_run(
 /// `dexco codesign`: the whole pipeline in `out`, started or resumed, in this thread (the Python package runs it
 /// in a child process, so that Ctrl-C stops it as it stops the CLI, and the run resumes).
 #[pyfunction]
-#[pyo3(signature = (preset_name, config, out, url=None, study=None))]
+#[pyo3(signature = (preset_name, config, out, url=None, study=None, hand=None))]
 fn codesign(
     py: Python<'_>,
     preset_name: String,
@@ -501,6 +533,7 @@ fn codesign(
     out: PathBuf,
     url: Option<String>,
     study: Option<String>,
+    hand: Option<PathBuf>,
 ) -> PyResult<()> {
     // Parsed as the command line would be, so that every option this call does not set takes the CLI's default,
     // whatever options `codesign` gains.
@@ -515,6 +548,9 @@ fn codesign(
     }
     if let Some(study) = study {
         argv.extend(["--study".into(), study.into()]);
+    }
+    if let Some(hand) = hand {
+        argv.extend(["--hand".into(), hand.into_os_string()]);
     }
     let cli = <dexco::cli::Cli as clap::Parser>::try_parse_from(argv)
         .map_err(|e| PyValueError::new_err(e.to_string().trim().to_string()))?;

@@ -73,8 +73,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
     if hand.is_some() {
         cfg.hand = hand;
     }
-    super::choose_hand(cfg.hand.as_deref(), None)?;
-    fit_to_hand(&mut cfg);
+    let hand = super::load_hand(cfg.hand.as_deref(), None)?;
+    fit_to_hand(&mut cfg, &hand);
     if let Some(file) = start {
         let design = crate::design::Design::from_file_over(&file, &Design::baseline())
             .map_err(|e| Failure::input(format!("--start {}: {e}", file.display())))?;
@@ -82,6 +82,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     }
     crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
         crate::pipeline::PipelineError::Config(_)
+        | crate::pipeline::PipelineError::HandFile(_)
         | crate::pipeline::PipelineError::Design(_)
         | crate::pipeline::PipelineError::OutDir { .. } => Failure::input(e),
         crate::pipeline::PipelineError::Hand(h) if h.is_input() => Failure::input(h),
@@ -93,8 +94,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
 
 /// Leaves out of the search what the hand cannot take: on a hand whose fingertips cannot be lengthened, the
 /// fingertip-length parameters of stage 1 and the fingertip-length sweep.
-fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig) {
-    let hand = crate::hands::chosen();
+fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::HandSpec) {
     if let Some(why) = &hand.no_tip_length {
         let before = cfg.stage1.params.len() + cfg.fingertips.values.len();
         cfg.stage1

@@ -6,11 +6,13 @@ use crate::episode::{EpisodeResult, Summary};
 use crate::evaluation::{
     EvaluationError, FileJournal, Job, checkpoint_path, report_json, request_json,
 };
+use crate::hands::HandSpec;
 use crate::progress::EpisodeProgress;
 use crate::run::Objective;
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Preset, Settings};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// The arguments of `dexco evaluate`.
 #[derive(Debug, clap::Args)]
@@ -81,7 +83,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "--checkpoint-every {checkpoint_every}: must be a number of seconds ≥ 0"
         )));
     }
-    let design = design.design(&preset.hand())?;
+    let (hand, design) = design.design(&preset.hand())?;
     let settings = load_settings(preset, &set)?;
     if let Some(path) = &out {
         // Found out before the episodes run, not after; `out` itself appears only when they have.
@@ -94,7 +96,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     };
     evaluate_command(
         preset,
-        &design,
+        (&hand, &design),
         controller,
         &objects,
         (episodes, seed),
@@ -105,7 +107,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
 
 fn evaluate_command(
     preset: Preset,
-    design: &Design,
+    (hand, design): (&Arc<HandSpec>, &Design),
     controller: ControllerKind,
     objects: &[ObjectSpec],
     (episodes, seed): (usize, u64),
@@ -115,6 +117,7 @@ fn evaluate_command(
     let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
     let seeds: Vec<u64> = (0..episodes as u64).map(|e| seed + e).collect();
     let job = Job {
+        hand,
         design,
         objects: &names,
         seeds: &seeds,
@@ -126,6 +129,7 @@ fn evaluate_command(
         .map(|out| {
             let request = request_json(
                 preset,
+                hand,
                 design,
                 controller,
                 settings,
@@ -161,7 +165,9 @@ fn evaluate_command(
     let summary = Summary::of(&results);
     print_results(preset, &results, &summary);
     if let Some(path) = out {
-        let json = report_json(preset, design, controller, settings, &results, &summary);
+        let json = report_json(
+            preset, hand, design, controller, settings, &results, &summary,
+        );
         write_file(
             path,
             &serde_json::to_string_pretty(&json).map_err(Failure::internal)?,

@@ -12,9 +12,11 @@ pub mod scene;
 pub mod worker;
 
 use crate::design::Design;
+use crate::hands::HandSpec;
 use crate::settings::{Preset, Settings};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// An error that ends the command: one line for the user and the exit code.
 #[derive(Debug)]
@@ -249,11 +251,14 @@ pub struct DesignArgs {
 }
 
 impl DesignArgs {
-    /// The design: the file (if any) over `base`, then the `--param` overrides ([`load_design`]), on the hand
-    /// of `--hand` (chosen for this process first).
-    pub fn design(&self, base: &Design) -> Result<Design, Failure> {
-        self.hand.choose()?;
-        load_design(self.design.as_deref(), &self.params, base)
+    /// The hand of `--hand` and the design on it: the file (if any) over `base`, then the `--param` overrides
+    /// ([`load_design`]).
+    pub fn design(&self, base: &Design) -> Result<(Arc<HandSpec>, Design), Failure> {
+        let hand = self.hand.load()?;
+        Ok((
+            hand,
+            load_design(self.design.as_deref(), &self.params, base)?,
+        ))
     }
 }
 
@@ -269,17 +274,15 @@ pub struct HandArgs {
 }
 
 impl HandArgs {
-    /// Loads the hand (if one is given) and makes it this process's hand ([`crate::hands::choose`]).
-    pub fn choose(&self) -> Result<(), Failure> {
-        choose_hand(self.hand.as_deref(), self.hand_map.as_deref())
+    /// The hand of `--hand` (and `--hand-map`), or the built-in Allegro hand.
+    pub fn load(&self) -> Result<Arc<HandSpec>, Failure> {
+        load_hand(self.hand.as_deref(), self.hand_map.as_deref())
     }
 }
 
-/// Loads a hand file and makes it this process's hand; `None` keeps the built-in Allegro hand.
-pub fn choose_hand(hand: Option<&Path>, map: Option<&Path>) -> Result<(), Failure> {
-    let Some(path) = hand else { return Ok(()) };
-    let spec = crate::hands::HandSpec::from_file(path, map).map_err(Failure::input)?;
-    crate::hands::choose(spec).map_err(Failure::input)
+/// A hand file with its mapping, or the built-in Allegro hand for `None`; a bad hand is bad input.
+pub fn load_hand(hand: Option<&Path>, map: Option<&Path>) -> Result<Arc<HandSpec>, Failure> {
+    crate::hands::load(hand, map).map_err(Failure::input)
 }
 
 /// Reads the design file (if any) and applies `name=value` overrides.

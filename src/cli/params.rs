@@ -5,9 +5,8 @@ use crate::design::{Design, Param};
 
 /// Runs `dexco params`: the table, then (on a hand given with `--hand`) each family that cannot apply to it.
 pub fn run(hand: &super::HandArgs) -> Result<(), Failure> {
-    hand.choose()?;
+    let hand = hand.load()?;
     print!("{}", params_table());
-    let hand = crate::hands::chosen();
     let mut seen = Vec::new();
     for p in Param::all() {
         if let Some(why) = hand.why_not(p)

@@ -55,7 +55,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         out,
         hand,
     } = args;
-    hand.choose()?;
+    let hand = hand.load()?;
     if !(1..=crate::render::MAX_STRIP_FRAMES).contains(&strip_frames) {
         return Err(Failure::input(format!(
             "--strip-frames {strip_frames}: choose 1 to {}",
@@ -71,6 +71,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let object = ObjectSpec::named(&object).map_err(Failure::input)?;
     let entrants = render_entrants(&design, &preset.hand())?;
     let job = crate::render::RenderJob {
+        hand,
         entrants,
         object,
         controller,

@@ -37,7 +37,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
             e.message().trim()
         ))
     })?;
-    crate::pipeline::write_outputs(&store, &cfg, &dir).map_err(Failure::internal)?;
+    let hand = super::load_hand(cfg.hand.as_deref(), None)?;
+    crate::pipeline::write_outputs(&store, &cfg, &hand, &dir).map_err(Failure::internal)?;
     match crate::run::evaluator::provenance(&store) {
         Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
         Ok(p) => println!("{}", p.line()),

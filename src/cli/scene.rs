@@ -29,9 +29,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
         preset,
         out,
     } = args;
-    let design = design.design(&preset.hand())?;
+    let (hand, design) = design.design(&preset.hand())?;
     let object = ObjectSpec::named(&object).map_err(Failure::input)?;
-    let scene = Scene::build(&design, &object).map_err(Failure::input)?;
+    let scene = Scene::build_on(hand, &design, &object).map_err(Failure::input)?;
     write_file(&out, &scene.to_xml())?;
     println!(
         "wrote {} ({} on the {} design, keyframe 'home')",

@@ -57,8 +57,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
         std::time::Duration::from_secs(120),
     )
     .map_err(Failure::internal)?;
-    super::choose_hand(hand.as_deref(), None)?;
-    crate::run::hand_file::verify(&s, &crate::hands::chosen()).map_err(|e| {
+    let hand = super::load_hand(hand.as_deref(), None)?;
+    crate::run::hand_file::verify(&s, &hand).map_err(|e| {
         if e.is_input() {
             Failure::input(e)
         } else {
@@ -70,6 +70,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         lease_s: lease,
         max_evaluations,
         checkpoint_every_s: checkpoint_every,
+        hand,
         ..Default::default()
     };
     let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;

@@ -15,6 +15,7 @@ use std::time::Instant;
 /// The JSON document `dexco evaluate --out` writes.
 pub fn report_json(
     preset: crate::settings::Preset,
+    hand: &crate::hands::HandSpec,
     design: &Design,
     kind: ControllerKind,
     settings: &Settings,
@@ -28,6 +29,7 @@ pub fn report_json(
     .unwrap_or_default();
     serde_json::json!({
         "preset": preset.name(),
+        "hand": { "name": hand.name, "sha256": hand.hash },
         "design": design.to_map(),
         "design_changes": design.differences(),
         "controller": { "name": format!("{kind:?}").to_lowercase(), "settings": controller_settings },
@@ -45,13 +47,14 @@ pub fn report_json(
 /// may resume on a machine with other cores.
 pub fn request_json(
     preset: crate::settings::Preset,
+    hand: &crate::hands::HandSpec,
     design: &Design,
     kind: ControllerKind,
     settings: &Settings,
     objects: &[ObjectSpec],
     (episodes, seed): (usize, u64),
 ) -> serde_json::Value {
-    let mut request = report_json(preset, design, kind, settings, &[], &Summary::of(&[]));
+    let mut request = report_json(preset, hand, design, kind, settings, &[], &Summary::of(&[]));
     if let Some(map) = request.as_object_mut() {
         for key in ["episodes", "summary", "threads"] {
             map.remove(key);
@@ -294,9 +297,17 @@ mod tests {
     use crate::evaluation::Unwatched;
     use crate::run::Objective;
 
+    /// The built-in hand, for jobs that borrow it.
+    fn allegro() -> &'static std::sync::Arc<crate::hands::HandSpec> {
+        static HAND: std::sync::OnceLock<std::sync::Arc<crate::hands::HandSpec>> =
+            std::sync::OnceLock::new();
+        HAND.get_or_init(crate::hands::HandSpec::allegro)
+    }
+
     /// A job whose object has no scene: its pairs fail at once, with no simulation, each told as finished.
     fn sceneless<'a>(design: &'a Design, settings: &'a Settings, objects: &'a [String]) -> Job<'a> {
         Job {
+            hand: allegro(),
             design,
             objects,
             seeds: &[4, 5],

@@ -4,12 +4,14 @@ use super::closed_loop::{Episode, EpisodeObserver, scene_status};
 use super::files::EvaluationCheckpoint;
 use crate::design::Design;
 use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
+use crate::hands::HandSpec;
 use crate::run::config::Objective;
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Settings};
 use crate::sim::Sim;
 use crate::store::EvalStatus;
 use std::ops::ControlFlow;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// The rotation score of one episode (rad): ∫ω_z dt, or min(0, ∫ω_z dt) if the object dropped.
@@ -26,6 +28,8 @@ pub fn rotation_score(e: &EpisodeResult) -> f64 {
 /// `objective` names the score.
 #[derive(Debug, Clone, Copy)]
 pub struct Job<'a> {
+    /// The hand the design is built on.
+    pub hand: &'a Arc<HandSpec>,
     pub design: &'a Design,
     /// Object names ([`ObjectSpec::named`]).
     pub objects: &'a [String],
@@ -143,7 +147,7 @@ impl Job<'_> {
             let scene = ObjectSpec::named(name)
                 .map_err(|e| (e.to_string(), Status::Failed))
                 .and_then(|object| {
-                    Scene::build(self.design, &object)
+                    Scene::build_on(self.hand.clone(), self.design, &object)
                         .map_err(|e| (e.to_string(), scene_status(&e)))
                 });
             let scene = match scene {
@@ -274,7 +278,9 @@ mod tests {
     fn pairs_without_a_scene_fail_in_order_and_the_observer_can_stop_the_job() {
         let (design, settings) = (Design::baseline(), Settings::default());
         let objects = ["nonesuch".to_string(), "cube:edge=9".to_string()];
+        let hand = HandSpec::allegro();
         let job = Job {
+            hand: &hand,
             design: &design,
             objects: &objects,
             seeds: &[4, 5],

@@ -48,6 +48,7 @@ pub fn run_leased(
     store: &Store,
     lease: &Lease,
     row: &Evaluation,
+    hand: &std::sync::Arc<crate::hands::HandSpec>,
     threads: usize,
     checkpoint_every_s: f64,
 ) -> Result<bool, EvaluationError> {
@@ -60,6 +61,7 @@ pub fn run_leased(
             let out = std::thread::scope(|s| {
                 s.spawn(|| heartbeat(store, lease, &stop));
                 let out = Job {
+                    hand,
                     design: &design,
                     objects: &row.objects,
                     seeds: &row.seeds,

@@ -294,6 +294,7 @@ mod tests {
         let store = Store::open(dir.path()).unwrap();
         let ctx = Ctx {
             cfg: &cfg,
+            hand: crate::hands::HandSpec::allegro(),
             store: &store,
             base: cfg.evaluator.hand(),
             share: Default::default(),

@@ -47,6 +47,9 @@ pub enum PipelineError {
     /// The hand does not fit the run (a resume on another hand file).
     #[error(transparent)]
     Hand(#[from] crate::run::hand_file::RunHandError),
+    /// The config's hand file cannot be used.
+    #[error(transparent)]
+    HandFile(#[from] crate::hands::HandError),
     /// A design the config gives (stage 1's parameters, `start`, a choice) is not a valid design.
     #[error("config {}", crate::design::printable(&.0.to_string()))]
     Design(#[from] crate::design::DesignError),
@@ -125,6 +128,8 @@ fn in_parallel<T: Send>(
 /// process's share of the evaluating.
 struct Ctx<'a> {
     cfg: &'a CodesignConfig,
+    /// The hand every design is built on: the config's.
+    hand: std::sync::Arc<crate::hands::HandSpec>,
     store: &'a Store,
     base: Design,
     share: share::Share,
@@ -141,7 +146,7 @@ impl Ctx<'_> {
     /// (`paper`), then the user's `--start` design (`start`) when one is given. They challenge the baseline
     /// first in the choice and are stage 2's first points besides stage 1's choices.
     fn known_designs(&self) -> Result<Vec<(KnownHand, Design)>, PipelineError> {
-        let mut known = vec![(KnownHand::Paper, paper_best(&self.base))];
+        let mut known = vec![(KnownHand::Paper, paper_best(&self.base, &self.hand))];
         if !self.cfg.start.is_empty() {
             let mut start = Design::baseline();
             start.apply_assignments(&self.cfg.start)?;
@@ -271,7 +276,8 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             _ => e.into(),
         });
     }
-    crate::run::hand_file::record(&store, &crate::hands::chosen())?;
+    let hand = crate::hands::load(cfg.hand.as_deref(), None)?;
+    crate::run::hand_file::record(&store, &hand)?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {
         println!(
@@ -284,6 +290,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let began = Instant::now();
     let ctx = Ctx {
         cfg,
+        hand: hand.clone(),
         store: &store,
         base: cfg.evaluator.hand(),
         share: share::Share::new(
@@ -382,7 +389,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     stage3::run(&ctx, &cells, &|_| b3.inc(1))?;
     b3.finish_and_clear();
 
-    write_outputs(&store, cfg, dir)?;
+    write_outputs(&store, cfg, &hand, dir)?;
     store.set_finished(true)?;
     crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
     for t in crate::run::stage3_tests(&store)? {

@@ -21,10 +21,15 @@ pub fn chosen_design(store: &Store, cfg: &CodesignConfig) -> Result<Design, Pipe
 }
 
 /// `best_design.toml`, `best_scene.xml`, `report/` (figures, `summary.md`).
-pub fn write_outputs(store: &Store, cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
+pub fn write_outputs(
+    store: &Store,
+    cfg: &CodesignConfig,
+    hand: &std::sync::Arc<crate::hands::HandSpec>,
+    dir: &Path,
+) -> Result<(), PipelineError> {
     let best = chosen_design(store, cfg)?;
     std::fs::write(dir.join("best_design.toml"), best.to_toml())?;
-    match Scene::build(&best, &ObjectSpec::cube()) {
+    match Scene::build_on(hand.clone(), &best, &ObjectSpec::cube()) {
         Ok(scene) => std::fs::write(dir.join("best_scene.xml"), scene.to_xml())?,
         Err(e) => eprintln!("dexco: the best design's scene could not be built: {e}"),
     }

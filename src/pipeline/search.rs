@@ -129,7 +129,14 @@ pub(super) fn await_row(
         if let Some(_slot) = share.slot(store)
             && let Some(lease) = store.claim(row.id, share.lease_seconds())?
         {
-            crate::evaluation::run_leased(store, &lease, &row, threads, share.checkpoint_every())?;
+            crate::evaluation::run_leased(
+                store,
+                &lease,
+                &row,
+                &ctx.hand,
+                threads,
+                share.checkpoint_every(),
+            )?;
             continue;
         }
         // Woken by the row's result (or a freed slot) as soon as it is announced; the timeout is for a lease

@@ -171,7 +171,7 @@ mod tests {
             Dimension::full(Param::JointDamping),
         ];
         let results = [ParamResult::picked("tip_friction", Some(1.4), true)];
-        let paper = super::super::paper_best(&base);
+        let paper = super::super::paper_best(&base, &crate::hands::HandSpec::allegro());
         let points = first_points(&results, &dims, &base, &[paper.clone(), paper]);
         assert_eq!(points.len(), 2, "the paper's hand once: {points:?}");
         let d = crate::bayesopt::design_at(&base, &dims, &points[1]).unwrap();

@@ -11,7 +11,7 @@ use crate::store::Evaluation;
 
 /// The paper's reported best hand (fingertip friction 0.70, contact time constant 0.075 s, fingertips 2.1×),
 /// on the evaluator's hand: the reference row of stage 3.
-pub fn paper_best(base: &Design) -> Design {
+pub fn paper_best(base: &Design, hand: &crate::hands::HandSpec) -> Design {
     let mut d = base.clone();
     for (name, v) in [
         ("tip_friction", 0.70),
@@ -19,7 +19,7 @@ pub fn paper_best(base: &Design) -> Design {
         ("tip_length_scale", 2.1),
     ] {
         if let Ok(p) = Param::parse(name)
-            && crate::hands::chosen().applies(p)
+            && hand.applies(p)
         {
             let _ = d.set(p, v);
         }
@@ -57,7 +57,7 @@ pub(super) fn cells(ctx: &Ctx, best: &Design) -> Vec<Cell> {
         (Stage3Hand::Baseline, ctx.base.clone()),
     ];
     if f.paper_reference {
-        hands.push((Stage3Hand::Paper, paper_best(&ctx.base)));
+        hands.push((Stage3Hand::Paper, paper_best(&ctx.base, &ctx.hand)));
     }
     let pairs: Vec<(ObjectName, u64)> = f
         .objects
@@ -219,6 +219,7 @@ mod tests {
         let names = |cfg: &crate::run::config::CodesignConfig| -> Vec<(SearchId, usize)> {
             let ctx = Ctx {
                 cfg,
+                hand: crate::hands::HandSpec::allegro(),
                 store: &store,
                 base: cfg.evaluator.hand(),
                 share: Default::default(),
@@ -247,7 +248,7 @@ mod tests {
 
     #[test]
     fn the_papers_hand_is_the_evaluators_hand_with_the_papers_three_values() {
-        let d = paper_best(&Design::baseline());
+        let d = paper_best(&Design::baseline(), &crate::hands::HandSpec::allegro());
         let diff = d.differences();
         assert_eq!(diff.get("tip_friction"), Some(&0.70));
         assert_eq!(diff.get("tip_solref_timeconst"), Some(&0.075));

@@ -34,6 +34,9 @@ pub enum ReportError {
     /// The episode could not be rendered.
     #[error(transparent)]
     Render(#[from] crate::render::RenderFailure),
+    /// The run's hand file cannot be used.
+    #[error(transparent)]
+    Hand(#[from] crate::hands::HandError),
     /// The stored config lacks a key the report reads.
     #[error("the stored config has no {0}")]
     MissingKey(String),

@@ -1,0 +1,53 @@
+"""Your own hand from Python: the LEAP hand's scene, design space and episodes are the CLI's, and one process
+evaluates the built-in hand and a hand file one after the other."""
+
+import json
+
+import mujoco
+
+import dexco
+from conftest import ROOT, SMALL, cli_error, rows, run_cli
+
+LEAP = ROOT / "hands" / "leap" / "right_hand.xml"
+
+
+def test_the_leap_scene_and_design_space_are_the_cli_ones(dexco_bin, tmp_path):
+    out = tmp_path / "leap.xml"
+    assert run_cli(dexco_bin, "scene", "--hand", str(LEAP), "--object", "prism", "--out", str(out)).returncode == 0
+    xml = dexco.scene_xml(object="prism", hand=LEAP)
+    assert xml == out.read_text()
+    model = mujoco.MjModel.from_xml_string(xml)
+    assert (model.nu, model.nkey) == (16, 1)
+    # The built-in hand's scene, asked for after the LEAP hand's in the same process, is still the built-in one.
+    assert "Allegro" in dexco.scene_xml(object="prism") and "Allegro" not in xml
+    why = {p["name"]: p["not_applicable"] for p in rows(dexco.params(hand=LEAP))}
+    assert "mesh" in why["tip_length_scale"] and why["kp"] is None
+    assert all(p["not_applicable"] is None for p in rows(dexco.params()))
+
+
+def test_episodes_on_the_leap_hand_are_the_cli_ones(dexco_bin, tmp_path):
+    out = tmp_path / "cli.json"
+    args = ["evaluate", "--hand", str(LEAP), "--object", "cube", "--episodes", "1", "--seed", "3", "--out", str(out)]
+    for k, v in {**SMALL, "episode.steps": 12}.items():
+        args += ["--set", f"{k}={v}"]
+    assert run_cli(dexco_bin, *args).returncode == 0
+    cli = json.loads(out.read_text())
+    leap = dexco.evaluate(None, "cube", [3], 12, settings=SMALL, hand=LEAP, progress=False).report
+    allegro = dexco.evaluate(None, "cube", [3], 12, settings=SMALL, progress=False).report
+    assert leap["hand"] == cli["hand"] and leap["hand"]["name"] == "right_hand"
+    assert allegro["hand"] == {"name": "allegro", "sha256": "builtin:allegro"}
+    assert leap["episodes"][0]["rotation_z_rad"] == cli["episodes"][0]["rotation_z_rad"]
+    assert leap["episodes"][0]["rotation_z_rad"] != allegro["episodes"][0]["rotation_z_rad"]
+
+
+def test_a_bad_hand_raises_the_cli_message(dexco_bin, tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='palm'></worldbody></mujoco>")
+    (tmp_path / "bad.toml").write_text(LEAP.with_suffix(".toml").read_text())
+    message = cli_error(dexco_bin, "scene", "--hand", str(bad), "--out", str(tmp_path / "x.xml"))
+    try:
+        dexco.scene_xml(hand=bad)
+    except ValueError as e:
+        assert str(e) == message
+    else:
+        raise AssertionError("a bad hand file raises ValueError")
