@@ -24,10 +24,13 @@ pub struct Args {
     /// step): whoever claims it next goes on from the last one.
     #[arg(long, value_name = "S", default_value_t = crate::evaluation::CHECKPOINT_EVERY_S)]
     pub checkpoint_every: f64,
-    /// The study's hand, when it is not the built-in one: the MJCF its codesign was given (the worker checks it
-    /// against the hash the study recorded).
+    /// The study's hand file, where it is on this machine (default: the file the study recorded, if it
+    /// recorded one); checked against the hash the study recorded.
     #[arg(long, value_name = "FILE.xml")]
     pub hand: Option<std::path::PathBuf>,
+    /// The hand's mapping file, if not FILE.toml beside --hand.
+    #[arg(long, value_name = "FILE.toml", requires = "hand")]
+    pub hand_map: Option<std::path::PathBuf>,
 }
 
 /// Runs `dexco worker`.
@@ -40,6 +43,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         max_evaluations,
         checkpoint_every,
         hand,
+        hand_map,
     } = args;
     let checkpoint_every = seconds_at_least_zero("--checkpoint-every", checkpoint_every)?;
     let shared = SharedStore {
@@ -57,14 +61,21 @@ pub fn run(args: Args) -> Result<(), Failure> {
         std::time::Duration::from_secs(120),
     )
     .map_err(Failure::internal)?;
-    let hand = super::load_hand(hand.as_deref(), None)?;
-    crate::run::hand_file::verify(&s, &hand).map_err(|e| {
+    let hand_failure = |e: crate::run::hand_file::RunHandError| {
         if e.is_input() {
             Failure::input(e)
         } else {
             Failure::internal(e)
         }
-    })?;
+    };
+    let hand = if hand.is_some() {
+        super::load_hand(hand.as_deref(), hand_map.as_deref())?
+    } else if let Some(spec) = crate::run::hand_file::recorded_hand(&s).map_err(hand_failure)? {
+        std::sync::Arc::new(spec)
+    } else {
+        crate::hands::HandSpec::allegro()
+    };
+    crate::run::hand_file::verify(&s, &hand).map_err(hand_failure)?;
     let opts = crate::worker::WorkerOptions {
         threads,
         lease_s: lease,
