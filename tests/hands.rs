@@ -1,5 +1,6 @@
 //! Hands from MJCF: the LEAP hand (hands/leap) settles with each built-in shape and MPPI turns the cube; bad hand
-//! files are bad input (one line naming the input, exit code 2); a run refuses a resume on another hand file.
+//! files are bad input (one line naming the input, exit code 2); a run refuses a resume on another hand file and
+//! records where its hand is, for its workers.
 
 mod common;
 use common::{dexco, max_deviation_over};
@@ -273,14 +274,80 @@ fn a_configs_hand_path_is_relative_to_the_config_file() {
     assert_eq!(cfg.hand, Some(absolute));
 }
 
-/// A worker joins a study made on a file hand only with that hand: without `--hand`, one line naming what to
-/// give and exit code 2; with it, it evaluates the study's rows on that hand (PostgreSQL, where workers run).
+/// A run's store records where its hand files are, absolute and canonical, so that a worker started anywhere
+/// finds them; a store that has only the hash (from before the paths) gets them on a resume.
 #[test]
-fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
+fn a_run_records_its_hand_files_paths() {
+    use dexco::run::hand_file::{record, recorded_hand, recorded_paths};
+    let tmp = tempfile::tempdir().unwrap();
+    let store = dexco::store::Store::open(tmp.path()).unwrap();
+    // Relative to the cwd, which cargo sets to the package's root.
+    let hand = HandSpec::from_file(Path::new("hands/leap/right_hand.xml"), None).unwrap();
+    record(&store, &hand).unwrap();
+    let canonical = |p: PathBuf| std::fs::canonicalize(p).unwrap();
+    let paths = (
+        canonical(leap_xml()),
+        canonical(leap_xml().with_extension("toml")),
+    );
+    assert!(paths.0.is_absolute());
+    assert_eq!(recorded_paths(&store).unwrap(), Some(paths.clone()));
+    assert_eq!(
+        store.meta("hand_path").unwrap(),
+        Some(serde_json::json!(paths.0.to_str().unwrap()))
+    );
+    assert_eq!(
+        store.meta("hand_map_path").unwrap(),
+        Some(serde_json::json!(paths.1.to_str().unwrap()))
+    );
+    assert_eq!(recorded_hand(&store).unwrap().unwrap().hash, hand.hash);
+    // An older store: only the hash. No hand to load until a resume records the paths.
+    let run = |name: &str| {
+        let dir = tmp.path().join(name);
+        std::fs::create_dir(&dir).unwrap();
+        dexco::store::Store::open(&dir).unwrap()
+    };
+    let old = run("old");
+    old.set_meta("hand_sha256", &serde_json::json!(hand.hash))
+        .unwrap();
+    assert_eq!(recorded_paths(&old).unwrap(), None);
+    assert!(recorded_hand(&old).unwrap().is_none());
+    record(&old, &hand).unwrap();
+    assert_eq!(recorded_paths(&old).unwrap(), Some(paths));
+    // A recorded file that changed since: named, with both hashes.
+    let copy = PathBuf::from(leap_copy(tmp.path(), "copy", |s| s, |s| s));
+    let changed = run("changed");
+    record(&changed, &HandSpec::from_file(&copy, None).unwrap()).unwrap();
+    let xml = std::fs::read_to_string(&copy).unwrap();
+    std::fs::write(&copy, xml.replacen("mass=\"0.237\"", "mass=\"0.3\"", 1)).unwrap();
+    let e = recorded_hand(&changed).unwrap_err();
+    assert!(
+        matches!(&e, RunHandError::RecordedHandChanged { hash, .. } if *hash == hand.hash)
+            && e.is_input(),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .contains(&format!("{}", canonical(copy).display())),
+        "{e}"
+    );
+    // The built-in hand records nothing.
+    let allegro = run("allegro");
+    record(&allegro, &HandSpec::allegro()).unwrap();
+    assert_eq!(recorded_paths(&allegro).unwrap(), None);
+    assert!(recorded_hand(&allegro).unwrap().is_none());
+}
+
+/// A worker joins a study made on a file hand on that hand: given no `--hand`, it loads the file the study
+/// recorded; where that file has moved, one line naming it and exit code 2, and `--hand` with where it is now.
+/// A study whose store recorded only the hash needs `--hand`, as one on the built-in hand refuses a file hand
+/// (PostgreSQL, where workers run).
+#[test]
+fn a_worker_takes_a_file_hands_study_on_its_hand() {
     use dexco::settings::Settings;
     use dexco::store::{EvalStatus, Store};
     let pg = common::pg_server::PgServer::start();
     let url = pg.url();
+    let tmp = tempfile::tempdir().unwrap();
     let mut settings = Settings::default();
     (
         settings.mppi.samples,
@@ -298,8 +365,20 @@ fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
             .unwrap();
         store
     };
-    let on_leap = study("leap", Some(&leap()));
+    let leap = leap();
+    let on_leap = study("leap", Some(&leap));
     let on_allegro = study("allegro", None);
+    // A study from before the paths were recorded.
+    let on_old = study("old", None);
+    on_old
+        .set_meta("hand_sha256", &serde_json::json!(leap.hash))
+        .unwrap();
+    // A study on a copy of the LEAP hand that then moves away.
+    let copy = PathBuf::from(leap_copy(tmp.path(), "copy", |s| s, |s| s));
+    let on_moved = study("moved", Some(&HandSpec::from_file(&copy, None).unwrap()));
+    let recorded = std::fs::canonicalize(&copy).unwrap();
+    std::fs::rename(tmp.path().join("copy"), tmp.path().join("moved")).unwrap();
+    let moved = tmp.path().join("moved/hand.xml");
     let worker = |name: &str, hand: &[&str]| {
         common::dexco_command()
             .args([
@@ -315,34 +394,52 @@ fn a_worker_takes_a_file_hands_study_only_with_its_hand() {
             .output()
             .unwrap()
     };
-    let refused = worker("leap", &[]);
-    let err = String::from_utf8_lossy(&refused.stderr);
-    assert_eq!(refused.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("give its --hand") && err.trim().lines().count() == 1,
-        "{err}"
+    let refused = |name: &str, hand: &[&str], says: &[&str]| {
+        let out = worker(name, hand);
+        let err = String::from_utf8_lossy(&out.stderr);
+        eprintln!("{name}: {}", err.trim());
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+        for s in says {
+            assert!(err.contains(s), "{name}: {err} does not say {s}");
+        }
+    };
+    // The old study: the worker is on the built-in hand, refused.
+    refused("old", &[], &["give its --hand", &leap.hash]);
+    refused(
+        "allegro",
+        &["--hand", leap_xml().to_str().unwrap()],
+        &["built-in"],
     );
-    assert_eq!(on_leap.all().unwrap()[0].status, EvalStatus::Pending);
-    let leap_path = leap_xml();
+    refused(
+        "moved",
+        &[],
+        &[recorded.to_str().unwrap(), &leap.hash, "pass --hand"],
+    );
+    for s in [&on_old, &on_allegro, &on_moved] {
+        assert_eq!(s.all().unwrap()[0].status, EvalStatus::Pending);
+    }
     for (store, name, hand) in [
-        (
-            &on_leap,
-            "leap",
-            vec!["--hand", leap_path.to_str().unwrap()],
-        ),
+        (&on_leap, "leap", vec![]),
+        (&on_moved, "moved", vec!["--hand", moved.to_str().unwrap()]),
         (&on_allegro, "allegro", vec![]),
     ] {
         let out = worker(name, &hand);
         assert!(
             out.status.success(),
-            "{}",
+            "{name}: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        assert_eq!(store.all().unwrap()[0].status, EvalStatus::Ok);
+        assert_eq!(store.all().unwrap()[0].status, EvalStatus::Ok, "{name}");
     }
-    // The same row on two hands: two different episodes.
-    let episodes = |s: &Store| s.all().unwrap()[0].episodes.clone();
-    assert_ne!(episodes(&on_leap), episodes(&on_allegro));
+    // The same row: the same returns on the LEAP hand and its copy, others on the built-in hand.
+    let returns = |s: &Store| -> Vec<serde_json::Value> {
+        let episodes = s.all().unwrap()[0].episodes.clone().unwrap();
+        let episodes = episodes.as_array().unwrap();
+        episodes.iter().map(|e| e["return"].clone()).collect()
+    };
+    assert_eq!(returns(&on_leap), returns(&on_moved));
+    assert_ne!(returns(&on_leap), returns(&on_allegro));
 }
 
 /// The built-in hand written out as a hand file (its generated MJCF and `hands/allegro.toml`) and read back by
