@@ -490,3 +490,53 @@ fn the_built_in_hand_as_a_hand_file_gives_its_scene_and_stretches_its_capsule_ti
     let distal = m.geom_bodyid()[tip] as usize;
     assert!(g.body_mass()[distal] > m.body_mass()[distal]);
 }
+
+/// A co-design on the LEAP hand, as small as a run gets, goes through every stage to its report: the report and
+/// the best scene are the LEAP hand's, and the fingertip length (mesh tips) is left out of the search.
+#[test]
+fn a_codesign_on_the_leap_hand_runs_to_its_report() {
+    let tiny = common::tiny::Tiny {
+        threads: 2,
+        parallel_designs: 1,
+        friction_objects: &["set10:0", "set10:1"],
+        params: &["kp", "tip_length_scale"],
+        steps: 10,
+        stage3_steps: 5,
+        fingertips: &[1.5],
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let toml = format!("hand = \"{}\"\n{}", leap_xml().display(), tiny.toml());
+    let (run, stdout) = common::tiny::run_config_in(
+        &toml,
+        &dir.path().join("leap.toml"),
+        &dir.path().join("run"),
+    );
+    assert!(
+        stdout.contains("hand right_hand: no fingertip-length search"),
+        "{stdout}"
+    );
+    let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
+    let hash = leap().hash.clone();
+    assert!(
+        summary.contains(&format!("right_hand.xml (sha256 {hash})")),
+        "{summary}"
+    );
+    let cfg: toml::Value =
+        toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
+    assert_eq!(
+        cfg["stage1"]["params"].as_array().unwrap().len(),
+        1,
+        "kp alone"
+    );
+    let sweep = cfg.get("fingertips").and_then(|f| f.get("values"));
+    assert!(
+        sweep
+            .and_then(|v| v.as_array())
+            .is_none_or(|v| v.is_empty()),
+        "{sweep:?}"
+    );
+    let best = std::fs::read_to_string(run.join("best_scene.xml")).unwrap();
+    assert!(best.contains("<mujoco model=\"dexco_right_hand_cube\">"));
+    assert_eq!(dexco::sim::Model::from_xml(&best).unwrap().nu(), 16);
+    assert!(run.join("report/index.html").is_file());
+}

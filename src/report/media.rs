@@ -70,13 +70,13 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
     } else {
         entrants[0].name = "best = baseline".into();
     }
-    // The run's hand: the config's file, or the built-in hand.
+    // The run's hand: the file its store recorded, the config's, or the built-in hand.
     let hand_path = cfg
         .get("hand")
         .and_then(|v| v.as_str())
         .map(std::path::PathBuf::from);
     Ok(RenderJob {
-        hand: crate::hands::load(hand_path.as_deref(), None)?,
+        hand: crate::run::hand_file::run_hand(store, hand_path.as_deref())?,
         entrants,
         object: ObjectSpec::named(&object)?,
         controller: ControllerKind::Mppi,

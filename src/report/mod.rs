@@ -37,6 +37,9 @@ pub enum ReportError {
     /// The run's hand file cannot be used.
     #[error(transparent)]
     Hand(#[from] crate::hands::HandError),
+    /// The run's hand record cannot be read.
+    #[error(transparent)]
+    RunHand(#[from] crate::run::hand_file::RunHandError),
     /// The stored config lacks a key the report reads.
     #[error("the stored config has no {0}")]
     MissingKey(String),
@@ -857,6 +860,7 @@ fn summary(
     let all = store.all()?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
     let _ = writeln!(s, "{}\n", run::evaluator::provenance(store)?.line());
+    let _ = writeln!(s, "{}\n", run::hand_file::line(store)?);
     if let Some(c) = conclusion(&run::stage3_tests(store)?) {
         let _ = writeln!(s, "**{c}**\n");
     }

@@ -169,6 +169,27 @@ pub fn recorded_hand(store: &crate::store::Store) -> Result<Option<HandSpec>, Ru
     Ok(Some(hand))
 }
 
+/// The run's hand in one line, for its report: the file and hash its store recorded, or the built-in hand.
+pub fn line(store: &crate::store::Store) -> Result<String, RunHandError> {
+    Ok(match (recorded_hash(store)?, recorded_paths(store)?) {
+        (None, _) => "Hand: the built-in Allegro hand.".into(),
+        (Some(hash), Some((path, _))) => format!("Hand: {} (sha256 {hash}).", path.display()),
+        (Some(hash), None) => format!("Hand: a hand file with sha256 {hash}."),
+    })
+}
+
+/// The hand of a finished or stopped run, for its report: the file its store recorded when that still loads
+/// with the recorded hash, else the config's `hand` (relative paths from here), else the built-in hand.
+pub fn run_hand(
+    store: &crate::store::Store,
+    configured: Option<&std::path::Path>,
+) -> Result<std::sync::Arc<HandSpec>, HandError> {
+    match recorded_hand(store) {
+        Ok(Some(hand)) => Ok(std::sync::Arc::new(hand)),
+        _ => crate::hands::load(configured, None),
+    }
+}
+
 /// Checks that `hand` is the hand a run's store recorded ([`record`]), without recording anything: for a
 /// worker joining a study.
 pub fn verify(store: &crate::store::Store, hand: &HandSpec) -> Result<(), RunHandError> {
