@@ -183,6 +183,39 @@ fn bad_hands_get_one_line_and_exit_code_2() {
             "fingertip geom 'mf_tip' is not on finger 'index'",
         ),
         (
+            "a fingertip site that is not in the file",
+            leap_copy(t, "nosite", same, |s| {
+                s.replacen(
+                    "tip = \"if_tip\"",
+                    "tip = \"if_tip\"\ntip_site = \"if_nosuch\"",
+                    1,
+                )
+            }),
+            "fingertip site 'if_nosuch' is not in",
+        ),
+        (
+            "a palm site on a finger",
+            leap_copy(
+                t,
+                "fingersite",
+                |s| {
+                    s.replacen(
+                        "<geom name=\"if_tip\"",
+                        "<site name=\"on_finger\"/><geom name=\"if_tip\"",
+                        1,
+                    )
+                },
+                |s| {
+                    s.replacen(
+                        "palm = \"palm\"",
+                        "palm = \"palm\"\npalm_site = \"on_finger\"",
+                        1,
+                    )
+                },
+            ),
+            "palm site 'on_finger' is not on body 'palm'",
+        ),
+        (
             "a missing mapping file",
             {
                 let p = leap_copy(t, "nomap", same, same);
@@ -489,6 +522,23 @@ fn the_built_in_hand_as_a_hand_file_gives_its_scene_and_stretches_its_capsule_ti
     // The generator also stretches the distal box and scales the two links' masses; the file route does not.
     let distal = m.geom_bodyid()[tip] as usize;
     assert!(g.body_mass()[distal] > m.body_mass()[distal]);
+
+    // A tip inside a <frame> cannot be rewritten in its body's frame: the family is refused, with the reason.
+    let framed = dir.path().join("framed.xml");
+    let text = dexco::allegro::hand_mjcf(&Design::baseline());
+    let at = text.find("<geom name=\"ff_tip\"").unwrap();
+    let end = at + text[at..].find("/>").unwrap() + 2;
+    let text = format!(
+        "{}<frame pos=\"0 0 0.001\">{}</frame>{}",
+        &text[..at],
+        &text[at..end],
+        &text[end..]
+    );
+    std::fs::write(&framed, text).unwrap();
+    std::fs::write(dir.path().join("framed.toml"), dexco::allegro::MAPPING).unwrap();
+    let framed = HandSpec::from_file(&framed, None).unwrap();
+    let why = framed.no_tip_length.expect("a framed tip is not stretched");
+    assert!(why.contains("<frame>"), "{why}");
 }
 
 /// A co-design on the LEAP hand, as small as a run gets, goes through every stage to its report: the report and
