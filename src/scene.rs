@@ -8,14 +8,14 @@
 use crate::allegro::fmt_num;
 use crate::design::Design;
 use crate::hands::HandSpec;
-
-/// The default class the hand's own defaults go into in a scene (the scene's root defaults turn off every
-/// contact but the explicit pairs).
-const HAND_CLASS: &str = "dexco_hand";
 use crate::sim::{Model, ObjKind, Sim, SimError};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 use std::fmt::Write;
+
+/// The default class the hand's own defaults go into in a scene (the scene's root defaults turn off every
+/// contact but the explicit pairs).
+const HAND_CLASS: &str = "dexco_hand";
 
 /// Physics time step (s).
 pub const PHYSICS_DT: f64 = 0.005;

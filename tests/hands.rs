@@ -225,6 +225,19 @@ fn bad_hands_get_one_line_and_exit_code_2() {
             "needs a mapping TOML",
         ),
     ];
+    // A design that sets a family the hand cannot take, before any episode runs.
+    let (code, stdout, err) = dexco(&[
+        "evaluate",
+        "--hand",
+        leap_xml().to_str().unwrap(),
+        "--param",
+        "tip_length_scale.ff=1.5",
+    ]);
+    assert_eq!((code, stdout.as_str()), (2, ""), "{err}");
+    assert!(
+        err.trim().lines().count() == 1 && err.contains("tip_length_scale cannot apply to hand"),
+        "{err}"
+    );
     for (what, hand, expect) in cases {
         let (code, stdout, err) =
             dexco(&["scene", "--hand", &hand, "--out", out.to_str().unwrap()]);

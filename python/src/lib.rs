@@ -368,6 +368,7 @@ fn evaluate<'py>(
     hand_map: Option<PathBuf>,
 ) -> PyResult<EvaluateOutput<'py>> {
     let hand = hand_of(hand, hand_map)?;
+    hand.check_design(&design.design).map_err(input)?;
     let preset = preset(preset_name)?;
     let kind = controller(controller_name)?;
     let settings = load_settings(preset, &assignments).map_err(raise)?;

@@ -51,3 +51,13 @@ def test_a_bad_hand_raises_the_cli_message(dexco_bin, tmp_path):
         assert str(e) == message
     else:
         raise AssertionError("a bad hand file raises ValueError")
+
+
+def test_a_design_the_hand_cannot_take_raises_the_cli_message(dexco_bin):
+    message = cli_error(dexco_bin, "evaluate", "--hand", str(LEAP), "--param", "tip_length_scale=1.5")
+    try:
+        dexco.evaluate(dexco.Design(tip_length_scale=1.5), "cube", [0], 2, hand=LEAP, progress=False)
+    except ValueError as e:
+        assert str(e) == message
+    else:
+        raise AssertionError("a fingertip length on mesh tips raises ValueError")

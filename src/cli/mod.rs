@@ -252,13 +252,12 @@ pub struct DesignArgs {
 
 impl DesignArgs {
     /// The hand of `--hand` and the design on it: the file (if any) over `base`, then the `--param` overrides
-    /// ([`load_design`]).
+    /// ([`load_design`]). A design that sets a family the hand cannot take is bad input.
     pub fn design(&self, base: &Design) -> Result<(Arc<HandSpec>, Design), Failure> {
         let hand = self.hand.load()?;
-        Ok((
-            hand,
-            load_design(self.design.as_deref(), &self.params, base)?,
-        ))
+        let design = load_design(self.design.as_deref(), &self.params, base)?;
+        hand.check_design(&design).map_err(Failure::input)?;
+        Ok((hand, design))
     }
 }
 
