@@ -61,7 +61,8 @@ fn main() {
 }
 
 /// Passes the checkout's git commit to the crate as `DEXCO_GIT_COMMIT` (empty outside a git checkout), so that
-/// a run records the commit of the binary that made it; reruns when HEAD or the branch it points at moves.
+/// a run records the commit of the binary that made it, with `-dirty` when what it builds has uncommitted
+/// changes; reruns when HEAD or the branch it points at moves, or a source changes.
 fn git_commit(manifest: &Path) {
     let git = |args: &[&str]| {
         Command::new("git")
@@ -72,8 +73,17 @@ fn git_commit(manifest: &Path) {
             .filter(|o| o.status.success())
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
-    let commit = git(&["rev-parse", "HEAD"]).unwrap_or_default();
+    let mut commit = git(&["rev-parse", "HEAD"]).unwrap_or_default();
     if !commit.is_empty() {
+        let built = ["src", "hands", "Cargo.toml", "Cargo.lock", "build.rs"];
+        let mut status = vec!["status", "--porcelain", "--untracked-files=no", "--"];
+        status.extend(built);
+        if git(&status).is_some_and(|s| !s.is_empty()) {
+            commit.push_str("-dirty");
+        }
+        for path in built {
+            watch(Some(manifest.join(path).display().to_string()));
+        }
         for file in ["HEAD", "packed-refs"] {
             watch(git(&[
                 "rev-parse",

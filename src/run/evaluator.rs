@@ -16,7 +16,12 @@ use std::collections::BTreeMap;
 /// The store's meta key of a run's evaluator records.
 pub const META_KEY: &str = "evaluators";
 
-/// The git commit this binary was built from (`None` when it was built outside a git checkout).
+/// What the commit of a binary built from a checkout with uncommitted changes (to its sources, hands or
+/// manifest) ends with.
+const DIRTY: &str = "-dirty";
+
+/// The git commit this binary was built from, `-dirty` when the checkout had uncommitted changes to what it
+/// builds (`None` when it was built outside a git checkout).
 pub fn build_commit() -> Option<&'static str> {
     option_env!("DEXCO_GIT_COMMIT").filter(|c| !c.is_empty())
 }
@@ -276,7 +281,10 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
     };
     let mut commits: Vec<String> = Vec::new();
     for c in records.iter().filter_map(|r| r.commit.as_ref()) {
-        let short: String = c.chars().take(12).collect();
+        let mut short: String = c.chars().take(12).collect();
+        if let Some(dirty) = c.strip_suffix(DIRTY) {
+            short = dirty.chars().take(12).collect::<String>() + DIRTY;
+        }
         if !commits.contains(&short) {
             commits.push(short);
         }
