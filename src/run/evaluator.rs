@@ -20,6 +20,14 @@ pub const META_KEY: &str = "evaluators";
 /// manifest) ends with.
 const DIRTY: &str = "-dirty";
 
+/// A commit's first 12 hex digits, with its `-dirty` mark kept.
+fn short_commit(c: &str) -> String {
+    match c.strip_suffix(DIRTY) {
+        Some(clean) => clean.chars().take(12).collect::<String>() + DIRTY,
+        None => c.chars().take(12).collect(),
+    }
+}
+
 /// The git commit this binary was built from, `-dirty` when the checkout had uncommitted changes to what it
 /// builds (`None` when it was built outside a git checkout).
 pub fn build_commit() -> Option<&'static str> {
@@ -281,10 +289,7 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
     };
     let mut commits: Vec<String> = Vec::new();
     for c in records.iter().filter_map(|r| r.commit.as_ref()) {
-        let mut short: String = c.chars().take(12).collect();
-        if let Some(dirty) = c.strip_suffix(DIRTY) {
-            short = dirty.chars().take(12).collect::<String>() + DIRTY;
-        }
+        let short = short_commit(c);
         if !commits.contains(&short) {
             commits.push(short);
         }
@@ -299,6 +304,14 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The report's short commit keeps the mark of a build from uncommitted changes.
+    #[test]
+    fn a_dirty_builds_short_commit_says_so() {
+        let c = "6b00e605e88632ec30099856be8167c022f7a0c7";
+        assert_eq!(short_commit(c), "6b00e605e886");
+        assert_eq!(short_commit(&format!("{c}-dirty")), "6b00e605e886-dirty");
+    }
 
     fn quick() -> CodesignConfig {
         CodesignConfig::preset("quick").unwrap()
