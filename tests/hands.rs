@@ -462,6 +462,17 @@ fn a_worker_takes_a_file_hands_study_on_its_hand() {
         &[],
         &[recorded.to_str().unwrap(), &leap.hash, "pass --hand"],
     );
+    // A worker for every study of the store has one hand: refused while a study runs on a hand file.
+    let out = common::dexco_command()
+        .args(["worker", "--store", &url, "--max-evaluations", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.trim().lines().count() == 1 && err.contains("start it with --study leap"),
+        "{err}"
+    );
     for s in [&on_old, &on_allegro, &on_moved] {
         assert_eq!(s.all().unwrap()[0].status, EvalStatus::Pending);
     }

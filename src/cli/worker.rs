@@ -68,6 +68,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
             Failure::internal(e)
         }
     };
+    crate::run::hand_file::refuse_mixed_hands(&s).map_err(hand_failure)?;
     let hand = if hand.is_some() {
         super::load_hand(hand.as_deref(), hand_map.as_deref())?
     } else if let Some(spec) = crate::run::hand_file::recorded_hand(&s).map_err(hand_failure)? {

@@ -48,6 +48,11 @@ pub enum RunHandError {
         hash: String,
         now: String,
     },
+    /// A worker with no `--study` on a store where a study runs on a hand file.
+    #[error(
+        "study '{study}' runs on a hand file: a worker serves one hand, so start it with --study {study} (a worker without --study serves only studies on the built-in hand)"
+    )]
+    StudyNeedsItsWorker { study: String },
     /// The run's store could not be read or written.
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
@@ -187,6 +192,18 @@ pub fn run_hand(
     match recorded_hand(store) {
         Ok(Some(hand)) => Ok(std::sync::Arc::new(hand)),
         _ => crate::hands::load(configured, None),
+    }
+}
+
+/// Refuses a worker that serves every study of a shared store (no `--study`) when one of them runs on a hand
+/// file: the worker has one hand, and a row of that study would be evaluated on another.
+pub fn refuse_mixed_hands(store: &crate::store::Store) -> Result<(), RunHandError> {
+    if !store.study().is_empty() || !store.is_shared() {
+        return Ok(());
+    }
+    match store.any_study_with(HAND_META)? {
+        Some(study) => Err(RunHandError::StudyNeedsItsWorker { study }),
+        None => Ok(()),
     }
 }
 

@@ -334,6 +334,11 @@ impl Store {
         self.storage.meta(&self.study, "config")
     }
 
+    /// A study of the whole store (whichever study this store reads) that has `key` in its meta, if any.
+    pub fn any_study_with(&self, key: &str) -> Result<Option<String>, StoreError> {
+        self.storage.study_with(key)
+    }
+
     /// Marks the study finished (or not): workers of a finished study exit.
     pub fn set_finished(&self, finished: bool) -> Result<(), StoreError> {
         self.set_meta("finished", &serde_json::Value::Bool(finished))?;

@@ -158,6 +158,14 @@ pub(crate) trait Storage: Send + Sync {
         Ok(n)
     }
 
+    /// A study of the store that has `key` in its meta, if any.
+    fn study_with(&self, key: &str) -> Result<Option<String>, StoreError> {
+        self.text(
+            "SELECT study FROM meta WHERE key = ?1 ORDER BY study LIMIT 1",
+            &[text(key)],
+        )
+    }
+
     /// Whether every study in the store is finished (and there is at least one).
     fn every_study_finished(&self) -> Result<bool, StoreError> {
         let all = self.text(
