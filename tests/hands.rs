@@ -318,6 +318,17 @@ fn a_configs_hand_path_is_relative_to_the_config_file() {
     .unwrap();
     let cfg = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap();
     assert_eq!(cfg.hand, Some(absolute));
+    // A mapping named apart is found the same way; without a hand it is bad input.
+    std::fs::write(
+        &config,
+        "hand = \"h/leap.xml\"\nhand_map = \"m/leap.toml\"\n",
+    )
+    .unwrap();
+    let cfg = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap();
+    assert_eq!(cfg.hand_map, Some(dir.join("m/leap.toml")));
+    std::fs::write(&config, "hand_map = \"m/leap.toml\"\n").unwrap();
+    let e = dexco::pipeline::CodesignConfig::load("quick", Some(&config)).unwrap_err();
+    assert!(e.to_string().contains("hand_map"), "{e}");
 }
 
 /// A run's store records where its hand files are, absolute and canonical, so that a worker started anywhere
@@ -578,21 +589,31 @@ fn a_codesign_on_the_leap_hand_runs_to_its_report() {
         stage3_steps: 5,
         fingertips: &[1.5],
     };
+    // A copy of the hand with its mapping moved away: the config names both, relative to the config file.
     let dir = tempfile::tempdir().unwrap();
-    let toml = format!("hand = \"{}\"\n{}", leap_xml().display(), tiny.toml());
+    leap_copy(dir.path(), "leap", |s| s, |s| s);
+    std::fs::rename(
+        dir.path().join("leap/hand.toml"),
+        dir.path().join("mapping.toml"),
+    )
+    .unwrap();
+    let toml = format!(
+        "hand = \"leap/hand.xml\"\nhand_map = \"mapping.toml\"\n{}",
+        tiny.toml()
+    );
     let (run, stdout) = common::tiny::run_config_in(
         &toml,
         &dir.path().join("leap.toml"),
         &dir.path().join("run"),
     );
     assert!(
-        stdout.contains("hand right_hand: no fingertip-length search"),
+        stdout.contains("hand hand: no fingertip-length search"),
         "{stdout}"
     );
     let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
     let hash = leap().hash.clone();
     assert!(
-        summary.contains(&format!("right_hand.xml (sha256 {hash})")),
+        summary.contains(&format!("leap/hand.xml (sha256 {hash})")),
         "{summary}"
     );
     let cfg: toml::Value =
@@ -610,7 +631,7 @@ fn a_codesign_on_the_leap_hand_runs_to_its_report() {
         "{sweep:?}"
     );
     let best = std::fs::read_to_string(run.join("best_scene.xml")).unwrap();
-    assert!(best.contains("<mujoco model=\"dexco_right_hand_cube\">"));
+    assert!(best.contains("<mujoco model=\"dexco_hand_cube\">"));
     assert_eq!(dexco::sim::Model::from_xml(&best).unwrap().nu(), 16);
     assert!(run.join("report/index.html").is_file());
 }

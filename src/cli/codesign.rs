@@ -30,6 +30,9 @@ pub struct Args {
     /// A hand given as MJCF, with its mapping beside it (FILE.toml); sets the config's `hand`.
     #[arg(long, value_name = "FILE.xml")]
     pub hand: Option<PathBuf>,
+    /// The hand's mapping file, if not FILE.toml beside --hand; sets the config's `hand_map`.
+    #[arg(long, value_name = "FILE.toml", requires = "hand")]
+    pub hand_map: Option<PathBuf>,
     /// Evaluations of one search proposed ahead while others run (pending points enter the search as kriging
     /// believers); 1 (the default) proposes each step after the previous one is done, reproducibly.
     #[arg(long, value_name = "Q")]
@@ -54,6 +57,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         shared,
         evaluators,
         hand,
+        hand_map,
         in_flight,
         checkpoint_every,
         redo_dial_check,
@@ -72,8 +76,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
         .map_err(Failure::input)?;
     if hand.is_some() {
         cfg.hand = hand;
+        cfg.hand_map = hand_map;
     }
-    let hand = super::load_hand(cfg.hand.as_deref(), None)?;
+    let hand = cfg.load_hand().map_err(Failure::input)?;
     fit_to_hand(&mut cfg, &hand);
     if let Some(file) = start {
         let design = crate::design::Design::from_file_over(&file, &Design::baseline())

@@ -38,7 +38,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
         ))
     })?;
     let hand =
-        crate::run::hand_file::run_hand(&store, cfg.hand.as_deref()).map_err(Failure::input)?;
+        crate::run::hand_file::run_hand(&store, (cfg.hand.as_deref(), cfg.hand_map.as_deref()))
+            .map_err(Failure::input)?;
     crate::pipeline::write_outputs(&store, &cfg, &hand, &dir).map_err(Failure::internal)?;
     match crate::run::evaluator::provenance(&store) {
         Ok(p) if p.is_stale() => eprintln!("{}", p.line()),

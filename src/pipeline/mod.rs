@@ -276,7 +276,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             _ => e.into(),
         });
     }
-    let hand = crate::hands::load(cfg.hand.as_deref(), None)?;
+    let hand = cfg.load_hand()?;
     crate::run::hand_file::record(&store, &hand)?;
     let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
     if changed {

@@ -71,12 +71,14 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
         entrants[0].name = "best = baseline".into();
     }
     // The run's hand: the file its store recorded, the config's, or the built-in hand.
-    let hand_path = cfg
-        .get("hand")
-        .and_then(|v| v.as_str())
-        .map(std::path::PathBuf::from);
+    let path_of = |key: &str| {
+        cfg.get(key)
+            .and_then(|v| v.as_str())
+            .map(std::path::PathBuf::from)
+    };
+    let (hand_path, map_path) = (path_of("hand"), path_of("hand_map"));
     Ok(RenderJob {
-        hand: crate::run::hand_file::run_hand(store, hand_path.as_deref())?,
+        hand: crate::run::hand_file::run_hand(store, (hand_path.as_deref(), map_path.as_deref()))?,
         entrants,
         object: ObjectSpec::named(&object)?,
         controller: ControllerKind::Mppi,

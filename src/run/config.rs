@@ -179,6 +179,9 @@ pub struct CodesignConfig {
     /// dexco runs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hand: Option<std::path::PathBuf>,
+    /// The hand's mapping, when it is not `FILE.toml` beside `hand` (relative like `hand`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand_map: Option<std::path::PathBuf>,
 }
 
 /// Why a codesign config cannot be used: one line naming the file or key and the problem.
@@ -349,6 +352,7 @@ impl CodesignConfig {
                 },
                 start: Default::default(),
                 hand: None,
+                hand_map: None,
             }),
             "study" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -410,6 +414,7 @@ impl CodesignConfig {
                 },
                 start: Default::default(),
                 hand: None,
+                hand_map: None,
             }),
             "quick" => Ok(CodesignConfig {
                 preset: name.into(),
@@ -477,6 +482,7 @@ impl CodesignConfig {
                 },
                 start: Default::default(),
                 hand: None,
+                hand_map: None,
             }),
             other => Err(ConfigError(format!(
                 "preset '{other}': choose quick, study or paper"
@@ -494,13 +500,28 @@ impl CodesignConfig {
             .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
         let mut cfg = CodesignConfig::from_toml_over(preset, &text, &path.display().to_string())?;
         // A hand named in a config file is found beside the file, wherever dexco runs.
-        if let Some(hand) = cfg.hand.take() {
-            let beside = path
+        let beside = |file: std::path::PathBuf| {
+            let dir = path
                 .parent()
-                .filter(|d| hand.is_relative() && !d.as_os_str().is_empty());
-            cfg.hand = Some(beside.map_or(hand.clone(), |d| d.join(&hand)));
+                .filter(|d| file.is_relative() && !d.as_os_str().is_empty());
+            dir.map_or(file.clone(), |d| d.join(&file))
+        };
+        cfg.hand = cfg.hand.take().map(beside);
+        cfg.hand_map = cfg.hand_map.take().map(beside);
+        if cfg.hand_map.is_some() && cfg.hand.is_none() {
+            return Err(ConfigError(format!(
+                "{}: hand_map: names the mapping of a hand file, but the config has no hand",
+                path.display()
+            )));
         }
         Ok(cfg)
+    }
+
+    /// The config's hand: its hand file with the mapping, or the built-in hand.
+    pub fn load_hand(
+        &self,
+    ) -> Result<std::sync::Arc<crate::hands::HandSpec>, crate::hands::HandError> {
+        crate::hands::load(self.hand.as_deref(), self.hand_map.as_deref())
     }
 
     /// The preset with TOML `text` merged over it; `source` names the text in errors (a file's path).

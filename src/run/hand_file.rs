@@ -184,14 +184,15 @@ pub fn line(store: &crate::store::Store) -> Result<String, RunHandError> {
 }
 
 /// The hand of a finished or stopped run, for its report: the file its store recorded when that still loads
-/// with the recorded hash, else the config's `hand` (relative paths from here), else the built-in hand.
+/// with the recorded hash, else the config's `hand` and `hand_map` (relative paths from here), else the
+/// built-in hand.
 pub fn run_hand(
     store: &crate::store::Store,
-    configured: Option<&std::path::Path>,
+    configured: (Option<&std::path::Path>, Option<&std::path::Path>),
 ) -> Result<std::sync::Arc<HandSpec>, HandError> {
     match recorded_hand(store) {
         Ok(Some(hand)) => Ok(std::sync::Arc::new(hand)),
-        _ => crate::hands::load(configured, None),
+        _ => crate::hands::load(configured.0, configured.1),
     }
 }
 
