@@ -157,6 +157,10 @@ pub struct HandSpec {
     pub palm_mass: f64,
     /// Why the fingertip length cannot be scaled on this hand, if it cannot.
     pub no_tip_length: Option<String>,
+    /// A hand file's own values of the runtime families dexco's design replaces (gains, joint values, frictions):
+    /// each family's smallest and largest value over the mapped joints, actuators or geoms. Empty for the
+    /// built-in hand, whose values are the design's.
+    pub own_values: Vec<(crate::design::Param, f64, f64)>,
     /// The mount frame's pose (position, quaternion w x y z) that turns the palm up with its centre at the
     /// origin; `None` when the hand is already so.
     mount: Option<Pose>,
@@ -1061,11 +1065,13 @@ fn describe(
         ranges,
         palm_mass: model.body_mass()[palm],
         no_tip_length,
+        own_values: Vec::new(),
         mount,
         added_sites,
         tips: None,
     };
     if !spec.is_generated() {
+        spec.own_values = own_values(&model, &spec);
         spec.tips = Some(tips);
         if spec.no_tip_length.is_none() {
             spec.no_tip_length = stretch_check(&spec, text, &elements, &compiler, &model);
@@ -1077,6 +1083,83 @@ fn describe(
         return Err(bad(format!("cannot find the start tag of body '{body}'")));
     }
     Ok(spec)
+}
+
+/// The hand's own values of the runtime families, from its compiled model: per family the range over the
+/// mapped actuators (kp, kv), the mapped joints' dofs (damping, armature, frictionloss), the fingertips and the
+/// other hand geoms (sliding friction).
+fn own_values(model: &Model, spec: &HandSpec) -> Vec<(crate::design::Param, f64, f64)> {
+    use crate::design::Param;
+    let range = |v: Vec<f64>| {
+        v.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(*x), hi.max(*x))
+            })
+    };
+    let dofs: Vec<usize> = spec
+        .fingers
+        .iter()
+        .flat_map(|f| f.joints.iter())
+        .filter_map(|j| model.find(ObjKind::Joint, j))
+        .map(|j| model.jnt_dofadr()[j] as usize)
+        .collect();
+    let geoms = |tips: bool| -> Vec<usize> {
+        spec.geom_names()
+            .iter()
+            .filter(|g| spec.is_tip(g) == tips)
+            .filter_map(|g| model.find(ObjKind::Geom, g))
+            .collect()
+    };
+    let actuators = 0..16;
+    let per = |values: Vec<f64>| range(values);
+    let mut out = Vec::new();
+    for (param, values) in [
+        (
+            Param::Kp,
+            actuators
+                .clone()
+                .map(|a| model.actuator_gainprm()[10 * a])
+                .collect::<Vec<_>>(),
+        ),
+        (
+            Param::Kv,
+            actuators
+                .map(|a| -model.actuator_biasprm()[10 * a + 2])
+                .collect(),
+        ),
+        (
+            Param::JointDamping,
+            dofs.iter().map(|&d| model.dof_damping()[d]).collect(),
+        ),
+        (
+            Param::Armature,
+            dofs.iter().map(|&d| model.dof_armature()[d]).collect(),
+        ),
+        (
+            Param::Frictionloss,
+            dofs.iter().map(|&d| model.dof_frictionloss()[d]).collect(),
+        ),
+        (
+            Param::TipFriction,
+            geoms(true)
+                .iter()
+                .map(|&g| model.geom_friction()[3 * g])
+                .collect(),
+        ),
+        (
+            Param::LinkFriction,
+            geoms(false)
+                .iter()
+                .map(|&g| model.geom_friction()[3 * g])
+                .collect(),
+        ),
+    ] {
+        let (lo, hi) = per(values);
+        if lo.is_finite() {
+            out.push((param, lo, hi));
+        }
+    }
+    out
 }
 
 /// How far past the grasp a finger may close when the mapping does not say (1 = the grasp itself).

@@ -263,7 +263,31 @@ fn params_names_the_families_a_hand_cannot_take() {
         "{stdout}"
     );
     let (_, allegro, _) = dexco(&["params"]);
-    assert!(!allegro.contains("not applicable"));
+    assert!(!allegro.contains("not applicable") && !allegro.contains("own values"));
+    // The file's own values, which the baseline design replaces, beside the baseline and as a design file that
+    // keeps them: the Menagerie LEAP hand's gains, joint values and frictions.
+    assert!(stdout.contains("  kp: 3, baseline 10\n"), "{stdout}");
+    let file = stdout
+        .split("as a design file (--design FILE, or codesign --start FILE):\n")
+        .nth(1)
+        .expect("the design file's text");
+    let tmp = tempfile::tempdir().unwrap();
+    let own = tmp.path().join("own.toml");
+    std::fs::write(&own, file).unwrap();
+    let d = Design::from_file(&own).unwrap();
+    let expected = [
+        (d.kp, 3.0),
+        (d.kv, 0.01),
+        (d.joint_damping, 0.03),
+        (d.armature, 0.0),
+        (d.frictionloss, 0.001),
+        (d.tip_friction, 0.5),
+        (d.link_friction, 0.2),
+    ];
+    assert!(expected.iter().all(|(a, b)| a == b), "{expected:?}");
+    // Evaluated on the hand, that design is the file's own numbers in the compiled scene.
+    let s = Scene::build_on(leap(), &d, &ObjectSpec::cube()).unwrap();
+    assert_eq!(s.model.actuator_gainprm()[0], 3.0);
 }
 
 #[test]

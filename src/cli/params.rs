@@ -20,7 +20,38 @@ pub fn run(hand: &super::HandArgs) -> Result<(), Failure> {
             );
         }
     }
+    if !hand.own_values.is_empty() {
+        print!("{}", own_values_text(&hand));
+    }
     Ok(())
+}
+
+/// A hand file's own values beside dexco's baseline, and as a design file that keeps them: the baseline design
+/// replaces them in every scene, so a study of the hand as it is starts from these.
+fn own_values_text(hand: &crate::hands::HandSpec) -> String {
+    let base = Design::baseline();
+    let mut lines = format!(
+        "\nhand {}'s own values (the baseline design replaces them; the middle of the range where they vary):\n",
+        hand.name
+    );
+    let mut design = String::new();
+    for &(p, lo, hi) in &hand.own_values {
+        let spread = if lo == hi {
+            String::new()
+        } else {
+            format!(" (varies {lo} – {hi})")
+        };
+        lines.push_str(&format!(
+            "  {}: {}{spread}, baseline {}\n",
+            p.name(),
+            crate::allegro::fmt_num((lo + hi) / 2.0),
+            crate::allegro::fmt_num(base.get(p))
+        ));
+        let info = p.info();
+        let v = ((lo + hi) / 2.0).clamp(info.lo, info.hi);
+        design.push_str(&format!("{} = {}\n", p.name(), crate::allegro::fmt_num(v)));
+    }
+    format!("{lines}as a design file (--design FILE, or codesign --start FILE):\n{design}")
 }
 
 /// A parameter's family name (`tip_length_scale` for all its per-finger entries).
