@@ -817,7 +817,18 @@ fn describe(
             m.palm
         )));
     }
-    let site_on = |site: &str, body: usize, what: &str| -> Result<(), HandError> {
+    // The mapping's site on `body`, checked, or `added` (which dexco then inserts).
+    let mut added_sites: Vec<AddedSite> = Vec::new();
+    let mut site_or_add = |mapped: &Option<String>,
+                           body: usize,
+                           what: &str,
+                           added: AddedSite|
+     -> Result<String, HandError> {
+        let Some(site) = mapped else {
+            let name = added.name.clone();
+            added_sites.push(added);
+            return Ok(name);
+        };
         let s = id(ObjKind::Site, site, what)?;
         if model.site_bodyid()[s] as usize != body {
             return Err(bad_map(format!(
@@ -825,25 +836,20 @@ fn describe(
                 model.name(ObjKind::Body, body).unwrap_or_default()
             )));
         }
-        Ok(())
+        Ok(site.clone())
     };
-    let mut added_sites = Vec::new();
-    let palm_site = match &m.palm_site {
-        Some(site) => {
-            site_on(site, palm, "palm site")?;
-            site.clone()
-        }
-        None => {
-            added_sites.push(AddedSite {
-                body: m.palm.clone(),
-                name: ADDED_PALM_SITE.into(),
-                pos: m.palm_center,
-                size: 0.004,
-                finger: None,
-            });
-            ADDED_PALM_SITE.into()
-        }
-    };
+    let palm_site = site_or_add(
+        &m.palm_site,
+        palm,
+        "palm site",
+        AddedSite {
+            body: m.palm.clone(),
+            name: ADDED_PALM_SITE.into(),
+            pos: m.palm_center,
+            size: 0.004,
+            finger: None,
+        },
+    )?;
     let mut open = [0.0; 16];
     let mut grasp = [0.0; 16];
     let mut ranges = [(0.0, 0.0); 16];
@@ -1023,22 +1029,18 @@ fn describe(
         if no_tip_length.is_none() {
             no_tip_length = why_not;
         }
-        let tip_site = match &fm.tip_site {
-            Some(site) => {
-                site_on(site, tip_body, "fingertip site")?;
-                site.clone()
-            }
-            None => {
-                added_sites.push(AddedSite {
-                    body,
-                    name: added_tip_site(&fm.tip),
-                    pos: p,
-                    size: 0.003,
-                    finger: Some(f),
-                });
-                added_tip_site(&fm.tip)
-            }
-        };
+        let tip_site = site_or_add(
+            &fm.tip_site,
+            tip_body,
+            "fingertip site",
+            AddedSite {
+                body,
+                name: added_tip_site(&fm.tip),
+                pos: p,
+                size: 0.003,
+                finger: Some(f),
+            },
+        )?;
         tips.push(shape);
         fingers.push(FingerSpec {
             joints,
