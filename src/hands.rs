@@ -1092,12 +1092,6 @@ fn describe(
 /// other hand geoms (sliding friction).
 fn own_values(model: &Model, spec: &HandSpec) -> Vec<(crate::design::Param, f64, f64)> {
     use crate::design::Param;
-    let range = |v: Vec<f64>| {
-        v.iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                (lo.min(*x), hi.max(*x))
-            })
-    };
     let dofs: Vec<usize> = spec
         .fingers
         .iter()
@@ -1112,56 +1106,42 @@ fn own_values(model: &Model, spec: &HandSpec) -> Vec<(crate::design::Param, f64,
             .filter_map(|g| model.find(ObjKind::Geom, g))
             .collect()
     };
-    let actuators = 0..16;
-    let per = |values: Vec<f64>| range(values);
-    let mut out = Vec::new();
-    for (param, values) in [
+    let actuators: Vec<usize> = (0..16).collect();
+    // The smallest and largest of column `k` of a `width`-wide model array over the rows `ids`.
+    let range = |array: &[f64], width: usize, k: usize, ids: &[usize]| {
+        ids.iter()
+            .map(|&i| array[width * i + k])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    // kv is the negated velocity bias.
+    let (bias_lo, bias_hi) = range(model.actuator_biasprm(), 10, 2, &actuators);
+    [
         (
             Param::Kp,
-            actuators
-                .clone()
-                .map(|a| model.actuator_gainprm()[10 * a])
-                .collect::<Vec<_>>(),
+            range(model.actuator_gainprm(), 10, 0, &actuators),
         ),
-        (
-            Param::Kv,
-            actuators
-                .map(|a| -model.actuator_biasprm()[10 * a + 2])
-                .collect(),
-        ),
-        (
-            Param::JointDamping,
-            dofs.iter().map(|&d| model.dof_damping()[d]).collect(),
-        ),
-        (
-            Param::Armature,
-            dofs.iter().map(|&d| model.dof_armature()[d]).collect(),
-        ),
+        (Param::Kv, (-bias_hi, -bias_lo)),
+        (Param::JointDamping, range(model.dof_damping(), 1, 0, &dofs)),
+        (Param::Armature, range(model.dof_armature(), 1, 0, &dofs)),
         (
             Param::Frictionloss,
-            dofs.iter().map(|&d| model.dof_frictionloss()[d]).collect(),
+            range(model.dof_frictionloss(), 1, 0, &dofs),
         ),
         (
             Param::TipFriction,
-            geoms(true)
-                .iter()
-                .map(|&g| model.geom_friction()[3 * g])
-                .collect(),
+            range(model.geom_friction(), 3, 0, &geoms(true)),
         ),
         (
             Param::LinkFriction,
-            geoms(false)
-                .iter()
-                .map(|&g| model.geom_friction()[3 * g])
-                .collect(),
+            range(model.geom_friction(), 3, 0, &geoms(false)),
         ),
-    ] {
-        let (lo, hi) = per(values);
-        if lo.is_finite() {
-            out.push((param, lo, hi));
-        }
-    }
-    out
+    ]
+    .into_iter()
+    .filter(|(_, (lo, _))| lo.is_finite())
+    .map(|(p, (lo, hi))| (p, lo, hi))
+    .collect()
 }
 
 /// How far past the grasp a finger may close when the mapping does not say (1 = the grasp itself).
