@@ -6,7 +6,9 @@
 //! of the collision primitive's size, since the Menagerie model takes its masses from meshes dexco does not have.
 //! Names follow the Menagerie model (`palm`, `ff_base` … `th_tip`, `ffj0` … `thj3`, `ffa0` … `tha3`).
 
-use crate::design::{ALLEGRO_FINGERS, ALLEGRO_JOINTS, Design, FingerName, JointName};
+use crate::design::{
+    ALLEGRO_FINGERS, ALLEGRO_JOINTS, Design, FingerName, JointName, Param, Segment,
+};
 use std::fmt::Write;
 
 /// One link of a finger: a body with one hinge joint (or none, for the tip) and one collision geom.
@@ -190,10 +192,18 @@ pub fn tip_site_name(f: usize) -> String {
     format!("{}_fingertip", ALLEGRO_FINGERS[f])
 }
 
-/// Finger `f`'s links with the design's tip length scale applied: the distal box and the tip capsule stretch
-/// along the finger's axis (length, offsets and mass scale together; the cross-section stays).
+/// The index of the thumb in [`FINGERS`].
+const THUMB: usize = 3;
+
+/// Finger `f`'s links for the design: the tip length scale stretches the distal box and the tip capsule along
+/// the finger's axis (length, offsets and mass together; the cross-section stays); the morphology families
+/// lengthen the proximal and medial links the same way, move and turn the base in the palm frame (+z along the
+/// palm toward the fingertips, +y across toward the index side, +x the palm normal), and scale the tip's radius
+/// (its mass with its cross-section). A family at its neutral value leaves the numbers untouched, so an unedited
+/// design writes today's hand digit for digit.
 pub fn scaled_links(design: &Design, f: usize) -> [Link; 5] {
-    let s = design.tip_length_scale(FingerName::new(ALLEGRO_FINGERS[f]));
+    let finger = FingerName::new(ALLEGRO_FINGERS[f]);
+    let s = design.tip_length_scale(finger);
     let mut links = FINGERS[f];
     let distal = &mut links[3];
     distal.geom_size[2] *= s;
@@ -203,7 +213,115 @@ pub fn scaled_links(design: &Design, f: usize) -> [Link; 5] {
     tip.geom_size[1] *= s;
     tip.geom_pos[2] *= s;
     tip.mass *= s;
+    if !design.has_morphology() {
+        return links;
+    }
+    for (i, segment) in [(1, Segment::Proximal), (2, Segment::Medial)] {
+        let l = design.get(Param::LinkLength(finger, segment));
+        if l != 1.0 {
+            let link = &mut links[i];
+            link.geom_size[2] *= l;
+            link.geom_pos[2] *= l;
+            link.mass *= l;
+            links[i + 1].pos = links[i + 1].pos.map(|x| x * l);
+        }
+    }
+    let r = design.get(Param::TipRadiusScale);
+    if r != 1.0 {
+        links[4].geom_size[0] *= r;
+        links[4].mass *= r * r;
+    }
+    let base = &mut links[0];
+    base.pos = palm_scaled(design, base.pos, f == THUMB);
+    base.pos[2] += design.get(Param::FingerBaseAlong(finger));
+    base.pos[1] += design.get(Param::FingerBaseAcross(finger));
+    let yaw = design.get(Param::FingerYaw(finger));
+    if yaw != 0.0 {
+        // Toward +y is a turn of −yaw about the palm's +x.
+        base.quat = quat_mul(axis_quat([1.0, 0.0, 0.0], -yaw), base.quat);
+    }
+    let opposition = design.get(Param::ThumbOpposition);
+    if f == THUMB && opposition != 0.0 {
+        base.quat = quat_mul(axis_quat([0.0, 0.0, 1.0], opposition), base.quat);
+    }
     links
+}
+
+/// A finger base's palm-frame position on the design's palm: across with its width; along with its far edge
+/// (a finger) or in proportion about its centre (the thumb).
+fn palm_scaled(design: &Design, mut pos: [f64; 3], thumb: bool) -> [f64; 3] {
+    let (width, length) = (
+        design.get(Param::PalmWidthScale),
+        design.get(Param::PalmLengthScale),
+    );
+    let (half, centre) = PALM_BOX;
+    if width != 1.0 {
+        pos[1] *= width;
+    }
+    if length != 1.0 {
+        pos[2] = if thumb {
+            centre[2] + (pos[2] - centre[2]) * length
+        } else {
+            pos[2] + half[2] * (length - 1.0)
+        };
+    }
+    pos
+}
+
+/// The palm's collision box for the design: half-sizes and centre in the palm frame ([`PALM_BOX`], its length
+/// and width scaled about its centre).
+pub fn palm_box(design: &Design) -> ([f64; 3], [f64; 3]) {
+    let (mut half, centre) = PALM_BOX;
+    let (width, length) = (
+        design.get(Param::PalmWidthScale),
+        design.get(Param::PalmLengthScale),
+    );
+    if width != 1.0 {
+        half[1] *= width;
+    }
+    if length != 1.0 {
+        half[2] *= length;
+    }
+    (half, centre)
+}
+
+/// Why the design's hand cannot be built, if its shape is impossible before it is compiled: a finger base off
+/// the palm (beyond its face's edges by more than 2 mm, the baseline's middle finger sits 0.7 mm past it).
+pub fn impossible(design: &Design) -> Option<String> {
+    if !design.has_morphology() {
+        return None;
+    }
+    let (half, centre) = palm_box(design);
+    const SLACK: f64 = 0.002;
+    (0..FINGERS.len()).find_map(|f| {
+        let p = scaled_links(design, f)[0].pos;
+        let across = p[1].abs() - half[1];
+        let along = (p[2] - centre[2]).abs() - half[2];
+        (across > SLACK || along > SLACK).then(|| {
+            format!(
+                "finger {}'s base is off the palm ({:.1} mm past its {} edge)",
+                ALLEGRO_FINGERS[f],
+                1e3 * across.max(along),
+                if across > along { "side" } else { "end" }
+            )
+        })
+    })
+}
+
+/// The rotation of `angle` about the unit `axis`, as a quaternion (w, x, y, z).
+fn axis_quat(axis: [f64; 3], angle: f64) -> [f64; 4] {
+    let (s, c) = (0.5 * angle).sin_cos();
+    [c, s * axis[0], s * axis[1], s * axis[2]]
+}
+
+/// The Hamilton product `a·b`: `b`'s rotation, then `a`'s.
+fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
 }
 
 /// Fingertip site position in the tip body frame.
@@ -255,8 +373,11 @@ fn inertial(link: &Link, mass_scale: f64) -> String {
 pub fn hand_body_xml(design: &Design) -> String {
     let mut x = String::new();
     let q = PALM_QUAT;
-    let (palm_half, palm_pos) = PALM_BOX;
-    let palm_inertia = box_inertia(PALM_MASS, palm_half);
+    let (palm_half, palm_pos) = palm_box(design);
+    // The palm's mass follows its face's area (its thickness stays).
+    let palm_mass =
+        PALM_MASS * design.get(Param::PalmLengthScale) * design.get(Param::PalmWidthScale);
+    let palm_inertia = box_inertia(palm_mass, palm_half);
     let _ = writeln!(
         x,
         "    <body name=\"palm\" pos=\"{}\" quat=\"{} {} {} {}\">",
@@ -270,7 +391,7 @@ pub fn hand_body_xml(design: &Design) -> String {
         x,
         "      <inertial pos=\"{}\" mass=\"{}\" diaginertia=\"{}\"/>",
         v3(palm_pos),
-        fmt_num(PALM_MASS * design.mass_scale),
+        fmt_num(palm_mass * design.mass_scale),
         v3(palm_inertia.map(|i| i * design.mass_scale))
     );
     let _ = writeln!(

@@ -138,9 +138,58 @@ impl DesignSpace {
         v.extend(self.fingers.iter().map(|&f| Param::TipLengthScale(f)));
         v
     }
+
+    /// Every morphology family of the space (the hand's shape), in table order: per finger its links' lengths,
+    /// its base's place and yaw, then the hand-wide ones. None is in [`DesignSpace::params`]: a search takes them
+    /// when its configuration names them.
+    pub fn morphology_params(&self) -> Vec<Param> {
+        let mut v = Vec::new();
+        for &f in &self.fingers {
+            v.extend(Segment::ALL.map(|s| Param::LinkLength(f, s)));
+            v.extend([
+                Param::FingerBaseAlong(f),
+                Param::FingerBaseAcross(f),
+                Param::FingerYaw(f),
+            ]);
+        }
+        v.extend(HAND_MORPHOLOGY);
+        v
+    }
 }
 
-/// One design parameter.
+/// A finger link whose length a [`Param::LinkLength`] scales (the distal link is
+/// [`Param::TipLengthScale`]'s, with the tip).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Segment {
+    /// The link after the finger's base: the first phalanx.
+    Proximal,
+    /// The link after it: the middle phalanx.
+    Medial,
+}
+
+impl Segment {
+    /// Both, base to tip.
+    pub const ALL: [Segment; 2] = [Segment::Proximal, Segment::Medial];
+
+    /// The name in a parameter's name (`link_length.ff.proximal`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Segment::Proximal => "proximal",
+            Segment::Medial => "medial",
+        }
+    }
+}
+
+/// The hand-wide morphology families, in table order (the per-finger ones are [`DesignSpace::morphology_params`]'s).
+const HAND_MORPHOLOGY: [Param; 4] = [
+    Param::ThumbOpposition,
+    Param::PalmLengthScale,
+    Param::PalmWidthScale,
+    Param::TipRadiusScale,
+];
+
+/// One design parameter: one of the paper's physical parameters, or a morphology family (the hand's shape,
+/// [`Param::morphology_neutral`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Param {
     JointDamping,
@@ -160,6 +209,22 @@ pub enum Param {
     TipLengthScaleAll,
     /// Distal link + tip length of one finger.
     TipLengthScale(FingerName),
+    /// Length of one finger's proximal or medial link.
+    LinkLength(FingerName, Segment),
+    /// A finger base moved along the palm (toward the fingertips).
+    FingerBaseAlong(FingerName),
+    /// A finger base moved across the palm (toward the index side).
+    FingerBaseAcross(FingerName),
+    /// A finger base turned about the palm normal (its splay).
+    FingerYaw(FingerName),
+    /// The thumb base turned about the palm's long axis.
+    ThumbOpposition,
+    /// The palm's length, about its centre.
+    PalmLengthScale,
+    /// The palm's width.
+    PalmWidthScale,
+    /// Every fingertip's radius.
+    TipRadiusScale,
 }
 
 /// Static facts about a parameter: for the table and for checks.
@@ -194,7 +259,36 @@ impl Param {
             Param::Armature => "armature".into(),
             Param::TipLengthScaleAll => "tip_length_scale".into(),
             Param::TipLengthScale(f) => format!("tip_length_scale.{f}"),
+            Param::LinkLength(f, s) => format!("link_length.{f}.{}", s.as_str()),
+            Param::FingerBaseAlong(f) => format!("finger_base_along.{f}"),
+            Param::FingerBaseAcross(f) => format!("finger_base_across.{f}"),
+            Param::FingerYaw(f) => format!("finger_yaw.{f}"),
+            Param::ThumbOpposition => "thumb_opposition".into(),
+            Param::PalmLengthScale => "palm_length_scale".into(),
+            Param::PalmWidthScale => "palm_width_scale".into(),
+            Param::TipRadiusScale => "tip_radius_scale".into(),
         }
+    }
+
+    /// The value at which a morphology family leaves the hand as it is (a scale's 1, an offset's or angle's 0);
+    /// `None` for the paper's parameters.
+    pub fn morphology_neutral(self) -> Option<f64> {
+        match self {
+            Param::LinkLength(..)
+            | Param::PalmLengthScale
+            | Param::PalmWidthScale
+            | Param::TipRadiusScale => Some(1.0),
+            Param::FingerBaseAlong(_)
+            | Param::FingerBaseAcross(_)
+            | Param::FingerYaw(_)
+            | Param::ThumbOpposition => Some(0.0),
+            _ => None,
+        }
+    }
+
+    /// Whether this is a morphology family (the hand's shape) rather than one of the paper's parameters.
+    pub fn is_morphology(self) -> bool {
+        self.morphology_neutral().is_some()
     }
 
     /// Parses a canonical name. A joint or finger name is taken as written: whether the hand has it is the
@@ -202,7 +296,10 @@ impl Param {
     pub fn parse(name: &str) -> Result<Param, DesignError> {
         let unknown = || DesignError::UnknownParameter {
             name: name.to_string(),
-            hint: suggest(name, &Param::all()),
+            hint: suggest(
+                name,
+                &[Param::all(), DesignSpace::allegro().morphology_params()].concat(),
+            ),
         };
         let hand_name = |rest: &str| {
             (!rest.is_empty() && !rest.contains(|c: char| c.is_whitespace() || c.is_control()))
@@ -217,8 +314,29 @@ impl Param {
             hand_name(finger)?;
             return Ok(Param::TipLengthScale(FingerName::new(finger)));
         }
+        if let Some(rest) = name.strip_prefix("link_length.") {
+            let (finger, segment) = rest.rsplit_once('.').ok_or_else(unknown)?;
+            hand_name(finger)?;
+            let segment = Segment::ALL
+                .into_iter()
+                .find(|s| s.as_str() == segment)
+                .ok_or_else(unknown)?;
+            return Ok(Param::LinkLength(FingerName::new(finger), segment));
+        }
+        let per_finger: [(&str, fn(FingerName) -> Param); 3] = [
+            ("finger_base_along.", Param::FingerBaseAlong),
+            ("finger_base_across.", Param::FingerBaseAcross),
+            ("finger_yaw.", Param::FingerYaw),
+        ];
+        for (prefix, family) in per_finger {
+            if let Some(finger) = name.strip_prefix(prefix) {
+                hand_name(finger)?;
+                return Ok(family(FingerName::new(finger)));
+            }
+        }
         Param::all()
             .into_iter()
+            .chain(HAND_MORPHOLOGY)
             .find(|p| {
                 !matches!(p, Param::RangeExpand(_) | Param::TipLengthScale(_)) && p.name() == name
             })
@@ -272,6 +390,56 @@ impl Param {
             Param::Armature => (0.0, 0.02, "kg·m²", "joint armature of the finger joints"),
             Param::TipLengthScaleAll => (0.5, 2.5, "—", "distal link + tip length of every finger"),
             Param::TipLengthScale(_) => (0.5, 2.5, "—", "distal link + tip length of one finger"),
+            Param::LinkLength(_, Segment::Proximal) => (
+                0.6,
+                1.6,
+                "—",
+                "length of one finger's proximal link (its geom, mass and the next link's offset)",
+            ),
+            Param::LinkLength(_, Segment::Medial) => (
+                0.6,
+                1.6,
+                "—",
+                "length of one finger's medial link (its geom, mass and the next link's offset)",
+            ),
+            // The fingers' bases sit on the palm's far edge: moving them toward the wrist is the way that stays on it.
+            Param::FingerBaseAlong(_) => (
+                -0.03,
+                0.0,
+                "m",
+                "one finger base moved along the palm (− toward the wrist)",
+            ),
+            Param::FingerBaseAcross(_) => (
+                -0.02,
+                0.02,
+                "m",
+                "one finger base moved across the palm (+ toward the index side)",
+            ),
+            Param::FingerYaw(_) => (
+                -0.35,
+                0.35,
+                "rad",
+                "one finger base turned about the palm normal (splay; + toward the index side)",
+            ),
+            Param::ThumbOpposition => (
+                -0.5,
+                0.5,
+                "rad",
+                "the thumb base turned about the palm's long axis (opposition)",
+            ),
+            Param::PalmLengthScale => (
+                0.7,
+                1.4,
+                "—",
+                "palm length about its centre; finger bases move with its far edge, the thumb's in proportion",
+            ),
+            Param::PalmWidthScale => (
+                0.7,
+                1.4,
+                "—",
+                "palm width; finger and thumb bases move across with it",
+            ),
+            Param::TipRadiusScale => (0.6, 1.6, "—", "radius of every fingertip"),
         };
         ParamInfo {
             lo,
@@ -283,7 +451,7 @@ impl Param {
 
     /// Whether changing this parameter changes the model's geometry (regeneration) rather than its arrays.
     pub fn is_geometry(self) -> bool {
-        matches!(self, Param::TipLengthScaleAll | Param::TipLengthScale(_))
+        matches!(self, Param::TipLengthScaleAll | Param::TipLengthScale(_)) || self.is_morphology()
     }
 
     /// Checks a value against the range.
@@ -400,6 +568,9 @@ pub struct Design {
     pub armature: f64,
     /// Per finger of the hand.
     tip_length_scale: BTreeMap<FingerName, f64>,
+    /// The morphology families away from their neutral value (a family at it is absent, so that an unedited
+    /// design is the same value, row and scene as before the families existed).
+    morphology: BTreeMap<Param, f64>,
 }
 
 /// As its `name → value` map ([`Design::to_map`]): what files, stores and reports hold.
@@ -458,6 +629,7 @@ impl Design {
             mass_scale: 1.0,
             armature: 0.0,
             tip_length_scale: space.fingers.iter().map(|&f| (f, 1.0)).collect(),
+            morphology: BTreeMap::new(),
         }
     }
 
@@ -499,6 +671,15 @@ impl Design {
                 });
             }
         }
+        for (&p, &v) in &self.morphology {
+            if !d.has(p) {
+                return Err(DesignError::UnknownParameter {
+                    name: p.name(),
+                    hint: suggest(&p.name(), &base.space().morphology_params()),
+                });
+            }
+            d.put(p, v);
+        }
         Ok(d)
     }
 
@@ -506,9 +687,23 @@ impl Design {
     pub fn has(&self, p: Param) -> bool {
         match p {
             Param::RangeExpand(j) => self.range_expand.contains_key(&j),
-            Param::TipLengthScale(f) => self.tip_length_scale.contains_key(&f),
+            Param::TipLengthScale(f)
+            | Param::LinkLength(f, _)
+            | Param::FingerBaseAlong(f)
+            | Param::FingerBaseAcross(f)
+            | Param::FingerYaw(f) => self.tip_length_scale.contains_key(&f),
             _ => true,
         }
+    }
+
+    /// The morphology families this design edits, with their values (none for the paper's hands).
+    pub fn morphology(&self) -> impl Iterator<Item = (Param, f64)> + '_ {
+        self.morphology.iter().map(|(p, v)| (*p, *v))
+    }
+
+    /// Whether the design edits the hand's shape.
+    pub fn has_morphology(&self) -> bool {
+        !self.morphology.is_empty()
     }
 
     /// A joint's range expansion (0 for a joint the design does not have).
@@ -548,6 +743,12 @@ impl Design {
                 .copied()
                 .unwrap_or(1.0),
             Param::TipLengthScale(f) => self.tip_length_scale(f),
+            other => self
+                .morphology
+                .get(&other)
+                .copied()
+                .or(other.morphology_neutral())
+                .unwrap_or_default(),
         }
     }
 
@@ -591,6 +792,13 @@ impl Design {
             Param::TipLengthScale(f) => {
                 if let Some(e) = self.tip_length_scale.get_mut(&f) {
                     *e = v;
+                }
+            }
+            other => {
+                if other.morphology_neutral() == Some(v) {
+                    self.morphology.remove(&other);
+                } else {
+                    self.morphology.insert(other, v);
                 }
             }
         }
@@ -708,15 +916,18 @@ impl Design {
             .filter(|p| !matches!(p, Param::TipLengthScaleAll))
             .filter(|p| self.get(*p) != base.get(*p))
             .map(|p| (p.name(), self.get(p)))
+            .chain(self.morphology().map(|(p, v)| (p.name(), v)))
             .collect()
     }
 
-    /// Every parameter as `name → value` (the all-finger tip scale left out, the per-finger ones in).
+    /// Every parameter as `name → value` (the all-finger tip scale left out, the per-finger ones in), and the
+    /// morphology families the design edits.
     pub fn to_map(&self) -> BTreeMap<String, f64> {
         self.params()
             .into_iter()
             .filter(|p| !matches!(p, Param::TipLengthScaleAll))
             .map(|p| (p.name(), self.get(p)))
+            .chain(self.morphology().map(|(p, v)| (p.name(), v)))
             .collect()
     }
 
@@ -733,7 +944,7 @@ impl Design {
 
     /// Whether two designs share the same geometry (so one compiled model serves both, with arrays edited).
     pub fn same_geometry(&self, other: &Design) -> bool {
-        self.tip_length_scale == other.tip_length_scale
+        self.tip_length_scale == other.tip_length_scale && self.morphology == other.morphology
     }
 
     /// A joint's range after range expansion: 0 keeps `(lo, hi)`, 1 gives `(−π, π)`, linear in between.

@@ -51,6 +51,7 @@ pub mod design;
 pub mod episode;
 pub mod evaluation;
 pub mod hands;
+pub mod morphology;
 pub mod pipeline;
 pub mod progress;
 pub mod protocol;

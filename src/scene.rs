@@ -658,6 +658,9 @@ pub enum SceneError {
     /// The design sets a parameter family that cannot apply to the hand.
     #[error(transparent)]
     Unsupported(#[from] crate::hands::UnsupportedDesign),
+    /// The design's hand cannot exist: its shape is impossible ([`crate::morphology`]).
+    #[error("the hand of this design is impossible: {0}")]
+    Impossible(String),
     #[error("the {object} does not settle on the hand of this design ({problem})")]
     Unsettled { object: String, problem: String },
     #[error(
@@ -696,6 +699,11 @@ impl Scene {
         object: &ObjectSpec,
     ) -> Result<Scene, SceneError> {
         hand.check_design(design)?;
+        if hand.is_generated()
+            && let Some(why) = crate::allegro::impossible(design)
+        {
+            return Err(SceneError::Impossible(why));
+        }
         let xml = scene_xml(&hand, design, object, None);
         let mut model =
             Model::from_xml(&xml).map_err(|e| crate::hands::scene_compile_error(&hand, e))?;
@@ -771,6 +779,10 @@ impl Scene {
         object: ObjectSpec,
     ) -> Result<Scene, SceneError> {
         let ids = SceneIds::resolve(&model, &hand)?;
+        if design.has_morphology() {
+            crate::sim::contain(|| crate::morphology::check_home(&model, &ids, &object))?
+                .map_err(SceneError::Impossible)?;
+        }
         // A MuJoCo error while settling leaves only the settling simulation mid-step; it is dropped inside.
         let home = crate::sim::contain(|| settle(&model, &ids, &object))??;
         Ok(Scene {

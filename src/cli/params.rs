@@ -7,18 +7,34 @@ use crate::design::Param;
 pub fn run(hand: &super::HandArgs) -> Result<(), Failure> {
     let hand = hand.load()?;
     print!("{}", params_table(&hand));
-    let mut seen = Vec::new();
-    for p in hand.space.params() {
-        if let Some(why) = hand.why_not(p)
-            && !seen.contains(&why)
-        {
-            seen.push(why);
-            println!(
-                "\nnot applicable to hand {}: {} ({why})",
-                hand.name,
-                family(p)
-            );
+    print!("{}", morphology_table(&hand));
+    // Each reason once, with every family it stops.
+    let mut reasons: Vec<(&str, Vec<String>)> = Vec::new();
+    for p in hand
+        .space
+        .params()
+        .into_iter()
+        .chain(hand.space.morphology_params())
+    {
+        if let Some(why) = hand.why_not(p) {
+            let at = match reasons.iter().position(|(w, _)| *w == why) {
+                Some(at) => at,
+                None => {
+                    reasons.push((why, Vec::new()));
+                    reasons.len() - 1
+                }
+            };
+            if !reasons[at].1.contains(&family(p)) {
+                reasons[at].1.push(family(p));
+            }
         }
+    }
+    for (why, families) in reasons {
+        println!(
+            "\nnot applicable to hand {}: {} ({why})",
+            hand.name,
+            families.join(", ")
+        );
     }
     if !hand.own_values.is_empty() {
         print!("{}", own_values_text(&hand));
@@ -58,6 +74,27 @@ fn own_values_text(hand: &crate::hands::HandSpec) -> String {
 fn family(p: Param) -> String {
     let name = p.name();
     name.split('.').next().unwrap_or(&name).to_string()
+}
+
+/// The morphology families of a hand as Markdown: the hand's shape, searched when a configuration names them (the
+/// `morphology` preset does), each at its neutral value on the hand as it is.
+pub fn morphology_table(hand: &crate::hands::HandSpec) -> String {
+    let mut out = String::from(
+        "\nmorphology (the hand's shape; at the neutral value the hand is as it is):\n\n| name | range | unit | neutral | applied to |\n|---|---|---|---|---|\n",
+    );
+    for p in hand.space.morphology_params() {
+        let i = p.info();
+        out.push_str(&format!(
+            "| {} | {} – {} | {} | {} | {} |\n",
+            p.name(),
+            i.lo,
+            i.hi,
+            i.unit,
+            p.morphology_neutral().unwrap_or_default(),
+            i.applied_to
+        ));
+    }
+    out
 }
 
 /// The design-space table of a hand as Markdown: its families, per joint and per finger its own.

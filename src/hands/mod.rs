@@ -461,6 +461,16 @@ impl HandSpec {
                 why: why.clone(),
             });
         }
+        if let Some((p, why)) = design
+            .morphology()
+            .find_map(|(p, _)| self.why_not(p).map(|why| (p, why)))
+        {
+            return Err(UnsupportedDesign {
+                param: p.name(),
+                hand: self.name.clone(),
+                why: why.to_string(),
+            });
+        }
         Ok(())
     }
 
@@ -474,6 +484,12 @@ impl HandSpec {
         use crate::design::Param;
         match p {
             Param::TipLengthScaleAll | Param::TipLengthScale(_) => self.no_tip_length.as_deref(),
+            Param::ThumbOpposition if !self.fingers.iter().any(|f| f.thumb) => {
+                Some("the hand has no thumb")
+            }
+            p if p.is_morphology() && !self.is_generated() => Some(
+                "a hand file's shape is its own: the morphology families edit the built-in hand, whose MJCF dexco generates",
+            ),
             _ => None,
         }
     }
