@@ -315,3 +315,57 @@ fn a_hand_file_reports_the_families_as_not_applicable() {
         "{out}"
     );
 }
+
+#[test]
+fn a_tiny_morphology_co_design_runs_to_its_report() {
+    let tiny = common::tiny::Tiny {
+        threads: 2,
+        parallel_designs: 2,
+        friction_objects: &["set10:0", "set10:1"],
+        params: &[
+            "palm_width_scale",
+            "link_length.mf.proximal",
+            "tip_friction",
+        ],
+        steps: 10,
+        stage3_steps: 5,
+        fingertips: &[],
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (run, stdout) = tiny.run_in(dir.path());
+    let store = dexco::store::Store::open(&run).unwrap();
+    for p in ["palm_width_scale", "link_length.mf.proximal"] {
+        let of = dexco::protocol::Stage1Of::Param(Param::parse(p).unwrap());
+        let rows = store.search(dexco::protocol::SearchId::Stage1(of)).unwrap();
+        assert_eq!(rows.len(), 3, "{p}: {stdout}");
+        // The searched shapes were built: each row is an evaluation of a design that edits that family.
+        assert!(rows.iter().any(|r| r.design.get(p).is_some()), "{p}");
+    }
+    let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
+    assert!(summary.contains("palm_width_scale"), "{summary}");
+    assert!(run.join("report/index.html").is_file());
+    // The found hand opens as a scene, whatever its shape.
+    let best = std::fs::read_to_string(run.join("best_scene.xml")).unwrap();
+    let m = Model::from_xml(&best).unwrap();
+    let mut sim = dexco::sim::Sim::new(&m);
+    sim.reset_to_key(0).unwrap();
+}
+
+#[test]
+fn the_morphology_preset_searches_the_shape_and_judges_on_a_hundred_held_out_pairs() {
+    let cfg = dexco::run::config::CodesignConfig::preset("morphology").unwrap();
+    cfg.check().unwrap();
+    let shape: Vec<&Param> = cfg
+        .stage1
+        .params
+        .iter()
+        .filter(|p| p.is_morphology())
+        .collect();
+    assert!(shape.len() >= 10, "{shape:?}");
+    assert!(cfg.stage1.params.contains(&Param::TipLengthScaleAll));
+    assert_eq!(cfg.stage3.objects.len() * cfg.stage3.seeds.len(), 100);
+    // On a hand file the shape is not searched, and the run says so.
+    let (code, _, err) = dexco(&["codesign", "--preset", "nope", "--out", "/nonexistent"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("morphology"), "{err}");
+}

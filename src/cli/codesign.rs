@@ -11,7 +11,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE.toml")]
     pub config: Option<PathBuf>,
     /// `quick` (every stage, small budgets, minutes), `study` (a verdict meant to hold: ≤ 60 min on two
-    /// cores without its DIAL-MPC check) or `paper` (the paper's budgets, hours).
+    /// cores without its DIAL-MPC check), `paper` (the paper's budgets, hours) or `morphology` (the study's
+    /// stages over the built-in hand's shape as well, judged on 100 held-out pairs).
     #[arg(long, default_value = "quick")]
     pub preset: String,
     /// The run directory.
@@ -99,7 +100,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
 
 /// Fits stage 1's parameters to the hand: a per-joint or per-finger parameter of a joint or finger the hand does
 /// not have (a preset names the built-in hand's) gives way to the same family on each of the hand's own, and on a
-/// hand whose fingertips cannot be lengthened the fingertip-length parameters and the sweep are left out.
+/// hand whose fingertips cannot be lengthened the fingertip-length parameters and the sweep are left out, as are
+/// the morphology families on a hand whose shape they cannot edit.
 fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::HandSpec) {
     let base = hand.baseline();
     let foreign: Vec<Param> = cfg
@@ -132,6 +134,21 @@ fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::H
                 .filter(|p| matches!(p, Param::RangeExpand(_) | Param::TipLengthScale(_)))
                 .count(),
             foreign.len()
+        );
+    }
+    let shape: Vec<Param> = cfg
+        .stage1
+        .params
+        .iter()
+        .copied()
+        .filter(|p| p.is_morphology() && !hand.applies(*p))
+        .collect();
+    if let Some(why) = shape.first().and_then(|p| hand.why_not(*p)) {
+        cfg.stage1.params.retain(|p| !shape.contains(p));
+        println!(
+            "hand {}: no search of its shape ({} morphology parameters left out: {why})",
+            hand.name,
+            shape.len()
         );
     }
     if let Some(why) = &hand.no_tip_length {

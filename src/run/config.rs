@@ -248,6 +248,97 @@ fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
 /// in the prototype's measurements (K 10–64: 1.3–1.6 rad).
 const STUDY_STEPS: usize = 200;
 
+/// The presets, as `--preset` takes them.
+pub const PRESETS: [&str; 4] = ["quick", "study", "paper", "morphology"];
+
+/// The morphology families the `morphology` preset searches on the built-in hand (beside the paper's levers):
+/// each finger's proximal and medial lengths, the outer fingers' splay, the thumb's base and opposition, the
+/// palm's size and the fingertips' radius. The other fingers' base places are left out: their bases sit on the
+/// palm's edge, next to each other, so moving one mostly moves it into its neighbour.
+pub fn morphology_search_params() -> Vec<Param> {
+    use crate::design::{FingerName, Segment};
+    let f = FingerName::new;
+    let mut v: Vec<Param> = ["ff", "mf", "rf", "th"]
+        .into_iter()
+        .flat_map(|n| Segment::ALL.map(|s| Param::LinkLength(f(n), s)))
+        .collect();
+    v.extend([
+        Param::FingerYaw(f("ff")),
+        Param::FingerYaw(f("rf")),
+        Param::FingerBaseAlong(f("th")),
+        Param::FingerBaseAcross(f("th")),
+        Param::ThumbOpposition,
+        Param::PalmLengthScale,
+        Param::PalmWidthScale,
+        Param::TipRadiusScale,
+    ]);
+    v
+}
+
+/// The `morphology` preset: the study's stages over the hand's shape and the paper's levers, screened by
+/// stage 1 on three search pairs per sample, stage 2 over the active ones, the race, and a verdict on 100
+/// held-out pairs (every heldout10 object with seeds 6000–6009, fixed before any morphology run) that detects
+/// about 0.25 rad at 80 % power at the studies' paired sd of 0.8–0.9 rad.
+fn morphology_preset(threads: Threads) -> CodesignConfig {
+    let mut stage1 = vec![
+        Param::TipFriction,
+        Param::TipLengthScaleAll,
+        Param::TipSolrefTimeconst,
+    ];
+    stage1.extend(morphology_search_params());
+    let search_objects = names("set10", 0..3);
+    CodesignConfig {
+        preset: "morphology".into(),
+        evaluator: crate::settings::Preset::Default,
+        objective: Objective::Rotation,
+        delta: 0.1,
+        threads,
+        parallel_designs: threads,
+        seed: 0,
+        friction_objects: names("set10", 0..8),
+        reward: TaskConfig::default(),
+        stage1: stage(
+            stage1,
+            (4, 2),
+            search_objects.clone(),
+            vec![0],
+            STUDY_STEPS,
+            study_mppi(),
+        ),
+        stage2: stage(
+            vec![],
+            (16, 5),
+            search_objects,
+            vec![0],
+            STUDY_STEPS,
+            study_mppi(),
+        ),
+        confirm: ConfirmConfig {
+            objects: names("set10", 0..10),
+            seeds: NonEmpty::of((500..511).collect()),
+            top: Count::of(3),
+            race: RaceRule::default(),
+        },
+        grid: GridConfig {
+            points: Count::of(0),
+        },
+        fingertips: FingertipsConfig::default(),
+        stage3: FinalConfig {
+            objects: names("heldout10", 0..10),
+            seeds: NonEmpty::of((6000..6010).collect()),
+            steps: Count::of(STUDY_STEPS),
+            dial: DialConfig::default(),
+            mppi: study_mppi(),
+            paper_reference: true,
+            dial_pairs: 20,
+            dial_check: true,
+        },
+        start: Default::default(),
+        hand: None,
+        hand_map: None,
+    }
+}
+
 fn study_mppi() -> MppiConfig {
     mppi(16, 40, 6)
 }
@@ -491,8 +582,11 @@ impl CodesignConfig {
                 hand: None,
                 hand_map: None,
             }),
+            "morphology" => Ok(morphology_preset(threads)),
             other => Err(ConfigError(format!(
-                "preset '{other}': choose quick, study or paper"
+                "preset '{}': choose {}",
+                crate::design::printable(other),
+                PRESETS.join(", ")
             ))),
         }
     }
@@ -847,7 +941,7 @@ mod tests {
         assert!(e.contains("stage3.objects"), "{e}");
         let e = load("[confirm]\nseeds = [0]\n").unwrap_err().to_string();
         assert!(e.contains("confirm.seeds"), "{e}");
-        for preset in ["quick", "study", "paper"] {
+        for preset in PRESETS {
             CodesignConfig::preset(preset).unwrap().check().unwrap();
         }
     }
@@ -858,7 +952,7 @@ mod tests {
     fn the_pinned_config_text_is_what_it_was() {
         let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/config");
         let fixture = |name: &str| std::fs::read_to_string(fixtures.join(name)).unwrap();
-        for preset in ["quick", "study", "paper"] {
+        for preset in PRESETS {
             let cfg = CodesignConfig::preset(preset).unwrap();
             assert_eq!(
                 cfg.pinned_toml(),
