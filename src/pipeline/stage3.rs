@@ -50,7 +50,8 @@ pub fn dial_pairs(objects: &[ObjectName], seeds: &[u64], n: usize) -> Vec<(Objec
 /// Stage 3's cells in the order they run: MPPI's for the best hand, the baseline, the paper's hand and the
 /// search's own best (when the search had a candidate) on every held-out pair; then DIAL-MPC's for the best
 /// hand and the baseline on [`dial_pairs`] (a DIAL-MPC episode costs ~10–30× an MPPI one, so its check spends
-/// its pairs on the verdict that matters: best − baseline). The search's best that is the chosen hand copies
+/// its pairs on the verdict that matters: best − baseline), and with `dial_against_paper` the paper's hand and
+/// the search's own best too. The search's best that is the chosen hand copies
 /// the chosen hand's rows ([`run`]'s twins) and costs nothing.
 pub(super) fn cells(ctx: &Ctx, best: &Design, search_best: Option<&Design>) -> Vec<Cell> {
     let f = &ctx.cfg.stage3;
@@ -79,6 +80,7 @@ pub(super) fn cells(ctx: &Ctx, best: &Design, search_best: Option<&Design>) -> V
     for &kind in kinds {
         for &(hand, ref design) in &hands {
             if kind == ControllerKind::Dial
+                && !f.dial_against_paper
                 && matches!(hand, Stage3Hand::Paper | Stage3Hand::SearchBest)
             {
                 continue;

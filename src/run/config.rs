@@ -112,6 +112,15 @@ pub struct FinalConfig {
     /// the pinned config of a run made before the switch existed still matches and resumes.
     #[serde(default = "yes", skip_serializing_if = "is_true")]
     pub dial_check: bool,
+    /// The DIAL-MPC check also runs the paper's hand and the search's own best (not only the best hand and the
+    /// baseline), so that "not worse than the paper's hand under DIAL-MPC" is measured. Left out of the TOML when
+    /// false, so that earlier runs' pinned configs still match.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub dial_against_paper: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn yes() -> bool {
@@ -330,8 +339,10 @@ fn morphology_preset(threads: Threads) -> CodesignConfig {
             dial: DialConfig::default(),
             mppi: study_mppi(),
             paper_reference: true,
-            dial_pairs: 20,
+            // Every held-out object once: four hands under DIAL-MPC at ~100 s an episode.
+            dial_pairs: 10,
             dial_check: true,
+            dial_against_paper: true,
         },
         start: Default::default(),
         hand: None,
@@ -441,6 +452,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 0,
                     dial_check: true,
+                    dial_against_paper: false,
                 },
                 start: Default::default(),
                 hand: None,
@@ -507,6 +519,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 20,
                     dial_check: true,
+                    dial_against_paper: false,
                 },
                 start: Default::default(),
                 hand: None,
@@ -577,6 +590,7 @@ impl CodesignConfig {
                     paper_reference: true,
                     dial_pairs: 2,
                     dial_check: true,
+                    dial_against_paper: false,
                 },
                 start: Default::default(),
                 hand: None,
