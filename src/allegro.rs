@@ -195,13 +195,61 @@ pub fn tip_site_name(f: usize) -> String {
 /// The index of the thumb in [`FINGERS`].
 const THUMB: usize = 3;
 
+/// A finger the generator writes: its name prefix (its bodies `<prefix>_base` …, joints `<prefix>j0` …,
+/// actuators `<prefix>a0` …), the finger of [`FINGERS`] it is built from, whose design values it takes, and
+/// where its base sits across the palm when the finger count re-spaced the fingers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slot {
+    pub prefix: &'static str,
+    pub source: usize,
+    across: Option<f64>,
+}
+
+/// The finger a five-finger hand adds: a little finger, a copy of the ring finger.
+pub const ADDED_FINGER: (&str, &str, usize) = ("lf", "little", 2);
+
+/// The finger a three-finger hand leaves out: the middle finger, so the index and ring fingers keep their places.
+pub const REMOVED_FINGER: usize = 1;
+
+/// The built-in hand's fingers for a design's finger count: four as the hand is; three without the middle
+/// finger; five with a little finger beside the ring finger and the four spaced evenly over the span the index
+/// and ring fingers had.
+pub fn slots(design: &Design) -> Vec<Slot> {
+    let slot = |prefix: &'static str, source: usize, across: Option<f64>| Slot {
+        prefix,
+        source,
+        across,
+    };
+    let own = |f: usize| slot(ALLEGRO_FINGERS[f], f, None);
+    match design.get(Param::FingerCount).round() as usize {
+        3 => [0, 2, 3]
+            .into_iter()
+            .filter(|&f| f != REMOVED_FINGER)
+            .map(own)
+            .collect(),
+        5 => {
+            let edge = FINGERS[0][0].pos[1];
+            let at = |k: f64| Some(edge * (1.0 - 2.0 * k / 3.0));
+            vec![
+                own(0),
+                slot(ALLEGRO_FINGERS[1], 1, at(1.0)),
+                slot(ALLEGRO_FINGERS[2], 2, at(2.0)),
+                slot(ADDED_FINGER.0, ADDED_FINGER.2, at(3.0)),
+                own(THUMB),
+            ]
+        }
+        _ => (0..FINGERS.len()).map(own).collect(),
+    }
+}
+
 /// Finger `f`'s links for the design: the tip length scale stretches the distal box and the tip capsule along
 /// the finger's axis (length, offsets and mass together; the cross-section stays); the morphology families
 /// lengthen the proximal and medial links the same way, move and turn the base in the palm frame (+z along the
 /// palm toward the fingertips, +y across toward the index side, +x the palm normal), and scale the tip's radius
 /// (its mass with its cross-section). A family at its neutral value leaves the numbers untouched, so an unedited
 /// design writes today's hand digit for digit.
-pub fn scaled_links(design: &Design, f: usize) -> [Link; 5] {
+pub fn scaled_links(design: &Design, slot: Slot) -> [Link; 5] {
+    let f = slot.source;
     let finger = FingerName::new(ALLEGRO_FINGERS[f]);
     let s = design.tip_length_scale(finger);
     let mut links = FINGERS[f];
@@ -216,6 +264,7 @@ pub fn scaled_links(design: &Design, f: usize) -> [Link; 5] {
     if !design.has_morphology() {
         return links;
     }
+
     for (i, segment) in [(1, Segment::Proximal), (2, Segment::Medial)] {
         let l = design.get(Param::LinkLength(finger, segment));
         if l != 1.0 {
@@ -232,6 +281,9 @@ pub fn scaled_links(design: &Design, f: usize) -> [Link; 5] {
         links[4].mass *= r * r;
     }
     let base = &mut links[0];
+    if let Some(y) = slot.across {
+        base.pos[1] = y;
+    }
     base.pos = palm_scaled(design, base.pos, f == THUMB);
     base.pos[2] += design.get(Param::FingerBaseAlong(finger));
     base.pos[1] += design.get(Param::FingerBaseAcross(finger));
@@ -293,14 +345,14 @@ pub fn impossible(design: &Design) -> Option<String> {
     }
     let (half, centre) = palm_box(design);
     const SLACK: f64 = 0.002;
-    (0..FINGERS.len()).find_map(|f| {
-        let p = scaled_links(design, f)[0].pos;
+    slots(design).into_iter().find_map(|slot| {
+        let p = scaled_links(design, slot)[0].pos;
         let across = p[1].abs() - half[1];
         let along = (p[2] - centre[2]).abs() - half[2];
         (across > SLACK || along > SLACK).then(|| {
             format!(
                 "finger {}'s base is off the palm ({:.1} mm past its {} edge)",
-                ALLEGRO_FINGERS[f],
+                slot.prefix,
                 1e3 * across.max(along),
                 if across > along { "side" } else { "end" }
             )
@@ -405,8 +457,9 @@ pub fn hand_body_xml(design: &Design) -> String {
         "      <site name=\"palm_center\" pos=\"{}\" size=\"0.004\"/>",
         v3(PALM_SURFACE)
     );
-    for (f, prefix) in ALLEGRO_FINGERS.iter().enumerate() {
-        let links = scaled_links(design, f);
+    for slot in slots(design) {
+        let (f, prefix) = (slot.source, slot.prefix);
+        let links = scaled_links(design, slot);
         let mut depth = 3;
         for (i, link) in links.iter().enumerate() {
             let pad = "  ".repeat(depth);
@@ -426,12 +479,12 @@ pub fn hand_body_xml(design: &Design) -> String {
             );
             let _ = writeln!(x, "{pad}  {}", inertial(link, design.mass_scale));
             if let Some(axis) = link.axis {
-                let j = ALLEGRO_JOINTS[f * 4 + i];
-                let (lo, hi) = design.expanded_range(JointName::new(j), link.range.0, link.range.1);
+                let own = ALLEGRO_JOINTS[f * 4 + i];
+                let (lo, hi) =
+                    design.expanded_range(JointName::new(own), link.range.0, link.range.1);
                 let _ = writeln!(
                     x,
-                    "{pad}  <joint name=\"{}\" axis=\"{}\" range=\"{} {}\"/>",
-                    j,
+                    "{pad}  <joint name=\"{prefix}j{i}\" axis=\"{}\" range=\"{} {}\"/>",
                     v3(axis),
                     fmt_num(lo),
                     fmt_num(hi)
@@ -448,8 +501,7 @@ pub fn hand_body_xml(design: &Design) -> String {
                 );
                 let _ = writeln!(
                     x,
-                    "{pad}  <site name=\"{}\" pos=\"{}\" size=\"0.003\"/>",
-                    tip_site_name(f),
+                    "{pad}  <site name=\"{prefix}_fingertip\" pos=\"{}\" size=\"0.003\"/>",
                     v3(tip_site_pos(link))
                 );
             } else {
@@ -504,14 +556,14 @@ pub fn hand_mjcf(design: &Design) -> String {
 /// The 16 position actuators, each with the design's gains and the (expanded) joint range as control range.
 pub fn actuators_xml(design: &Design) -> String {
     let mut x = String::from("  <actuator>\n");
-    for (f, prefix) in ALLEGRO_FINGERS.iter().enumerate() {
+    for slot in slots(design) {
+        let (f, prefix) = (slot.source, slot.prefix);
         for (i, link) in FINGERS[f].iter().take(4).enumerate() {
-            let j = ALLEGRO_JOINTS[f * 4 + i];
-            let (lo, hi) = design.expanded_range(JointName::new(j), link.range.0, link.range.1);
+            let own = ALLEGRO_JOINTS[f * 4 + i];
+            let (lo, hi) = design.expanded_range(JointName::new(own), link.range.0, link.range.1);
             let _ = writeln!(
                 x,
-                "    <position name=\"{prefix}a{i}\" joint=\"{}\" kp=\"{}\" kv=\"{}\" ctrlrange=\"{} {}\"/>",
-                j,
+                "    <position name=\"{prefix}a{i}\" joint=\"{prefix}j{i}\" kp=\"{}\" kv=\"{}\" ctrlrange=\"{} {}\"/>",
                 fmt_num(design.kp),
                 fmt_num(design.kv),
                 fmt_num(lo),

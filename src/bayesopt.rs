@@ -42,8 +42,15 @@ impl Dimension {
     }
 
     /// The value at normalised coordinate `x` ∈ [0, 1].
+    /// A whole-number parameter's value is rounded: the search relaxes it to an interval and rounds, so its
+    /// proposals are designs the parameter can take.
     pub fn value(&self, x: f64) -> f64 {
-        (self.lo + x.clamp(0.0, 1.0) * (self.hi - self.lo)).clamp(self.lo, self.hi)
+        let v = (self.lo + x.clamp(0.0, 1.0) * (self.hi - self.lo)).clamp(self.lo, self.hi);
+        if self.param.is_integer() {
+            v.round()
+        } else {
+            v
+        }
     }
 }
 

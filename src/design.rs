@@ -181,12 +181,16 @@ impl Segment {
 }
 
 /// The hand-wide morphology families, in table order (the per-finger ones are [`DesignSpace::morphology_params`]'s).
-const HAND_MORPHOLOGY: [Param; 4] = [
+const HAND_MORPHOLOGY: [Param; 5] = [
+    Param::FingerCount,
     Param::ThumbOpposition,
     Param::PalmLengthScale,
     Param::PalmWidthScale,
     Param::TipRadiusScale,
 ];
+
+/// The built-in hand's finger count, the thumb counted: [`Param::FingerCount`]'s neutral value.
+const FOUR_FINGERS: f64 = 4.0;
 
 /// One design parameter: one of the paper's physical parameters, or a morphology family (the hand's shape,
 /// [`Param::morphology_neutral`]).
@@ -225,6 +229,8 @@ pub enum Param {
     PalmWidthScale,
     /// Every fingertip's radius.
     TipRadiusScale,
+    /// How many fingers the hand has, the thumb counted (a whole number).
+    FingerCount,
 }
 
 /// Static facts about a parameter: for the table and for checks.
@@ -267,6 +273,7 @@ impl Param {
             Param::PalmLengthScale => "palm_length_scale".into(),
             Param::PalmWidthScale => "palm_width_scale".into(),
             Param::TipRadiusScale => "tip_radius_scale".into(),
+            Param::FingerCount => "finger_count".into(),
         }
     }
 
@@ -282,8 +289,14 @@ impl Param {
             | Param::FingerBaseAcross(_)
             | Param::FingerYaw(_)
             | Param::ThumbOpposition => Some(0.0),
+            Param::FingerCount => Some(FOUR_FINGERS),
             _ => None,
         }
+    }
+
+    /// Whether the parameter takes whole numbers only (a search rounds its proposals).
+    pub fn is_integer(self) -> bool {
+        matches!(self, Param::FingerCount)
     }
 
     /// Whether this is a morphology family (the hand's shape) rather than one of the paper's parameters.
@@ -440,6 +453,12 @@ impl Param {
                 "palm width; finger and thumb bases move across with it",
             ),
             Param::TipRadiusScale => (0.6, 1.6, "—", "radius of every fingertip"),
+            Param::FingerCount => (
+                3.0,
+                5.0,
+                "fingers",
+                "fingers, the thumb counted: 3 leaves out the middle finger; 5 adds a little finger (a copy of the ring finger) and spaces the four evenly where three were",
+            ),
         };
         ParamInfo {
             lo,
@@ -463,6 +482,12 @@ impl Param {
                 value,
                 lo: info.lo,
                 hi: info.hi,
+            });
+        }
+        if self.is_integer() && value.fract() != 0.0 {
+            return Err(DesignError::BadValue {
+                name: self.name(),
+                problem: format!("{value} is not a whole number"),
             });
         }
         Ok(value)

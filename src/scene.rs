@@ -699,6 +699,8 @@ impl Scene {
         object: &ObjectSpec,
     ) -> Result<Scene, SceneError> {
         hand.check_design(design)?;
+        // The built-in hand with another finger count is another hand of the same design space.
+        let hand = hand.for_design(design);
         if hand.is_generated()
             && let Some(why) = crate::allegro::impossible(design)
         {

@@ -32,7 +32,8 @@ fn shaped(values: &[(Param, f64)]) -> Design {
 /// The compiled scene of a design on the cube, without the checks a built scene makes: for reading what the
 /// generator wrote.
 fn compiled(design: &Design) -> Model {
-    let xml = scene::scene_xml(&HandSpec::allegro(), design, &ObjectSpec::cube(), None);
+    let hand = HandSpec::allegro().for_design(design);
+    let xml = scene::scene_xml(&hand, design, &ObjectSpec::cube(), None);
     Model::from_xml(&xml).unwrap()
 }
 
@@ -104,7 +105,7 @@ fn at_their_neutral_values_the_families_leave_every_hand_as_it_is_bit_for_bit() 
             .iter()
             .all(|p| !p.is_morphology())
     );
-    assert_eq!(DesignSpace::allegro().morphology_params().len(), 4 * 5 + 4);
+    assert_eq!(DesignSpace::allegro().morphology_params().len(), 4 * 5 + 5);
 }
 
 #[test]
@@ -368,4 +369,70 @@ fn the_morphology_preset_searches_the_shape_and_judges_on_a_hundred_held_out_pai
     let (code, _, err) = dexco(&["codesign", "--preset", "nope", "--out", "/nonexistent"]);
     assert_eq!(code, 2);
     assert!(err.contains("morphology"), "{err}");
+}
+
+#[test]
+fn the_finger_count_removes_the_middle_finger_or_adds_a_little_finger() {
+    let cube = ObjectSpec::cube();
+    let three = shaped(&[(Param::FingerCount, 3.0)]);
+    let m = compiled(&three);
+    assert_eq!(m.nu(), 12);
+    assert!(m.find(ObjKind::Body, "mf_base").is_none());
+    assert_eq!(
+        body(&m, "rf_base"),
+        body(&compiled(&Design::baseline()), "rf_base")
+    );
+    let five = shaped(&[(Param::FingerCount, 5.0)]);
+    let m = compiled(&five);
+    assert_eq!(m.nu(), 20);
+    // The little finger is the ring finger's copy; the four are spaced evenly over the index-to-ring span.
+    let ys: Vec<f64> = ["ff", "mf", "rf", "lf"]
+        .iter()
+        .map(|f| body(&m, &format!("{f}_base")).0[1])
+        .collect();
+    for w in ys.windows(2) {
+        assert!(close(w[0] - w[1], 2.0 * 0.0435 / 3.0), "{ys:?}");
+    }
+    assert_eq!(body(&m, "lf_base").1, body(&m, "rf_base").1);
+    assert_eq!(geom_size(&m, "lf_tip"), geom_size(&m, "rf_tip"));
+    for (design, fingers) in [(three, 3), (five, 5)] {
+        let s = Scene::build(&design, &cube).unwrap();
+        assert_eq!(s.hand.fingers.len(), fingers);
+        assert_eq!(s.ids.tip_sites.len(), fingers);
+        assert_eq!(
+            s.hand.space,
+            DesignSpace::allegro(),
+            "one design space for every count"
+        );
+        // Its scene file opens with the home keyframe.
+        let again = Model::from_xml(&s.to_xml()).unwrap();
+        let mut sim = dexco::sim::Sim::new(&again);
+        sim.reset_to_key(0).unwrap();
+    }
+    // A count is a whole number; a search's proposal is rounded to one.
+    let e = Design::baseline()
+        .with(Param::FingerCount, 4.5)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("finger_count") && e.contains("whole number"),
+        "{e}"
+    );
+    let dim = dexco::bayesopt::Dimension::full(Param::FingerCount);
+    assert_eq!(
+        (dim.value(0.0), dim.value(0.3), dim.value(0.8)),
+        (3.0, 4.0, 5.0)
+    );
+    // Under MPPI a five-finger hand turns the cube a few steps without failing.
+    let (code, out, err) = dexco(&[
+        "evaluate",
+        "--param",
+        "finger_count=5",
+        "--episodes",
+        "1",
+        "--set",
+        "episode.steps=20",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains(" ok "), "{out}");
 }

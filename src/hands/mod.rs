@@ -25,7 +25,7 @@ use mjcf::{after_worldbody, body_open_end, inner, scene_compiler, top_elements};
 use std::fmt::Write;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use tips::{TipShape, stretch_tip};
 
 /// A hand that cannot be used: one line naming the input and the problem.
@@ -217,29 +217,104 @@ impl HandSpec {
     pub fn allegro() -> Arc<HandSpec> {
         static ALLEGRO: OnceLock<Arc<HandSpec>> = OnceLock::new();
         ALLEGRO
-            .get_or_init(|| {
-                let text = allegro::hand_mjcf(&Design::baseline());
-                let here = Path::new("src/allegro.rs");
-                let mapping: Mapping =
-                    toml::from_str(allegro::MAPPING).expect("the built-in mapping parses");
-                let spec = describe::describe(
-                    "allegro".into(),
-                    HandSource::Allegro,
-                    "builtin:allegro".into(),
-                    &text,
-                    here,
-                    Path::new("hands/allegro.toml"),
-                    mapping,
-                )
-                .unwrap_or_else(|e| panic!("the built-in hand is described by its mapping: {e}"));
-                assert_eq!(
-                    spec.space,
-                    DesignSpace::allegro(),
-                    "the built-in mapping names the design's joints and fingers"
-                );
-                Arc::new(spec)
-            })
+            .get_or_init(|| Arc::new(HandSpec::generated(&Design::baseline())))
             .clone()
+    }
+
+    /// The built-in hand with the fingers of a design's finger count ([`allegro::slots`]): the hand itself for
+    /// four, else the hand generated with three or five, read with its mapping changed to match, by the same
+    /// loader. Its design space is the four-finger hand's, so that one design space serves every count (a
+    /// three-finger hand ignores the middle finger's values, the little finger takes the ring finger's).
+    pub fn allegro_with_fingers(design: &Design) -> Arc<HandSpec> {
+        let count = design.get(crate::design::Param::FingerCount);
+        if count == Design::baseline().get(crate::design::Param::FingerCount) {
+            return HandSpec::allegro();
+        }
+        static VARIANTS: OnceLock<Mutex<Vec<(u64, Arc<HandSpec>)>>> = OnceLock::new();
+        let variants = VARIANTS.get_or_init(Default::default);
+        let key = count.to_bits();
+        let mut known = variants.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, h)) = known.iter().find(|(k, _)| *k == key) {
+            return h.clone();
+        }
+        let mut shape = Design::baseline();
+        let _ = shape.set(crate::design::Param::FingerCount, count);
+        let hand = Arc::new(HandSpec::generated(&shape));
+        known.push((key, hand.clone()));
+        hand
+    }
+
+    /// The hand of a design on this hand: the built-in hand with the design's finger count, or this hand.
+    pub fn for_design(self: &Arc<Self>, design: &Design) -> Arc<HandSpec> {
+        if self.is_generated() {
+            HandSpec::allegro_with_fingers(design)
+        } else {
+            self.clone()
+        }
+    }
+
+    /// The built-in hand generated for `shape` (its finger count; the rest at the baseline), described by the
+    /// built-in mapping with the fingers the count leaves out removed and the one it adds copied from its source.
+    fn generated(shape: &Design) -> HandSpec {
+        let text = allegro::hand_mjcf(shape);
+        let here = Path::new("src/allegro.rs");
+        let mut mapping: Mapping =
+            toml::from_str(allegro::MAPPING).expect("the built-in mapping parses");
+        let slots = allegro::slots(shape);
+        let source = |f: usize| {
+            mapping
+                .finger
+                .iter()
+                .position(|m| m.id() == crate::design::ALLEGRO_FINGERS[f])
+                .expect("the built-in mapping names every finger")
+        };
+        let mut fingers = Vec::new();
+        for slot in &slots {
+            let of = &mapping.finger[source(slot.source)];
+            let rename = |n: &String| n.replacen(of.id(), slot.prefix, 1);
+            let renamed = mapping::FingerMapping {
+                name: if slot.prefix == of.id() {
+                    of.name.clone()
+                } else {
+                    allegro::ADDED_FINGER.1.into()
+                },
+                id: Some(slot.prefix.into()),
+                thumb: of.thumb,
+                joints: of.joints.iter().map(rename).collect(),
+                actuators: of.actuators.iter().map(rename).collect(),
+                tip: rename(&of.tip),
+                tip_site: of.tip_site.as_ref().map(rename),
+                open: of.open.clone(),
+                grasp: of.grasp.clone(),
+            };
+            fingers.push(renamed);
+        }
+        mapping.finger = fingers;
+        let count = slots.len();
+        let name = if count == allegro::FINGERS.len() {
+            "allegro".to_string()
+        } else {
+            format!("allegro-{count}")
+        };
+        let mut spec = describe::describe(
+            name,
+            HandSource::Allegro,
+            "builtin:allegro".into(),
+            &text,
+            here,
+            Path::new("hands/allegro.toml"),
+            mapping,
+        )
+        .unwrap_or_else(|e| panic!("the built-in hand is described by its mapping: {e}"));
+        if count == allegro::FINGERS.len() {
+            assert_eq!(
+                spec.space,
+                DesignSpace::allegro(),
+                "the built-in mapping names the design's joints and fingers"
+            );
+        }
+        spec.space = DesignSpace::allegro();
+        spec
     }
 
     /// Whether the hand's MJCF is generated from the design (so the design's values are written into it).

@@ -261,7 +261,7 @@ const STUDY_STEPS: usize = 200;
 pub const PRESETS: [&str; 4] = ["quick", "study", "paper", "morphology"];
 
 /// The morphology families the `morphology` preset searches on the built-in hand (beside the paper's levers):
-/// each finger's proximal and medial lengths, the outer fingers' splay, the thumb's base and opposition, the
+/// each finger's proximal and medial lengths, the finger count, the outer fingers' splay, the thumb's base and opposition, the
 /// palm's size and the fingertips' radius. The other fingers' base places are left out: their bases sit on the
 /// palm's edge, next to each other, so moving one mostly moves it into its neighbour.
 pub fn morphology_search_params() -> Vec<Param> {
@@ -272,6 +272,7 @@ pub fn morphology_search_params() -> Vec<Param> {
         .flat_map(|n| Segment::ALL.map(|s| Param::LinkLength(f(n), s)))
         .collect();
     v.extend([
+        Param::FingerCount,
         Param::FingerYaw(f("ff")),
         Param::FingerYaw(f("rf")),
         Param::FingerBaseAlong(f("th")),
