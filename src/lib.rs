@@ -34,7 +34,7 @@
 //! The modules, in the order an evaluation uses them: [`design`] (the design space), [`hands`] (a hand: its MJCF and
 //! the names dexco needs), [`allegro`] and [`scene`] (the generated Allegro MJCF, objects, the settled start), [`sim`]
 //! (the MuJoCo boundary, the only `unsafe`), [`task`] (the reward), [`rollout`] (parallel rollouts), [`control`]
-//! (MPPI, DIAL-MPC), [`episode`] (an episode's result and checkpoint) and [`evaluation`] (closed-loop episodes, a
+//! (MPPI, DIAL-MPC), [`metrics`] (an episode's metrics, checkpoint and summary) and [`evaluation`] (closed-loop episodes, a
 //! design on its pairs, a stored row under its lease), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
 //! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
 //! importance), [`protocol`] (what a stored row is for: its search, controller and objective), [`store`] (SQLite or
@@ -48,9 +48,9 @@ pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod design;
-pub mod episode;
 pub mod evaluation;
 pub mod hands;
+pub mod metrics;
 pub mod pipeline;
 pub mod progress;
 pub mod protocol;

@@ -2,7 +2,7 @@
 //! when the output is not a terminal (a log file, CI), where a bar would print nothing or garbage; and the
 //! control steps of an evaluation's episodes, drawn alike.
 
-use crate::episode::EpisodeResult;
+use crate::metrics::EpisodeResult;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
 use std::sync::Mutex;

@@ -15,7 +15,7 @@
 
 use crate::control::Controller;
 use crate::design::Design;
-use crate::episode::{EpisodeResult, Summary};
+use crate::metrics::{EpisodeResult, Summary};
 use crate::rollout::RolloutEngine;
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Preset, Settings};

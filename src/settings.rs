@@ -2,7 +2,7 @@
 
 use crate::control::dial::DialConfig;
 use crate::control::mppi::MppiConfig;
-use crate::episode::EpisodeConfig;
+use crate::metrics::EpisodeConfig;
 use crate::rollout::PlanConfig;
 use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};

@@ -5,7 +5,7 @@ use common::dexco;
 use dexco::control::Controller;
 use dexco::control::mppi::{Mppi, MppiConfig};
 use dexco::design::Design;
-use dexco::episode::Status;
+use dexco::metrics::Status;
 use dexco::evaluation::{Episode, Unobserved};
 use dexco::rollout::{PlanConfig, PlanModel, RolloutEngine};
 use dexco::settings::{ControllerKind, Settings};

@@ -5,7 +5,7 @@
 //! `cargo test --release --test corners -- --ignored --nocapture` (prints the table of statuses).
 
 use dexco::design::{Design, Param};
-use dexco::episode::Status;
+use dexco::metrics::Status;
 use dexco::evaluation::{Job, Unwatched};
 use dexco::run::Objective;
 use dexco::scene::ObjectSpec;

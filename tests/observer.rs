@@ -1,7 +1,7 @@
 //! An episode's observer sees the world at the start and after every control step without changing the episode,
 //! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
 
-use dexco::episode::{EpisodeResult, Status};
+use dexco::metrics::{EpisodeResult, Status};
 use dexco::evaluation::{Episode, EpisodeObserver, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};

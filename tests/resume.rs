@@ -4,7 +4,7 @@
 
 mod common;
 use common::dexco;
-use dexco::episode::{EpisodeCheckpoint, EpisodeResult};
+use dexco::metrics::{EpisodeCheckpoint, EpisodeResult};
 use dexco::evaluation::{Episode, EpisodeObserver, EvaluationCheckpoint, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
@@ -82,7 +82,7 @@ fn resumes_to_the_same_result(kind: ControllerKind) {
     let mut seen = Seen::default();
     let straight = episode_from(&object, kind, &settings, 5, None, &mut seen);
     let checkpoints = seen.checkpoints;
-    assert_eq!(straight.status, dexco::episode::Status::Ok, "{straight:?}");
+    assert_eq!(straight.status, dexco::metrics::Status::Ok, "{straight:?}");
     assert_eq!(straight.steps, 40, "the episode ended early: {straight:?}");
     // A checkpoint is offered after every step but the last.
     assert_eq!(checkpoints.len(), 39);
@@ -138,7 +138,7 @@ fn a_checkpoint_of_another_episode_is_refused() {
             Some(&checkpoint),
             &mut Unobserved,
         );
-        assert_eq!(r.status, dexco::episode::Status::Failed, "{r:?}");
+        assert_eq!(r.status, dexco::metrics::Status::Failed, "{r:?}");
         r.error.unwrap_or_default()
     };
     let other_seed = refusal(ControllerKind::Dial, 2);

@@ -1,7 +1,7 @@
 //! The evaluator turns every shape: MPPI at the stage-2 settings and DIAL-MPC on the baseline hand, `default`
 //! preset.
 
-use dexco::episode::EpisodeResult;
+use dexco::metrics::EpisodeResult;
 use dexco::evaluation::{Episode, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset};

@@ -1,10 +1,10 @@
-//! The MuJoCo boundary (src/sim.rs): saved states replay bit for bit, a diverging simulation is detected and
+//! The MuJoCo boundary (src/sim/): saved states replay bit for bit, a diverging simulation is detected and
 //! cleared, and MuJoCo's `mju_error` inside an evaluation becomes that evaluation's `failed` status with MuJoCo's
 //! message while the process goes on.
 
 mod common;
 use dexco::design::Design;
-use dexco::episode::Status;
+use dexco::metrics::Status;
 use dexco::evaluation::{Episode, Unobserved};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Settings};

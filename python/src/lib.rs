@@ -7,7 +7,7 @@
 
 use dexco::cli::{Failure, load_design, load_settings};
 use dexco::design::{Design, Param};
-use dexco::episode::{EpisodeResult, Summary};
+use dexco::metrics::{EpisodeResult, Summary};
 use dexco::evaluation::{Episode, EpisodeObserver};
 use dexco::hands::HandSpec;
 use dexco::scene::{ObjectSpec, Scene};

@@ -2,7 +2,7 @@
 
 use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
 use crate::design::Design;
-use crate::episode::{EpisodeResult, Summary};
+use crate::metrics::{EpisodeResult, Summary};
 use crate::evaluation::{
     EvaluationError, FileJournal, Job, checkpoint_path, report_json, request_json,
 };

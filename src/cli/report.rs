@@ -41,7 +41,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         crate::run::hand_file::run_hand(&store, (cfg.hand.as_deref(), cfg.hand_map.as_deref()))
             .map_err(Failure::input)?;
     crate::pipeline::write_outputs(&store, &cfg, &hand, &dir).map_err(Failure::internal)?;
-    match crate::run::evaluator::provenance(&store) {
+    match crate::run::provenance::provenance(&store) {
         Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
         Ok(p) => println!("{}", p.line()),
         Err(e) => eprintln!("dexco: the run's evaluator could not be read: {e}"),

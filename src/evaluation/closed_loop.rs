@@ -4,7 +4,7 @@
 use crate::control::Controller;
 use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
-use crate::episode::{EpisodeCheckpoint, EpisodeConfig, EpisodeResult, ROTATION_INCREMENT, Status};
+use crate::metrics::{EpisodeCheckpoint, EpisodeConfig, EpisodeResult, ROTATION_INCREMENT, Status};
 use crate::rollout::{PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene, SceneError};
 use crate::settings::{ControllerKind, Settings};

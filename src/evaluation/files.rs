@@ -4,7 +4,7 @@
 use super::EvaluationError;
 use super::job::{Job, Observer, Outcome};
 use crate::design::Design;
-use crate::episode::{EpisodeCheckpoint, EpisodeResult, Summary};
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Summary};
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Settings};
 use serde::{Deserialize, Serialize};

@@ -3,7 +3,7 @@
 use super::closed_loop::{Episode, EpisodeObserver, scene_status};
 use super::files::EvaluationCheckpoint;
 use crate::design::Design;
-use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
 use crate::hands::HandSpec;
 use crate::run::config::Objective;
 use crate::scene::{ObjectSpec, Scene};

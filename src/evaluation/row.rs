@@ -8,7 +8,7 @@
 use super::EvaluationError;
 use super::files::EvaluationCheckpoint;
 use super::job::{Job, Observer, Outcome};
-use crate::episode::{EpisodeCheckpoint, EpisodeResult};
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult};
 use crate::run::Objective;
 use crate::settings::{ControllerKind, Settings};
 use crate::store::{EvalStatus, Evaluation, Lease, Store};

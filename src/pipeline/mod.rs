@@ -285,7 +285,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         ))));
     }
     crate::run::hand_file::record(&store, &hand)?;
-    let (evaluator, changed) = crate::run::evaluator::record(&store, cfg)?;
+    let (evaluator, changed) = crate::run::provenance::record(&store, cfg)?;
     if changed {
         println!(
             "warning: this run was begun on another evaluator than this dexco's ({}): its evaluations mix the two; `dexco report` marks it stale",

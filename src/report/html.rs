@@ -173,7 +173,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
          <h1>dexco codesign run <small>({preset} preset)</small></h1>\n",
         preset = esc(&cfg.preset)
     );
-    let provenance = run::evaluator::provenance(store)?;
+    let provenance = run::provenance::provenance(store)?;
     let _ = writeln!(
         h,
         "<p class=\"{}\">{}</p>",

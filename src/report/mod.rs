@@ -735,7 +735,7 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
-    let m = crate::episode::MeanStd::of(v);
+    let m = crate::metrics::MeanStd::of(v);
     (m.mean, m.std)
 }
 
@@ -1030,7 +1030,7 @@ fn summary(
     let mut s = String::new();
     let all = store.all()?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
-    let _ = writeln!(s, "{}\n", run::evaluator::provenance(store)?.line());
+    let _ = writeln!(s, "{}\n", run::provenance::provenance(store)?.line());
     let _ = writeln!(s, "{}\n", run::hand_file::line(store)?);
     if let Some(c) = conclusion(&run::stage3_tests(store)?) {
         let _ = writeln!(s, "**{c}**\n");

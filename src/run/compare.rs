@@ -5,7 +5,7 @@
 //! the same evaluator give paired values: A's chosen hand and B's on the same (object, seed). Runs that differ in
 //! any of those cannot be compared pair by pair, and the comparison says which.
 
-use super::evaluator::recorded;
+use super::provenance::recorded;
 use super::results::{RAW_ROTATION, fxhash, paired};
 use crate::protocol::{SearchId, Stage3Hand, controller_name};
 use crate::settings::ControllerKind;

@@ -8,9 +8,9 @@
 
 pub mod compare;
 pub mod config;
-pub mod evaluator;
 pub mod hand_file;
 pub mod lock;
+pub mod provenance;
 pub mod race;
 pub mod results;
 

@@ -122,12 +122,12 @@ impl EvalStatus {
     }
 }
 
-impl From<crate::episode::Status> for EvalStatus {
-    fn from(s: crate::episode::Status) -> EvalStatus {
+impl From<crate::metrics::Status> for EvalStatus {
+    fn from(s: crate::metrics::Status) -> EvalStatus {
         match s {
-            crate::episode::Status::Ok => EvalStatus::Ok,
-            crate::episode::Status::Failed => EvalStatus::Failed,
-            crate::episode::Status::Diverged => EvalStatus::Diverged,
+            crate::metrics::Status::Ok => EvalStatus::Ok,
+            crate::metrics::Status::Failed => EvalStatus::Failed,
+            crate::metrics::Status::Diverged => EvalStatus::Diverged,
         }
     }
 }

@@ -1,4 +1,4 @@
-//! Which evaluator a run was made on, and whether it is today's.
+//! A run's provenance: which evaluator it was made on (and by which binary), and whether that is today's.
 //!
 //! A score means something only on the evaluator that produced it: the hand the search starts from, the reward
 //! weights and task numbers, and the controller and planning-model defaults that no run config names. A run

@@ -1,4 +1,4 @@
-//! An episode's settings, result and checkpoint, and the summary of several: what the evaluation layer
+//! An episode's metrics and the summary of several, with its settings and checkpoint: what the evaluation layer
 //! ([`crate::evaluation`]) produces, kept below it because the settings and the store name them too.
 
 use crate::task::RewardTerms;
