@@ -7,8 +7,8 @@
 //! For a comparison that a codesign run's stage 3 did not make, e.g. a design the race did not choose against
 //! the paper's hand on the run's held-out pairs (the files of `evaluate --objects heldout10 --seed S` per seed).
 
-use dexco::metrics::EpisodeResult;
 use dexco::evaluation::rotation_score;
+use dexco::metrics::EpisodeResult;
 use dexco::stats::paired_difference;
 use std::collections::BTreeMap;
 

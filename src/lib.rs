@@ -61,6 +61,8 @@ pub mod run;
 pub mod scene;
 pub mod sensitivity;
 pub mod settings;
+// The MuJoCo boundary: the one module where `unsafe` is allowed (Cargo.toml denies it everywhere else).
+#[allow(unsafe_code)]
 pub mod sim;
 pub mod stats;
 pub mod store;

@@ -5,8 +5,8 @@
 //! `cargo test --release --test corners -- --ignored --nocapture` (prints the table of statuses).
 
 use dexco::design::{Design, Param};
-use dexco::metrics::Status;
 use dexco::evaluation::{Job, Unwatched};
+use dexco::metrics::Status;
 use dexco::run::Objective;
 use dexco::scene::ObjectSpec;
 use dexco::settings::{ControllerKind, Settings};

@@ -1,8 +1,8 @@
 //! An episode's observer sees the world at the start and after every control step without changing the episode,
 //! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
 
-use dexco::metrics::{EpisodeResult, Status};
 use dexco::evaluation::{Episode, EpisodeObserver, Unobserved};
+use dexco::metrics::{EpisodeResult, Status};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;

@@ -4,8 +4,8 @@
 
 mod common;
 use common::dexco;
-use dexco::metrics::{EpisodeCheckpoint, EpisodeResult};
 use dexco::evaluation::{Episode, EpisodeObserver, EvaluationCheckpoint, Unobserved};
+use dexco::metrics::{EpisodeCheckpoint, EpisodeResult};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;

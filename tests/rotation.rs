@@ -1,8 +1,8 @@
 //! The evaluator turns every shape: MPPI at the stage-2 settings and DIAL-MPC on the baseline hand, `default`
 //! preset.
 
-use dexco::metrics::EpisodeResult;
 use dexco::evaluation::{Episode, Unobserved};
+use dexco::metrics::EpisodeResult;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset};
 use dexco::stats::paired_t;

@@ -4,8 +4,8 @@
 
 mod common;
 use dexco::design::Design;
-use dexco::metrics::Status;
 use dexco::evaluation::{Episode, Unobserved};
+use dexco::metrics::Status;
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Settings};
 use dexco::sim::{Model, Sim};

@@ -7,9 +7,9 @@
 
 use dexco::cli::{Failure, load_design, load_settings};
 use dexco::design::{Design, Param};
-use dexco::metrics::{EpisodeResult, Summary};
 use dexco::evaluation::{Episode, EpisodeObserver};
 use dexco::hands::HandSpec;
+use dexco::metrics::{EpisodeResult, Summary};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;

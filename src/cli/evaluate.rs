@@ -2,11 +2,11 @@
 
 use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
 use crate::design::Design;
-use crate::metrics::{EpisodeResult, Summary};
 use crate::evaluation::{
     EvaluationError, FileJournal, Job, checkpoint_path, report_json, request_json,
 };
 use crate::hands::HandSpec;
+use crate::metrics::{EpisodeResult, Summary};
 use crate::progress::EpisodeProgress;
 use crate::run::Objective;
 use crate::scene::ObjectSpec;

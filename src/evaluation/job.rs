@@ -3,8 +3,8 @@
 use super::closed_loop::{Episode, EpisodeObserver, scene_status};
 use super::files::EvaluationCheckpoint;
 use crate::design::Design;
-use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
 use crate::hands::HandSpec;
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
 use crate::run::config::Objective;
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Settings};
