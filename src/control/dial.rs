@@ -10,7 +10,7 @@
 //! dexco holds the last control, which is what a position-controlled hand does with no new command.
 
 use super::spline::{Interpolation, Spline};
-use super::{Controller, control_ranges};
+use super::{Controller, control_ranges, softmax_weights};
 use crate::rollout::{Rollout, RolloutEngine};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -97,19 +97,10 @@ pub fn normalized_weights(rewards: &[f64], temp: f64) -> Vec<f64> {
     } else {
         1.0
     };
-    let logits: Vec<f64> = rewards.iter().map(|r| (r - mean) / std / temp).collect();
-    let max = logits
-        .iter()
-        .copied()
-        .filter(|x| x.is_finite())
-        .fold(f64::NEG_INFINITY, f64::max);
-    let mut w: Vec<f64> = logits
-        .iter()
-        .map(|l| if l.is_finite() { (l - max).exp() } else { 0.0 })
-        .collect();
-    let s: f64 = w.iter().sum();
-    w.iter_mut().for_each(|x| *x /= s);
-    w
+    // softmax(l) for the logits l = (R − mean R)/std R/temp is MPPI's softmax of the costs −l at λ = 1:
+    // exp(−(−l − min(−l))) = exp(l − max l), bit for bit (negation is exact).
+    let costs: Vec<f64> = rewards.iter().map(|r| -((r - mean) / std / temp)).collect();
+    softmax_weights(&costs, 1.0)
 }
 
 /// What DIAL-MPC carries between control steps (the rest of [`Dial`] is scratch or settings).

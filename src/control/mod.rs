@@ -136,7 +136,8 @@ pub fn mppi_weights(costs: &[f64], temperature: f64) -> Vec<f64> {
 }
 
 /// Softmax weights of costs: w_k ∝ exp(−(S_k − min S)/λ). Non-finite costs get weight 0; if no cost is finite,
-/// every weight is 0 (the plan stays as it is).
+/// every weight is 0 (the plan stays as it is). Both controllers' softmax: DIAL-MPC's
+/// ([`dial::normalized_weights`]) passes its negated normalised rewards at λ = 1.
 pub fn softmax_weights(costs: &[f64], lambda: f64) -> Vec<f64> {
     let min = costs
         .iter()
