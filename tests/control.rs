@@ -554,8 +554,8 @@ fn the_regrasp_posture_touches_an_object_pushed_out_of_the_home_grasps_reach() {
 /// 3 cm away from the thumb) re-grasps it: after 16 control steps the fingertips' mean gap to it is less than half
 /// what the same controller leaves without the re-grasp (measured: 14 mm against 36 mm; the posture it moves to
 /// is within 3 mm kinematically, the rest is the position servo's lag and the push of the closing fingers). Off by
-/// default. The reward is the default's of 2026-12-15 (centre weight 100), which the lever was made for: under
-/// today's centre weight 10⁵ MPPI alone pulls the fingers back to 18 mm (re-grasp 14 mm).
+/// default. The reward has centre weight 100, which the lever was made for: under today's centre weight 10⁵
+/// MPPI alone pulls the fingers back to 18 mm (re-grasp 14 mm).
 #[test]
 fn mppi_regrasps_an_object_out_of_reach() {
     let scene = common::cube_scene();

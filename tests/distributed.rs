@@ -523,10 +523,8 @@ fn a_coordinator_and_a_worker_evaluate_stage1_side_by_side() {
         share.len() == 2 && share[1] >= 6,
         "each process evaluated at least a quarter: {share:?}"
     );
-    // Taking turns gives ≈ 1.0, side by side ≈ 2. Measured (2026-12-24, two cores): 1.85, 1.85 and 1.86 with
-    // the load average at 7.5–8.5 (two busy loops and other work beside the test); once 1.49 on a loaded
-    // machine, which failed the bound of 1.5 this test had. 1.25 lies halfway between taking turns and that
-    // worst case seen.
+    // Taking turns gives ≈ 1.0, side by side ≈ 2. Measured on two cores: 1.85–1.86 with the load average at
+    // 7.5–8.5, 1.49 at worst on a loaded machine; 1.25 lies halfway between taking turns and that worst case.
     assert!(
         par >= 1.25,
         "the two processes mostly took turns: parallelism {par:.2}"

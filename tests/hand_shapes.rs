@@ -158,7 +158,7 @@ fn the_shadow_hand_and_the_dexee_hold_every_shape_at_home_for_ten_seconds() {
 fn mppi_turns_the_cube_on_the_shadow_hand_and_the_dexee() {
     for xml in [shadow_xml(), dexee_xml()] {
         let (rot, dropped) = common::mppi_on_the_cube(&xml, 200);
-        // Measured 1.60 rad (Shadow) and 2.28 rad (DEX-EE), no drop (2026-12-24).
+        // Measured 1.60 rad (Shadow) and 2.28 rad (DEX-EE), no drop.
         assert!(rot >= 0.8, "{}: turned {rot} rad", xml.display());
         assert!(!dropped, "{}", xml.display());
     }

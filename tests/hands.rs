@@ -73,7 +73,7 @@ fn the_leap_hand_takes_the_runtime_design_values() {
 #[test]
 fn mppi_turns_the_cube_on_the_leap_hand() {
     let (rot, dropped) = common::mppi_on_the_cube(&leap_xml(), 500);
-    // Measured 4.63 rad, no drop (2026-12-23).
+    // Measured 4.63 rad, no drop.
     assert!(rot >= 2.5, "turned {rot} rad");
     assert!(!dropped);
 }

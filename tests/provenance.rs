@@ -1,6 +1,6 @@
 //! A committed run made on an older evaluator is flagged stale by `dexco report`: on the terminal, in
 //! `summary.md` and on `index.html`; the committed study is made on today's evaluator (when a default changes,
-//! rerun it or move it aside as stale, as `results/study-2026-12-15` was).
+//! rerun it or move it aside as stale, as `results/study-2026-12-15` is).
 
 mod common;
 use common::dexco_command;
@@ -22,7 +22,7 @@ fn committed_run(name: &str) -> tempfile::TempDir {
 
 #[test]
 fn the_study_of_2026_12_15_is_reported_stale_with_the_settings_that_changed() {
-    // Made before 2026-12-16: centre weight 100, ω_target 0.5 rad/s.
+    // Made on an older default: centre weight 100, ω_target 0.5 rad/s.
     let dir = committed_run("study-2026-12-15");
     let out = dexco_command()
         .arg("report")

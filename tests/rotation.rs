@@ -65,9 +65,9 @@ fn the_thumb_closes_on_objects_wider_than_the_cube() {
 
 /// MPPI on cube, cylinder and prism, 3 verdict seeds each (40–42, never tuned on), 10 s: each ≥ 2.5 rad without a
 /// drop and the mean ≥ 4 rad. About 4–10 minutes on two cores:
-/// `cargo test --release --test rotation every_shape -- --ignored --nocapture`. On the default of 2026-12-15
-/// (σ 0.1, w_finger 500, w_center 100) it failed, 5/9 and a mean of 2.61 rad; on the default of 2026-12-16
-/// (w_center 10⁵, ω_target 0.7) it passes, 9/9 and 5.40 rad (docs/rotation-log.md, sixth session).
+/// `cargo test --release --test rotation every_shape -- --ignored --nocapture`. With w_center 100 and ω_target
+/// 0.5 it failed, 5/9 and a mean of 2.61 rad; with today's w_center 10⁵ and ω_target 0.7 it passes, 9/9 and
+/// 5.40 rad (docs/rotation-log.md).
 #[test]
 #[ignore]
 fn every_shape_turns_for_ten_seconds() {

@@ -1,4 +1,4 @@
-//! The verdicts as issue 43 states them: stage 3 judges the search's own best beside the chosen hand, and an
+//! The verdicts of stage 3: it judges the search's own best beside the chosen hand, and an
 //! old run's report is remade under the object-level rules, the row it cannot have marked as not run.
 
 mod common;

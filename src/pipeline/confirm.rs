@@ -142,9 +142,10 @@ pub(super) fn stage1_pick(
 /// Chooses the best design by a race on the confirmation pairs. The baseline is the first incumbent; each
 /// active parameter's stage-1 pick and the top `confirm.top` designs of stage 2 by posterior mean challenge it
 /// first, then the known designs — the paper's published hand, then the user's `--start` design (a design equal
-/// to an earlier one races once; a search design that is a known design races as the known design). Until
-/// 2026-12-24 the known designs raced first and so held the incumbency: a search design had to be shown better
-/// than the paper's hand to be chosen (a simulation in docs/statistics.md chose the known-last order). The final incumbent is the best design. The race's numbers choose; they do not
+/// to an earlier one races once; a search design that is a known design races as the known design). The known
+/// designs race last: racing first, they would hold the incumbency, and a search design would have to be shown
+/// better than the paper's hand to be chosen (docs/statistics.md simulates both orders). The final incumbent is
+/// the best design. The race's numbers choose; they do not
 /// estimate: the chosen hand's improvement is measured on stage 3's held-out pairs, which no choice used (the
 /// largest of several noisy means overstates its hand). The choice is kept with the run as meta `choice`.
 ///

@@ -404,10 +404,8 @@ impl CodesignConfig {
                 fingertips: FingertipsConfig::default(),
                 stage3: FinalConfig {
                     objects: names("heldout10", 0..10),
-                    // 40 pairs: run 2 (seeds 1000–1001, 20 pairs) had an SD of the rotation differences of
-                    // ~0.47 rad, a ±0.21 interval; 40 fresh pairs give ≈ ±0.15. Runs 3 and 4 used seeds
-                    // 2000–2003 and 3000–3003 and their verdicts were seen; 4000–4003 are fresh, fixed before the
-                    // fifth run.
+                    // 40 pairs: at the rotation differences' SD of ~0.47 rad, an interval of ≈ ±0.15 (20 pairs
+                    // give ±0.21). Seeds whose verdicts no earlier study saw (docs/codesign-study.md).
                     seeds: NonEmpty::of(vec![4000, 4001, 4002, 4003]),
                     steps: Count::of(STUDY_STEPS),
                     // DIAL-MPC at its default on 20 pairs: every held-out object with seeds 4000 and 4001.
@@ -873,8 +871,8 @@ mod tests {
         assert_eq!(cfg.to_toml(), fixture("study-long.toml"));
     }
 
-    /// The configs the committed runs pinned read back and pin to the same text (not the stale run of
-    /// 2026-12-15: keys added since then fill in with their defaults).
+    /// The configs the committed runs pinned read back and pin to the same text (not the stale run
+    /// `results/study-2026-12-15`: keys added since it was made fill in with their defaults).
     #[test]
     fn the_committed_runs_pinned_configs_read_back_to_the_same_text() {
         for run in ["study", "study-long", "study-return"] {

@@ -32,8 +32,8 @@ fn list(items: &[&str]) -> String {
 }
 
 impl Tiny<'_> {
-    /// The config file's text (merged over the quick preset by `dexco codesign --config`). It keeps the reward
-    /// of the default before 2026-12-16 (centre weight 100 and ω_target 0.5 rad/s, now 10⁵ and 0.7): the tests
+    /// The config file's text (merged over the quick preset by `dexco codesign --config`). It keeps an
+    /// older default's reward (centre weight 100 and ω_target 0.5 rad/s, now 10⁵ and 0.7): the tests
     /// count the rows of a run whose stage 1 finds all its parameters active, which on 0.6 s episodes rests on
     /// that reward; the pipeline's paths, not the evaluator's verdicts, are what they check.
     pub fn toml(&self) -> String {
