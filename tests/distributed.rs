@@ -758,3 +758,93 @@ fn a_wrong_password_or_an_unknown_database_is_refused_at_once() {
     );
     assert!(store.is_ok(), "{:?}", store.err());
 }
+
+/// A PostgreSQL store records the schema version it was made with; one that records another, or (recording
+/// none, as the stores made before versions were) lacks columns, is refused by `dexco worker` and `dexco codesign`
+/// at once: one line naming the store and both versions, exit code 2. The store's own version opens.
+#[test]
+fn a_store_of_another_schema_version_is_refused_naming_both_versions() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    drop(connect(&url, "s"));
+    let mut admin = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let comment = |c: &mut postgres::Client| -> Option<String> {
+        c.query_one(
+            "SELECT obj_description('evaluations'::regclass, 'pg_class')",
+            &[],
+        )
+        .unwrap()
+        .get(0)
+    };
+    let current = dexco::store::SCHEMA_VERSION;
+    assert_eq!(
+        comment(&mut admin).as_deref(),
+        Some(format!("dexco run store, schema version {current}").as_str())
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let refused = |says: &str| {
+        for args in [
+            vec![
+                "worker",
+                "--store",
+                &url,
+                "--study",
+                "s",
+                "--max-evaluations",
+                "1",
+            ],
+            vec![
+                "codesign",
+                "--preset",
+                "quick",
+                "--store",
+                &url,
+                "--study",
+                "s",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        ] {
+            let began = Instant::now();
+            let (code, _, err) = common::dexco(&args);
+            eprintln!("{}: {}", args[0], err.trim());
+            assert_eq!(code, 2, "{}: {err}", args[0]);
+            assert_eq!(err.trim().lines().count(), 1, "{err}");
+            assert!(err.contains(&format!("run store {url}")), "{err}");
+            assert!(err.contains(says), "{err} does not say {says}");
+            assert!(
+                err.contains(&format!("this dexco reads version {current}")),
+                "{err}"
+            );
+            assert!(!err.contains("retrying"), "{err}");
+            assert!(began.elapsed() < Duration::from_secs(30), "{}", args[0]);
+        }
+    };
+
+    let newer = current + 98;
+    admin
+        .batch_execute(&format!(
+            "COMMENT ON TABLE evaluations IS 'dexco run store, schema version {newer}'"
+        ))
+        .unwrap();
+    refused(&format!("schema version {newer} (a newer dexco wrote it)"));
+    assert_eq!(
+        comment(&mut admin).as_deref(),
+        Some(format!("dexco run store, schema version {newer}").as_str()),
+        "a refused store is not written"
+    );
+
+    admin
+        .batch_execute(
+            "COMMENT ON TABLE evaluations IS NULL; ALTER TABLE evaluations DROP COLUMN lease_token",
+        )
+        .unwrap();
+    refused(&format!("schema version older than {current}"));
+
+    // A store that records no version but has every column (made before versions were recorded) opens.
+    admin
+        .batch_execute("ALTER TABLE evaluations ADD COLUMN lease_token TEXT")
+        .unwrap();
+    assert!(Store::connect(&url, "s", Duration::from_secs(30)).is_ok());
+}

@@ -20,6 +20,7 @@ mod sqlite;
 mod storage;
 
 use crate::protocol::{ControllerJob, Objective, ProtocolError, SearchId};
+pub use rows::SCHEMA_VERSION;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::sync::Arc;
@@ -45,6 +46,15 @@ pub enum StoreError {
     Refused { path: String, reason: String },
     #[error("run store {path}: {problem}")]
     Mismatch { path: String, problem: String },
+    /// A store of another schema version ([`SCHEMA_VERSION`]) than this dexco's.
+    #[error(
+        "run store {path}: schema version {found}, this dexco reads version {SCHEMA_VERSION}; {advice}"
+    )]
+    Version {
+        path: String,
+        found: String,
+        advice: &'static str,
+    },
     /// The file is not a dexco run store: not SQLite, damaged, or another program's database.
     #[error("{path} is not a dexco run store ({problem}); use another --out directory")]
     NotAStore { path: String, problem: String },
@@ -662,6 +672,64 @@ mod tests {
         let new = tempfile::tempdir().unwrap();
         drop(Store::open(new.path()).unwrap());
         assert_eq!(schema(new.path()), schema(old.path()));
+    }
+
+    /// A new store records this dexco's schema version; one that records another, or (recording none) lacks
+    /// columns, is refused with one line naming the store and both versions, as bad input, and is not written.
+    #[test]
+    fn a_store_of_another_schema_version_is_refused_naming_both_versions() {
+        let user_version = |dir: &Path| -> u32 {
+            rusqlite::Connection::open(dir.join("runs.sqlite"))
+                .unwrap()
+                .query_row("PRAGMA user_version", [], |r| r.get(0))
+                .unwrap()
+        };
+        let refusal = |dir: &Path| -> String {
+            let e = Store::open(dir).err().expect("refused");
+            assert!(
+                matches!(e, StoreError::Version { .. }) && e.is_input(),
+                "{e:?}"
+            );
+            let text = e.to_string();
+            assert_eq!(text.lines().count(), 1, "{text}");
+            assert!(
+                text.contains(&dir.join("runs.sqlite").display().to_string()),
+                "{text}"
+            );
+            assert!(
+                text.contains(&format!("this dexco reads version {SCHEMA_VERSION}")),
+                "{text}"
+            );
+            text
+        };
+        let dir = tempfile::tempdir().unwrap();
+        drop(Store::open(dir.path()).unwrap());
+        assert_eq!(user_version(dir.path()), SCHEMA_VERSION);
+        assert!(Store::open(dir.path()).is_ok(), "its own version opens");
+
+        let newer = SCHEMA_VERSION + 98;
+        let c = rusqlite::Connection::open(dir.path().join("runs.sqlite")).unwrap();
+        c.pragma_update(None, "user_version", newer).unwrap();
+        let text = refusal(dir.path());
+        assert!(
+            text.contains(&format!("schema version {newer} (a newer dexco wrote it)")),
+            "{text}"
+        );
+        assert_eq!(
+            user_version(dir.path()),
+            newer,
+            "a refused store is not written"
+        );
+
+        // Recording no version (as stores made before versions were) and lacking a column: an older dexco's.
+        c.pragma_update(None, "user_version", 0).unwrap();
+        c.execute_batch("ALTER TABLE evaluations DROP COLUMN lease_token")
+            .unwrap();
+        let text = refusal(dir.path());
+        assert!(
+            text.contains(&format!("schema version older than {SCHEMA_VERSION}")),
+            "{text}"
+        );
     }
 
     #[test]

@@ -48,8 +48,9 @@ impl Drop for Postgres {
 }
 
 impl Postgres {
-    /// Connects to `url`, creating the tables if needed. `patience` is how long an operation keeps reconnecting
-    /// while the server is away.
+    /// Connects to `url`, creating the tables if needed, and refuses a store of another schema version
+    /// ([`rows::SCHEMA_VERSION`]). `patience` is how long an operation keeps reconnecting while the server is
+    /// away.
     pub fn connect(url: &str, patience: Duration) -> Result<Postgres, StoreError> {
         if let Err(e) = url.parse::<postgres::Config>() {
             return Err(StoreError::Refused {
@@ -65,13 +66,51 @@ impl Postgres {
             listening: Mutex::new(None),
         };
         let schema = rows::schema("BIGSERIAL PRIMARY KEY", "DOUBLE PRECISION");
-        pg.with(|c| {
+        let version = rows::SCHEMA_VERSION;
+        let (recorded, columns) = pg.with(|c| {
             // Two processes creating the tables at once would race on the catalogue: serialise them.
             let mut tx = c.transaction()?;
             tx.execute("SELECT pg_advisory_xact_lock(7046710)", &[])?;
+            // None: no table yet; Some(None): a table that records no version (made before versions were).
+            let recorded: Option<Option<u32>> = tx
+                .query_opt(
+                    "SELECT obj_description(to_regclass('evaluations'), 'pg_class')
+                     WHERE to_regclass('evaluations') IS NOT NULL",
+                    &[],
+                )?
+                .map(|r| r.get::<_, Option<String>>(0).as_deref().and_then(rows::version_of_comment));
+            if let Some(Some(v)) = recorded
+                && v != version
+            {
+                // Another version's store: refused below, nothing written to it.
+                tx.commit()?;
+                return Ok((Some(v), Vec::new()));
+            }
             tx.batch_execute(&schema)?;
-            tx.commit()
+            if recorded.is_none() {
+                tx.batch_execute(&format!(
+                    "COMMENT ON TABLE evaluations IS '{}'",
+                    rows::version_comment(version)
+                ))?;
+            }
+            let columns: Vec<String> = tx
+                .query(
+                    "SELECT table_name || '.' || column_name FROM information_schema.columns
+                     WHERE table_schema = current_schema() AND table_name IN ('evaluations', 'meta')",
+                    &[],
+                )?
+                .iter()
+                .map(|r| r.get(0))
+                .collect();
+            tx.commit()?;
+            Ok((recorded.unwrap_or(Some(version)), columns))
         })?;
+        rows::check_version(
+            &pg.path,
+            recorded,
+            rows::has_every_column(columns.iter().map(String::as_str)),
+            "use another database, or the dexco that wrote it",
+        )?;
         Ok(pg)
     }
 

@@ -177,6 +177,57 @@ fn opt_json(s: Option<String>) -> Option<serde_json::Value> {
     s.and_then(|s| serde_json::from_str(&s).ok())
 }
 
+/// The version of the store's layout (the tables and columns of [`schema`]) this dexco writes and reads; raised
+/// whenever a column is added, removed or changes meaning. A store records it when its tables are made (SQLite:
+/// `PRAGMA user_version`; PostgreSQL: the comment on the `evaluations` table). A store made before versions
+/// were recorded is version 1 when it has every column, and older otherwise.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// The text of the comment on PostgreSQL's `evaluations` table that records the schema version.
+pub(crate) fn version_comment(version: u32) -> String {
+    format!("dexco run store, schema version {version}")
+}
+
+/// The schema version a comment written by [`version_comment`] records, if it is one.
+pub(crate) fn version_of_comment(comment: &str) -> Option<u32> {
+    comment
+        .strip_prefix("dexco run store, schema version ")?
+        .parse()
+        .ok()
+}
+
+/// Refuses a store of another schema version than [`SCHEMA_VERSION`]: `recorded` is the version the store
+/// records (`None` when it records none), `every_column` whether it has every column this dexco reads, and
+/// `advice` what the user can do instead.
+pub(crate) fn check_version(
+    path: &str,
+    recorded: Option<u32>,
+    every_column: bool,
+    advice: &'static str,
+) -> std::result::Result<(), StoreError> {
+    let found = match recorded {
+        Some(v) if v > SCHEMA_VERSION => format!("{v} (a newer dexco wrote it)"),
+        Some(v) if v < SCHEMA_VERSION => v.to_string(),
+        Some(_) | None if every_column => return Ok(()),
+        Some(v) => format!("{v}, but it lacks columns"),
+        None => format!("older than {SCHEMA_VERSION} (an older dexco wrote it: it lacks columns)"),
+    };
+    Err(StoreError::Version {
+        path: path.into(),
+        found,
+        advice,
+    })
+}
+
+/// Whether `have` (a back end's column names, `table.column`) holds every column this dexco reads.
+pub(crate) fn has_every_column<'a>(have: impl IntoIterator<Item = &'a str>) -> bool {
+    let have: std::collections::HashSet<&str> = have.into_iter().collect();
+    have.contains("meta.study")
+        && COLUMNS
+            .iter()
+            .all(|c| have.contains(format!("evaluations.{}", c.name).as_str()))
+}
+
 /// The schema, for a back end whose key type is `id` and whose double is `real`.
 pub(crate) fn schema(id: &str, real: &str) -> String {
     let columns: String = COLUMNS
@@ -212,11 +263,6 @@ pub(crate) fn names(columns: &[&Column]) -> String {
         .map(|c| c.name)
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// Every column's name, comma-separated: what a store must have to be one of this dexco's.
-pub(crate) fn all_names() -> String {
-    names(&COLUMNS.iter().collect::<Vec<_>>())
 }
 
 /// A row as read: its evaluation, or the row's id and why its typed columns do not read back.

@@ -61,28 +61,46 @@ impl Sqlite {
                 )));
             }
         }
+        // The version a store records (0: none, as in the stores made before versions were recorded); a store of
+        // another version is refused before anything is written to it.
+        let recorded: u32 = conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .map_err(|e| not_a_store(e.to_string()))?;
+        const ADVICE: &str = "use a new --out directory";
+        if recorded != 0 {
+            rows::check_version(&p, Some(recorded), true, ADVICE)?;
+        }
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(wrap)?;
         conn.pragma_update(None, "synchronous", "FULL")
             .map_err(wrap)?;
         conn.busy_timeout(std::time::Duration::from_secs(30))
             .map_err(wrap)?;
-        conn.execute_batch(&rows::schema("INTEGER PRIMARY KEY AUTOINCREMENT", "REAL"))
-            .map_err(wrap)?;
-        // A store written by an older dexco lacks columns: say so instead of failing later.
-        if conn
-            .prepare(&format!(
-                "SELECT {} FROM evaluations LIMIT 0",
-                rows::all_names()
-            ))
-            .is_err()
-            || conn.prepare("SELECT study FROM meta LIMIT 0").is_err()
-        {
-            return Err(StoreError::Mismatch {
-                path: p,
-                problem: "this run store was written by an older dexco (no per-pair scores or leases); use a new --out directory".into(),
-            });
+        let mut schema = rows::schema("INTEGER PRIMARY KEY AUTOINCREMENT", "REAL");
+        if tables.is_empty() {
+            schema += &format!("PRAGMA user_version = {};\n", rows::SCHEMA_VERSION);
         }
+        conn.execute_batch(&schema).map_err(wrap)?;
+        // A store written by an older dexco, before versions were recorded, lacks columns: say so instead of
+        // failing later.
+        let columns: Vec<String> = conn
+            .prepare(
+                "SELECT m.name || '.' || c.name FROM sqlite_master m, pragma_table_info(m.name) c
+                 WHERE m.type = 'table'",
+            )
+            .and_then(|mut st| st.query_map([], |r| r.get(0))?.collect())
+            .map_err(wrap)?;
+        let recorded = if tables.is_empty() {
+            Some(rows::SCHEMA_VERSION)
+        } else {
+            (recorded != 0).then_some(recorded)
+        };
+        rows::check_version(
+            &p,
+            recorded,
+            rows::has_every_column(columns.iter().map(String::as_str)),
+            ADVICE,
+        )?;
         Ok(Sqlite {
             conn: Mutex::new(conn),
             path: p,
