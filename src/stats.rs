@@ -637,6 +637,55 @@ pub fn spread_comparison(a: &[f64], b: &[f64], seed: u64) -> SpreadComparison {
     }
 }
 
+/// A statistic as a reader sees it: `show(x)`, or `—` and `why` when it could not be computed (NaN, or infinite
+/// as an interval over too few objects is). The tables, `codesign`'s lines, `dexco compare` and `dexco evaluate`
+/// print through it, so that no NaN or ∞ reaches a reader.
+pub fn shown(x: f64, why: &str, show: impl Fn(f64) -> String) -> String {
+    if x.is_finite() {
+        show(x)
+    } else {
+        format!("— ({why})")
+    }
+}
+
+/// An interval as [`shown`] prints a statistic: `show(lo) … show(hi)`, or `—` and `why`.
+pub fn interval_shown(lo: f64, hi: f64, why: &str, show: impl Fn(f64) -> String) -> String {
+    if lo.is_finite() && hi.is_finite() {
+        format!("{} … {}", show(lo), show(hi))
+    } else {
+        format!("— ({why})")
+    }
+}
+
+/// Why a paired difference's interval, upper bound or detectable effect could not be computed.
+pub fn why_uncomputable(d: &PairedDifference) -> &'static str {
+    match (d.n, d.clusters) {
+        (0, _) => "no pairs",
+        (1, _) => "one pair",
+        (_, 1) => "one object",
+        _ => "too few objects",
+    }
+}
+
+/// Why a spread comparison's standard deviations or ratio could not be computed.
+pub fn why_no_spread(s: &SpreadComparison) -> &'static str {
+    match s.n {
+        0 => "no pairs",
+        1 => "one pair",
+        _ => "no spread to divide by",
+    }
+}
+
+/// Why the standard deviation (or standard error) of `n` values could not be computed, `unit` naming what a
+/// value is (`pair`, `episode`): `None` when it can be.
+pub fn why_no_sd(n: usize, unit: &str) -> Option<String> {
+    match n {
+        0 => Some(format!("no {unit}s")),
+        1 => Some(format!("one {unit}")),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

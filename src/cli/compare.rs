@@ -55,13 +55,17 @@ pub fn run(args: Args) -> Result<(), Failure> {
     })?;
     for r in rows {
         println!(
-            "{} A − B, {}: {:+.3} over {} pairs (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
+            "{} A − B, {}: {:+.3} over {} pairs (95% CI {}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
             crate::protocol::controller_name(r.controller),
             crate::run::results::metric_label(&r.metric),
             r.diff.mean,
             r.diff.n,
-            r.diff.ci_lo,
-            r.diff.ci_hi,
+            crate::stats::interval_shown(
+                r.diff.ci_lo,
+                r.diff.ci_hi,
+                crate::stats::why_uncomputable(&r.diff),
+                |x| format!("{x:+.3}")
+            ),
             r.diff.p,
             r.p_holm,
             r.diff.wins,

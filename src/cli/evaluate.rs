@@ -212,17 +212,28 @@ fn print_results(preset: Preset, results: &[EpisodeResult], summary: &Summary) {
             println!("  error: {e}");
         }
     }
+    // The episodes that ran (failed ones have no metrics): their sd needs two, their mean one.
+    let ran = summary.episodes - summary.failed;
+    let why = crate::stats::why_no_sd(ran, "episode");
+    let mean_sd = |m: &crate::metrics::MeanStd, digits: usize| {
+        let show = |x: f64| format!("{x:.digits$}");
+        match &why {
+            Some(why) if ran == 0 => format!("— ({why})"),
+            Some(why) => format!("{} ± — ({why})", show(m.mean)),
+            None => format!("{} ± {}", show(m.mean), show(m.std)),
+        }
+    };
     println!(
-        "summary ({} preset): return {:.1} ± {:.1}, rotation_z {:.3} ± {:.3} rad, drops {}/{}, diverged {}, failed {}, wall {:.2} s/episode",
+        "summary ({} preset): return {}, rotation_z {} rad, drops {}/{}, diverged {}, failed {}, wall {} s/episode",
         preset.name(),
-        summary.return_.mean,
-        summary.return_.std,
-        summary.rotation_z_rad.mean,
-        summary.rotation_z_rad.std,
+        mean_sd(&summary.return_, 1),
+        mean_sd(&summary.rotation_z_rad, 3),
         summary.drops,
         summary.episodes,
         summary.diverged,
         summary.failed,
-        summary.wall_s.mean
+        crate::stats::shown(summary.wall_s.mean, "no episodes ran", |x| format!(
+            "{x:.2}"
+        ))
     );
 }

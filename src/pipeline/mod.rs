@@ -201,6 +201,11 @@ fn chosen_text(choice: &crate::run::Choice) -> String {
     }
 }
 
+/// A difference as the stage lines print it: signed, three decimals.
+fn signed3(x: f64) -> String {
+    format!("{x:+.3}")
+}
+
 /// A score as the stage lines print it.
 fn score_text(s: Option<f64>) -> String {
     s.map(|s| format!("{s:.3}")).unwrap_or_else(|| "n/a".into())
@@ -322,18 +327,25 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let (results, active) = stage1::verdict(&ctx)?;
     for r in &results {
         if let Some(d) = &r.confirmed {
+            let why = crate::stats::why_uncomputable(d);
+            let sized = if d.se.is_finite() {
+                "no effect or no spread to size it"
+            } else {
+                why
+            };
             println!(
-                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {:+.3} … {:+.3}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
+                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
                 r.param,
                 d.mean,
                 d.n,
-                d.ci_lo,
-                d.ci_hi,
+                crate::stats::interval_shown(d.ci_lo, d.ci_hi, why, signed3),
                 score_text(r.p_holm),
                 r.pairs_needed
                     .map(|n| n.to_string())
-                    .unwrap_or_else(|| "n/a".into()),
-                score_text(r.detectable),
+                    .unwrap_or_else(|| format!("— ({sized})")),
+                r.detectable
+                    .map(|e| format!("{e:.3}"))
+                    .unwrap_or_else(|| format!("— ({why})")),
             );
         }
     }
@@ -405,13 +417,17 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
     for t in crate::run::stage3_tests(&store)? {
         println!(
-            "stage 3 {} {}: {} {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
+            "stage 3 {} {}: {} {:+.3} (95% CI {}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
             crate::protocol::controller_name(t.controller),
             t.comparison,
             t.metric_label(),
             t.diff.mean,
-            t.diff.ci_lo,
-            t.diff.ci_hi,
+            crate::stats::interval_shown(
+                t.diff.ci_lo,
+                t.diff.ci_hi,
+                crate::stats::why_uncomputable(&t.diff),
+                signed3
+            ),
             t.diff.p,
             t.p_holm,
             t.diff.wins,
@@ -420,19 +436,34 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         );
     }
     for c in crate::run::controller_comparisons(&store)? {
+        use crate::stats::{interval_shown, shown, why_no_spread, why_uncomputable};
+        let why = why_no_spread(&c.spread);
+        let sd = |x: f64| shown(x, why, |x| format!("{x:.3}"));
+        let ratio = if c.spread.ratio.is_finite() {
+            format!(
+                "{:.2} (95% CI {})",
+                c.spread.ratio,
+                interval_shown(c.spread.ratio_ci.0, c.spread.ratio_ci.1, why, |x| format!(
+                    "{x:.2}"
+                ))
+            )
+        } else {
+            format!("— ({why})")
+        };
         println!(
-            "stage 3 {} hand, DIAL-MPC − MPPI rotation over {} pairs: {:+.3} rad (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}); sd over the pairs DIAL-MPC {:.3}, MPPI {:.3}, ratio {:.2} (95% CI {:.2} … {:.2})",
+            "stage 3 {} hand, DIAL-MPC − MPPI rotation over {} pairs: {:+.3} rad (95% CI {}, Wilcoxon p {:.3}); sd over the pairs DIAL-MPC {}, MPPI {}, ratio {ratio}",
             c.hand,
             c.diff.n,
             c.diff.mean,
-            c.diff.ci_lo,
-            c.diff.ci_hi,
+            interval_shown(
+                c.diff.ci_lo,
+                c.diff.ci_hi,
+                why_uncomputable(&c.diff),
+                signed3
+            ),
             c.diff.p,
-            c.spread.sd_a,
-            c.spread.sd_b,
-            c.spread.ratio,
-            c.spread.ratio_ci.0,
-            c.spread.ratio_ci.1
+            sd(c.spread.sd_a),
+            sd(c.spread.sd_b),
         );
     }
     println!(

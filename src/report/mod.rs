@@ -9,6 +9,7 @@ use crate::protocol::{CandidateSource, KnownHand, SearchId, Stage3Hand, controll
 use crate::run::results::metric_label;
 use crate::run::{self, CodesignConfig, ParamResult};
 use crate::settings::ControllerKind;
+use crate::stats;
 use crate::store::{EvalStatus, Evaluation, Store};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -1075,9 +1076,18 @@ fn summary(
     for (label, ret, rot, drops, n) in cells {
         let (rm, rs) = mean_std(ret);
         let (om, os) = mean_std(rot);
+        // The sd of one pair is no spread (0 by its formula): shown as not computed.
+        let sd = |x: f64, digits: usize| match stats::why_no_sd(ret.len(), "pair") {
+            Some(why) => format!("— ({why})"),
+            None => stats::shown(x, "no pairs", |x| format!("{x:.digits$}")),
+        };
         let _ = writeln!(
             s,
-            "| {label} | {rm:.1} ± {rs:.1} | {om:.3} ± {os:.3} | {drops}/{n} |"
+            "| {label} | {} ± {} | {} ± {} | {drops}/{n} |",
+            stats::shown(rm, "no pairs", |x| format!("{x:.1}")),
+            sd(rs, 1),
+            stats::shown(om, "no pairs", |x| format!("{x:.3}")),
+            sd(os, 3),
         );
     }
     let drawn: Vec<String> = html::FIGURES
@@ -1100,6 +1110,11 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.filter(|x| x.is_finite())
         .map(|x| format!("{x:.digits$}"))
         .unwrap_or_else(|| "—".into())
+}
+
+/// As [`opt`], with the reason a missing value could not be computed.
+fn opt_or(v: Option<f64>, digits: usize, why: &str) -> String {
+    stats::shown(v.unwrap_or(f64::NAN), why, |x| format!("{x:.digits$}"))
 }
 
 /// Stage 1's table: each parameter's pick by posterior mean and its improvement confirmed on fresh pairs.
@@ -1125,10 +1140,12 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
             .confirmed
             .as_ref()
             .map(|d| {
-                format!(
-                    "{:+.3} [{:+.3}, {:+.3}] (n = {})",
-                    d.mean, d.ci_lo, d.ci_hi, d.n
-                )
+                let ci = if d.ci_lo.is_finite() && d.ci_hi.is_finite() {
+                    format!("[{:+.3}, {:+.3}]", d.ci_lo, d.ci_hi)
+                } else {
+                    format!("[— ({})]", stats::why_uncomputable(d))
+                };
+                format!("{:+.3} {ci} (n = {})", d.mean, d.n)
             })
             .unwrap_or_else(|| "—".into());
         let _ = writeln!(
@@ -1179,7 +1196,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportE
         rule.alpha,
         choice.baseline_pairs,
         opt(choice.baseline_confirmed_mean, 3),
-        opt(choice.baseline_confirmed_se, 3),
+        opt_or(choice.baseline_confirmed_se, 3, "one object"),
         choice.evaluations
     );
     let _ = writeln!(
@@ -1206,7 +1223,11 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportE
             opt(c.posterior_mean, 3),
             opt(c.search_score, 3),
             opt(c.confirmed_mean, 3),
-            opt(c.confirmed_se, 3),
+            if c.confirmed_mean.is_some() {
+                opt_or(c.confirmed_se, 3, "one object")
+            } else {
+                opt(c.confirmed_se, 3)
+            },
             c.pairs,
             match c.ending {
                 Some(run::race::Ending::Dropped) => "dropped",
@@ -1350,44 +1371,27 @@ pub const STAGE3_COLUMNS: [&str; 13] = [
     "",
 ];
 
-/// A number of a table cell: `—` for NaN, `±∞` spelled out.
-fn cell_number(x: f64, digits: usize) -> String {
-    if x.is_nan() {
-        "—".into()
-    } else if x.is_infinite() {
-        if x > 0.0 {
-            "+∞".into()
-        } else {
-            "−∞".into()
-        }
-    } else {
-        format!("{x:+.digits$}")
-    }
-}
-
 /// One test's cells in [`STAGE3_COLUMNS`]'s order.
 pub fn stage3_row(t: &run::Stage3Test) -> [String; 13] {
     let d = &t.diff;
     let digits = if t.metric == "return" { 0 } else { 3 };
+    let why = stats::why_uncomputable(d);
     let detectable = if t.detectable.is_finite() {
         format!("{:.digits$}", t.detectable)
     } else if t.detectable.is_infinite() {
         "none (too few objects)".into()
     } else {
-        "—".into()
+        format!("— ({why})")
     };
+    let signed = |x: f64| format!("{x:+.digits$}");
     [
         controller_name(t.controller).to_uppercase(),
         t.comparison.clone(),
         t.metric_label().into(),
         format!("{} ({})", d.n, d.clusters),
         format!("{:+.digits$}", d.mean),
-        format!(
-            "{} … {}",
-            cell_number(d.ci_lo, digits),
-            cell_number(d.ci_hi, digits)
-        ),
-        cell_number(d.upper95, digits),
+        stats::interval_shown(d.ci_lo, d.ci_hi, why, signed),
+        stats::shown(d.upper95, why, signed),
         format!("{:.3}", d.p),
         format!("{:.3}", t.p_holm),
         format!("{}/{}", d.wins, d.n),
@@ -1413,7 +1417,7 @@ fn not_run_row(controller: ControllerKind, comparison: &str) -> [String; 13] {
 }
 
 /// What stage 3's rules are, in one paragraph.
-const STAGE3_RULE: &str = "Per pair: the first hand's score − the second's. The pairs are held-out objects × seeds and the object is the unit drawn: the mean over the pairs, its 95 % interval by the cluster bootstrap-t (10 000 resamples of whole objects with their seeds, studentised with the cluster-robust standard error; ±∞ when the objects are too few for one), the one-sided 95 % upper bound from the same bootstrap, the two-sided Wilcoxon signed-rank p of the objects' mean differences, the same p Holm-adjusted across every row of the table, wins (pairs), the smallest mean difference the row detects at 80 % power (the signed-rank test on the objects' means at Holm's strictest level, 0.05 / rows, from their observed sd), and the verdict: better or worse when the interval excludes zero and the Holm-adjusted p is below 0.05, otherwise no difference shown. A comparison of a hand with itself (the race chose the paper's hand: best − paper) or one that repeats another row's two designs is left out. Rotation is the rotation score (rad): a dropped episode counts its rotation only when negative, so dropping never pays; the robustness rows count the rotation turned before the drop instead. Rules and their simulation: docs/statistics.md.";
+const STAGE3_RULE: &str = "Per pair: the first hand's score − the second's. The pairs are held-out objects × seeds and the object is the unit drawn: the mean over the pairs, its 95 % interval by the cluster bootstrap-t (10 000 resamples of whole objects with their seeds, studentised with the cluster-robust standard error; — when the objects are too few for one), the one-sided 95 % upper bound from the same bootstrap, the two-sided Wilcoxon signed-rank p of the objects' mean differences, the same p Holm-adjusted across every row of the table, wins (pairs), the smallest mean difference the row detects at 80 % power (the signed-rank test on the objects' means at Holm's strictest level, 0.05 / rows, from their observed sd), and the verdict: better or worse when the interval excludes zero and the Holm-adjusted p is below 0.05, otherwise no difference shown. A comparison of a hand with itself (the race chose the paper's hand: best − paper) or one that repeats another row's two designs is left out. Rotation is the rotation score (rad): a dropped episode counts its rotation only when negative, so dropping never pays; the robustness rows count the rotation turned before the drop instead. Rules and their simulation: docs/statistics.md.";
 
 /// The "no better than" claims of a table, each as what it is: for each rotation row under MPPI against the
 /// paper's hand whose verdict is no difference shown, the one-sided 95 % upper bound of the difference, for
@@ -1470,10 +1474,14 @@ pub fn conclusion(tests: &[run::Stage3Test]) -> Option<String> {
     };
     let show = |t: &run::Stage3Test, than: &str| {
         format!(
-            "{:+.3} rad {than} (95 % CI {:+.3} … {:+.3}, Holm p {:.3}: {})",
+            "{:+.3} rad {than} (95 % CI {}, Holm p {:.3}: {})",
             t.diff.mean,
-            t.diff.ci_lo,
-            t.diff.ci_hi,
+            stats::interval_shown(
+                t.diff.ci_lo,
+                t.diff.ci_hi,
+                stats::why_uncomputable(&t.diff),
+                |x| format!("{x:+.3}")
+            ),
             t.p_holm,
             t.verdict.text()
         )
@@ -1576,25 +1584,34 @@ fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
     );
     for c in comparisons {
         let (d, sp) = (&c.diff, &c.spread);
+        let why = stats::why_no_spread(sp);
+        // A statistic with its interval, `digits` decimals: `—` and why when either could not be computed.
+        let with_ci = |x: f64, ci: (f64, f64), digits: usize| {
+            let show = |x: f64| format!("{x:.digits$}");
+            if x.is_finite() {
+                format!(
+                    "{} ({})",
+                    show(x),
+                    stats::interval_shown(ci.0, ci.1, why, show)
+                )
+            } else {
+                format!("— ({why})")
+            }
+        };
         let _ = writeln!(
             s,
-            "| {} | {} | {:+.3} | {:+.3} … {:+.3} | {:.3} | {} | {:.3} ({:.3} … {:.3}) | {:.3} ({:.3} … {:.3}) | {:.2} ({:.2} … {:.2}) |",
+            "| {} | {} | {:+.3} | {} | {:.3} | {} | {} | {} | {} |",
             c.hand,
             d.n,
             d.mean,
-            d.ci_lo,
-            d.ci_hi,
+            stats::interval_shown(d.ci_lo, d.ci_hi, stats::why_uncomputable(d), |x| format!(
+                "{x:+.3}"
+            )),
             d.p,
             d.verdict.text(),
-            sp.sd_a,
-            sp.sd_a_ci.0,
-            sp.sd_a_ci.1,
-            sp.sd_b,
-            sp.sd_b_ci.0,
-            sp.sd_b_ci.1,
-            sp.ratio,
-            sp.ratio_ci.0,
-            sp.ratio_ci.1
+            with_ci(sp.sd_a, sp.sd_a_ci, 3),
+            with_ci(sp.sd_b, sp.sd_b_ci, 3),
+            with_ci(sp.ratio, sp.ratio_ci, 2),
         );
     }
     s
