@@ -690,6 +690,25 @@ fn bench_stage1_two_processes_against_one() {
     );
 }
 
+/// The two commands that open a store, on study `s` of `url`: a worker for one evaluation, and the quick
+/// co-design into `out`.
+fn store_commands<'a>(url: &'a str, out: &'a str) -> [Vec<&'a str>; 2] {
+    [
+        vec![
+            "worker",
+            "--store",
+            url,
+            "--study",
+            "s",
+            "--max-evaluations",
+            "1",
+        ],
+        vec![
+            "codesign", "--preset", "quick", "--store", url, "--study", "s", "--out", out,
+        ],
+    ]
+}
+
 /// A store the server refuses for good — a wrong password, an unknown database or role — is bad input: one line
 /// with the server's reason and the URL without its password, exit code 2, in seconds and without retrying; the
 /// right password still connects.
@@ -715,29 +734,9 @@ fn a_wrong_password_or_an_unknown_database_is_refused_at_once() {
             "invalid",
         ),
     ];
+    let out = tmp.path().join("run");
     for (url, says) in &cases {
-        for args in [
-            vec![
-                "worker",
-                "--store",
-                url,
-                "--study",
-                "s",
-                "--max-evaluations",
-                "1",
-            ],
-            vec![
-                "codesign",
-                "--preset",
-                "quick",
-                "--store",
-                url,
-                "--study",
-                "s",
-                "--out",
-                tmp.path().join("run").to_str().unwrap(),
-            ],
-        ] {
+        for args in store_commands(url, out.to_str().unwrap()) {
             let began = std::time::Instant::now();
             let (code, _, err) = common::dexco(&args);
             let took = began.elapsed().as_secs_f64();
@@ -784,28 +783,7 @@ fn a_store_of_another_schema_version_is_refused_naming_both_versions() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
     let refused = |says: &str| {
-        for args in [
-            vec![
-                "worker",
-                "--store",
-                &url,
-                "--study",
-                "s",
-                "--max-evaluations",
-                "1",
-            ],
-            vec![
-                "codesign",
-                "--preset",
-                "quick",
-                "--store",
-                &url,
-                "--study",
-                "s",
-                "--out",
-                out.to_str().unwrap(),
-            ],
-        ] {
+        for args in store_commands(&url, out.to_str().unwrap()) {
             let began = Instant::now();
             let (code, _, err) = common::dexco(&args);
             eprintln!("{}: {}", args[0], err.trim());

@@ -4,17 +4,7 @@
 
 mod common;
 
-use common::tiny::Tiny;
-
-const ONE_PAIR: Tiny = Tiny {
-    threads: 2,
-    parallel_designs: 2,
-    friction_objects: &["set10:0", "set10:1"],
-    params: &["kp"],
-    steps: 10,
-    stage3_steps: 5,
-    fingertips: &[],
-};
+use common::tiny::LEAST;
 
 /// Asserts that `text` (what `what` printed) shows no NaN or infinity, and shows `dash` where one would be.
 fn no_nan(what: &str, text: &str, dash: &str) {
@@ -27,7 +17,7 @@ fn no_nan(what: &str, text: &str, dash: &str) {
 #[test]
 fn statistics_of_one_pair_are_printed_as_a_dash_with_the_reason() {
     let tmp = tempfile::tempdir().unwrap();
-    let (run, stdout) = ONE_PAIR.run_in(tmp.path());
+    let (run, stdout) = LEAST.run_in(tmp.path());
     no_nan("codesign", &stdout, "95% CI — (one pair)");
     no_nan(
         "codesign",

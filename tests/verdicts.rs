@@ -4,20 +4,9 @@
 mod common;
 
 use common::dexco_command;
-use common::tiny::Tiny;
+use common::tiny::LEAST as TINY;
 use rusqlite::Connection;
 use std::path::Path;
-
-/// One stage-1 parameter: the least run that reaches stage 3.
-const TINY: Tiny = Tiny {
-    threads: 2,
-    parallel_designs: 2,
-    friction_objects: &["set10:0", "set10:1"],
-    params: &["kp"],
-    steps: 10,
-    stage3_steps: 5,
-    fingertips: &[],
-};
 
 fn count(conn: &Connection, search: &str) -> i64 {
     conn.query_row(

@@ -25,6 +25,17 @@ pub struct Tiny<'a> {
     pub fingertips: &'a [f64],
 }
 
+/// One stage-1 parameter and short episodes: the least run that reaches stage 3.
+pub const LEAST: Tiny<'static> = Tiny {
+    threads: 2,
+    parallel_designs: 2,
+    friction_objects: &["set10:0", "set10:1"],
+    params: &["kp"],
+    steps: 10,
+    stage3_steps: 5,
+    fingertips: &[],
+};
+
 /// A TOML list of strings.
 fn list(items: &[&str]) -> String {
     let quoted: Vec<String> = items.iter().map(|s| format!("\"{s}\"")).collect();
