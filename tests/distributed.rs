@@ -523,10 +523,8 @@ fn a_coordinator_and_a_worker_evaluate_stage1_side_by_side() {
         share.len() == 2 && share[1] >= 6,
         "each process evaluated at least a quarter: {share:?}"
     );
-    // Taking turns gives ≈ 1.0, side by side ≈ 2. Measured (2026-12-24, two cores): 1.85, 1.85 and 1.86 with
-    // the load average at 7.5–8.5 (two busy loops and other work beside the test); once 1.49 on a loaded
-    // machine, which failed the bound of 1.5 this test had. 1.25 lies halfway between taking turns and that
-    // worst case seen.
+    // Taking turns gives ≈ 1.0, side by side ≈ 2. Measured on two cores: 1.85–1.86 with the load average at
+    // 7.5–8.5, 1.49 at worst on a loaded machine; 1.25 lies halfway between taking turns and that worst case.
     assert!(
         par >= 1.25,
         "the two processes mostly took turns: parallelism {par:.2}"
@@ -692,6 +690,25 @@ fn bench_stage1_two_processes_against_one() {
     );
 }
 
+/// The two commands that open a store, on study `s` of `url`: a worker for one evaluation, and the quick
+/// co-design into `out`.
+fn store_commands<'a>(url: &'a str, out: &'a str) -> [Vec<&'a str>; 2] {
+    [
+        vec![
+            "worker",
+            "--store",
+            url,
+            "--study",
+            "s",
+            "--max-evaluations",
+            "1",
+        ],
+        vec![
+            "codesign", "--preset", "quick", "--store", url, "--study", "s", "--out", out,
+        ],
+    ]
+}
+
 /// A store the server refuses for good — a wrong password, an unknown database or role — is bad input: one line
 /// with the server's reason and the URL without its password, exit code 2, in seconds and without retrying; the
 /// right password still connects.
@@ -717,29 +734,9 @@ fn a_wrong_password_or_an_unknown_database_is_refused_at_once() {
             "invalid",
         ),
     ];
+    let out = tmp.path().join("run");
     for (url, says) in &cases {
-        for args in [
-            vec![
-                "worker",
-                "--store",
-                url,
-                "--study",
-                "s",
-                "--max-evaluations",
-                "1",
-            ],
-            vec![
-                "codesign",
-                "--preset",
-                "quick",
-                "--store",
-                url,
-                "--study",
-                "s",
-                "--out",
-                tmp.path().join("run").to_str().unwrap(),
-            ],
-        ] {
+        for args in store_commands(url, out.to_str().unwrap()) {
             let began = std::time::Instant::now();
             let (code, _, err) = common::dexco(&args);
             let took = began.elapsed().as_secs_f64();
@@ -759,4 +756,73 @@ fn a_wrong_password_or_an_unknown_database_is_refused_at_once() {
         std::time::Duration::from_secs(30),
     );
     assert!(store.is_ok(), "{:?}", store.err());
+}
+
+/// A PostgreSQL store records the schema version it was made with; one that records another, or (recording
+/// none, as the stores made before versions were) lacks columns, is refused by `dexco worker` and `dexco codesign`
+/// at once: one line naming the store and both versions, exit code 2. The store's own version opens.
+#[test]
+fn a_store_of_another_schema_version_is_refused_naming_both_versions() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    drop(connect(&url, "s"));
+    let mut admin = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let comment = |c: &mut postgres::Client| -> Option<String> {
+        c.query_one(
+            "SELECT obj_description('evaluations'::regclass, 'pg_class')",
+            &[],
+        )
+        .unwrap()
+        .get(0)
+    };
+    let current = dexco::store::SCHEMA_VERSION;
+    assert_eq!(
+        comment(&mut admin).as_deref(),
+        Some(format!("dexco run store, schema version {current}").as_str())
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let refused = |says: &str| {
+        for args in store_commands(&url, out.to_str().unwrap()) {
+            let began = Instant::now();
+            let (code, _, err) = common::dexco(&args);
+            eprintln!("{}: {}", args[0], err.trim());
+            assert_eq!(code, 2, "{}: {err}", args[0]);
+            assert_eq!(err.trim().lines().count(), 1, "{err}");
+            assert!(err.contains(&format!("run store {url}")), "{err}");
+            assert!(err.contains(says), "{err} does not say {says}");
+            assert!(
+                err.contains(&format!("this dexco reads version {current}")),
+                "{err}"
+            );
+            assert!(!err.contains("retrying"), "{err}");
+            assert!(began.elapsed() < Duration::from_secs(30), "{}", args[0]);
+        }
+    };
+
+    let newer = current + 98;
+    admin
+        .batch_execute(&format!(
+            "COMMENT ON TABLE evaluations IS 'dexco run store, schema version {newer}'"
+        ))
+        .unwrap();
+    refused(&format!("schema version {newer} (a newer dexco wrote it)"));
+    assert_eq!(
+        comment(&mut admin).as_deref(),
+        Some(format!("dexco run store, schema version {newer}").as_str()),
+        "a refused store is not written"
+    );
+
+    admin
+        .batch_execute(
+            "COMMENT ON TABLE evaluations IS NULL; ALTER TABLE evaluations DROP COLUMN lease_token",
+        )
+        .unwrap();
+    refused(&format!("schema version older than {current}"));
+
+    // A store that records no version but has every column (made before versions were recorded) opens.
+    admin
+        .batch_execute("ALTER TABLE evaluations ADD COLUMN lease_token TEXT")
+        .unwrap();
+    assert!(Store::connect(&url, "s", Duration::from_secs(30)).is_ok());
 }

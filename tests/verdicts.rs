@@ -1,23 +1,12 @@
-//! The verdicts as issue 43 states them: stage 3 judges the search's own best beside the chosen hand, and an
+//! The verdicts of stage 3: it judges the search's own best beside the chosen hand, and an
 //! old run's report is remade under the object-level rules, the row it cannot have marked as not run.
 
 mod common;
 
 use common::dexco_command;
-use common::tiny::Tiny;
+use common::tiny::LEAST as TINY;
 use rusqlite::Connection;
 use std::path::Path;
-
-/// One stage-1 parameter: the least run that reaches stage 3.
-const TINY: Tiny = Tiny {
-    threads: 2,
-    parallel_designs: 2,
-    friction_objects: &["set10:0", "set10:1"],
-    params: &["kp"],
-    steps: 10,
-    stage3_steps: 5,
-    fingertips: &[],
-};
 
 fn count(conn: &Connection, search: &str) -> i64 {
     conn.query_row(
