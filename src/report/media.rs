@@ -1,5 +1,6 @@
-//! The rendered episodes of a run's report: the best hand and the baseline side by side, on the first
-//! held-out object and seed of stage 3, with MPPI at stage 3's settings, in `report/media/`.
+//! The rendered episodes of a run's report: the best hand, the baseline and the paper's hand side by side (one
+//! camera), on the first held-out object and seed of stage 3, with MPPI at stage 3's settings, in
+//! `report/media/`.
 
 use super::ReportError;
 use crate::render::{Entrant, RenderJob, RenderOutcome};
@@ -61,18 +62,6 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
         .hand()
         .onto(&crate::design::Design::baseline_in(&best.space()))
         .unwrap_or_else(|_| crate::design::Design::baseline_in(&best.space()));
-    let mut entrants = vec![Entrant {
-        name: "best".into(),
-        design: best.clone(),
-    }];
-    if best.differences() != baseline.differences() {
-        entrants.push(Entrant {
-            name: "baseline".into(),
-            design: baseline,
-        });
-    } else {
-        entrants[0].name = "best = baseline".into();
-    }
     // The run's hand: the file its store recorded, the config's, or the built-in hand.
     let path_of = |key: &str| {
         cfg.get(key)
@@ -80,8 +69,32 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
             .map(std::path::PathBuf::from)
     };
     let (hand_path, map_path) = (path_of("hand"), path_of("hand_map"));
+    let hand = crate::run::hand_file::run_hand(store, (hand_path.as_deref(), map_path.as_deref()))?;
+    // The best hand beside the baseline and, where stage 3 judged it, the paper's hand; a hand that is one of
+    // the others is drawn once, under both names.
+    let mut entrants: Vec<Entrant> = vec![Entrant {
+        name: "best".into(),
+        design: best.clone(),
+    }];
+    let mut beside = vec![("baseline", baseline.clone())];
+    let paper_judged = get(&["stage3", "paper_reference"])
+        .ok()
+        .and_then(|v| v.as_bool())
+        .unwrap_or(true);
+    if paper_judged {
+        beside.push(("paper's hand", crate::pipeline::paper_best(&baseline, &hand)));
+    }
+    for (name, design) in beside {
+        match entrants.iter_mut().find(|e| e.design == design) {
+            Some(e) => e.name = format!("{} = {name}", e.name),
+            None => entrants.push(Entrant {
+                name: name.into(),
+                design,
+            }),
+        }
+    }
     Ok(RenderJob {
-        hand: crate::run::hand_file::run_hand(store, (hand_path.as_deref(), map_path.as_deref()))?,
+        hand,
         entrants,
         object: ObjectSpec::named(&object)?,
         controller: ControllerKind::Mppi,
