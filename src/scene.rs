@@ -101,17 +101,17 @@ pub struct ObjectSpec {
 /// Names of the built-in single objects.
 pub const BUILTIN_OBJECTS: [&str; 3] = ["cube", "cylinder", "prism"];
 /// Names of the built-in object sets.
-pub const OBJECT_SETS: [&str; 2] = ["set10", "heldout10"];
+pub const OBJECT_SETS: [&str; 3] = ["set10", "heldout10", "replica10"];
 
 /// Errors in naming objects.
 #[derive(Debug, thiserror::Error)]
 pub enum ObjectError {
     #[error(
-        "unknown object '{}': choose cube, cylinder, prism, a custom SHAPE:key=value,... or a member of a set such as set10:3 (sets: set10, heldout10)", crate::design::printable(.0)
+        "unknown object '{}': choose cube, cylinder, prism, a custom SHAPE:key=value,... or a member of a set such as set10:3 (sets: set10, heldout10, replica10)", crate::design::printable(.0)
     )]
     Unknown(String),
     #[error(
-        "unknown object set '{}': choose set10 (the search set) or heldout10 (held out for the final test)", crate::design::printable(.0)
+        "unknown object set '{}': choose set10 (the search set), heldout10 (held out for the final test) or replica10 (held out for a replication)", crate::design::printable(.0)
     )]
     UnknownSet(String),
     /// A custom object spec (`cube:edge=0.055,mass=0.1`) with a bad entry.
@@ -241,37 +241,68 @@ impl ObjectSpec {
 
 /// A named, seeded set of 10 objects: shapes in turn cube, cylinder, prism; cube edges 5–7 cm; friction drawn
 /// uniformly in [0.15, 0.8]. `set10` serves the friction study and the search; `heldout10` (another seed) is
-/// kept for the final comparison on objects the search never saw.
+/// kept for the final comparison on objects the search never saw; `replica10` (a third seed) is held out for a
+/// replication of that comparison. A member of a later set that equals a member of an earlier one (same shape,
+/// sizes, mass and friction) is drawn again, so the three sets are disjoint by construction.
 pub fn object_set(name: &str) -> Result<Vec<ObjectSpec>, ObjectError> {
-    let seed = match name {
+    let order = OBJECT_SETS
+        .iter()
+        .position(|s| *s == name)
+        .ok_or_else(|| ObjectError::UnknownSet(name.into()))?;
+    let mut earlier: Vec<ObjectSpec> = Vec::new();
+    for set in &OBJECT_SETS[..order] {
+        earlier.extend(draw_object_set(set, &earlier));
+    }
+    Ok(draw_object_set(name, &earlier))
+}
+
+/// The seed of a built-in set's draw.
+fn object_set_seed(name: &str) -> u64 {
+    match name {
         "set10" => 10,
         "heldout10" => 1010,
-        _ => return Err(ObjectError::UnknownSet(name.into())),
-    };
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    Ok((0..10)
+        _ => 2010,
+    }
+}
+
+/// Draws set `name`, each member drawn again while it equals one of `avoid` (the earlier sets' members).
+fn draw_object_set(name: &str, avoid: &[ObjectSpec]) -> Vec<ObjectSpec> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(object_set_seed(name));
+    (0..10)
         .map(|i| {
-            let shape = match i % 3 {
-                0 => Shape::Cube {
-                    edge: rng.random_range(0.05..=0.07),
-                },
-                1 => Shape::Cylinder {
-                    radius: rng.random_range(0.025..=0.035),
-                    height: rng.random_range(0.05..=0.07),
-                },
-                _ => Shape::Prism {
-                    side: rng.random_range(0.05..=0.07),
-                    height: rng.random_range(0.025..=0.035),
-                },
-            };
-            ObjectSpec {
-                name: format!("{name}:{i}"),
-                shape,
-                mass: DEFAULT_OBJECT_MASS,
-                friction: rng.random_range(0.15..=0.8),
+            loop {
+                let shape = match i % 3 {
+                    0 => Shape::Cube {
+                        edge: rng.random_range(0.05..=0.07),
+                    },
+                    1 => Shape::Cylinder {
+                        radius: rng.random_range(0.025..=0.035),
+                        height: rng.random_range(0.05..=0.07),
+                    },
+                    _ => Shape::Prism {
+                        side: rng.random_range(0.05..=0.07),
+                        height: rng.random_range(0.025..=0.035),
+                    },
+                };
+                let object = ObjectSpec {
+                    name: format!("{name}:{i}"),
+                    shape,
+                    mass: DEFAULT_OBJECT_MASS,
+                    friction: rng.random_range(0.15..=0.8),
+                };
+                if !avoid.iter().any(|o| o.same_object(&object)) {
+                    break object;
+                }
             }
         })
-        .collect())
+        .collect()
+}
+
+impl ObjectSpec {
+    /// Whether `other` is the same physical object (shape, sizes, mass, friction), whatever its name.
+    pub fn same_object(&self, other: &ObjectSpec) -> bool {
+        self.shape == other.shape && self.mass == other.mass && self.friction == other.friction
+    }
 }
 
 /// The hand–object friction rule: the geometric mean of the two frictions.

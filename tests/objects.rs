@@ -154,3 +154,31 @@ fn object_set_is_seeded_and_within_the_spec() {
     assert_eq!(shapes.len(), 3);
     assert_eq!(ObjectSpec::named("set10:3").unwrap(), a[3]);
 }
+
+#[test]
+fn the_replication_set_is_disjoint_from_the_search_and_held_out_sets_and_settles() {
+    let replica = scene::object_set("replica10").unwrap();
+    assert_eq!(replica.len(), 10);
+    // The earlier sets are drawn as before: a third set does not move them.
+    assert_eq!(
+        scene::object_set("heldout10").unwrap()[0],
+        ObjectSpec::named("heldout10:0").unwrap()
+    );
+    for set in ["set10", "heldout10"] {
+        for other in scene::object_set(set).unwrap() {
+            for o in &replica {
+                assert!(!o.same_object(&other), "{} equals {}", o.name, other.name);
+            }
+        }
+    }
+    for (i, o) in replica.iter().enumerate() {
+        assert_eq!(o.name, format!("replica10:{i}"));
+        assert_eq!(ObjectSpec::named(&o.name).unwrap(), *o);
+        assert!((0.15..=0.8).contains(&o.friction), "{o:?}");
+        let s = Scene::build(&Design::baseline(), o).unwrap();
+        let (d, _) = max_deviation_over(&s, 2.0);
+        assert!(d < 0.002, "{} moved {d} m", o.name);
+    }
+    let e = scene::object_set("replica11").unwrap_err().to_string();
+    assert!(e.contains("replica10"), "{e}");
+}

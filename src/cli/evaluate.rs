@@ -29,7 +29,7 @@ pub struct Args {
     /// One object: cube, cylinder, prism or a set member (set10:3).
     #[arg(long, conflicts_with = "objects")]
     pub object: Option<String>,
-    /// A set of objects: set10 or heldout10.
+    /// A set of objects: set10 (the search set), heldout10 (held out) or replica10 (held out for a replication).
     #[arg(long)]
     pub objects: Option<String>,
     /// Episodes per object.
