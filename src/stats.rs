@@ -12,6 +12,8 @@
 //! seeds, studentised), the test is the signed-rank test on the objects' mean differences. Both and the rules
 //! behind them are in `docs/statistics.md`, with the simulation that checks their coverage.
 
+pub mod pool;
+
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 

@@ -140,13 +140,17 @@ pub enum Command {
     ///
     /// Writes DIR/report/ from the run directory's store alone (also done at the end of `codesign`).
     Report(report::Args),
-    /// Compare two runs' chosen hands on the held-out pairs both judged them on.
+    /// Compare two runs' chosen hands on the held-out pairs both judged them on, or pool replications (`--pool`).
     ///
     /// A's chosen hand − B's, paired by (object, seed) over stage 3's held-out pairs, under each controller both
     /// runs judged with: rotation, return, and rotation with drops not penalised, Holm-adjusted across the rows.
     /// For two runs made alike but for what their searches did, e.g. `--preset study` with `objective =
     /// "return"` against the same preset's rotation: which objective finds the better hand. Runs on different
     /// evaluators or stage-3 settings are refused.
+    ///
+    /// `--pool RUN RUN …` pools independent replications (runs whose held-out pairs share no object and no
+    /// seed, e.g. one on `heldout10` and one on `replica10`): each stage-3 comparison every run judged on the
+    /// same two designs, by inverse-variance weights (common and random effects) with Cochran's Q and I².
     Compare(compare::Args),
     /// Measure physics throughput against a plain MuJoCo step loop, and the controllers' cost per step.
     ///

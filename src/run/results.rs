@@ -427,6 +427,14 @@ const STAGE3_COMPARISONS: [(Stage3Hand, Stage3Hand, &str); 4] = [
     (Stage3Hand::Best, Stage3Hand::Paper, "best − paper"),
 ];
 
+/// The two hands of a stage-3 comparison named `label` (`best − baseline`, …).
+pub fn comparison_hands(label: &str) -> Option<(Stage3Hand, Stage3Hand)> {
+    STAGE3_COMPARISONS
+        .iter()
+        .find(|(_, _, l)| *l == label)
+        .map(|&(a, b, _)| (a, b))
+}
+
 /// The design a stage-3 search ran (its first row's), to tell two hands that are one design.
 fn design_of(rows: &[Evaluation]) -> Option<&serde_json::Value> {
     rows.first().map(|r| &r.design)
