@@ -734,15 +734,17 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
     Ok(out)
 }
 
+/// Mean and sample standard deviation (n − 1, as the DIAL-MPC against MPPI table's spreads) over the pairs; the
+/// sd is NaN for one pair.
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = crate::episode::MeanStd::of(v);
-    (m.mean, m.std)
+    (m.mean, crate::stats::sample_sd(v))
 }
 
 /// One bar of the per-hand figure: controller, hand, mean, std, episodes.
 type HandBar = (String, String, f64, f64, usize);
 
-/// Bars per hand grouped by controller, each hand in its colour everywhere, with mean ± std and each group's n.
+/// Bars per hand grouped by controller, each hand in its colour everywhere, with mean ± sd (n − 1) and each group's n.
 fn hand_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
@@ -842,20 +844,21 @@ fn stage3_figure<DB: DrawingBackend>(
     let bar = |c: &Cell, v: &[f64]| -> HandBar {
         let (ctrl, hand) = c.0.split_once(' ').unwrap_or((c.0.as_str(), ""));
         let (m, sd) = mean_std(v);
-        (ctrl.to_string(), hand.to_string(), m, sd, v.len())
+        // One pair has no spread to draw.
+        (ctrl.to_string(), hand.to_string(), m, sd.max(0.0), v.len())
     };
     let ret: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.1)).collect();
     let rot: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.2)).collect();
     hand_bars(
         &left,
-        "Held-out pairs: return (mean ± std)",
+        "Held-out pairs: return (mean ± sd)",
         "return",
         &ret,
         hands,
     )?;
     hand_bars(
         &right,
-        "Held-out pairs: rotation score (mean ± std)",
+        "Held-out pairs: rotation score (mean ± sd)",
         "rotation score (rad)",
         &rot,
         hands,
@@ -1065,19 +1068,21 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n\nEach hand on every held-out pair (rotation: the rotation score, a drop counting its rotation only when negative).\n",
+        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n\nEach hand on every held-out pair (rotation: the rotation score, a drop counting its rotation only when negative; sd: the sample standard deviation over the pairs, n − 1).\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(
         s,
-        "| controller, hand | return (mean ± std) | rotation score rad (mean ± std) | drops |\n|---|---|---|---|"
+        "| controller, hand | return (mean ± sd) | rotation score rad (mean ± sd) | drops |\n|---|---|---|---|"
     );
     for (label, ret, rot, drops, n) in cells {
         let (rm, rs) = mean_std(ret);
         let (om, os) = mean_std(rot);
         let _ = writeln!(
             s,
-            "| {label} | {rm:.1} ± {rs:.1} | {om:.3} ± {os:.3} | {drops}/{n} |"
+            "| {label} | {rm:.1} ± {} | {om:.3} ± {} | {drops}/{n} |",
+            opt(Some(rs), 1),
+            opt(Some(os), 3)
         );
     }
     let drawn: Vec<String> = html::FIGURES

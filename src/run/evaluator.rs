@@ -228,6 +228,9 @@ pub struct Provenance {
     pub freshness: Freshness,
     /// The git commits of the binaries that worked on the run (as recorded; unknown ones left out).
     pub commits: Vec<String>,
+    /// What draws this report: this binary's commit (short; none when built outside a git checkout) and its
+    /// evaluator of the run's name, by fingerprint.
+    pub reported_by: (Option<String>, String),
 }
 
 impl Provenance {
@@ -242,6 +245,12 @@ impl Provenance {
         if !self.commits.is_empty() {
             line.push_str(&format!(" Made by dexco {}.", self.commits.join(", ")));
         }
+        let (commit, fingerprint) = &self.reported_by;
+        line.push_str(&format!(
+            " This report was drawn by dexco {} (its `{}` evaluator: fingerprint {fingerprint}).",
+            commit.as_deref().unwrap_or("of an unknown commit"),
+            self.evaluator.name()
+        ));
         line
     }
 }
@@ -257,6 +266,7 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
         .and_then(|v| v.clone().try_into().ok())
         .unwrap_or(Preset::Default);
     let today = EvaluatorRecord::today(evaluator);
+    let reported_by = (build_commit().map(short_commit), today.fingerprint.clone());
     let records = recorded(store)?;
     let freshness = if records.is_empty() {
         // What the config shows: the reward it pinned against today's.
@@ -298,6 +308,7 @@ pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigE
         evaluator,
         freshness,
         commits,
+        reported_by,
     })
 }
 
@@ -413,6 +424,15 @@ mod tests {
         assert!(
             line.contains("reward.w_center: 100.0 → 100000.0")
                 && line.contains("reward.omega_target"),
+            "{line}"
+        );
+        // The line names what drew the report: this binary's commit and today's evaluator.
+        let today = EvaluatorRecord::today(Preset::Default).fingerprint;
+        assert!(
+            line.contains(&format!(
+                "This report was drawn by dexco {} (its `default` evaluator: fingerprint {today}).",
+                build_commit().map_or("of an unknown commit".into(), short_commit)
+            )),
             "{line}"
         );
     }
