@@ -370,7 +370,7 @@ fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
         "race mean ± SE",
         "confirmed improvement [95 % CI]",
         "Holm p",
-        "pairs needed",
+        "objects needed (pairs)",
     ] {
         assert!(summary.contains(needle), "{needle} missing from\n{summary}");
     }

@@ -323,14 +323,15 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     for r in &results {
         if let Some(d) = &r.confirmed {
             println!(
-                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {:+.3} … {:+.3}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
+                "stage 1 {}: confirmed {:+.3} on {} pairs of {} objects (95% CI {:+.3} … {:+.3}, Holm p {}); objects needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
                 r.param,
                 d.mean,
                 d.n,
+                d.clusters,
                 d.ci_lo,
                 d.ci_hi,
                 score_text(r.p_holm),
-                r.pairs_needed
+                r.objects_needed
                     .map(|n| n.to_string())
                     .unwrap_or_else(|| "n/a".into()),
                 score_text(r.detectable),

@@ -1117,13 +1117,13 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
     );
     let _ = writeln!(
         s,
-        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline|, its 95 % bootstrap interval lies above zero and its Wilcoxon p, Holm-adjusted across the {} parameters, is below 0.05 (the stage-3 verdict's test). Power: the pairs a confirmation needs to detect δ·|baseline| at 80 % power, and the smallest improvement its pairs could detect (signed-rank test at Holm's first level, 0.05 / parameters; from the confirmed differences' sd).\n",
+        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline|, its 95 % interval (cluster bootstrap-t, by object) lies above zero and the Wilcoxon p of the objects' mean differences, Holm-adjusted across the {} parameters, is below 0.05 (the stage-3 verdict's test). Power, by object as the test is: the objects a confirmation needs, each with as many pairs as it had (the pairs in brackets), to detect δ·|baseline| at 80 % power, and the smallest improvement its objects could detect (signed-rank test of the objects' means at Holm's first level, 0.05 / parameters; from their observed sd).\n",
         cfg.delta,
         results.iter().filter(|r| r.confirmed.is_some()).count()
     );
     let _ = writeln!(
         s,
-        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | Holm p | pairs needed | detectable at n | active |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | Holm p | objects needed (pairs) | detectable at n (objects) | active |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in results {
         let ci = r
@@ -1149,12 +1149,16 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
                 .map(|v| format!("{:+.1}%", 100.0 * v))
                 .unwrap_or_else(|| "—".into()),
             opt(r.p_holm, 3),
-            r.pairs_needed
-                .map(|n| n.to_string())
-                .unwrap_or_else(|| "—".into()),
+            match (r.objects_needed, &r.confirmed) {
+                (Some(k), Some(d)) => format!(
+                    "{k} ({})",
+                    (k as f64 * d.n as f64 / d.clusters.max(1) as f64).ceil()
+                ),
+                _ => "—".into(),
+            },
             match (r.detectable, &r.confirmed) {
-                (Some(e), Some(d)) => format!("{e:.3} (n = {})", d.n),
-                (None, Some(d)) => format!("none (n = {})", d.n),
+                (Some(e), Some(d)) => format!("{e:.3} (n = {}, {} objects)", d.n, d.clusters),
+                (None, Some(d)) => format!("none (n = {}, {} objects)", d.n, d.clusters),
                 _ => "—".into(),
             },
             if r.active { "yes" } else { "no" }

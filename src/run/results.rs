@@ -32,12 +32,13 @@ pub struct ParamResult {
     /// The confirmed difference's Wilcoxon p, Holm-adjusted across the parameters confirmed.
     #[serde(default)]
     pub p_holm: Option<f64>,
-    /// Pairs the confirmation would need to detect an improvement of δ·|confirmed baseline| at 80 % power
-    /// (from the confirmed differences' sd; the signed-rank test at Holm's first level, 0.05 / parameters).
+    /// Objects the confirmation would need, each with as many pairs as it had, to detect an improvement of
+    /// δ·|confirmed baseline| at 80 % power (the signed-rank test of the objects' mean differences at Holm's
+    /// first level, 0.05 / parameters, from their observed sd).
     #[serde(default)]
-    pub pairs_needed: Option<usize>,
-    /// The smallest improvement the confirmation's pairs could detect at 80 % power (same test and level; none
-    /// when they are too few for any).
+    pub objects_needed: Option<usize>,
+    /// The smallest improvement the confirmation's objects could detect at 80 % power (same test and level;
+    /// none when they are too few for any).
     #[serde(default)]
     pub detectable: Option<f64>,
     /// Improvement ≥ δ, the 95 % interval of the confirmed difference above zero and its Holm-adjusted
@@ -59,7 +60,7 @@ impl ParamResult {
             confirmed_baseline: None,
             improvement: None,
             p_holm: None,
-            pairs_needed: None,
+            objects_needed: None,
             detectable: None,
             active,
         }
@@ -338,7 +339,7 @@ pub fn stage1_results(
             confirmed_baseline,
             improvement,
             p_holm: None,
-            pairs_needed: None,
+            objects_needed: None,
             detectable: None,
         });
     }
@@ -362,11 +363,11 @@ pub(crate) fn decide_active(results: &mut [ParamResult], delta: f64) {
     for (&i, adj) in tested.iter().zip(crate::stats::holm(&p)) {
         let r = &mut results[i];
         let Some(d) = &r.confirmed else { continue };
-        let sd = d.se * (d.n as f64).sqrt();
+        // The object is the unit drawn: the power is the objects' test's, from their means' sd.
         let effect = r.confirmed_baseline.map(|b| delta * b.abs());
         r.p_holm = Some(adj);
-        r.pairs_needed = effect.and_then(|e| power.pairs_needed(sd, e));
-        r.detectable = Some(power.detectable_effect(sd, d.n)).filter(|e| e.is_finite());
+        r.objects_needed = effect.and_then(|e| power.pairs_needed(d.cluster_sd, e));
+        r.detectable = Some(d.detectable(power)).filter(|e| e.is_finite());
         r.active = r.improvement.is_some_and(|x| x >= delta) && d.ci_lo > 0.0 && adj < 0.05;
     }
 }
@@ -612,21 +613,31 @@ mod tests {
     }
 
     #[test]
-    fn each_parameter_reports_the_pairs_it_needs_and_what_its_pairs_could_detect() {
-        // Differences ±0.4 around 0.1 (sample sd √(8·0.16/7) = 0.4276), baseline 1, δ 0.1, one parameter (level
-        // 0.05): eight pairs detect 2.8016·sd/√(8·0.9549 − 1.9207).
+    fn each_parameter_reports_the_objects_it_needs_and_what_its_objects_could_detect() {
+        // Differences ±0.4 around 0.1, each pair its own object (sample sd √(8·0.16/7) = 0.4276), baseline 1,
+        // δ 0.1, one parameter (level 0.05): eight objects detect 2.8016·sd/√(8·0.9549 − 1.9207).
         let d = [0.5, -0.3, 0.5, -0.3, 0.5, -0.3, 0.5, -0.3];
         let mut r = vec![confirmed(&d, 1.0)];
         decide_active(&mut r, 0.1);
-        let sd = r[0].confirmed.as_ref().map(|c| c.se * 8f64.sqrt()).unwrap();
+        let sd = r[0].confirmed.as_ref().map(|c| c.cluster_sd).unwrap();
         assert!((sd - 0.4276).abs() < 1e-3, "{sd}");
         let want = crate::stats::Power::STANDARD.pairs_needed(sd, 0.1);
-        assert_eq!(r[0].pairs_needed, want);
-        assert!(
-            (r[0].detectable.unwrap() - 2.801585 * sd / (8.0 * 0.954930 - 1.920729f64).sqrt())
-                .abs()
-                < 1e-4
-        );
+        assert_eq!(r[0].objects_needed, want);
+        let eight = 2.801585 * sd / (8.0 * 0.954930 - 1.920729f64).sqrt();
+        assert!((r[0].detectable.unwrap() - eight).abs() < 1e-4);
+        // The same eight differences as two objects of four pairs: their means are 0.1 and 0.1, no spread, and
+        // two objects detect nothing however many pairs they hold.
+        let mut two = confirmed(&d, 1.0);
+        two.confirmed = Some(crate::stats::paired_difference_clustered(
+            &d,
+            &[0.0; 8],
+            &[0, 0, 0, 0, 1, 1, 1, 1],
+            7,
+        ));
+        let mut two = vec![two];
+        decide_active(&mut two, 0.1);
+        assert_eq!(two[0].confirmed.as_ref().unwrap().clusters, 2);
+        assert_eq!(two[0].detectable, None);
     }
 
     /// A stored stage-3 row of `hand` on pair (heldout10:`seed`, `seed`), each pair its own object: rotation
