@@ -114,3 +114,91 @@ fn an_old_runs_report_is_remade_under_the_new_rules_with_the_searchs_best_marked
         summary.contains("**The race chose the paper's published hand** by the incumbent rule")
     );
 }
+
+/// The variance components of a committed study's stage-3 best − baseline in rotation (MPPI): a two-way
+/// analysis of variance of the paired differences, objects × seeds with one pair per cell, as (object, seed,
+/// within) in rad², each (MS_effect − MS_within)/(the other factor's levels).
+fn variance_components(study: &str) -> (f64, f64, f64) {
+    let store = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("results")
+        .join(study)
+        .join("runs.sqlite");
+    let conn =
+        Connection::open_with_flags(&store, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY).unwrap();
+    let pairs = |search: &str| -> std::collections::BTreeMap<(String, u64), f64> {
+        let mut stmt = conn
+            .prepare("SELECT pair_values FROM evaluations WHERE search = ?1 AND status = 'ok'")
+            .unwrap();
+        let texts: Vec<String> = stmt
+            .query_map([search], |r| r.get(0))
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        let mut out = std::collections::BTreeMap::new();
+        for t in texts {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            for p in v.as_array().unwrap() {
+                out.insert(
+                    (
+                        p["object"].as_str().unwrap().to_string(),
+                        p["seed"].as_u64().unwrap(),
+                    ),
+                    p["rotation"].as_f64().unwrap(),
+                );
+            }
+        }
+        out
+    };
+    let (best, base) = (pairs("stage3/best/mppi"), pairs("stage3/baseline/mppi"));
+    let d: std::collections::BTreeMap<(String, u64), f64> =
+        best.iter().map(|(k, v)| (k.clone(), v - base[k])).collect();
+    let objects: std::collections::BTreeSet<&String> = d.keys().map(|k| &k.0).collect();
+    let seeds: std::collections::BTreeSet<u64> = d.keys().map(|k| k.1).collect();
+    let (g, s) = (objects.len() as f64, seeds.len() as f64);
+    assert_eq!(
+        d.len(),
+        objects.len() * seeds.len(),
+        "a full objects × seeds table"
+    );
+    let mean = d.values().sum::<f64>() / d.len() as f64;
+    let object_mean = |o: &String| seeds.iter().map(|x| d[&(o.clone(), *x)]).sum::<f64>() / s;
+    let seed_mean = |x: u64| objects.iter().map(|o| d[&((*o).clone(), x)]).sum::<f64>() / g;
+    let ms_object = s * objects
+        .iter()
+        .map(|o| (object_mean(o) - mean).powi(2))
+        .sum::<f64>()
+        / (g - 1.0);
+    let ms_seed = g * seeds
+        .iter()
+        .map(|x| (seed_mean(*x) - mean).powi(2))
+        .sum::<f64>()
+        / (s - 1.0);
+    let ss_within: f64 = d
+        .iter()
+        .map(|((o, x), v)| (v - object_mean(o) - seed_mean(*x) + mean).powi(2))
+        .sum();
+    let ms_within = ss_within / ((g - 1.0) * (s - 1.0));
+    (
+        (ms_object - ms_within) / s,
+        (ms_seed - ms_within) / g,
+        ms_within,
+    )
+}
+
+#[test]
+fn the_variance_components_behind_the_object_level_rules_come_from_the_committed_stores() {
+    // docs/statistics.md, "The object is the unit drawn"; the coverage simulation draws with study's.
+    for (study, want) in [
+        ("study", (0.175, -0.036, 0.630)),
+        ("study-long", (0.058, 0.056, 0.497)),
+    ] {
+        let got = variance_components(study);
+        eprintln!(
+            "{study}: object {:.3}, seed {:.3}, within {:.3} rad²",
+            got.0, got.1, got.2
+        );
+        for (g, w) in [(got.0, want.0), (got.1, want.1), (got.2, want.2)] {
+            assert!((g - w).abs() < 0.0005, "{study}: {got:?} against {want:?}");
+        }
+    }
+}

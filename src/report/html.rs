@@ -41,7 +41,7 @@ pub const FIGURES: [(&str, &str); 9] = [
     ),
     (
         "stage3",
-        "Stage 3, the verdict: each hand against the baseline on every held-out pair, with the mean and its 95 % bootstrap interval.",
+        "Stage 3, the verdict: each hand against the baseline on every held-out pair, with the mean and its 95 % interval (cluster bootstrap-t, by object).",
     ),
     (
         "stage3_hands",

@@ -1577,7 +1577,7 @@ fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
     }
     let _ = writeln!(
         s,
-        "\n## DIAL-MPC against MPPI on the same held-out pairs\n\nRotation (rad) per pair, DIAL-MPC − MPPI (mean, 95 % percentile-bootstrap interval, Wilcoxon p), and each controller's spread: the standard deviation of rotation over the pairs with its 95 % bootstrap interval, and DIAL-MPC's sd / MPPI's (below 1: DIAL-MPC turns more steadily).\n"
+        "\n## DIAL-MPC against MPPI on the same held-out pairs\n\nRotation (rad) per pair, DIAL-MPC − MPPI (mean, 95 % interval by the cluster bootstrap-t over objects, Wilcoxon p of the objects' mean differences), and each controller's spread: the standard deviation of rotation over the pairs with its 95 % percentile-bootstrap interval (resampling pairs, not objects), and DIAL-MPC's sd / MPPI's (below 1: DIAL-MPC turns more steadily).\n"
     );
     let _ = writeln!(
         s,
@@ -1610,7 +1610,7 @@ fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
 }
 
 /// The stage-3 figure: per controller and comparison, every held-out pair's difference (dots in the first hand's
-/// colour), the mean (diamond) and its 95 % bootstrap interval (bar), each row's mean, interval, n and verdict
+/// colour), the mean (diamond) and its 95 % interval (bar, cluster bootstrap-t by object), each row's mean, interval, n and verdict
 /// printed above it; rotation on top and return below.
 fn stage3_differences<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
@@ -1634,7 +1634,7 @@ fn stage3_differences<DB: DrawingBackend>(
                 ""
             }
         ),
-        "◆ and bar: the mean and its 95 % bootstrap interval; the verdict by the Holm-adjusted p"
+        "◆ and bar: the mean and its 95 % interval (cluster bootstrap-t, by object); the verdict by the Holm-adjusted p"
             .into(),
     ]
     .into_iter()
