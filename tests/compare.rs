@@ -176,7 +176,7 @@ fn renamed_copy(from: &Path, to: &Path, object: impl Fn(&str) -> String, seed: u
             to,
             &format!("SELECT id, {column} FROM evaluations WHERE search LIKE 'stage3/%'"),
             &format!("UPDATE evaluations SET {column} = ?1 WHERE id = ?2"),
-            &rename,
+            rename,
         );
     }
     edit_rows(

@@ -94,7 +94,7 @@ pub fn pool(replicates: &[Replicate]) -> Option<Pooled> {
         .map(|r| (g(r) - 1.0) * g(r) * r.se * r.se)
         .sum::<f64>()
         / df;
-    if !(s2 > 0.0) {
+    if s2.is_nan() || s2 <= 0.0 {
         return None;
     }
     let w: Vec<f64> = replicates.iter().map(|r| g(r) / s2).collect();
