@@ -217,6 +217,25 @@ fn compare_pool_pools_replications_and_refuses_runs_that_share_pairs() {
     assert!(toml.contains("heldout10:2"), "{toml}");
     let (a, _) = run_config_in(&toml, &tmp.path().join("a.toml"), &tmp.path().join("a"));
 
+    // R: a real replication, the same config on fresh pairs (three replica10 objects, seed 2000). The paper's
+    // hand and the baseline are the same designs in both runs, so their comparison pools.
+    let replica = toml
+        .replace("heldout10:", "replica10:")
+        .replace("seeds = [1000]", "seeds = [2000]");
+    assert!(replica.contains("seeds = [2000]"), "{replica}");
+    let (r, _) = run_config_in(&replica, &tmp.path().join("r.toml"), &tmp.path().join("r"));
+    let (code, stdout, stderr) = compare_with(&["--pool"], &[&a, &r]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("held-out objects replica10:0, replica10:1, replica10:2; seeds [2000]"),
+        "{stdout}"
+    );
+    let line = pooled_rotation(&stdout);
+    assert!(
+        line.contains("3 objects), ") && line.contains(" I² "),
+        "{line}"
+    );
+
     // B: the same episodes on fresh pairs (replica10 objects, seed 2000): two identical replications, Q = 0.
     let b = tmp.path().join("b");
     renamed_copy(&a, &b, |o| o.replace("heldout10:", "replica10:"), 2000);

@@ -136,7 +136,7 @@ def _design(
 
 
 def objects(name: str) -> list[str]:
-    """The objects a name stands for: the members of a set (``set10``, ``heldout10``), else the object itself
+    """The objects a name stands for: the members of a set (``set10``, ``heldout10``, ``replica10``), else the object itself
     (``cube``, ``set10:3``, ``cylinder:radius=0.028,friction=0.4``), checked as the CLI checks ``--object``."""
     return list(_dexco.objects(name))
 
