@@ -247,7 +247,7 @@ fn compare_pool_pools_replications_and_refuses_runs_that_share_pairs() {
     );
     let line = pooled_rotation(&stdout);
     assert!(
-        line.contains("Q 0.00 on 1 df (p 1.000), I² 0%") && line.contains("tau² 0.0000"),
+        line.contains("Q 0.00 on 1 df (p 1.000), I² 0%") && line.contains("between-run sd τ 0.000"),
         "{line}"
     );
     assert!(line.contains("verdict by the common effect"), "{line}");

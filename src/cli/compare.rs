@@ -129,7 +129,7 @@ fn pooled(dirs: &[PathBuf]) -> Result<(), Failure> {
             .collect();
         let (c, x, p) = (&r.pooled.common, &r.pooled.random, &r.pooled);
         println!(
-            "{} {}, {}: runs {}; common effect {:+.3} (95% CI {:+.3} … {:+.3}, p {:.3}); random effects {:+.3} (95% CI {:+.3} … {:+.3}, p {:.3}, tau² {:.4}); Q {:.2} on {} df (p {:.3}), I² {:.0}%; verdict by {} (Holm p {:.3}): {}",
+            "{} {}, {}: runs {}; common effect {:+.3} (95% CI {:+.3} … {:+.3}, p {:.3}); random effects {:+.3} (95% CI {:+.3} … {:+.3}, p {:.3}, between-run sd τ {:.3}); Q {:.2} on {} df (p {:.3}), I² {:.0}%; verdict by {} (Holm p {:.3}): {}",
             crate::protocol::controller_name(r.controller),
             r.comparison,
             crate::run::results::metric_label(&r.metric),
@@ -142,7 +142,7 @@ fn pooled(dirs: &[PathBuf]) -> Result<(), Failure> {
             x.lo,
             x.hi,
             x.p,
-            p.tau2,
+            p.tau2.sqrt(),
             p.q,
             p.k - 1,
             p.q_p,
