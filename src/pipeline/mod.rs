@@ -334,13 +334,14 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
                 why
             };
             println!(
-                "stage 1 {}: confirmed {:+.3} on {} pairs (95% CI {}, Holm p {}); pairs needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
+                "stage 1 {}: confirmed {:+.3} on {} pairs of {} objects (95% CI {}, Holm p {}); objects needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
                 r.param,
                 d.mean,
                 d.n,
+                d.clusters,
                 crate::stats::interval_shown(d.ci_lo, d.ci_hi, why, signed3),
                 score_text(r.p_holm),
-                r.pairs_needed
+                r.objects_needed
                     .map(|n| n.to_string())
                     .unwrap_or_else(|| format!("— ({sized})")),
                 r.detectable

@@ -735,15 +735,17 @@ fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
     Ok(out)
 }
 
+/// Mean and sample standard deviation (n − 1, as the DIAL-MPC against MPPI table's spreads) over the pairs; the
+/// sd is NaN for one pair.
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let m = crate::metrics::MeanStd::of(v);
-    (m.mean, m.std)
+    (m.mean, crate::stats::sample_sd(v))
 }
 
 /// One bar of the per-hand figure: controller, hand, mean, std, episodes.
 type HandBar = (String, String, f64, f64, usize);
 
-/// Bars per hand grouped by controller, each hand in its colour everywhere, with mean ± std and each group's n.
+/// Bars per hand grouped by controller, each hand in its colour everywhere, with mean ± sd (n − 1) and each group's n.
 fn hand_bars<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
@@ -843,20 +845,21 @@ fn stage3_figure<DB: DrawingBackend>(
     let bar = |c: &Cell, v: &[f64]| -> HandBar {
         let (ctrl, hand) = c.0.split_once(' ').unwrap_or((c.0.as_str(), ""));
         let (m, sd) = mean_std(v);
-        (ctrl.to_string(), hand.to_string(), m, sd, v.len())
+        // One pair has no spread to draw.
+        (ctrl.to_string(), hand.to_string(), m, sd.max(0.0), v.len())
     };
     let ret: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.1)).collect();
     let rot: Vec<HandBar> = cells.iter().map(|c| bar(c, &c.2)).collect();
     hand_bars(
         &left,
-        "Held-out pairs: return (mean ± std)",
+        "Held-out pairs: return (mean ± sd)",
         "return",
         &ret,
         hands,
     )?;
     hand_bars(
         &right,
-        "Held-out pairs: rotation score (mean ± std)",
+        "Held-out pairs: rotation score (mean ± sd)",
         "rotation score (rad)",
         &rot,
         hands,
@@ -1066,12 +1069,12 @@ fn summary(
     }
     let _ = writeln!(
         s,
-        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n\nEach hand on every held-out pair (rotation: the rotation score, a drop counting its rotation only when negative).\n",
+        "\n## Stage 3: held-out objects {:?}, seeds {:?}\n\nEach hand on every held-out pair (rotation: the rotation score, a drop counting its rotation only when negative; sd: the sample standard deviation over the pairs, n − 1).\n",
         cfg.stage3.objects, cfg.stage3.seeds
     );
     let _ = writeln!(
         s,
-        "| controller, hand | return (mean ± std) | rotation score rad (mean ± std) | drops |\n|---|---|---|---|"
+        "| controller, hand | return (mean ± sd) | rotation score rad (mean ± sd) | drops |\n|---|---|---|---|"
     );
     for (label, ret, rot, drops, n) in cells {
         let (rm, rs) = mean_std(ret);
@@ -1127,13 +1130,13 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
     );
     let _ = writeln!(
         s,
-        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline|, its 95 % bootstrap interval lies above zero and its Wilcoxon p, Holm-adjusted across the {} parameters, is below 0.05 (the stage-3 verdict's test). Power: the pairs a confirmation needs to detect δ·|baseline| at 80 % power, and the smallest improvement its pairs could detect (signed-rank test at Holm's first level, 0.05 / parameters; from the confirmed differences' sd).\n",
+        "## Stage 1: each parameter alone\n\nEach parameter's value is chosen by the GP's posterior mean over its search, then re-evaluated with the baseline on fresh confirmation pairs. A parameter is active when the confirmed paired improvement is at least δ = {} of |baseline|, its 95 % interval (cluster bootstrap-t, by object) lies above zero and the Wilcoxon p of the objects' mean differences, Holm-adjusted across the {} parameters, is below 0.05 (the stage-3 verdict's test). Power, by object as the test is: the objects a confirmation needs, each with as many pairs as it had (the pairs in brackets), to detect δ·|baseline| at 80 % power, and the smallest improvement its objects could detect (signed-rank test of the objects' means at Holm's first level, 0.05 / parameters; from their observed sd).\n",
         cfg.delta,
         results.iter().filter(|r| r.confirmed.is_some()).count()
     );
     let _ = writeln!(
         s,
-        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | Holm p | pairs needed | detectable at n | active |\n|---|---|---|---|---|---|---|---|---|---|---|"
+        "| parameter | baseline (search pairs) | posterior mean at pick | at value | confirmed baseline | confirmed improvement [95 % CI] | relative | Holm p | objects needed (pairs) | detectable at n (objects) | active |\n|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in results {
         let ci = r
@@ -1161,12 +1164,16 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
                 .map(|v| format!("{:+.1}%", 100.0 * v))
                 .unwrap_or_else(|| "—".into()),
             opt(r.p_holm, 3),
-            r.pairs_needed
-                .map(|n| n.to_string())
-                .unwrap_or_else(|| "—".into()),
+            match (r.objects_needed, &r.confirmed) {
+                (Some(k), Some(d)) => format!(
+                    "{k} ({})",
+                    (k as f64 * d.n as f64 / d.clusters.max(1) as f64).ceil()
+                ),
+                _ => "—".into(),
+            },
             match (r.detectable, &r.confirmed) {
-                (Some(e), Some(d)) => format!("{e:.3} (n = {})", d.n),
-                (None, Some(d)) => format!("none (n = {})", d.n),
+                (Some(e), Some(d)) => format!("{e:.3} (n = {}, {} objects)", d.n, d.clusters),
+                (None, Some(d)) => format!("none (n = {}, {} objects)", d.n, d.clusters),
                 _ => "—".into(),
             },
             if r.active { "yes" } else { "no" }
@@ -1576,7 +1583,7 @@ fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
     }
     let _ = writeln!(
         s,
-        "\n## DIAL-MPC against MPPI on the same held-out pairs\n\nRotation (rad) per pair, DIAL-MPC − MPPI (mean, 95 % percentile-bootstrap interval, Wilcoxon p), and each controller's spread: the standard deviation of rotation over the pairs with its 95 % bootstrap interval, and DIAL-MPC's sd / MPPI's (below 1: DIAL-MPC turns more steadily).\n"
+        "\n## DIAL-MPC against MPPI on the same held-out pairs\n\nRotation (rad) per pair, DIAL-MPC − MPPI (mean, 95 % interval by the cluster bootstrap-t over objects, Wilcoxon p of the objects' mean differences), and each controller's spread: the standard deviation of rotation over the pairs with its 95 % percentile-bootstrap interval (resampling pairs, not objects), and DIAL-MPC's sd / MPPI's (below 1: DIAL-MPC turns more steadily).\n"
     );
     let _ = writeln!(
         s,
@@ -1618,7 +1625,7 @@ fn controller_summary(comparisons: &[run::ControllerComparison]) -> String {
 }
 
 /// The stage-3 figure: per controller and comparison, every held-out pair's difference (dots in the first hand's
-/// colour), the mean (diamond) and its 95 % bootstrap interval (bar), each row's mean, interval, n and verdict
+/// colour), the mean (diamond) and its 95 % interval (bar, cluster bootstrap-t by object), each row's mean, interval, n and verdict
 /// printed above it; rotation on top and return below.
 fn stage3_differences<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
@@ -1642,7 +1649,7 @@ fn stage3_differences<DB: DrawingBackend>(
                 ""
             }
         ),
-        "◆ and bar: the mean and its 95 % bootstrap interval; the verdict by the Holm-adjusted p"
+        "◆ and bar: the mean and its 95 % interval (cluster bootstrap-t, by object); the verdict by the Holm-adjusted p"
             .into(),
     ]
     .into_iter()
