@@ -3,6 +3,9 @@
 //! steps per second next to the plain loop's and its cost for the same rollouts; MPPI's (and with `--dial`
 //! DIAL-MPC's) wall time per control step and per 10 s episode, planning on the world model and on the planning
 //! model. Measurements alternate and repeat; medians are reported, and ratios are taken within one run.
+//! [`info`] measures what a paired comparison learns per CPU-second (`dexco bench --info-per-cpu`).
+
+pub mod info;
 
 use crate::control::Controller;
 use crate::control::mppi::Mppi;

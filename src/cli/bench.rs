@@ -19,6 +19,15 @@ pub struct Args {
     /// own, `bench-<host>-<pid>`).
     #[arg(long, value_name = "URL")]
     pub store: Option<String>,
+    /// Instead of physics: measure (effect/sd)² per CPU-second of the paper's hand against the baseline on set10's
+    /// ten objects, at episode lengths 2, 4 and 6 s and at K and K/2 MPPI samples, with common random numbers and
+    /// without, on one rollout thread; the episodes go to DIR/episodes.csv as they finish (a rerun resumes), the
+    /// table to DIR/table.csv and standard output.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["store", "dial"])]
+    pub info_per_cpu: Option<std::path::PathBuf>,
+    /// Seeds per object of `--info-per-cpu` (seeds 0, 1, …).
+    #[arg(long, default_value_t = 2, requires = "info_per_cpu")]
+    pub info_seeds: u64,
 }
 
 /// Runs `dexco bench`: physics and controllers, or with `--store` the store's round trips.
@@ -28,11 +37,22 @@ pub fn run(args: Args) -> Result<(), Failure> {
         set,
         dial,
         store,
+        info_per_cpu,
+        info_seeds,
     } = args;
     if !(1..=1000).contains(&repeats) {
         return Err(Failure::input(format!(
             "--repeats {repeats} is out of range [1, 1000]"
         )));
+    }
+    if !(1..=100).contains(&info_seeds) {
+        return Err(Failure::input(format!(
+            "--info-seeds {info_seeds} is out of range [1, 100]"
+        )));
+    }
+    if let Some(dir) = info_per_cpu {
+        let settings = load_settings(Preset::Default, &set)?;
+        return crate::bench::info::run(&settings, &dir, info_seeds).map_err(Failure::internal);
     }
     match store {
         Some(url) => round_trips(&url, repeats),
