@@ -333,7 +333,7 @@ pub fn run(settings: &Settings, dir: &Path, seeds: u64) -> Result<(), InfoError>
     settings.threads = 1;
     settings.episode.steps = LENGTHS[LENGTHS.len() - 1];
     let k = settings.mppi.samples;
-    write_provenance(dir, &settings, seeds)?;
+    write_provenance(dir, &settings, seeds, rows.len() / LENGTHS.len())?;
     let mut file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -417,27 +417,69 @@ pub fn run(settings: &Settings, dir: &Path, seeds: u64) -> Result<(), InfoError>
     Ok(())
 }
 
-fn write_provenance(dir: &Path, settings: &Settings, seeds: u64) -> Result<(), InfoError> {
+/// Writes `DIR/provenance.json`: what is measured, on which evaluator and settings, and every invocation (its
+/// command, the binary's commit, the time and load, and how many episodes the CSV held before it), so that
+/// episodes added by a resumed run name the binary that made them.
+fn write_provenance(
+    dir: &Path,
+    settings: &Settings,
+    seeds: u64,
+    episodes_before: usize,
+) -> Result<(), InfoError> {
+    let path = dir.join("provenance.json");
     let today = crate::run::evaluator::EvaluatorRecord::today(crate::settings::Preset::Default);
     let since_epoch = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let v = serde_json::json!({
-        "what": "dexco bench --info-per-cpu: the paper's hand − the baseline, rotation score, by episode length and MPPI samples",
+    let mut v = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter(|v| v.is_object())
+        .unwrap_or_else(|| serde_json::json!({}));
+    for (key, value) in [
+        (
+            "what",
+            serde_json::json!(
+                "dexco bench --info-per-cpu: the paper's hand − the baseline, rotation score, by episode length and MPPI samples"
+            ),
+        ),
+        ("evaluator", serde_json::json!("default")),
+        (
+            "evaluator_fingerprint",
+            serde_json::json!(today.fingerprint),
+        ),
+        ("settings", serde_json::json!(settings)),
+        (
+            "objects",
+            serde_json::json!(
+                (0..OBJECTS)
+                    .map(|o| format!("set10:{o}"))
+                    .collect::<Vec<_>>()
+            ),
+        ),
+        ("lengths_steps", serde_json::json!(LENGTHS)),
+        ("crn_offset", serde_json::json!(CRN_OFFSET)),
+        (
+            "cpu_clock",
+            serde_json::json!(
+                "process user + system time (/proc/self/stat), one rollout thread, episodes one at a time"
+            ),
+        ),
+    ] {
+        v[key] = value;
+    }
+    let invocation = serde_json::json!({
         "command": std::env::args().collect::<Vec<_>>(),
         "commit": crate::run::evaluator::build_commit(),
-        "evaluator": "default",
-        "evaluator_fingerprint": today.fingerprint,
-        "settings": settings,
-        "objects": (0..OBJECTS).map(|o| format!("set10:{o}")).collect::<Vec<_>>(),
         "seeds": (0..seeds).collect::<Vec<_>>(),
-        "lengths_steps": LENGTHS,
-        "crn_offset": CRN_OFFSET,
-        "cpu_clock": "process user + system time (/proc/self/stat), one rollout thread, episodes one at a time",
-        "started_unix_s": since_epoch,
-        "loadavg_at_start": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+        "unix_s": since_epoch,
+        "loadavg": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
+        "episodes_in_csv_before": episodes_before,
     });
-    let path = dir.join("provenance.json");
+    match v.get_mut("invocations").and_then(|i| i.as_array_mut()) {
+        Some(list) => list.push(invocation),
+        None => v["invocations"] = serde_json::json!([invocation]),
+    }
     let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
     std::fs::write(&path, text).map_err(io(&path))
 }
@@ -469,6 +511,13 @@ impl Stats {
     }
 }
 
+/// The paired comparison with common random numbers: both hands at the same (object, seed).
+const CRN: &str = "paper − baseline, CRN";
+/// Without: the paper's hand's controller seed offset by [`CRN_OFFSET`].
+const OFFSET: &str = "no CRN: paper's seed offset";
+/// Without: the paper's hand on seed s against the baseline on the object's next seed (no extra episodes).
+const CROSSED: &str = "no CRN: seeds crossed";
+
 /// A measured cell: its comparison, samples, length, pairs and statistics with intervals.
 struct Cell {
     comparison: &'static str,
@@ -497,22 +546,32 @@ impl Table {
         };
         let mut cells = Vec::new();
         let half = (k / 2).max(1);
-        for (comparison, other, samples) in [
-            ("paper − baseline (CRN)", Hand::Paper, k),
-            ("paper − baseline (CRN)", Hand::Paper, half),
-            (
-                "paper − baseline (no CRN: seed offset)",
-                Hand::PaperOffset,
-                k,
-            ),
-        ] {
+        // With `crossed` the baseline runs the object's next seed: the two hands' streams are independent, as
+        // with the offset, at no extra episodes.
+        let comparisons = [
+            (CRN, Hand::Paper, k, false),
+            (CRN, Hand::Paper, half, false),
+            (OFFSET, Hand::PaperOffset, k, false),
+            (CROSSED, Hand::Paper, k, true),
+            (CROSSED, Hand::Paper, half, true),
+        ];
+        for (comparison, other, samples, crossed) in comparisons {
+            if crossed && seeds < 2 {
+                continue;
+            }
             for steps in LENGTHS {
                 let mut pairs = Pairs::new();
                 for object in 0..OBJECTS {
                     for seed in 0..seeds {
                         if let (Some(a), Some(b)) = (
                             score(other, samples, steps, object, seed),
-                            score(Hand::Baseline, samples, steps, object, seed),
+                            score(
+                                Hand::Baseline,
+                                samples,
+                                steps,
+                                object,
+                                if crossed { (seed + 1) % seeds } else { seed },
+                            ),
                         ) {
                             pairs
                                 .entry(object)
@@ -576,7 +635,7 @@ impl Table {
         full.into_iter().zip(boot).collect()
     }
 
-    fn rows(&self) -> Vec<[String; 13]> {
+    fn rows(&self) -> Vec<[String; 15]> {
         let ci = |v: &[f64]| {
             let mut v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
             v.sort_by(f64::total_cmp);
@@ -608,6 +667,8 @@ impl Table {
                     format!("{:.2}", s.info / reference),
                     format!("[{:.2}, {:.2}]", rel.0, rel.1),
                     format!("{:.0}", pairs_for_power(s.effect / s.sd)),
+                    format!("{:.3}", components(&c.pairs).0),
+                    format!("{:.3}", components(&c.pairs).1),
                 ]
             })
             .collect()
@@ -615,7 +676,7 @@ impl Table {
 
     fn csv(&self) -> String {
         let mut out = String::from(
-            "comparison,samples,episode_s,pairs,effect_rad,sd_rad,effect_over_sd_squared,cpu_s_per_pair,info_per_cpu_s,info_per_cpu_s_ci95,relative_to_reference,relative_ci95,pairs_for_80pct_power\n",
+            "comparison,samples,episode_s,pairs,effect_rad,sd_rad,effect_over_sd_squared,cpu_s_per_pair,info_per_cpu_s,info_per_cpu_s_ci95,relative_to_reference,relative_ci95,pairs_for_80pct_power,object_var_rad2,within_var_rad2\n",
         );
         for r in self.rows() {
             out += &r
@@ -630,13 +691,35 @@ impl Table {
 
     fn markdown(&self) -> String {
         let mut out = String::from(
-            "| comparison | K | episode (s) | pairs | effect (rad) [95 %] | sd (rad) [95 %] | (effect/sd)² | CPU-s per pair [95 %] | (effect/sd)² per CPU-s | [95 %] | × the 4 s, default-K cell | [95 %] | pairs for 80 % power |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+            "| comparison | K | episode (s) | pairs | effect (rad) [95 %] | sd (rad) [95 %] | (effect/sd)² | CPU-s per pair [95 %] | (effect/sd)² per CPU-s | [95 %] | × the 4 s, default-K cell | [95 %] | pairs for 80 % power | object var (rad²) | within var (rad²) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for r in self.rows() {
             out += &format!("| {} |\n", r.join(" | "));
         }
         out
     }
+}
+
+/// The one-way analysis of variance of the differences by object: (object component, within-object component),
+/// rad². The object component is the variance of the objects' means less what the within-object spread puts
+/// there (negative when the objects' means spread less than the pairs would alone).
+fn components(pairs: &Pairs) -> (f64, f64) {
+    let mean = |v: &[(f64, f64)]| v.iter().map(|p| p.0).sum::<f64>() / v.len() as f64;
+    let multi: Vec<&Vec<(f64, f64)>> = pairs.values().filter(|v| v.len() >= 2).collect();
+    let within = multi
+        .iter()
+        .map(|v| {
+            let m = mean(v);
+            v.iter().map(|p| (p.0 - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64
+        })
+        .sum::<f64>()
+        / multi.len() as f64;
+    let means: Vec<f64> = pairs.values().map(|v| mean(v)).collect();
+    let g = means.len() as f64;
+    let grand = means.iter().sum::<f64>() / g;
+    let between = means.iter().map(|m| (m - grand).powi(2)).sum::<f64>() / (g - 1.0);
+    let per_object = pairs.values().map(Vec::len).sum::<usize>() as f64 / g;
+    (between - within / per_object, within)
 }
 
 /// Pairs a paired two-sided test at 5 % needs for 80 % power at standardised effect `d` (normal approximation,
