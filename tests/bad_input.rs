@@ -346,6 +346,16 @@ fn every_bad_input_gets_one_line_and_exit_code_2() {
     // bench
     case(&["bench", "--repeats", "0"], "--repeats 0 is out of range");
     case(&["bench", "--set", "mppi.knots=-1"], "mppi.knots");
+    case(
+        &[
+            "bench",
+            "--info-per-cpu",
+            "/no/such/dir",
+            "--info-seeds",
+            "0",
+        ],
+        "--info-seeds 0 is out of range",
+    );
     for (path, needle) in &configs {
         cases.push((
             [
