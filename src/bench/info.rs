@@ -111,13 +111,18 @@ pub fn process_cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
-/// One prefix of an episode: its length, rotation score, whether the object had dropped, and CPU seconds.
+/// One prefix of an episode: the episode of that many control steps.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prefix {
+    /// Control steps of the prefix.
     pub steps: usize,
+    /// `ok` unless the episode failed or diverged before the prefix ended.
     pub status: Status,
+    /// Whether the object dropped within the prefix.
     pub dropped: bool,
+    /// ∫ ω_z dt over the prefix (to the drop, if it dropped).
     pub rotation_z_rad: f64,
+    /// CPU seconds from the episode's start to the prefix's end (or to the episode's end, if that came first).
     pub cpu_s: f64,
 }
 
