@@ -12,7 +12,7 @@
 //! objects.
 
 use crate::design::Design;
-use crate::episode::{EpisodeCheckpoint, EpisodeResult, Status};
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status};
 use crate::evaluation::{Episode, EpisodeObserver};
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Settings};
@@ -432,7 +432,7 @@ fn write_provenance(
     episodes_before: usize,
 ) -> Result<(), InfoError> {
     let path = dir.join("provenance.json");
-    let today = crate::run::evaluator::EvaluatorRecord::today(crate::settings::Preset::Default);
+    let today = crate::run::provenance::EvaluatorRecord::today(crate::settings::Preset::Default);
     let since_epoch = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
@@ -475,7 +475,7 @@ fn write_provenance(
     }
     let invocation = serde_json::json!({
         "command": std::env::args().collect::<Vec<_>>(),
-        "commit": crate::run::evaluator::build_commit(),
+        "commit": crate::run::provenance::build_commit(),
         "seeds": (0..seeds).collect::<Vec<_>>(),
         "unix_s": since_epoch,
         "loadavg": std::fs::read_to_string("/proc/loadavg").unwrap_or_default().trim(),
