@@ -189,6 +189,9 @@ const HAND_MORPHOLOGY: [Param; 5] = [
     Param::TipRadiusScale,
 ];
 
+/// A per-finger family, from its finger.
+type PerFinger = fn(FingerName) -> Param;
+
 /// The built-in hand's finger count, the thumb counted: [`Param::FingerCount`]'s neutral value.
 const FOUR_FINGERS: f64 = 4.0;
 
@@ -336,7 +339,7 @@ impl Param {
                 .ok_or_else(unknown)?;
             return Ok(Param::LinkLength(FingerName::new(finger), segment));
         }
-        let per_finger: [(&str, fn(FingerName) -> Param); 3] = [
+        let per_finger: [(&str, PerFinger); 3] = [
             ("finger_base_along.", Param::FingerBaseAlong),
             ("finger_base_across.", Param::FingerBaseAcross),
             ("finger_yaw.", Param::FingerYaw),

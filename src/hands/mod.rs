@@ -230,7 +230,9 @@ impl HandSpec {
         if count == Design::baseline().get(crate::design::Param::FingerCount) {
             return HandSpec::allegro();
         }
-        static VARIANTS: OnceLock<Mutex<Vec<(u64, Arc<HandSpec>)>>> = OnceLock::new();
+        // Each count's hand, by the count's bits, made once.
+        type Variants = Mutex<Vec<(u64, Arc<HandSpec>)>>;
+        static VARIANTS: OnceLock<Variants> = OnceLock::new();
         let variants = VARIANTS.get_or_init(Default::default);
         let key = count.to_bits();
         let mut known = variants.lock().unwrap_or_else(|e| e.into_inner());
