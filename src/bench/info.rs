@@ -12,8 +12,8 @@
 //! objects.
 
 use crate::design::Design;
-use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status};
 use crate::evaluation::{Episode, EpisodeObserver};
+use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status};
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Settings};
 use crate::sim::Sim;

@@ -82,7 +82,10 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
         .and_then(|v| v.as_bool())
         .unwrap_or(true);
     if paper_judged {
-        beside.push(("paper's hand", crate::pipeline::paper_best(&baseline, &hand)));
+        beside.push((
+            "paper's hand",
+            crate::pipeline::paper_best(&baseline, &hand),
+        ));
     }
     for (name, design) in beside {
         match entrants.iter_mut().find(|e| e.design == design) {
