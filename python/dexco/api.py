@@ -459,7 +459,7 @@ def codesign(
     echo: bool = True,
 ) -> Run:
     """``dexco codesign``: runs the whole pipeline in the run directory ``out``, or resumes it where it stopped
-    (the same call again). ``preset`` is ``quick``, ``study`` or ``paper``; ``config`` a TOML file merged over
+    (the same call again). ``preset`` is ``quick``, ``study``, ``paper`` or ``morphology``; ``config`` a TOML file merged over
     it; ``hand`` an MJCF hand file (its mapping beside it), as ``--hand``. It runs in a child process, its output echoed; Ctrl-C stops it (a later call resumes) and raises
     ``KeyboardInterrupt``. Returns the run read back (:func:`open_run`)."""
     args = json.dumps(
