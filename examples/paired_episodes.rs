@@ -1,6 +1,7 @@
 //! Two hands' `dexco evaluate --out` files paired by (object, seed): A − B in the rotation score (a dropped
 //! episode counts only its negative rotation, as codesign scores it), in return and in rotation with drops not
-//! penalised, each with dexco's 95 % bootstrap interval, Wilcoxon p and verdict.
+//! penalised, judged as stage 3 judges: the object the unit drawn (cluster bootstrap-t 95 % interval, signed-rank
+//! test on the objects' mean differences), one comparison's p (no Holm across the three).
 //!
 //! `cargo run --release --example paired_episodes -- A1.json A2.json … -- B1.json B2.json …`
 //!
@@ -9,7 +10,7 @@
 
 use dexco::evaluation::rotation_score;
 use dexco::metrics::EpisodeResult;
-use dexco::stats::paired_difference;
+use dexco::stats::paired_difference_clustered;
 use std::collections::BTreeMap;
 
 /// A metric of one episode, with its name.
@@ -42,7 +43,20 @@ fn main() {
         .iter()
         .filter_map(|(k, ea)| b.get(k).map(|eb| (ea, eb)))
         .collect();
-    println!("{} pairs in common", pairs.len());
+    // Each object a cluster, numbered in name order.
+    let names: Vec<&String> = pairs.iter().map(|(ea, _)| &ea.object).collect();
+    let mut objects: Vec<&String> = names.clone();
+    objects.sort();
+    objects.dedup();
+    let clusters: Vec<usize> = names
+        .iter()
+        .map(|n| objects.binary_search(n).unwrap_or_default())
+        .collect();
+    println!(
+        "{} pairs in common, on {} objects",
+        pairs.len(),
+        objects.len()
+    );
     let metrics: [Metric; 3] = [
         ("rotation (rad)", rotation_score),
         ("return", |e| e.return_),
@@ -51,9 +65,9 @@ fn main() {
     for (k, (name, metric)) in metrics.iter().enumerate() {
         let xa: Vec<f64> = pairs.iter().map(|(ea, _)| metric(ea)).collect();
         let xb: Vec<f64> = pairs.iter().map(|(_, eb)| metric(eb)).collect();
-        let d = paired_difference(&xa, &xb, 17 + k as u64);
+        let d = paired_difference_clustered(&xa, &xb, &clusters, 17 + k as u64);
         println!(
-            "A − B, {name}: {:+.3} (95% CI {:+.3} … {:+.3}, Wilcoxon p {:.3}, {}/{} wins): {}",
+            "A − B, {name}: {:+.3} (95% CI by object {:+.3} … {:+.3}, signed-rank p on object means {:.3}, {}/{} pairs won): {}",
             d.mean,
             d.ci_lo,
             d.ci_hi,

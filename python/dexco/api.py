@@ -53,7 +53,8 @@ def params(
 ) -> Table:
     """The design space: each parameter's ``name``, range ``lo`` – ``hi``, ``unit``, the ``baseline`` value of
     the preset's hand (``default``: dexco's baseline; ``paper``: the Menagerie reference hand) and what it
-    changes (``applied_to``). The same table as ``dexco params``. With ``hand`` (an MJCF file, its mapping
+    changes (``applied_to``), then the morphology families (the hand's shape, ``baseline`` their neutral value).
+    The same tables as ``dexco params``. With ``hand`` (an MJCF file, its mapping
     beside it as FILE.toml or ``hand_map``), ``not_applicable`` says why a parameter cannot apply to that hand
     (``None`` where it can)."""
     rows = [

@@ -124,9 +124,11 @@ fn params(
         .hand()
         .onto(&hand.baseline())
         .map_err(input)?;
-    Ok(base
+    let space = base.space();
+    Ok(space
         .params()
         .into_iter()
+        .chain(space.morphology_params())
         .map(|p| {
             let i = p.info();
             (

@@ -8,7 +8,9 @@ from conftest import cli_error, rows, run_cli
 
 
 def test_the_design_space_is_the_cli_table(dexco_bin):
-    table = run_cli(dexco_bin, "params").stdout.strip().splitlines()[2:]
+    # Both tables, the paper's parameters then the morphology families, without their headers.
+    lines = run_cli(dexco_bin, "params").stdout.splitlines()
+    table = [l for l in lines if l.startswith("| ") and not l.startswith("| name |")]
     cli = [[c.strip() for c in line.strip("|").split("|")] for line in table]
     ours = rows(dexco.params())
     assert [c[0] for c in cli] == [p["name"] for p in ours]

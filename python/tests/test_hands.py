@@ -22,6 +22,7 @@ def test_the_leap_scene_and_design_space_are_the_cli_ones(dexco_bin, tmp_path):
     assert "Allegro" in dexco.scene_xml(object="prism") and "Allegro" not in xml
     why = {p["name"]: p["not_applicable"] for p in rows(dexco.params(hand=LEAP))}
     assert "mesh" in why["tip_length_scale"] and why["kp"] is None
+    assert "built-in hand" in why["palm_width_scale"] and "built-in hand" in why["finger_count"]
     assert all(p["not_applicable"] is None for p in rows(dexco.params()))
 
 
