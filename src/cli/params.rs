@@ -79,30 +79,31 @@ fn family(p: Param) -> String {
 /// The morphology families of a hand as Markdown: the hand's shape, searched when a configuration names them (the
 /// `morphology` preset does), each at its neutral value on the hand as it is.
 pub fn morphology_table(hand: &crate::hands::HandSpec) -> String {
-    let mut out = String::from(
-        "\nmorphology (the hand's shape; at the neutral value the hand is as it is):\n\n| name | range | unit | neutral | applied to |\n|---|---|---|---|---|\n",
-    );
-    for p in hand.space.morphology_params() {
-        let i = p.info();
-        out.push_str(&format!(
-            "| {} | {} – {} | {} | {} | {} |\n",
-            p.name(),
-            i.lo,
-            i.hi,
-            i.unit,
-            p.morphology_neutral().unwrap_or_default(),
-            i.applied_to
-        ));
-    }
-    out
+    let rows = hand
+        .space
+        .morphology_params()
+        .into_iter()
+        .map(|p| (p, p.morphology_neutral().unwrap_or_default()));
+    format!(
+        "\nmorphology (the hand's shape; at the neutral value the hand is as it is):\n\n{}",
+        table("neutral", rows)
+    )
 }
 
 /// The design-space table of a hand as Markdown: its families, per joint and per finger its own.
 pub fn params_table(hand: &crate::hands::HandSpec) -> String {
     let base = hand.baseline();
+    table(
+        "baseline",
+        base.params().into_iter().map(|p| (p, base.get(p))),
+    )
+}
+
+/// Parameters with a value each (`value`: what the column calls it) as a Markdown table.
+fn table(value: &str, rows: impl Iterator<Item = (Param, f64)>) -> String {
     let mut out =
-        String::from("| name | range | unit | baseline | applied to |\n|---|---|---|---|---|\n");
-    for p in base.params() {
+        format!("| name | range | unit | {value} | applied to |\n|---|---|---|---|---|\n");
+    for (p, v) in rows {
         let i = p.info();
         out.push_str(&format!(
             "| {} | {} – {} | {} | {} | {} |\n",
@@ -110,7 +111,7 @@ pub fn params_table(hand: &crate::hands::HandSpec) -> String {
             i.lo,
             i.hi,
             i.unit,
-            base.get(p),
+            v,
             i.applied_to
         ));
     }

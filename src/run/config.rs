@@ -285,70 +285,30 @@ pub fn morphology_search_params() -> Vec<Param> {
     v
 }
 
-/// The `morphology` preset: the study's stages over the hand's shape and the paper's levers, screened by
-/// stage 1 on three search pairs per sample, stage 2 over the active ones, the race, and a verdict on 100
+/// The `morphology` preset: the `study` preset's stages and budgets over the hand's shape and the paper's levers,
+/// screened by stage 1 on 4 samples × three search pairs, stage 2 over the active ones, the race, and a verdict on 100
 /// held-out pairs (every heldout10 object with seeds 6000–6009, fixed before any morphology run) that detects
 /// about 0.25 rad at 80 % power at the studies' paired sd of 0.8–0.9 rad.
-fn morphology_preset(threads: Threads) -> CodesignConfig {
-    let mut stage1 = vec![
+fn morphology_preset(study: CodesignConfig) -> CodesignConfig {
+    let mut params = vec![
         Param::TipFriction,
         Param::TipLengthScaleAll,
         Param::TipSolrefTimeconst,
     ];
-    stage1.extend(morphology_search_params());
+    params.extend(morphology_search_params());
     let search_objects = names("set10", 0..3);
-    CodesignConfig {
-        preset: "morphology".into(),
-        evaluator: crate::settings::Preset::Default,
-        objective: Objective::Rotation,
-        delta: 0.1,
-        threads,
-        parallel_designs: threads,
-        seed: 0,
-        friction_objects: names("set10", 0..8),
-        reward: TaskConfig::default(),
-        stage1: stage(
-            stage1,
-            (4, 2),
-            search_objects.clone(),
-            vec![0],
-            STUDY_STEPS,
-            study_mppi(),
-        ),
-        stage2: stage(
-            vec![],
-            (16, 5),
-            search_objects,
-            vec![0],
-            STUDY_STEPS,
-            study_mppi(),
-        ),
-        confirm: ConfirmConfig {
-            objects: names("set10", 0..10),
-            seeds: NonEmpty::of((500..511).collect()),
-            top: Count::of(3),
-            race: RaceRule::default(),
-        },
-        grid: GridConfig {
-            points: Count::of(0),
-        },
-        fingertips: FingertipsConfig::default(),
-        stage3: FinalConfig {
-            objects: names("heldout10", 0..10),
-            seeds: NonEmpty::of((6000..6010).collect()),
-            steps: Count::of(STUDY_STEPS),
-            dial: DialConfig::default(),
-            mppi: study_mppi(),
-            paper_reference: true,
-            // Every held-out object once: four hands under DIAL-MPC at ~100 s an episode.
-            dial_pairs: 10,
-            dial_check: true,
-            dial_against_paper: true,
-        },
-        start: Default::default(),
-        hand: None,
-        hand_map: None,
-    }
+    let mut cfg = study;
+    cfg.preset = "morphology".into();
+    cfg.stage1.params = params;
+    cfg.stage1.samples = Count::of(4);
+    cfg.stage1.random_starts = Count::of(2);
+    cfg.stage1.objects = search_objects.clone();
+    cfg.stage2.objects = search_objects;
+    cfg.stage3.seeds = NonEmpty::of((6000..6010).collect());
+    // Every held-out object once: four hands under DIAL-MPC at ~100 s an episode.
+    cfg.stage3.dial_pairs = 10;
+    cfg.stage3.dial_against_paper = true;
+    cfg
 }
 
 fn study_mppi() -> MppiConfig {
@@ -595,7 +555,7 @@ impl CodesignConfig {
                 hand: None,
                 hand_map: None,
             }),
-            "morphology" => Ok(morphology_preset(threads)),
+            "morphology" => CodesignConfig::preset("study").map(morphology_preset),
             other => Err(ConfigError(format!(
                 "preset '{}': choose {}",
                 crate::design::printable(other),
