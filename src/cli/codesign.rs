@@ -136,6 +136,11 @@ fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::H
             foreign.len()
         );
     }
+    // Stage 2's always-searched parameters the hand has and can take; the fingertip length's family rule
+    // below applies to them too.
+    cfg.stage2
+        .params
+        .retain(|p| base.has(*p) && (!p.is_morphology() || hand.applies(*p)));
     let shape: Vec<Param> = cfg
         .stage1
         .params
@@ -154,6 +159,9 @@ fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::H
     if let Some(why) = &hand.no_tip_length {
         let before = cfg.stage1.params.len() + cfg.fingertips.values.len();
         cfg.stage1
+            .params
+            .retain(|p| !matches!(p, Param::TipLengthScaleAll | Param::TipLengthScale(_)));
+        cfg.stage2
             .params
             .retain(|p| !matches!(p, Param::TipLengthScaleAll | Param::TipLengthScale(_)));
         cfg.fingertips.values.clear();

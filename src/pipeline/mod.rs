@@ -366,7 +366,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     );
 
     // Stage 2, then the choice of the best among its top designs on fresh pairs.
-    let dims = stage2::dims(&results, &active);
+    let dims = stage2::dims(&results, &active, &cfg.stage2.params);
     let p2 = Progress::new(cfg.stage2.samples.get(), "stage 2", objective);
     let rows2 = stage2::search(&ctx, &dims, &results, &|r| p2.tick(r))?;
     p2.stage.finish_and_clear();

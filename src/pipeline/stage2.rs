@@ -1,5 +1,5 @@
 //! Stage 2: the active parameters searched jointly (if none is active, the two whose confirmed improvement was
-//! largest), and the baseline on the same pairs.
+//! largest) with those the config always searches, and the baseline on the same pairs.
 
 use super::search::{SearchSpec, coords_of, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
@@ -11,25 +11,30 @@ use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
 
 /// The dimensions stage 2 searches: the active parameters, else the two with the largest confirmed
-/// improvement.
-pub(super) fn dims(results: &[ParamResult], active: &[Param]) -> Vec<Dimension> {
-    let dims: Vec<Dimension> = active.iter().map(|p| Dimension::full(*p)).collect();
-    if !dims.is_empty() {
-        return dims;
+/// improvement; then each of `always` (the config's `stage2.params`) that is not among them.
+pub(super) fn dims(results: &[ParamResult], active: &[Param], always: &[Param]) -> Vec<Dimension> {
+    let mut params: Vec<Param> = active.to_vec();
+    if params.is_empty() {
+        let mut ranked: Vec<&ParamResult> =
+            results.iter().filter(|r| r.improvement.is_some()).collect();
+        ranked.sort_by(|a, b| {
+            b.improvement
+                .partial_cmp(&a.improvement)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        params.extend(
+            ranked
+                .iter()
+                .take(2)
+                .filter_map(|r| Param::parse(&r.param).ok()),
+        );
     }
-    let mut ranked: Vec<&ParamResult> =
-        results.iter().filter(|r| r.improvement.is_some()).collect();
-    ranked.sort_by(|a, b| {
-        b.improvement
-            .partial_cmp(&a.improvement)
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    ranked
-        .iter()
-        .take(2)
-        .filter_map(|r| Param::parse(&r.param).ok())
-        .map(Dimension::full)
-        .collect()
+    for p in always {
+        if !params.contains(p) {
+            params.push(*p);
+        }
+    }
+    params.into_iter().map(Dimension::full).collect()
 }
 
 /// Stage 2's settings (all rollout threads: one design at a time).
@@ -161,6 +166,34 @@ mod tests {
         // A design built from the warm start carries those values.
         let d = crate::bayesopt::design_at(&base, &dims, &x).unwrap();
         assert!((d.get(Param::JointDamping) - 0.53).abs() < 1e-9);
+    }
+
+    #[test]
+    fn stage_two_searches_the_active_parameters_then_those_the_config_always_searches() {
+        let names = |dims: Vec<Dimension>| dims.iter().map(|d| d.param.name()).collect::<Vec<_>>();
+        let levers = [Param::TipFriction, Param::TipLengthScaleAll];
+        let active = [Param::PalmWidthScale, Param::TipFriction];
+        assert_eq!(
+            names(dims(&[], &active, &levers)),
+            ["palm_width_scale", "tip_friction", "tip_length_scale"]
+        );
+        // None active: the two largest confirmed improvements, then the levers.
+        let mut a = ParamResult::picked("thumb_opposition", Some(0.3), false);
+        a.improvement = Some(0.4);
+        let mut b = ParamResult::picked("finger_count", Some(3.0), false);
+        b.improvement = Some(0.2);
+        let mut c = ParamResult::picked("kp", Some(20.0), false);
+        c.improvement = Some(-0.1);
+        assert_eq!(
+            names(dims(&[c, b, a], &[], &levers)),
+            [
+                "thumb_opposition",
+                "finger_count",
+                "tip_friction",
+                "tip_length_scale"
+            ]
+        );
+        assert!(dims(&[], &[], &[]).is_empty());
     }
 
     #[test]

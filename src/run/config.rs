@@ -20,7 +20,9 @@ pub use values::{Count, CountError, EmptyList, NonEmpty, ObjectName};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StageConfig {
-    /// Stage 1: the parameters searched one at a time (ignored in stage 2, which takes the active ones).
+    /// Stage 1: the parameters searched one at a time. Stage 2: those it searches besides the active ones
+    /// (stage 1's verdict), so that a known hand's parameters stay searched (the `morphology` preset's paper's
+    /// levers, around the paper's hand as stage 2's first point).
     #[serde(default)]
     pub params: Vec<Param>,
     /// Evaluations per search (per parameter in stage 1).
@@ -290,15 +292,20 @@ pub fn morphology_search_params() -> Vec<Param> {
 /// held-out pairs (every heldout10 object with seeds 6000–6009, fixed before any morphology run) that detects
 /// about 0.25 rad at 80 % power at the studies' paired sd of 0.8–0.9 rad.
 fn morphology_preset(study: CodesignConfig) -> CodesignConfig {
-    let mut params = vec![
+    // The paper's hand's levers.
+    let levers = vec![
         Param::TipFriction,
         Param::TipLengthScaleAll,
         Param::TipSolrefTimeconst,
     ];
+    let mut params = levers.clone();
     params.extend(morphology_search_params());
     let search_objects = names("set10", 0..3);
     let mut cfg = study;
     cfg.preset = "morphology".into();
+    // Stage 2 keeps the paper's levers among its dimensions whatever stage 1 finds, so that the paper's hand is
+    // one of its points and the shape is searched around it.
+    cfg.stage2.params = levers;
     cfg.stage1.params = params;
     cfg.stage1.samples = Count::of(4);
     cfg.stage1.random_starts = Count::of(2);
