@@ -196,6 +196,12 @@ fn the_report_page_opens_in_chromium_with_every_file_and_no_console_message() {
         assert!(html.contains(part), "index.html lacks {part}");
     }
     assert_eq!(missing_links(&page), Vec::<String>::new());
+    // The clip draws the best hand beside the baseline and the paper's hand (one of them, if it is the best).
+    let caption = std::fs::read_to_string(run.join("report/media/caption.txt")).unwrap();
+    assert!(
+        caption.contains("baseline") && caption.contains("paper's hand"),
+        "{caption}"
+    );
     // Fig. 4's sweep: each finger alone at each value, the other fingers at the baseline, on stage 1's pairs.
     let db = rusqlite::Connection::open(run.join("runs.sqlite")).unwrap();
     let pairs_of = |search: &str| -> String {
