@@ -227,7 +227,7 @@ impl HandSpec {
     /// three-finger hand ignores the middle finger's values, the little finger takes the ring finger's).
     pub fn allegro_with_fingers(design: &Design) -> Arc<HandSpec> {
         let count = design.get(crate::design::Param::FingerCount);
-        if count == Design::baseline().get(crate::design::Param::FingerCount) {
+        if Some(count) == crate::design::Param::FingerCount.morphology_neutral() {
             return HandSpec::allegro();
         }
         // Each count's hand, by the count's bits, made once.
