@@ -259,6 +259,9 @@ fn mppi(samples: usize, horizon: usize, knots: usize) -> MppiConfig {
 /// in the prototype's measurements (K 10–64: 1.3–1.6 rad).
 const STUDY_STEPS: usize = 200;
 
+/// The `morphology` preset's stage-1 episode length (2 s): the screening of twenty parameters.
+const MORPHOLOGY_SCREEN_STEPS: usize = 100;
+
 /// The presets, as `--preset` takes them.
 pub const PRESETS: [&str; 4] = ["quick", "study", "paper", "morphology"];
 
@@ -287,10 +290,15 @@ pub fn morphology_search_params() -> Vec<Param> {
     v
 }
 
-/// The `morphology` preset: the `study` preset's stages and budgets over the hand's shape and the paper's levers,
-/// screened by stage 1 on 4 samples × three search pairs, stage 2 over the active ones, the race, and a verdict on 100
-/// held-out pairs (every heldout10 object with seeds 6000–6009, fixed before any morphology run) that detects
-/// about 0.25 rad at 80 % power at the studies' paired sd of 0.8–0.9 rad.
+/// The `morphology` preset: the `study` preset's stages over the hand's shape and the paper's levers, screened
+/// by stage 1 on 4 samples × three search pairs of 2 s episodes, stage 2 over the active ones, races of at most
+/// 16 pairs, and a verdict on 100 held-out pairs (every heldout10 object with seeds 6000–6009, fixed before any
+/// morphology run) that detects about 0.25 rad at 80 % power at the studies' paired sd of 0.8–0.9 rad.
+///
+/// Stage 1 screens 20 parameters where the study screens four, so its episodes and races are shorter than the
+/// study's: at the study's 4 s episodes and looks up to 32 pairs a budget pilot spent 14 minutes on three of
+/// the twenty. 2 s episodes carried at least as much information per CPU-second as 4 s ones in
+/// `dexco bench --info-per-cpu`, and a screening race needs only to rank its pick against the baseline.
 fn morphology_preset(study: CodesignConfig) -> CodesignConfig {
     // The paper's hand's levers.
     let levers = vec![
@@ -310,7 +318,10 @@ fn morphology_preset(study: CodesignConfig) -> CodesignConfig {
     cfg.stage1.samples = Count::of(4);
     cfg.stage1.random_starts = Count::of(2);
     cfg.stage1.objects = search_objects.clone();
+    cfg.stage1.steps = Count::of(MORPHOLOGY_SCREEN_STEPS);
     cfg.stage2.objects = search_objects;
+    cfg.stage2.samples = Count::of(24);
+    cfg.confirm.race.looks = vec![8, 16];
     cfg.stage3.seeds = NonEmpty::of((6000..6010).collect());
     // Every held-out object once: four hands under DIAL-MPC at ~100 s an episode.
     cfg.stage3.dial_pairs = 10;
