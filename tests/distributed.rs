@@ -344,11 +344,27 @@ fn results(store: &Store) -> Vec<(String, i64, String, Option<f64>, String)> {
 
 #[test]
 fn a_killed_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
+    killed_coordinator_resumes_and_matches_sqlite(&TINY);
+}
+
+/// A run over the hand's shape (the morphology families, the finger count among them, beside a paper lever)
+/// takes the same path: killed, resumed with a worker, the rows the SQLite run's.
+#[test]
+fn a_killed_morphology_coordinator_resumes_with_a_worker_and_matches_the_sqlite_run() {
+    killed_coordinator_resumes_and_matches_sqlite(&Tiny {
+        params: &["palm_width_scale", "finger_count", "tip_friction"],
+        ..TINY
+    });
+}
+
+/// A coordinator on PostgreSQL killed with SIGKILL after four results and started again, with a worker beside
+/// it, finishes the run with exactly the rows the same config computes on SQLite in one process.
+fn killed_coordinator_resumes_and_matches_sqlite(tiny: &Tiny) {
     let pg = PgServer::start();
     let url = pg.url();
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("tiny.toml");
-    std::fs::write(&config, TINY.toml()).unwrap();
+    std::fs::write(&config, tiny.toml()).unwrap();
     let coordinator = || {
         dexco_command()
             .args(["codesign", "--config"])

@@ -365,7 +365,7 @@ fn the_morphology_preset_searches_the_shape_and_judges_on_a_hundred_held_out_pai
     assert!(shape.len() >= 10, "{shape:?}");
     assert!(cfg.stage1.params.contains(&Param::TipLengthScaleAll));
     assert_eq!(cfg.stage3.objects.len() * cfg.stage3.seeds.len(), 100);
-    // On a hand file the shape is not searched, and the run says so.
+    // An unknown preset is refused with the list of presets, this one among them.
     let (code, _, err) = dexco(&["codesign", "--preset", "nope", "--out", "/nonexistent"]);
     assert_eq!(code, 2);
     assert!(err.contains("morphology"), "{err}");

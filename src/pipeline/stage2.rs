@@ -1,5 +1,5 @@
-//! Stage 2: the active parameters searched jointly (if none is active, the two whose confirmed improvement was
-//! largest) with those the config always searches, and the baseline on the same pairs.
+//! Stage 2: the active parameters searched jointly (if none is active, the two others whose confirmed
+//! improvement was largest) with those the config always searches, and the baseline on the same pairs.
 
 use super::search::{SearchSpec, coords_of, run_search, run_step, settings_for};
 use super::{Ctx, PipelineError};
@@ -11,12 +11,16 @@ use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
 
 /// The dimensions stage 2 searches: the active parameters, else the two with the largest confirmed
-/// improvement; then each of `always` (the config's `stage2.params`) that is not among them.
+/// improvement among those it does not always search (two that were among `always` would add no dimension);
+/// then each of `always` (the config's `stage2.params`) that is not among them.
 pub(super) fn dims(results: &[ParamResult], active: &[Param], always: &[Param]) -> Vec<Dimension> {
     let mut params: Vec<Param> = active.to_vec();
     if params.is_empty() {
-        let mut ranked: Vec<&ParamResult> =
-            results.iter().filter(|r| r.improvement.is_some()).collect();
+        let mut ranked: Vec<&ParamResult> = results
+            .iter()
+            .filter(|r| r.improvement.is_some())
+            .filter(|r| Param::parse(&r.param).is_ok_and(|p| !always.contains(&p)))
+            .collect();
         ranked.sort_by(|a, b| {
             b.improvement
                 .partial_cmp(&a.improvement)
@@ -185,7 +189,19 @@ mod tests {
         let mut c = ParamResult::picked("kp", Some(20.0), false);
         c.improvement = Some(-0.1);
         assert_eq!(
-            names(dims(&[c, b, a], &[], &levers)),
+            names(dims(&[c.clone(), b.clone(), a.clone()], &[], &levers)),
+            [
+                "thumb_opposition",
+                "finger_count",
+                "tip_friction",
+                "tip_length_scale"
+            ]
+        );
+        // The levers ranked first add no dimension: the two best of the others are searched beside them.
+        let mut d = ParamResult::picked("tip_length_scale", Some(1.8), false);
+        d.improvement = Some(0.9);
+        assert_eq!(
+            names(dims(&[d, c.clone(), b.clone(), a.clone()], &[], &levers)),
             [
                 "thumb_opposition",
                 "finger_count",
