@@ -334,7 +334,7 @@ fn results(store: &Store) -> Vec<(String, i64, String, Option<f64>, String)> {
                 r.step,
                 r.status.to_string(),
                 r.score,
-                r.design.to_string(),
+                serde_json::to_string(&r.design).unwrap(),
             )
         })
         .collect();

@@ -340,7 +340,10 @@ fn a_tiny_morphology_co_design_runs_to_its_report() {
         let rows = store.search(dexco::protocol::SearchId::Stage1(of)).unwrap();
         assert_eq!(rows.len(), 3, "{p}: {stdout}");
         // The searched shapes were built: each row is an evaluation of a design that edits that family.
-        assert!(rows.iter().any(|r| r.design.get(p).is_some()), "{p}");
+        assert!(
+            rows.iter().any(|r| r.design.to_map().contains_key(p)),
+            "{p}"
+        );
     }
     let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
     assert!(summary.contains("palm_width_scale"), "{summary}");

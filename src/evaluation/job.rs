@@ -49,7 +49,7 @@ pub struct Outcome {
     pub return_: (Option<f64>, Option<f64>),
     pub rotation: (Option<f64>, Option<f64>),
     /// Per pair: object, seed, return, rotation score, status.
-    pub pair_values: serde_json::Value,
+    pub pair_values: Vec<crate::store::PairValue>,
     pub summary: Summary,
     /// The episodes in the job's order (fewer if the observer stopped the evaluation).
     pub episodes: Vec<EpisodeResult>,
@@ -209,20 +209,16 @@ impl Job<'_> {
             (Status::Ok, Objective::Rotation) => rotation,
             _ => (None, None),
         };
-        let pair_values = serde_json::Value::Array(
-            episodes
-                .iter()
-                .map(|e| {
-                    serde_json::json!({
-                        "object": e.object,
-                        "seed": e.seed,
-                        "return": finite(e.return_),
-                        "rotation": finite(rotation_score(e)),
-                        "status": EvalStatus::from(e.status).as_str(),
-                    })
-                })
-                .collect(),
-        );
+        let pair_values = episodes
+            .iter()
+            .map(|e| crate::store::PairValue {
+                object: e.object.clone(),
+                seed: e.seed,
+                return_: finite(e.return_),
+                rotation: finite(rotation_score(e)),
+                status: EvalStatus::from(e.status),
+            })
+            .collect();
         Outcome {
             status,
             score,

@@ -11,7 +11,7 @@ use super::job::{Job, Observer, Outcome};
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult};
 use crate::run::Objective;
 use crate::settings::{ControllerKind, Settings};
-use crate::store::{EvalStatus, Evaluation, Lease, Store};
+use crate::store::{Evaluation, Lease, Store};
 use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -54,30 +54,25 @@ pub fn run_leased(
 ) -> Result<bool, EvaluationError> {
     let mut done = row.clone();
     let mut journal = StoreJournal::of(store, row, checkpoint_every_s);
-    match crate::run::try_design_from_row(row) {
-        Ok(design) => {
-            let (controller, settings, objective) = job_of(row, threads);
-            let stop = AtomicBool::new(false);
-            let out = std::thread::scope(|s| {
-                s.spawn(|| heartbeat(store, lease, &stop));
-                let out = Job {
-                    hand,
-                    design: &design,
-                    objects: &row.objects,
-                    seeds: &row.seeds,
-                    controller,
-                    settings: &settings,
-                    objective,
-                }
-                .run(&mut journal);
-                stop.store(true, Ordering::Relaxed);
-                out
-            });
-            apply_outcome(&mut done, out);
+    // The store read the design (a row whose design is not one does not read back).
+    let (controller, settings, objective) = job_of(row, threads);
+    let stop = AtomicBool::new(false);
+    let out = std::thread::scope(|s| {
+        s.spawn(|| heartbeat(store, lease, &stop));
+        let out = Job {
+            hand,
+            design: &row.design,
+            objects: &row.objects,
+            seeds: &row.seeds,
+            controller,
+            settings: &settings,
+            objective,
         }
-        // A row that cannot be evaluated is recorded as failed, with the reason, rather than retried forever.
-        Err(e) => fail(&mut done, format!("stored design: {e}")),
-    }
+        .run(&mut journal);
+        stop.store(true, Ordering::Relaxed);
+        out
+    });
+    apply_outcome(&mut done, out);
     let stored = store.complete_leased(lease, &done)?;
     if stored {
         journal.clear();
@@ -172,11 +167,6 @@ impl Observer for StoreJournal<'_> {
         }
         ControlFlow::Continue(())
     }
-}
-
-fn fail(row: &mut Evaluation, error: String) {
-    row.status = EvalStatus::Failed;
-    row.error = Some(error);
 }
 
 /// Extends `lease` every third of its length until `stop`; gives up once the lease is lost.

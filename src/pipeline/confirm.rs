@@ -11,9 +11,7 @@ use crate::design::{Design, Param};
 use crate::protocol::{CandidateSource, RaceArm, SearchId, Stage1Of};
 use crate::run::config::{ObjectName, race_pairs};
 use crate::run::race::{self, RaceResult};
-use crate::run::{
-    Candidate, Choice, ParamResult, design_from_row, is_friction, ranked_by_posterior,
-};
+use crate::run::{Candidate, Choice, ParamResult, is_friction, ranked_by_posterior};
 use crate::settings::{ControllerKind, Settings};
 use crate::store::Evaluation;
 
@@ -132,7 +130,7 @@ pub(super) fn stage1_pick(
         },
         Arm {
             search: SearchId::Confirm1(Stage1Of::Param(p)),
-            design: design_from_row(&rows[i]),
+            design: rows[i].design.clone(),
             reuse: None,
         },
     ];
@@ -214,7 +212,7 @@ pub(super) fn choose(
         .take(cfg.confirm.top.get())
         .enumerate()
     {
-        let design = design_from_row(&rows2[i]);
+        let design = rows2[i].design.clone();
         if is_known(&design) {
             continue;
         }

@@ -91,7 +91,7 @@ fn pending_row(
         search: spec.search,
         step,
         stage: spec.stage,
-        design: serde_json::to_value(design.to_map()).unwrap_or_default(),
+        design,
         x,
         seeds: spec.seeds.to_vec(),
         objects: spec.objects.iter().map(ObjectName::to_string).collect(),

@@ -236,7 +236,7 @@ pub fn damping_friction<DB: DrawingBackend>(
         .iter()
         .filter(|r| r.status != EvalStatus::Pending)
         .map(|r| {
-            let d = run::design_from_row(r);
+            let d = &r.design;
             GridCell {
                 x: d.joint_damping,
                 y: d.tip_friction,
@@ -548,7 +548,7 @@ fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, ReportError> {
             if r.status == EvalStatus::Pending {
                 continue;
             }
-            let d = run::design_from_row(&r);
+            let d = &r.design;
             points.push((d.get(px), d.get(py), r.score, search == SearchId::Stage2));
         }
     }
@@ -609,12 +609,12 @@ pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Stor
         let info = p.info();
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter_map(|r| r.score.map(|s| (run::design_from_row(r).get(p), s)))
+            .filter_map(|r| r.score.map(|s| (r.design.get(p), s)))
             .collect();
         let failed: Vec<f64> = rows
             .iter()
             .filter(|r| r.score.is_none())
-            .map(|r| run::design_from_row(r).get(p))
+            .map(|r| r.design.get(p))
             .collect();
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
@@ -1136,22 +1136,12 @@ pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), ReportError> {
     let rows = store.search(SearchId::stage1(Param::TipFriction))?;
     let score = score_name(&rows);
-    let key = if score.contains("rotation") {
-        "rotation"
-    } else {
-        "return"
-    };
+    let rotation = score.contains("rotation");
     let mut out: Vec<FrictionSeries> = Vec::new();
     for r in rows.iter().filter(|r| r.status == EvalStatus::Ok) {
-        let mu = run::design_from_row(r).tip_friction;
-        for pair in r
-            .pair_values
-            .as_ref()
-            .and_then(|v| v.as_array())
-            .into_iter()
-            .flatten()
-        {
-            let (Some(name), Some(v)) = (pair["object"].as_str(), pair[key].as_f64()) else {
+        let mu = r.design.tip_friction;
+        for pair in r.pair_values.iter().flatten() {
+            let (name, Some(v)) = (pair.object.as_str(), pair.metric(rotation)) else {
                 continue;
             };
             let i = match out.iter().position(|s| s.0 == name) {
@@ -1296,7 +1286,7 @@ fn panel_grid(n: usize) -> (usize, usize) {
 fn hand_fingers(store: &Store) -> Result<Vec<FingerName>, ReportError> {
     Ok(store
         .get(SearchId::Stage1(Stage1Of::Baseline), 0)?
-        .map(|r| run::design_from_row(&r).space().fingers)
+        .map(|r| r.design.space().fingers)
         .unwrap_or_else(|| crate::design::DesignSpace::allegro().fingers))
 }
 

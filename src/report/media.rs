@@ -57,7 +57,7 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
         .and_then(|a| a.first().and_then(|s| s.as_integer()))
         .unwrap_or(0)
         .max(0) as u64;
-    let best = crate::run::best_design(store, dir);
+    let best = crate::run::best_design(store, dir)?;
     let baseline = preset
         .hand()
         .onto(&crate::design::Design::baseline_in(&best.space()))

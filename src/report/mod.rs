@@ -290,10 +290,7 @@ fn stage1_columns(params: usize) -> usize {
 
 /// The number of (object, seed) pairs a stored evaluation ran, from its per-pair values.
 pub(crate) fn pair_count(ev: &Evaluation) -> Option<usize> {
-    ev.pair_values
-        .as_ref()
-        .and_then(|v| v.as_array())
-        .map(|a| a.len())
+    ev.pair_values.as_ref().map(Vec::len)
 }
 
 /// Stage 1, drawn from what decided it: each parameter's search (score against value on the search pairs, with
@@ -416,12 +413,12 @@ fn stage1_panels<DB: DrawingBackend>(
         let evals = store.search(SearchId::stage1(p))?;
         let pts: Vec<(f64, f64)> = evals
             .iter()
-            .filter_map(|ev| ev.score.map(|s| (run::design_from_row(ev).get(p), s)))
+            .filter_map(|ev| ev.score.map(|s| (ev.design.get(p), s)))
             .collect();
         let failed: Vec<f64> = evals
             .iter()
             .filter(|ev| ev.score.is_none() && ev.status != EvalStatus::Pending)
-            .map(|ev| run::design_from_row(ev).get(p))
+            .map(|ev| ev.design.get(p))
             .collect();
         let search_pairs = evals.iter().find_map(pair_count).unwrap_or(0);
         let decided = match (&r.confirmed, r.confirmed_baseline, r.best_value) {

@@ -214,8 +214,8 @@ fn keyed_tests(store: &Store) -> Result<Vec<(RowKey, super::Stage3Test)>, Compar
             t.controller,
             t.metric.clone(),
             [
-                a.design,
-                b.design,
+                serde_json::json!(a.design),
+                serde_json::json!(b.design),
                 a.controller.to_value(),
                 b.controller.to_value(),
             ],

@@ -26,7 +26,6 @@ pub use results::{
 use crate::design::{Design, Param};
 use crate::store::{Evaluation, Store};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The settings of one search stage that the report shows.
@@ -99,22 +98,6 @@ impl RunView {
     }
 }
 
-/// The design a stored row holds.
-pub fn design_from_row(row: &Evaluation) -> Design {
-    try_design_from_row(row).unwrap_or_else(|_| Design::baseline())
-}
-
-/// The design a stored row holds (on the joints and fingers its names hold: the hand it was evaluated on), or
-/// why its stored values are not a valid design.
-pub fn try_design_from_row(row: &Evaluation) -> Result<Design, crate::design::DesignError> {
-    let values: BTreeMap<String, f64> =
-        serde_json::from_value(row.design.clone()).unwrap_or_default();
-    if values.is_empty() {
-        return Ok(Design::baseline());
-    }
-    Design::from_map(&values)
-}
-
 /// The stage-1 results as the pipeline stored them with the run (meta `stage1_results`, whatever rule made
 /// them active when it ran), else recomputed from the rows by [`stage1_results`].
 pub fn stage1_of_run(
@@ -132,39 +115,38 @@ pub fn stage1_of_run(
 }
 
 /// The joints and fingers of the run's hand: those its baseline rows' designs hold (a stored design holds every
-/// joint and finger of its hand), else the built-in hand's.
-pub fn run_space(store: &Store) -> crate::design::DesignSpace {
-    [
+/// joint and finger of its hand), else, before any baseline row is stored, the built-in hand's.
+pub fn run_space(store: &Store) -> Result<crate::design::DesignSpace, crate::store::StoreError> {
+    for search in [
         crate::protocol::SearchId::Stage1(crate::protocol::Stage1Of::Baseline),
         crate::protocol::SearchId::Stage2Baseline,
-    ]
-    .into_iter()
-    .find_map(|s| store.get(s, 0).ok().flatten())
-    .and_then(|r| try_design_from_row(&r).ok())
-    .map(|d| d.space())
-    .unwrap_or_else(crate::design::DesignSpace::allegro)
+    ] {
+        if let Some(r) = store.get(search, 0)? {
+            return Ok(r.design.space());
+        }
+    }
+    Ok(crate::design::DesignSpace::allegro())
 }
 
 /// The best design of the run: `best_design.toml` in the run directory when it is there (the pipeline's
 /// choice), else the best-scoring stage-2 row, else the baseline; on the run's hand ([`run_space`]).
-pub fn best_design(store: &Store, dir: &Path) -> Design {
-    let base = Design::baseline_in(&run_space(store));
+pub fn best_design(store: &Store, dir: &Path) -> Result<Design, crate::store::StoreError> {
+    let base = Design::baseline_in(&run_space(store)?);
     let file = dir.join("best_design.toml");
     if let Ok(d) = Design::from_file_over(&file, &base) {
-        return d;
+        return Ok(d);
     }
-    store
-        .search(crate::protocol::SearchId::Stage2)
-        .unwrap_or_default()
-        .iter()
+    Ok(store
+        .search(crate::protocol::SearchId::Stage2)?
+        .into_iter()
         .filter(|r| r.score.is_some())
         .max_by(|a, b| {
             a.score
                 .partial_cmp(&b.score)
                 .unwrap_or(std::cmp::Ordering::Equal)
         })
-        .map(design_from_row)
-        .unwrap_or(base)
+        .map(|r| r.design)
+        .unwrap_or(base))
 }
 
 /// The parameter behind each coordinate of a search's rows: the one whose value, normalised over its whole
@@ -175,13 +157,13 @@ pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
     let Some(dim) = rows.first().map(|r| r.x.len()) else {
         return vec![];
     };
-    let designs: Vec<Design> = rows.iter().map(design_from_row).collect();
     (0..dim)
         .map(|j| {
-            let params = designs.first().map(Design::params).unwrap_or_default();
+            let params = rows.first().map(|r| r.design.params()).unwrap_or_default();
             params.into_iter().find(|&p| {
                 let i = p.info();
-                rows.iter().zip(&designs).all(|(r, d)| {
+                rows.iter().all(|r| {
+                    let d = &r.design;
                     let first = d.get(Param::TipLengthScaleAll);
                     let same_fingers = p != Param::TipLengthScaleAll
                         || d.tip_length_scales().all(|(_, v)| v == first);

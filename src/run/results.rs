@@ -4,9 +4,9 @@
 //! once.
 
 use super::config::Objective;
-use super::{design_from_row, is_friction};
+use super::is_friction;
 use crate::bayesopt;
-use crate::design::Param;
+use crate::design::{Design, Param};
 use crate::protocol::{CandidateSource, SearchId, Stage1Of, Stage3Hand, controller_name};
 use crate::settings::ControllerKind;
 use crate::store::{Evaluation, Store, StoreError};
@@ -221,16 +221,14 @@ fn pair_map(rows: &[Evaluation], key: &str) -> BTreeMap<(String, u64), f64> {
         }
         return out;
     }
-    for r in rows {
-        let Some(serde_json::Value::Array(pairs)) = &r.pair_values else {
-            continue;
+    for p in rows.iter().flat_map(|r| r.pair_values.iter().flatten()) {
+        let value = match key {
+            "rotation" => p.rotation,
+            "return" => p.return_,
+            _ => None,
         };
-        for p in pairs {
-            if let (Some(o), Some(s), Some(v)) =
-                (p["object"].as_str(), p["seed"].as_u64(), p[key].as_f64())
-            {
-                out.insert((o.to_string(), s), v);
-            }
+        if let Some(v) = value {
+            out.insert((p.object.clone(), p.seed), v);
         }
     }
     out
@@ -333,7 +331,7 @@ pub fn stage1_results(
             param: name,
             baseline_score: b,
             best_score: pick.map(|(_, m)| m),
-            best_value: pick.map(|(i, _)| design_from_row(&rows[i]).get(p)),
+            best_value: pick.map(|(i, _)| rows[i].design.get(p)),
             active: false,
             confirmed,
             confirmed_baseline,
@@ -437,7 +435,7 @@ pub fn comparison_hands(label: &str) -> Option<(Stage3Hand, Stage3Hand)> {
 }
 
 /// The design a stage-3 search ran (its first row's), to tell two hands that are one design.
-fn design_of(rows: &[Evaluation]) -> Option<&serde_json::Value> {
+fn design_of(rows: &[Evaluation]) -> Option<&Design> {
     rows.first().map(|r| &r.design)
 }
 
@@ -456,7 +454,7 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
             .map(|h| Ok((h, store.search(SearchId::stage3(h, kind))?)))
             .collect::<Result<_, StoreError>>()?;
         let ctrl = controller_name(kind);
-        let mut seen: Vec<(&serde_json::Value, &serde_json::Value)> = Vec::new();
+        let mut seen: Vec<(&Design, &Design)> = Vec::new();
         for (ha, hb, label) in STAGE3_COMPARISONS {
             let (a, b) = (&rows[&ha], &rows[&hb]);
             let (Some(da), Some(db)) = (design_of(a), design_of(b)) else {
@@ -645,7 +643,13 @@ mod tests {
     fn stage3_row(store: &Store, hand: Stage3Hand, seed: u64, rot: f64, dropped: bool, ret: f64) {
         let mut e = Evaluation {
             search: SearchId::stage3(hand, ControllerKind::Mppi),
-            design: serde_json::json!({ "hand": hand.name() }),
+            // A design of each hand's own: the hands are told apart by their designs.
+            design: Design::baseline()
+                .with(
+                    Param::Kp,
+                    20.0 + Stage3Hand::ALL.iter().position(|&h| h == hand).unwrap() as f64,
+                )
+                .unwrap(),
             step: seed as i64,
             stage: 3,
             objects: vec![format!("heldout10:{seed}")],
@@ -657,10 +661,13 @@ mod tests {
         let score = if dropped { rot.min(0.0) } else { rot };
         e.status = crate::store::EvalStatus::Ok;
         e.score = Some(score);
-        e.pair_values = Some(
-            serde_json::json!([{"object": format!("heldout10:{seed}"), "seed": seed, "return": ret,
-            "rotation": score, "status": "ok"}]),
-        );
+        e.pair_values = Some(vec![crate::store::PairValue {
+            object: format!("heldout10:{seed}"),
+            return_: Some(ret),
+            rotation: Some(score),
+            seed,
+            status: crate::store::EvalStatus::Ok,
+        }]);
         e.episodes = Some(
             serde_json::json!([{"object": format!("heldout10:{seed}"), "seed": seed, "status": "ok",
             "rotation_z_rad": rot, "dropped": dropped}]),

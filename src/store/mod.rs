@@ -19,6 +19,7 @@ mod rows;
 mod sqlite;
 mod storage;
 
+use crate::design::Design;
 use crate::protocol::{ControllerJob, Objective, ProtocolError, SearchId};
 pub use rows::SCHEMA_VERSION;
 use serde::{Deserialize, Serialize};
@@ -58,13 +59,26 @@ pub enum StoreError {
     /// The file is not a dexco run store: not SQLite, damaged, or another program's database.
     #[error("{path} is not a dexco run store ({problem}); use another --out directory")]
     NotAStore { path: String, problem: String },
-    /// A stored row whose search, controller or objective this dexco cannot read.
-    #[error("run store {path}: evaluation {id}: {problem}")]
-    Row {
-        path: String,
-        id: i64,
-        problem: RowError,
-    },
+    /// A stored row whose search, design, controller, objective or pair values this dexco cannot read.
+    #[error("run store {path}: {row}")]
+    Row { path: String, row: Box<CorruptRow> },
+}
+
+/// A stored row that does not read back: where it is, as stored, and why. Boxed in [`StoreError`], which it
+/// would otherwise make large.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "corrupt row: {}search {search}, step {step} (evaluation {id}): {problem}",
+    if study.is_empty() { String::new() } else { format!("study {study}, ") }
+)]
+pub struct CorruptRow {
+    pub id: i64,
+    /// Its study (empty in a SQLite run directory, which holds one study).
+    pub study: String,
+    /// The search column's text (itself perhaps what does not read).
+    pub search: String,
+    pub step: i64,
+    pub problem: RowError,
 }
 
 /// Why a stored row's typed columns do not read back.
@@ -74,6 +88,15 @@ pub enum RowError {
     Name(#[from] ProtocolError),
     #[error("stored controller: {0}")]
     Controller(#[from] serde_json::Error),
+    /// The design column is not a JSON map of names to numbers.
+    #[error("stored design: not a map of parameter names to numbers ({0})")]
+    DesignText(serde_json::Error),
+    /// The design column's map is not a valid design.
+    #[error("stored design: {0}")]
+    Design(#[from] crate::design::DesignError),
+    /// The pair values column is not a list of per-pair values.
+    #[error("stored pair values: {0}")]
+    PairValues(serde_json::Error),
 }
 
 impl StoreError {
@@ -150,7 +173,7 @@ impl std::fmt::Display for EvalStatus {
 
 /// One evaluation as stored. `Default` is an empty row: a pending one sets what identifies it and leaves the
 /// outcome fields `None`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Evaluation {
     pub id: i64,
     /// Which search it belongs to (stored as its text: `stage1/kp`, `stage2`, `stage3/best/dial`, …).
@@ -158,8 +181,9 @@ pub struct Evaluation {
     /// Index within the search.
     pub step: i64,
     pub stage: i64,
-    /// The full design, name → value.
-    pub design: serde_json::Value,
+    /// The full design, stored as its `name → value` map ([`Design::to_map`]); a stored empty map is the
+    /// baseline hand.
+    pub design: Design,
     /// The optimizer's coordinates of this design.
     pub x: Vec<f64>,
     pub seeds: Vec<u64>,
@@ -180,8 +204,8 @@ pub struct Evaluation {
     /// Mean and standard error of the rotation score (rad; see `evaluation::rotation_score`) over the pairs.
     pub rotation_mean: Option<f64>,
     pub rotation_se: Option<f64>,
-    /// Per pair: `{"object", "seed", "return", "rotation", "status"}`, in the order of `objects` × `seeds`.
-    pub pair_values: Option<serde_json::Value>,
+    /// Per pair, in the order of `objects` × `seeds` (none until the row is done, and in a light read).
+    pub pair_values: Option<Vec<PairValue>>,
     pub metrics: Option<serde_json::Value>,
     pub episodes: Option<serde_json::Value>,
     pub wall_s: Option<f64>,
@@ -193,6 +217,34 @@ pub struct Evaluation {
     pub worker: Option<String>,
     /// What the proposal of this design was based on, when it was proposed while others were in flight.
     pub proposal: Option<serde_json::Value>,
+}
+
+/// One (object, seed) pair's values in a stored evaluation.
+///
+/// The fields are declared in the alphabetical order of their keys: the order of the stored rows' JSON, which
+/// was written from a sorted map before this type existed, and serde writes a struct's fields in declaration
+/// order. So a row read and written again keeps its text.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairValue {
+    pub object: String,
+    /// The episode's return (none when it is not finite).
+    #[serde(rename = "return")]
+    pub return_: Option<f64>,
+    /// The episode's rotation score, rad (see `evaluation::rotation_score`; none when it is not finite).
+    pub rotation: Option<f64>,
+    pub seed: u64,
+    pub status: EvalStatus,
+}
+
+impl PairValue {
+    /// The pair's value in the metric the score is named by: its rotation score when `rotation`, else its return.
+    pub fn metric(&self, rotation: bool) -> Option<f64> {
+        if rotation {
+            self.rotation
+        } else {
+            self.return_
+        }
+    }
 }
 
 /// A claim on one evaluation: valid while `token` is the row's and its expiry has not passed.
@@ -520,12 +572,33 @@ mod tests {
             search: SearchId::Stage2,
             step,
             stage: 2,
-            design: serde_json::json!({"kp": 12.0}),
+            design: Design::baseline()
+                .with(crate::design::Param::Kp, 12.0)
+                .unwrap(),
             x: vec![0.5],
             seeds: vec![1, 2],
             objects: vec!["cube".into()],
             objective: Objective::Rotation,
             ..Evaluation::default()
+        }
+    }
+
+    /// The row a store error says does not read back.
+    fn corrupt(err: &StoreError) -> &CorruptRow {
+        match err {
+            StoreError::Row { row, .. } => row,
+            other => panic!("not a corrupt row: {other}"),
+        }
+    }
+
+    /// The values of pair (cube, `seed`) that turned it `rotation` rad.
+    fn pair(seed: u64, rotation: f64) -> PairValue {
+        PairValue {
+            object: "cube".into(),
+            return_: Some(-1.0),
+            rotation: Some(rotation),
+            seed,
+            status: EvalStatus::Ok,
         }
     }
 
@@ -540,10 +613,7 @@ mod tests {
         done.score = Some(-3.5);
         done.score_se = Some(0.5);
         done.rotation_mean = Some(-3.5);
-        done.pair_values = Some(
-            serde_json::json!([{"object": "cube", "seed": 1, "rotation": -3.0},
-            {"object": "cube", "seed": 2, "rotation": -4.0}]),
-        );
+        done.pair_values = Some(vec![pair(1, -3.0), pair(2, -4.0)]);
         store.complete(&done).unwrap();
         assert!(
             store.complete(&done).is_err(),
@@ -573,7 +643,7 @@ mod tests {
                 ..row.clone()
             }]
         );
-        assert_eq!(row.pair_values.unwrap()[1]["rotation"], -4.0);
+        assert_eq!(row.pair_values.unwrap()[1].rotation, Some(-4.0));
         assert!(store.pin_config("a = 2").is_err());
         store.pin_config("a = 1").unwrap();
     }
@@ -586,8 +656,7 @@ mod tests {
         let mut done = pending(3);
         done.status = EvalStatus::Ok;
         done.score = Some(1.25);
-        done.pair_values =
-            Some(serde_json::json!([{"object": "cube", "seed": 1, "rotation": 1.25}]));
+        done.pair_values = Some(vec![pair(1, 1.25)]);
         store.complete(&done).unwrap();
         let original = store.get(SearchId::Stage2, 3).unwrap().unwrap();
         let copy = store.copy_done(&original, BEST_MPPI).unwrap();
@@ -746,7 +815,7 @@ mod tests {
         set("UPDATE evaluations SET search = 'fig1' WHERE step = 1");
         let err = store.all().unwrap_err();
         assert!(
-            matches!(&err, StoreError::Row { problem: RowError::Name(ProtocolError::Search(s)), .. } if s == "fig1"),
+            matches!(&corrupt(&err).problem, RowError::Name(ProtocolError::Search(s)) if s == "fig1"),
             "{err}"
         );
         assert!(err.to_string().contains("unknown search 'fig1'"), "{err}");
@@ -765,13 +834,183 @@ mod tests {
             r#"UPDATE evaluations SET objective = 'rotation', controller = '{"name": "pid"}' WHERE step = 1"#,
         );
         assert!(matches!(
-            store.get(SearchId::Stage2, 1).unwrap_err(),
-            StoreError::Row {
+            corrupt(&store.get(SearchId::Stage2, 1).unwrap_err()),
+            CorruptRow {
                 id: 2,
                 problem: RowError::Controller(_),
                 ..
             }
         ));
+    }
+
+    #[test]
+    fn a_stored_row_whose_design_or_pair_values_do_not_read_is_an_error_naming_the_row() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).unwrap();
+        for step in 0..3 {
+            store.insert_pending(&pending(step)).unwrap();
+        }
+        let mut done = pending(2);
+        done.status = EvalStatus::Ok;
+        done.pair_values = Some(vec![pair(1, 0.5)]);
+        store.complete(&done).unwrap();
+        // Another program writing the table: a design that names no parameter of dexco's, on step 1.
+        let other = rusqlite::Connection::open(dir.path().join("runs.sqlite")).unwrap();
+        other
+            .execute(
+                r#"UPDATE evaluations SET design = '{"kp": 12.0, "foo": 1.0}' WHERE step = 1"#,
+                [],
+            )
+            .unwrap();
+        for err in [
+            store.all().unwrap_err(),
+            store.search(SearchId::Stage2).unwrap_err(),
+            store.search_light(SearchId::Stage2).unwrap_err(),
+            store.get(SearchId::Stage2, 1).unwrap_err(),
+        ] {
+            assert!(
+                matches!(
+                    corrupt(&err),
+                    CorruptRow {
+                        id: 2,
+                        step: 1,
+                        problem: RowError::Design(
+                            crate::design::DesignError::UnknownParameter { .. }
+                        ),
+                        ..
+                    }
+                ),
+                "{err}"
+            );
+            let text = err.to_string();
+            assert!(
+                text.contains("corrupt row: search stage2, step 1 (evaluation 2): stored design: unknown design parameter 'foo'"),
+                "{text}"
+            );
+            assert!(err.is_input());
+        }
+        assert_eq!(
+            store.get(SearchId::Stage2, 0).unwrap().unwrap().design,
+            pending(0).design,
+            "the other rows read"
+        );
+        // Never the baseline: a design that is not a map of numbers either.
+        other
+            .execute(
+                r#"UPDATE evaluations SET design = '["kp"]' WHERE step = 1"#,
+                [],
+            )
+            .unwrap();
+        let err = store.get(SearchId::Stage2, 1).unwrap_err();
+        assert!(
+            matches!(
+                corrupt(&err),
+                CorruptRow {
+                    problem: RowError::DesignText(_),
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        // Pair values that are not a list of pairs are the same, but not in a light read, which leaves them out.
+        other
+            .execute(
+                r#"UPDATE evaluations SET design = (SELECT design FROM evaluations WHERE step = 0) WHERE step = 1"#,
+                [],
+            )
+            .unwrap();
+        other
+            .execute(
+                r#"UPDATE evaluations SET pair_values = '{"rotation": 1}' WHERE step = 2"#,
+                [],
+            )
+            .unwrap();
+        let err = store.search(SearchId::Stage2).unwrap_err();
+        assert!(
+            matches!(
+                corrupt(&err),
+                CorruptRow {
+                    step: 2,
+                    problem: RowError::PairValues(_),
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(
+            err.to_string().contains(
+                "corrupt row: search stage2, step 2 (evaluation 3): stored pair values: "
+            ),
+            "{err}"
+        );
+        assert_eq!(store.search_light(SearchId::Stage2).unwrap().len(), 3);
+    }
+
+    #[test]
+    fn a_row_of_a_shared_store_is_named_by_its_study_too() {
+        let err = StoreError::Row {
+            path: "postgresql://db".into(),
+            row: Box::new(CorruptRow {
+                id: 9,
+                study: "S".into(),
+                search: "stage2/joint".into(),
+                step: 3,
+                problem: RowError::Design(crate::design::DesignError::UnknownParameter {
+                    name: "foo".into(),
+                    hint: None,
+                }),
+            }),
+        };
+        assert!(
+            err.to_string().starts_with(
+                "run store postgresql://db: corrupt row: study S, search stage2/joint, step 3 (evaluation 9): stored design: unknown design parameter 'foo'"
+            ),
+            "{err}"
+        );
+    }
+
+    /// Every row of every committed run reads back, and its design and pair values are written again as the very
+    /// text stored.
+    #[test]
+    fn the_committed_runs_read_back_and_their_designs_and_pair_values_keep_their_text() {
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
+        let mut stores = 0;
+        for run in std::fs::read_dir(&results).unwrap() {
+            let file = run.unwrap().path().join("runs.sqlite");
+            if !file.is_file() {
+                continue;
+            }
+            stores += 1;
+            // A copy: opening a store may write to it.
+            let dir = tempfile::tempdir().unwrap();
+            std::fs::copy(&file, dir.path().join("runs.sqlite")).unwrap();
+            let rows = Store::open(dir.path()).unwrap().all().unwrap();
+            let raw = rusqlite::Connection::open_with_flags(
+                &file,
+                rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY,
+            )
+            .unwrap();
+            let mut stmt = raw
+                .prepare("SELECT id, design, pair_values FROM evaluations ORDER BY id")
+                .unwrap();
+            let texts: Vec<(i64, String, Option<String>)> = stmt
+                .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+                .unwrap()
+                .map(Result::unwrap)
+                .collect();
+            assert_eq!(rows.len(), texts.len(), "{}", file.display());
+            for (row, (id, design, pairs)) in rows.iter().zip(texts) {
+                let at = format!("{} evaluation {id}", file.display());
+                assert_eq!(row.id, id, "{at}");
+                assert_eq!(serde_json::to_string(&row.design).unwrap(), design, "{at}");
+                let written = row
+                    .pair_values
+                    .as_ref()
+                    .map(|p| serde_json::to_string(p).unwrap());
+                assert_eq!(written, pairs, "{at}");
+            }
+        }
+        assert!(stores >= 4, "{stores} committed runs");
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! row either back end returns are derived from [`COLUMNS`], so a new column is one entry here (and a field of
 //! [`Evaluation`]).
 
-use super::{EvalStatus, Evaluation, RowError, StoreError};
+use super::{CorruptRow, EvalStatus, Evaluation, RowError, StoreError};
+use crate::design::Design;
+use std::collections::BTreeMap;
 
 /// A value as it crosses between an [`Evaluation`] and a back end: one of the three column types the tables
 /// use. Each back end binds and reads these with its own driver.
@@ -80,13 +82,18 @@ pub(crate) struct Column {
     pub field: Option<Field>,
 }
 
+/// The column of the row's study: it has no field, but a read returns it, so that a row that does not read
+/// back is named by its study (a worker claims rows of every study).
+const STUDY: &str = "study";
+
 /// A [`Column`] of the table: `column!(name, type)` for one without a field, else
 /// `column!(name, type, written, codec field)` (and `heavy` for one a light read leaves out), where the codec
 /// says how the field converts: `int` (`i64`), `real` (`Option<f64>`), `text` (`Option<String>`), `json` (any
 /// serde type, stored as JSON text, its default when unreadable), `opt_json` (`Option<serde_json::Value>`),
 /// `status` ([`EvalStatus`], as its text), `named` (a type of [`crate::protocol`] stored as its `Display` and
-/// read by `FromStr`) or `typed_json` (a serde type stored as JSON text); the last two are errors when
-/// unreadable ([`RowError`]).
+/// read by `FromStr`), `typed_json` (a serde type stored as JSON text), `pairs` (the pair values, stored as a
+/// JSON list, `NULL` for none) or `design` ([`Design`], stored as its `name → value` map); the last four are
+/// errors when unreadable ([`RowError`]).
 macro_rules! column {
     ($name:literal, $ty:literal) => {
         Column { name: $name, ty: $ty, field: None }
@@ -119,11 +126,19 @@ macro_rules! column {
     (@get json, $v:expr) => { Value::Text(Some(serde_json::to_string(&$v).unwrap_or_default())) };
     (@get typed_json, $v:expr) => { column!(@get json, $v) };
     (@get opt_json, $v:expr) => { Value::Text($v.as_ref().map(|v| v.to_string())) };
+    (@get pairs, $v:expr) => {
+        Value::Text($v.as_ref().map(|v| serde_json::to_string(v).unwrap_or_default()))
+    };
+    (@get design, $v:expr) => { column!(@get json, $v) };
     (@get status, $v:expr) => { Value::Text(Some($v.as_str().into())) };
     (@set int, $v:expr) => { $v.int() };
     (@set real, $v:expr) => { $v.real() };
     (@set named, $v:expr) => { $v.text().unwrap_or_default().parse()? };
     (@set typed_json, $v:expr) => { serde_json::from_str(&$v.text().unwrap_or_default())? };
+    (@set pairs, $v:expr) => {
+        $v.text().map(|s| serde_json::from_str(&s)).transpose().map_err(RowError::PairValues)?
+    };
+    (@set design, $v:expr) => { design($v.text())? };
     (@set text, $v:expr) => { $v.text() };
     (@set json, $v:expr) => { json($v.text()) };
     (@set opt_json, $v:expr) => { opt_json($v.text()) };
@@ -141,7 +156,7 @@ pub(crate) const COLUMNS: &[Column] = &[
     column!("search", "TEXT NOT NULL", Pending, named search),
     column!("step", "BIGINT NOT NULL", Pending, int step),
     column!("stage", "BIGINT NOT NULL", Pending, int stage),
-    column!("design", "TEXT NOT NULL", Pending, json design),
+    column!("design", "TEXT NOT NULL", Pending, design design),
     column!("x", "TEXT NOT NULL", Pending, json x),
     column!("seeds", "TEXT NOT NULL", Pending, json seeds),
     column!("objects", "TEXT NOT NULL", Pending, json objects),
@@ -155,7 +170,7 @@ pub(crate) const COLUMNS: &[Column] = &[
     column!("return_se", "{REAL}", Result, real return_se),
     column!("rotation_mean", "{REAL}", Result, real rotation_mean),
     column!("rotation_se", "{REAL}", Result, real rotation_se),
-    column!("pair_values", "TEXT", Result, opt_json pair_values, heavy),
+    column!("pair_values", "TEXT", Result, pairs pair_values, heavy),
     column!("metrics", "TEXT", Result, opt_json metrics, heavy),
     column!("episodes", "TEXT", Result, opt_json episodes, heavy),
     column!("wall_s", "{REAL}", Result, real wall_s),
@@ -175,6 +190,18 @@ fn json<T: serde::de::DeserializeOwned + Default>(s: Option<String>) -> T {
 
 fn opt_json(s: Option<String>) -> Option<serde_json::Value> {
     s.and_then(|s| serde_json::from_str(&s).ok())
+}
+
+/// The design a stored `name → value` map holds: on the joints and fingers its names hold (the hand it was
+/// evaluated on), or the baseline hand for an empty map or JSON `null` (what rows without a design, such as
+/// the store benchmark's, were written with before the design had a type).
+fn design(s: Option<String>) -> std::result::Result<Design, RowError> {
+    let values: Option<BTreeMap<String, f64>> =
+        serde_json::from_str(&s.unwrap_or_default()).map_err(RowError::DesignText)?;
+    match values {
+        Some(v) if !v.is_empty() => Ok(Design::from_map(&v)?),
+        _ => Ok(Design::baseline()),
+    }
 }
 
 /// The version of the store's layout (the tables and columns of [`schema`]) this dexco writes and reads; raised
@@ -248,11 +275,12 @@ CREATE INDEX IF NOT EXISTS evaluations_claimable ON evaluations (status, study);
     .replace("{REAL}", real)
 }
 
-/// The columns a read returns, each with its field: all of them, or (`light`) all but the heavy ones.
+/// The columns a read returns: the study, and those with a field — all of them, or (`light`) all but the heavy
+/// ones.
 pub(crate) fn read_columns(light: bool) -> Vec<&'static Column> {
     COLUMNS
         .iter()
-        .filter(|c| c.field.as_ref().is_some_and(|f| !(light && f.heavy)))
+        .filter(|c| c.name == STUDY || c.field.as_ref().is_some_and(|f| !(light && f.heavy)))
         .collect()
 }
 
@@ -265,24 +293,45 @@ pub(crate) fn names(columns: &[&Column]) -> String {
         .join(", ")
 }
 
-/// A row as read: its evaluation, or the row's id and why its typed columns do not read back.
-pub(crate) type Read = std::result::Result<Evaluation, (i64, RowError)>;
+/// A row as read: its evaluation, or why it does not read back.
+pub(crate) type Read = std::result::Result<Evaluation, Box<CorruptRow>>;
 
-/// The evaluation a row holds, its columns (`columns`, in order, the id first) read by `read(index, kind)`; the
-/// fields of columns not read keep their defaults.
+/// The evaluation a row holds, its columns (`columns`, in order, from [`read_columns`]) read by
+/// `read(index, kind)`; the fields of columns not read keep their defaults. A row is read whole even once one
+/// of its columns does not read back, so that the error names the row by its study, search and step, whichever
+/// column it is.
 pub(crate) fn evaluation<E>(
     columns: &[&Column],
     mut read: impl FnMut(usize, Kind) -> std::result::Result<Value, E>,
 ) -> std::result::Result<Read, E> {
     let mut e = Evaluation::default();
+    let (mut study, mut search) = (String::new(), String::new());
+    let mut problem = None;
     for (i, c) in columns.iter().enumerate() {
-        if let Some(f) = &c.field
-            && let Err(problem) = (f.set)(&mut e, read(i, f.kind)?)
-        {
-            return Ok(Err((e.id, problem)));
+        let Some(f) = &c.field else {
+            if c.name == STUDY {
+                study = read(i, Kind::Text)?.text().unwrap_or_default();
+            }
+            continue;
+        };
+        let value = read(i, f.kind)?;
+        if c.name == "search" {
+            search = value.clone().text().unwrap_or_default();
+        }
+        if let Err(p) = (f.set)(&mut e, value) {
+            problem.get_or_insert(p);
         }
     }
-    Ok(Ok(e))
+    Ok(match problem {
+        None => Ok(e),
+        Some(problem) => Err(Box::new(CorruptRow {
+            id: e.id,
+            study,
+            search,
+            step: e.step,
+            problem,
+        })),
+    })
 }
 
 /// The rows a back end read from store `path`, or the error of the first whose typed columns do not read back.
@@ -292,10 +341,9 @@ pub(crate) fn typed(
 ) -> std::result::Result<Vec<Evaluation>, StoreError> {
     rows.into_iter()
         .map(|r| {
-            r.map_err(|(id, problem)| StoreError::Row {
+            r.map_err(|row| StoreError::Row {
                 path: path.into(),
-                id,
-                problem,
+                row,
             })
         })
         .collect()
@@ -352,7 +400,9 @@ mod tests {
             search: crate::protocol::SearchId::Stage2,
             step: 3,
             stage: 2,
-            design: serde_json::json!({"kp": 12.0}),
+            design: Design::baseline()
+                .with(crate::design::Param::Kp, 12.0)
+                .unwrap(),
             x: vec![0.5],
             seeds: vec![1, 2],
             objects: vec!["cube".into()],
@@ -365,7 +415,13 @@ mod tests {
             return_se: Some(4.0),
             rotation_mean: Some(5.0),
             rotation_se: Some(6.0),
-            pair_values: Some(serde_json::json!([1])),
+            pair_values: Some(vec![super::super::PairValue {
+                object: "cube".into(),
+                return_: Some(3.0),
+                rotation: None,
+                seed: 1,
+                status: EvalStatus::Diverged,
+            }]),
             metrics: Some(serde_json::json!({"m": 1})),
             episodes: Some(serde_json::json!([2])),
             wall_s: Some(7.0),
@@ -379,7 +435,10 @@ mod tests {
         let all = read_columns(false);
         let row: Vec<Value> = all
             .iter()
-            .map(|c| (c.field.as_ref().unwrap().get)(&e))
+            .map(|c| match &c.field {
+                Some(f) => (f.get)(&e),
+                None => Value::string("a study"),
+            })
             .collect();
         let back = evaluation(&all, |i, _| Ok::<_, ()>(row[i].clone()))
             .unwrap()
@@ -390,5 +449,130 @@ mod tests {
         for big in ["metrics", "episodes", "pair_values", "proposal"] {
             assert!(!names.contains(&big), "{big} is read light");
         }
+    }
+
+    /// The column of `name`'s field.
+    fn field(name: &str) -> &'static Field {
+        COLUMNS
+            .iter()
+            .find(|c| c.name == name)
+            .and_then(|c| c.field.as_ref())
+            .unwrap()
+    }
+
+    /// The text the column of `name` stores for `e`.
+    fn stored(name: &str, e: &Evaluation) -> String {
+        (field(name).get)(e).text().unwrap()
+    }
+
+    /// `text` read into the field of column `name` of an empty row.
+    fn read_back(name: &str, text: &str) -> std::result::Result<Evaluation, RowError> {
+        let mut e = Evaluation::default();
+        (field(name).set)(&mut e, Value::string(text))?;
+        Ok(e)
+    }
+
+    #[test]
+    fn pair_values_are_stored_as_the_text_the_untyped_values_were() {
+        // The per-pair values as dexco wrote them before they had a type: a `json!` object per pair (a map, so
+        // its keys sorted), a non-finite value as null.
+        let finite = |x: f64| x.is_finite().then_some(x);
+        let old = serde_json::Value::Array(vec![
+            serde_json::json!({
+                "object": "set10:0",
+                "seed": 0u64,
+                "return": finite(-8400.00755209667),
+                "rotation": finite(0.9808485247782295),
+                "status": EvalStatus::Ok.as_str(),
+            }),
+            serde_json::json!({
+                "object": "cube:edge=0.05",
+                "seed": 4001u64,
+                "return": finite(f64::NAN),
+                "rotation": finite(1e-7),
+                "status": EvalStatus::Diverged.as_str(),
+            }),
+        ])
+        .to_string();
+        // As a committed run's store holds them.
+        assert_eq!(
+            old,
+            r#"[{"object":"set10:0","return":-8400.00755209667,"rotation":0.9808485247782295,"seed":0,"status":"ok"},{"object":"cube:edge=0.05","return":null,"rotation":1e-7,"seed":4001,"status":"diverged"}]"#
+        );
+        let e = read_back("pair_values", &old).unwrap();
+        let pairs = e.pair_values.as_ref().unwrap();
+        assert_eq!(
+            (pairs[1].return_, pairs[1].rotation, pairs[1].status),
+            (None, Some(1e-7), EvalStatus::Diverged)
+        );
+        assert_eq!(stored("pair_values", &e), old);
+        // None is NULL, as before.
+        assert_eq!(
+            (field("pair_values").get)(&Evaluation::default()),
+            Value::Text(None)
+        );
+    }
+
+    #[test]
+    fn a_design_is_stored_as_the_text_of_its_map_and_reads_back_the_same() {
+        // A baseline row of a committed run, as stored.
+        let text = r#"{"armature":0.003,"frictionloss":0.0,"joint_damping":0.3,"kp":10.0,"kv":0.0,"link_friction":0.5,"mass_scale":1.0,"range_expand.ffj0":0.0,"range_expand.ffj1":0.0,"range_expand.ffj2":0.0,"range_expand.ffj3":0.0,"range_expand.mfj0":0.0,"range_expand.mfj1":0.0,"range_expand.mfj2":0.0,"range_expand.mfj3":0.0,"range_expand.rfj0":0.0,"range_expand.rfj1":0.0,"range_expand.rfj2":0.0,"range_expand.rfj3":0.0,"range_expand.thj0":0.0,"range_expand.thj1":0.0,"range_expand.thj2":0.0,"range_expand.thj3":0.0,"tip_friction":0.5,"tip_length_scale.ff":1.0,"tip_length_scale.mf":1.0,"tip_length_scale.rf":1.0,"tip_length_scale.th":1.0,"tip_solimp":0.9,"tip_solref_dampratio":1.0,"tip_solref_timeconst":0.02}"#;
+        let e = read_back("design", text).unwrap();
+        assert_eq!(e.design, Design::baseline());
+        assert_eq!(stored("design", &e), text);
+        // What the store wrote before the design had a type: the map as a JSON value.
+        let old = |d: &Design| serde_json::to_value(d.to_map()).unwrap().to_string();
+        // A design away from the baseline, per finger and in a morphology family, comes back whole, as the
+        // same text.
+        let p = |name: &str| crate::design::Param::parse(name).unwrap();
+        let d = Design::baseline()
+            .with(p("tip_length_scale.th"), 1.7)
+            .unwrap()
+            .with(p("tip_friction"), 0.123456789)
+            .unwrap()
+            .with(p("palm_width_scale"), 1.2)
+            .unwrap();
+        let e = Evaluation {
+            design: d.clone(),
+            ..Evaluation::default()
+        };
+        let text = stored("design", &e);
+        assert_eq!(text, old(&d));
+        let back = read_back("design", &text).unwrap();
+        assert_eq!(back.design, d);
+        assert_eq!(stored("design", &back), text);
+        // An empty map, or none, is the baseline hand, as it always was.
+        for none in ["{}", "null"] {
+            assert_eq!(
+                read_back("design", none).unwrap().design,
+                Design::baseline()
+            );
+        }
+    }
+
+    #[test]
+    fn a_design_that_is_not_one_is_an_error_not_the_baseline() {
+        for (text, says) in [
+            (r#"{"foo": 1.0}"#, "unknown design parameter 'foo'"),
+            (r#"{"kp": 900.0}"#, "out of range"),
+            (
+                r#"{"kp": "high"}"#,
+                "not a map of parameter names to numbers",
+            ),
+            ("[]", "not a map of parameter names to numbers"),
+            ("{", "not a map of parameter names to numbers"),
+        ] {
+            let err = read_back("design", text).unwrap_err();
+            assert!(
+                err.to_string().starts_with("stored design: "),
+                "{text}: {err}"
+            );
+            assert!(err.to_string().contains(says), "{text}: {err}");
+        }
+        let err = read_back("pair_values", r#"[{"object": "cube"}]"#).unwrap_err();
+        assert!(
+            matches!(err, RowError::PairValues(_)),
+            "pair values without a seed: {err}"
+        );
     }
 }

@@ -53,7 +53,7 @@ pub fn pending_cube_row_of(
         search: dexco::protocol::SearchId::Stage2,
         step,
         stage: 1,
-        design: serde_json::to_value(design.to_map()).unwrap(),
+        design: design.clone(),
         seeds: vec![seed],
         objects: vec!["cube".into()],
         controller: dexco::protocol::ControllerJob {
