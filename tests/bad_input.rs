@@ -531,3 +531,42 @@ fn bad_input_gets_one_line_and_exit_code_2() {
         assert!(!err.contains("panicked"), "{err}");
     }
 }
+
+/// A stored row another program wrote badly is one line naming the row (its search, step and what does not read)
+/// and exit code 2: never read as the baseline hand or as no values. On copies of a committed run.
+#[test]
+fn a_corrupt_stored_row_gets_one_line_naming_it_and_exit_code_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let committed =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("results/study-2026-12-15/runs.sqlite");
+    let edited = |name: &str, sql: &str| {
+        run_dir(tmp.path(), name, |p| {
+            std::fs::copy(&committed, p).unwrap();
+            let c = rusqlite::Connection::open(p).unwrap();
+            assert_eq!(c.execute(sql, []).unwrap(), 1, "{sql}");
+        })
+    };
+    let design = edited(
+        "design",
+        r#"UPDATE evaluations SET design = '{"kp": 10.0, "foo": 1.0}' WHERE search = 'stage1/baseline' AND step = 0"#,
+    );
+    let pairs = edited(
+        "pairs",
+        r#"UPDATE evaluations SET pair_values = '[{"object": "set10:0", "rotation": 1.0}]' WHERE search = 'stage1/joint_damping' AND step = 3"#,
+    );
+    for (args, needle) in [
+        (
+            vec!["report", design.as_str()],
+            "corrupt row: search stage1/baseline, step 0 (evaluation 1): stored design: unknown design parameter 'foo'",
+        ),
+        (
+            vec!["report", pairs.as_str()],
+            "corrupt row: search stage1/joint_damping, step 3 (evaluation 27): stored pair values: missing field `seed`",
+        ),
+    ] {
+        let (code, _, err) = dexco(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

@@ -92,7 +92,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         | crate::pipeline::PipelineError::Design(_)
         | crate::pipeline::PipelineError::OutDir { .. } => Failure::input(e),
         crate::pipeline::PipelineError::Hand(h) if h.is_input() => Failure::input(h),
-        crate::pipeline::PipelineError::Store(s) if s.is_input() => Failure::input(e),
+        e if e.is_store_input() => Failure::input(e),
         crate::pipeline::PipelineError::Lock(l) if l.is_input() => Failure::input(e),
         _ => Failure::internal(e),
     })

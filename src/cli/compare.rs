@@ -70,6 +70,7 @@ fn paired(a: &Path, b: &Path) -> Result<(), Failure> {
             a.display(),
             b.display()
         )),
+        crate::run::compare::CompareError::Store(s) if s.is_input() => Failure::input(s),
         other => Failure::internal(other),
     })?;
     for r in rows {
@@ -114,6 +115,7 @@ fn pooled(dirs: &[PathBuf]) -> Result<(), Failure> {
         CompareError::NotComparable(why) => {
             Failure::input(format!("the runs cannot be pooled: {why}"))
         }
+        CompareError::Store(s) if s.is_input() => Failure::input(s),
         other => Failure::internal(other),
     })?;
     for (i, (dir, h)) in dirs.iter().zip(&pooling.runs).enumerate() {

@@ -40,7 +40,13 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let hand =
         crate::run::hand_file::run_hand(&store, (cfg.hand.as_deref(), cfg.hand_map.as_deref()))
             .map_err(Failure::input)?;
-    crate::pipeline::write_outputs(&store, &cfg, &hand, &dir).map_err(Failure::internal)?;
+    crate::pipeline::write_outputs(&store, &cfg, &hand, &dir).map_err(|e| {
+        if e.is_store_input() {
+            Failure::input(e)
+        } else {
+            Failure::internal(e)
+        }
+    })?;
     match crate::run::provenance::provenance(&store) {
         Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
         Ok(p) => println!("{}", p.line()),

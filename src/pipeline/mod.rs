@@ -79,6 +79,18 @@ pub enum PipelineError {
     },
 }
 
+impl PipelineError {
+    /// Whether the error is a store's that the user's input caused (a corrupt row, a store of another version,
+    /// a refused connection), whether the pipeline or the report met it.
+    pub fn is_store_input(&self) -> bool {
+        match self {
+            PipelineError::Store(s)
+            | PipelineError::Report(crate::report::ReportError::Store(s)) => s.is_input(),
+            _ => false,
+        }
+    }
+}
+
 impl From<crate::evaluation::EvaluationError> for PipelineError {
     /// A store error stays one, so that a store's bad input is still told apart.
     fn from(e: crate::evaluation::EvaluationError) -> PipelineError {
