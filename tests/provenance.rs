@@ -79,8 +79,8 @@ fn is_within(part: &serde_json::Value, whole: &serde_json::Value) -> bool {
     }
 }
 
-/// Every row of every committed run reads back typed (its search, controller and objective), and the typed
-/// columns written again are the stored text, byte for byte — except that a run made on an older evaluator
+/// Every row of every committed run reads back typed (its search, design, controller, objective and pair
+/// values), and the typed columns written again are the stored text, byte for byte — except that a run made on an older evaluator
 /// (`study-2026-12-15`) reads settings it did not have yet at today's defaults, so its controller text gains
 /// those keys and keeps every one it had.
 #[test]
@@ -98,19 +98,41 @@ fn every_committed_runs_rows_read_back_typed_and_store_the_same_text() {
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         let conn = rusqlite::Connection::open(dir.path().join("runs.sqlite")).unwrap();
         let mut stmt = conn
-            .prepare("SELECT id, search, controller, objective FROM evaluations ORDER BY id")
+            .prepare(
+                "SELECT id, search, controller, objective, design, pair_values FROM evaluations ORDER BY id",
+            )
             .unwrap();
-        let stored: Vec<(i64, String, String, String)> = stmt
-            .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))
+        type Stored = (i64, String, String, String, String, Option<String>);
+        let stored: Vec<Stored> = stmt
+            .query_map([], |r| {
+                Ok((
+                    r.get(0)?,
+                    r.get(1)?,
+                    r.get(2)?,
+                    r.get(3)?,
+                    r.get(4)?,
+                    r.get(5)?,
+                ))
+            })
             .unwrap()
             .collect::<Result<_, _>>()
             .unwrap();
         assert_eq!(rows.len(), stored.len(), "{name}");
         assert!(rows.len() > 100, "{name}: {}", rows.len());
-        for (row, (id, search, controller, objective)) in rows.iter().zip(&stored) {
+        for (row, (id, search, controller, objective, design, pairs)) in rows.iter().zip(&stored) {
             assert_eq!(row.id, *id);
             assert_eq!(&row.search.to_string(), search, "{name} #{id}");
             assert_eq!(row.objective.name(), objective, "{name} #{id}");
+            assert_eq!(
+                &serde_json::to_string(&row.design).unwrap(),
+                design,
+                "{name} #{id}"
+            );
+            let written = row
+                .pair_values
+                .as_ref()
+                .map(|p| serde_json::to_string(p).unwrap());
+            assert_eq!(&written, pairs, "{name} #{id}");
             let written = serde_json::to_string(&row.controller).unwrap();
             if current {
                 assert_eq!(&written, controller, "{name} #{id}");

@@ -969,50 +969,6 @@ mod tests {
         );
     }
 
-    /// Every row of every committed run reads back, and its design and pair values are written again as the very
-    /// text stored.
-    #[test]
-    fn the_committed_runs_read_back_and_their_designs_and_pair_values_keep_their_text() {
-        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
-        let mut stores = 0;
-        for run in std::fs::read_dir(&results).unwrap() {
-            let file = run.unwrap().path().join("runs.sqlite");
-            if !file.is_file() {
-                continue;
-            }
-            stores += 1;
-            // A copy: opening a store may write to it.
-            let dir = tempfile::tempdir().unwrap();
-            std::fs::copy(&file, dir.path().join("runs.sqlite")).unwrap();
-            let rows = Store::open(dir.path()).unwrap().all().unwrap();
-            let raw = rusqlite::Connection::open_with_flags(
-                &file,
-                rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY,
-            )
-            .unwrap();
-            let mut stmt = raw
-                .prepare("SELECT id, design, pair_values FROM evaluations ORDER BY id")
-                .unwrap();
-            let texts: Vec<(i64, String, Option<String>)> = stmt
-                .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
-                .unwrap()
-                .map(Result::unwrap)
-                .collect();
-            assert_eq!(rows.len(), texts.len(), "{}", file.display());
-            for (row, (id, design, pairs)) in rows.iter().zip(texts) {
-                let at = format!("{} evaluation {id}", file.display());
-                assert_eq!(row.id, id, "{at}");
-                assert_eq!(serde_json::to_string(&row.design).unwrap(), design, "{at}");
-                let written = row
-                    .pair_values
-                    .as_ref()
-                    .map(|p| serde_json::to_string(p).unwrap());
-                assert_eq!(written, pairs, "{at}");
-            }
-        }
-        assert!(stores >= 4, "{stores} committed runs");
-    }
-
     #[test]
     fn statuses_round_trip_through_their_text() {
         for s in EvalStatus::ALL {
