@@ -826,3 +826,36 @@ fn a_store_of_another_schema_version_is_refused_naming_both_versions() {
         .unwrap();
     assert!(Store::connect(&url, "s", Duration::from_secs(30)).is_ok());
 }
+
+/// A row another program wrote into a shared store with a design that is not one: the worker that claims it stops
+/// with one line naming the row by its study, search and step, exit code 2, and never evaluates the baseline hand
+/// in its place.
+#[test]
+fn a_worker_that_claims_a_corrupt_row_names_it_and_exits_2() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "s");
+    seed_study(&store, 1, 5);
+    let mut admin = postgres::Client::connect(&url, postgres::NoTls).unwrap();
+    let changed = admin
+        .execute(
+            r#"UPDATE evaluations SET design = '{"foo": 1.0}' WHERE study = 's' AND step = 0"#,
+            &[],
+        )
+        .unwrap();
+    assert_eq!(changed, 1);
+    let (code, _, err) = common::dexco(&["worker", "--store", &url, "--max-evaluations", "1"]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains(
+            "corrupt row: study s, search stage2, step 0 (evaluation 1): stored design: unknown design parameter 'foo'"
+        ),
+        "{err}"
+    );
+    let status: String = admin
+        .query_one("SELECT status FROM evaluations WHERE study = 's'", &[])
+        .unwrap()
+        .get(0);
+    assert_ne!(status, "ok", "the row was not evaluated");
+}

@@ -91,7 +91,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
         hand,
         ..Default::default()
     };
-    let r = crate::worker::run(&s, &opts).map_err(Failure::internal)?;
+    // A row the worker claimed that does not read back (another program wrote it) is the user's to fix.
+    let r = crate::worker::run(&s, &opts).map_err(|e| match &e {
+        crate::worker::WorkerError::Store(s) if s.is_input() => Failure::input(e),
+        _ => Failure::internal(e),
+    })?;
     println!(
         "worker {}: {} evaluations stored, {} refused (lease lost)",
         crate::store::worker_name(),
