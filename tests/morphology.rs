@@ -347,6 +347,18 @@ fn a_tiny_morphology_co_design_runs_to_its_report() {
     }
     let summary = std::fs::read_to_string(run.join("report/summary.md")).unwrap();
     assert!(summary.contains("palm_width_scale"), "{summary}");
+    // Stage 2's dimensions are named by their families in its importance table, not by coordinate (x0, x1).
+    let rows2 = store.search(dexco::protocol::SearchId::Stage2).unwrap();
+    let named = dexco::run::searched_params(&rows2);
+    assert!(
+        !named.is_empty() && named.iter().all(Option::is_some),
+        "{named:?}"
+    );
+    assert!(
+        named.iter().flatten().any(|p| p.is_morphology()),
+        "{named:?}"
+    );
+    assert!(!summary.contains("| x0 |"), "{summary}");
     assert!(run.join("report/index.html").is_file());
     // The found hand opens as a scene, whatever its shape.
     let best = std::fs::read_to_string(run.join("best_scene.xml")).unwrap();

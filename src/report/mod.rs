@@ -128,6 +128,12 @@ pub fn print_inches(name: &str) -> f64 {
     px as f64 / PX_PER_INCH as f64
 }
 
+/// The importance figure's height (px): its stage-1 panel keeps about 20 px a bar when stage 1 screened more
+/// than eight parameters (the morphology preset screens twenty), and 860 px otherwise.
+fn importance_height(stage1_params: usize) -> u32 {
+    860 + 36 * stage1_params.saturating_sub(8) as u32
+}
+
 /// Writes every figure and `summary.md` into `dir/report/`.
 pub fn write(
     store: &Store,
@@ -201,9 +207,12 @@ pub fn write(
         })?;
     }
     let imp = figures::stage2_importance(store)?;
-    figure!(&out, "importance", (TWO_COLUMNS, 860), |a| {
-        figures::importance(a, &imp, &view)
-    })?;
+    figure!(
+        &out,
+        "importance",
+        (TWO_COLUMNS, importance_height(view.len())),
+        |a| { figures::importance(a, &imp, &view) }
+    )?;
     if !skip("friction_objects") {
         figure!(&out, "friction_objects", (TWO_COLUMNS, 720), |a| {
             figures::friction_objects(a, store)

@@ -157,19 +157,31 @@ pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
     let Some(dim) = rows.first().map(|r| r.x.len()) else {
         return vec![];
     };
+    // The morphology families are not among a design's parameters (a search takes them by name), so they are
+    // candidates after them.
+    let params: Vec<Param> = rows
+        .first()
+        .map(|r| {
+            let mut v = r.design.params();
+            v.extend(r.design.space().morphology_params());
+            v
+        })
+        .unwrap_or_default();
     (0..dim)
         .map(|j| {
-            let params = rows.first().map(|r| r.design.params()).unwrap_or_default();
-            params.into_iter().find(|&p| {
+            params.iter().copied().find(|&p| {
                 let i = p.info();
                 rows.iter().all(|r| {
                     let d = &r.design;
                     let first = d.get(Param::TipLengthScaleAll);
                     let same_fingers = p != Param::TipLengthScaleAll
                         || d.tip_length_scales().all(|(_, v)| v == first);
+                    let at_x = i.lo + r.x.get(j).copied().unwrap_or(f64::NAN) * (i.hi - i.lo);
+                    // An integer family's coordinate is relaxed; its design holds the rounded value.
+                    let at_x = if p.is_integer() { at_x.round() } else { at_x };
                     r.x.len() == dim
                         && same_fingers
-                        && ((d.get(p) - i.lo) / (i.hi - i.lo) - r.x[j]).abs() < 1e-9
+                        && ((d.get(p) - at_x) / (i.hi - i.lo)).abs() < 1e-9
                 })
             })
         })
