@@ -16,22 +16,13 @@ use crate::store::Evaluation;
 pub(super) fn dims(results: &[ParamResult], active: &[Param], always: &[Param]) -> Vec<Dimension> {
     let mut params: Vec<Param> = active.to_vec();
     if params.is_empty() {
-        let mut ranked: Vec<&ParamResult> = results
+        let mut ranked: Vec<(Param, f64)> = results
             .iter()
-            .filter(|r| r.improvement.is_some())
-            .filter(|r| Param::parse(&r.param).is_ok_and(|p| !always.contains(&p)))
+            .filter_map(|r| Some((Param::parse(&r.param).ok()?, r.improvement?)))
+            .filter(|(p, _)| !always.contains(p))
             .collect();
-        ranked.sort_by(|a, b| {
-            b.improvement
-                .partial_cmp(&a.improvement)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        params.extend(
-            ranked
-                .iter()
-                .take(2)
-                .filter_map(|r| Param::parse(&r.param).ok()),
-        );
+        ranked.sort_by(|a, b| b.1.partial_cmp(&a.1).unwrap_or(std::cmp::Ordering::Equal));
+        params.extend(ranked.iter().take(2).map(|&(p, _)| p));
     }
     for p in always {
         if !params.contains(p) {

@@ -176,12 +176,13 @@ pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
                     let first = d.get(Param::TipLengthScaleAll);
                     let same_fingers = p != Param::TipLengthScaleAll
                         || d.tip_length_scales().all(|(_, v)| v == first);
-                    let at_x = i.lo + r.x.get(j).copied().unwrap_or(f64::NAN) * (i.hi - i.lo);
+                    if r.x.len() != dim || !same_fingers {
+                        return false;
+                    }
+                    let at_x = i.lo + r.x[j] * (i.hi - i.lo);
                     // An integer family's coordinate is relaxed; its design holds the rounded value.
                     let at_x = if p.is_integer() { at_x.round() } else { at_x };
-                    r.x.len() == dim
-                        && same_fingers
-                        && ((d.get(p) - at_x) / (i.hi - i.lo)).abs() < 1e-9
+                    ((d.get(p) - at_x) / (i.hi - i.lo)).abs() < 1e-9
                 })
             })
         })
