@@ -6,6 +6,7 @@
 //! [`info`] measures what a paired comparison learns per CPU-second (`dexco bench --info-per-cpu`).
 
 pub mod info;
+pub mod search;
 
 use crate::control::Controller;
 use crate::control::mppi::Mppi;

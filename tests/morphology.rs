@@ -451,3 +451,81 @@ fn the_finger_count_removes_the_middle_finger_or_adds_a_little_finger() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains(" ok "), "{out}");
 }
+
+/// The search-strategies measurement, tiny: every arm spends its budget (the per-count arm a third on each count),
+/// the random arm reuses the evaluations its random starts share with the BO arm, every pick and both reference
+/// hands are judged, and a run cut short resumes to the same table without evaluating anything twice.
+#[test]
+fn the_search_strategies_bench_runs_every_arm_and_resumes_to_the_same_table() {
+    use dexco::bench::search::{Plan, run};
+    let dir = tempfile::tempdir().unwrap();
+    let plan = Plan {
+        repeats: 1,
+        budget: 3,
+        steps: 4,
+        judge_objects: vec!["heldout10:0".into()],
+        judge_seeds: vec![8200],
+    };
+    let table = run(dir.path(), &plan, 1).unwrap();
+    for arm in ["bo_rounded", "random", "bo_per_count"] {
+        assert!(
+            table.contains(&format!("| {arm} |")),
+            "{arm} missing:\n{table}"
+        );
+    }
+    // The rows without their CPU times, which differ from run to run.
+    let rows = |name: &str| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(dir.path().join(name))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("cpu_s");
+                v
+            })
+            .collect()
+    };
+    let evaluations = rows("evaluations.jsonl");
+    assert_eq!(evaluations.len(), 9, "3 per arm");
+    // At a budget of 3 both full-space arms take only random starts, with the same seed: the same designs.
+    let random: Vec<&serde_json::Value> = evaluations
+        .iter()
+        .filter(|r| r["arm"] == "random")
+        .collect();
+    assert!(
+        random.iter().all(|r| r["reused"] == true),
+        "the random arm re-ran shared designs"
+    );
+    assert!(
+        evaluations
+            .iter()
+            .filter(|r| r["arm"] != "random")
+            .all(|r| r["reused"] == false)
+    );
+    let counts: Vec<f64> = evaluations
+        .iter()
+        .filter(|r| r["arm"] == "bo_per_count")
+        .map(|r| r["count"].as_f64().unwrap())
+        .collect();
+    assert_eq!(counts, [3.0, 4.0, 5.0]);
+    let judged = rows("judged.jsonl");
+    assert!(
+        judged.len() >= 5,
+        "baseline, paper and three picks: {judged:?}"
+    );
+    // Cut the run after its fourth evaluation and its reference hands: it resumes to the same table.
+    let text = std::fs::read_to_string(dir.path().join("evaluations.jsonl")).unwrap();
+    let kept: String = text.lines().take(4).map(|l| format!("{l}\n")).collect();
+    std::fs::write(dir.path().join("evaluations.jsonl"), kept).unwrap();
+    let text = std::fs::read_to_string(dir.path().join("judged.jsonl")).unwrap();
+    let kept: String = text.lines().take(2).map(|l| format!("{l}\n")).collect();
+    std::fs::write(dir.path().join("judged.jsonl"), kept).unwrap();
+    assert_eq!(run(dir.path(), &plan, 1).unwrap(), table);
+    assert_eq!(rows("evaluations.jsonl"), evaluations);
+    assert_eq!(
+        run(dir.path(), &plan, 1).unwrap(),
+        table,
+        "a finished run reruns to its table"
+    );
+    assert_eq!(rows("evaluations.jsonl").len(), 9);
+}

@@ -28,6 +28,16 @@ pub struct Args {
     /// Seeds per object of `--info-per-cpu` (seeds 0, 1, …).
     #[arg(long, default_value_t = 2, requires = "info_per_cpu")]
     pub info_seeds: u64,
+    /// Instead of physics: compare, at the same budget of evaluations on the morphology preset's stage-2 problem
+    /// (finger count, thumb opposition, palm width and the paper's levers), Bayesian optimisation with the finger
+    /// count rounded, random search and one Bayesian optimisation per finger count; each pick is judged on
+    /// held-out pairs beside the baseline and the paper's hand. Rows go to DIR/*.jsonl as they finish (a rerun
+    /// resumes), the table to DIR/table.md and standard output.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["store", "dial", "info_per_cpu"])]
+    pub search_strategies: Option<std::path::PathBuf>,
+    /// Independent repeats (search seeds) of `--search-strategies`.
+    #[arg(long, default_value_t = crate::bench::search::REPEATS, requires = "search_strategies")]
+    pub strategy_repeats: usize,
 }
 
 /// Runs `dexco bench`: physics and controllers, or with `--store` the store's round trips.
@@ -39,6 +49,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
         store,
         info_per_cpu,
         info_seeds,
+        search_strategies,
+        strategy_repeats,
     } = args;
     if !(1..=1000).contains(&repeats) {
         return Err(Failure::input(format!(
@@ -49,6 +61,21 @@ pub fn run(args: Args) -> Result<(), Failure> {
         return Err(Failure::input(format!(
             "--info-seeds {info_seeds} is out of range [1, 100]"
         )));
+    }
+    if !(1..=100).contains(&strategy_repeats) {
+        return Err(Failure::input(format!(
+            "--strategy-repeats {strategy_repeats} is out of range [1, 100]"
+        )));
+    }
+    if let Some(dir) = search_strategies {
+        let plan = crate::bench::search::Plan {
+            repeats: strategy_repeats,
+            ..crate::bench::search::Plan::committed()
+        };
+        let threads = load_settings(Preset::Default, &set)?.threads;
+        return crate::bench::search::run(&dir, &plan, threads)
+            .map(|_| ())
+            .map_err(Failure::internal);
     }
     if let Some(dir) = info_per_cpu {
         let settings = load_settings(Preset::Default, &set)?;

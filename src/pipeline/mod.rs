@@ -30,6 +30,7 @@ pub use crate::run::config::{
     Objective, StageConfig,
 };
 pub use outputs::{chosen_design, write_outputs};
+pub use search::{coords_of, settings_for};
 pub use stage3::paper_best;
 
 use crate::design::Design;

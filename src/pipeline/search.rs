@@ -265,7 +265,9 @@ pub(super) fn run_search(
     Ok(finished.into_values().collect())
 }
 
-pub(super) fn settings_for(
+/// The evaluator's settings for a search stage: `mppi` at `steps` control steps on `threads` rollout threads,
+/// with the run's reward.
+pub fn settings_for(
     cfg: &CodesignConfig,
     mppi: &MppiConfig,
     steps: usize,
@@ -282,7 +284,7 @@ pub(super) fn settings_for(
 }
 
 /// The x of `design` over `dims` (normalised), for rows that pin a fixed design.
-pub(super) fn coords_of(design: &Design, dims: &[Dimension]) -> Vec<f64> {
+pub fn coords_of(design: &Design, dims: &[Dimension]) -> Vec<f64> {
     dims.iter()
         .map(|d| {
             if d.hi > d.lo {
