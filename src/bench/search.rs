@@ -159,6 +159,9 @@ struct Judged {
     scores: Vec<f64>,
     /// Judged pairs on which the hand failed or diverged.
     failed: usize,
+    /// The first failure's reason, if any pair failed.
+    #[serde(default)]
+    error: Option<String>,
     cpu_s: f64,
 }
 
@@ -218,6 +221,18 @@ fn append<T: Serialize>(path: &Path, row: &T) -> Result<(), SearchBenchError> {
     f.write_all(line.as_bytes()).map_err(io(path))
 }
 
+/// What one evaluation returned.
+struct Evaluation {
+    score: Option<f64>,
+    score_se: Option<f64>,
+    error: Option<String>,
+    cpu_s: f64,
+    /// Rotation score per pair (a failed pair scores 0).
+    per_pair: Vec<f64>,
+    /// Pairs that failed or diverged.
+    failed: usize,
+}
+
 /// What the measurement runs with: the evaluator's settings and where its rows go.
 struct Bench {
     hand: Arc<HandSpec>,
@@ -238,19 +253,7 @@ fn cpu_now() -> f64 {
 impl Bench {
     /// Evaluates `design` on `objects` × `seeds`: (score, SE, error, CPU seconds, per-pair scores with failures
     /// at 0, failures).
-    fn evaluate(
-        &self,
-        design: &Design,
-        objects: &[String],
-        seeds: &[u64],
-    ) -> (
-        Option<f64>,
-        Option<f64>,
-        Option<String>,
-        f64,
-        Vec<f64>,
-        usize,
-    ) {
+    fn evaluate(&self, design: &Design, objects: &[String], seeds: &[u64]) -> Evaluation {
         let cpu0 = cpu_now();
         let out = Job {
             hand: &self.hand,
@@ -273,14 +276,21 @@ impl Bench {
             .filter(|p| p.status != crate::store::EvalStatus::Ok)
             .count()
             + (objects.len() * seeds.len()).saturating_sub(out.pair_values.len());
-        (
-            out.score,
-            out.score_se,
-            out.error,
-            cpu_now() - cpu0,
+        Evaluation {
+            score: out.score,
+            score_se: out.score_se,
+            error: out.error,
+            cpu_s: cpu_now() - cpu0,
             per_pair,
             failed,
-        )
+        }
+    }
+
+    /// The design whose differences from the baseline are `differences`.
+    fn design_of(&self, differences: &BTreeMap<String, f64>) -> Result<Design, SearchBenchError> {
+        let mut d = self.base.clone();
+        d.apply_assignments(differences)?;
+        Ok(d)
     }
 
     /// One search of `arm` in `repeat` (`count`: the per-count arm's finger count), `samples` steps, resumed
@@ -342,9 +352,8 @@ impl Bench {
                     let (score, score_se, error, cpu_s, reused) = match reused {
                         Some(r) => (r.score, r.score_se, r.error, 0.0, true),
                         None => {
-                            let (score, se, error, cpu, _, _) =
-                                self.evaluate(&design, &objects, &search_seeds);
-                            (score, se, error, cpu, false)
+                            let e = self.evaluate(&design, &objects, &search_seeds);
+                            (e.score, e.score_se, e.error, e.cpu_s, false)
                         }
                     };
                     let row = Evaluated {
@@ -396,22 +405,26 @@ impl Bench {
                     self.plan.judge_objects.clone(),
                     self.plan.judge_seeds.clone(),
                 );
-                let (_, _, _, cpu_s, scores, failed) = self.evaluate(design, &objects, &seeds);
+                let e = self.evaluate(design, &objects, &seeds);
                 Judged {
                     hand: hand.to_string(),
                     design: differences,
-                    scores,
-                    failed,
-                    cpu_s,
+                    scores: e.per_pair,
+                    failed: e.failed,
+                    error: e.error,
+                    cpu_s: e.cpu_s,
                 }
             }
         };
         append(&self.judged_path, &row)?;
         self.judged.push(row.clone());
         eprintln!(
-            "search-strategies: judged {hand}: {:+.3} rad over {} held-out pairs",
+            "search-strategies: judged {hand}: {:+.3} rad over {} held-out pairs{}",
             row.mean(),
-            row.scores.len()
+            row.scores.len(),
+            row.error
+                .as_ref()
+                .map_or(String::new(), |e| format!(" ({} failed: {e})", row.failed))
         );
         Ok(row)
     }
@@ -485,7 +498,7 @@ pub fn run(dir: &Path, plan: &Plan, threads: usize) -> Result<String, SearchBenc
             let Some(best) = pick(&rows).cloned() else {
                 continue;
             };
-            let design = Design::from_map(&best.design)?;
+            let design = bench.design_of(&best.design)?;
             let judged = bench.judge(&format!("{}#{repeat}", arm.name()), &design)?;
             picks.insert((arm, repeat), (best, judged));
         }
@@ -551,8 +564,13 @@ fn table(
         let counts: Vec<String> = mine
             .iter()
             .map(|(e, _)| {
-                let d = Design::from_map(&e.design).unwrap_or_else(|_| bench.base.clone());
-                format!("{}", d.get(Param::FingerCount))
+                let count = e.design.get(&Param::FingerCount.name()).copied();
+                format!(
+                    "{}",
+                    count
+                        .or(Param::FingerCount.morphology_neutral())
+                        .unwrap_or(f64::NAN)
+                )
             })
             .collect();
         let search_best: Vec<f64> = mine.iter().filter_map(|(e, _)| e.score).collect();
@@ -630,4 +648,30 @@ fn write_provenance(dir: &Path, bench: &Bench) -> Result<(), SearchBenchError> {
     }
     let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
     std::fs::write(&path, text).map_err(io(&path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pick is stored as its differences from the baseline; the judged hand must be that very design, joints
+    /// and fingers included, not a design of only the names the differences hold.
+    #[test]
+    fn a_pick_is_judged_as_the_design_its_search_evaluated() {
+        let hand = HandSpec::allegro();
+        let base = hand.baseline();
+        let x = [1.0, 0.8, 0.3, 0.6, 0.2, 0.9];
+        let design = bayesopt::design_at(&base, &dims(), &x).unwrap();
+        let bench = Bench {
+            base,
+            settings: Settings::default(),
+            evaluations_path: "unused".into(),
+            judged_path: "unused".into(),
+            evaluations: vec![],
+            judged: vec![],
+            plan: Plan::committed(),
+            hand,
+        };
+        assert_eq!(bench.design_of(&design.differences()).unwrap(), design);
+    }
 }
