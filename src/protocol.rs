@@ -375,8 +375,7 @@ macro_rules! serde_as_text {
 serde_as_text!(SearchId);
 serde_as_text!(CandidateSource);
 
-/// What dexco's searches maximise. Default: the rotation score, every preset's objective (what
-/// [`RunView`](crate::run::RunView) takes a config without the key to mean).
+/// What dexco's searches maximise. Default: the rotation score, every preset's objective.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Objective {

@@ -1,7 +1,7 @@
 //! `dexco compare`: compare two runs' chosen hands on the held-out pairs both judged them on, or pool
 //! independent replications of stage 3's comparisons (`--pool`).
 
-use super::{Failure, open_run_store};
+use super::{Failure, open_record, open_run_store};
 use std::path::{Path, PathBuf};
 
 /// The arguments of `dexco compare`.
@@ -36,18 +36,15 @@ pub fn run(args: Args) -> Result<(), Failure> {
 fn paired(a: &Path, b: &Path) -> Result<(), Failure> {
     let open = |dir: &Path| open_run_store(dir, &crate::pipeline::RunOptions::default());
     let (sa, sb) = (open(a)?, open(b)?);
-    for (label, dir, store) in [("A", a, &sa), ("B", b, &sb)] {
-        let view = crate::run::RunView::from_store(store).map_err(Failure::input)?;
-        let choice: crate::run::Choice = store
-            .meta("choice")
-            .map_err(Failure::internal)?
-            .and_then(|v| serde_json::from_value(v).ok())
-            .ok_or_else(|| {
-                Failure::input(format!(
-                    "{}: the run has not chosen a hand yet",
-                    dir.display()
-                ))
-            })?;
+    let (ra, rb) = (open_record(a, &sa)?, open_record(b, &sb)?);
+    for (label, record) in [("A", &ra), ("B", &rb)] {
+        // The hands compared are the runs' chosen hands: a run that has not chosen one has nothing to compare.
+        let (Some(choice), Some(_)) = (record.choice(), record.chosen()) else {
+            return Err(Failure::input(format!(
+                "{}: the run has not chosen a hand yet (it stopped before the race)",
+                record.dir().display()
+            )));
+        };
         let hand = if choice.best.is_empty() {
             "the baseline".to_string()
         } else {
@@ -60,11 +57,11 @@ fn paired(a: &Path, b: &Path) -> Result<(), Failure> {
         };
         println!(
             "{label} = {} (searched by {}): chosen hand {hand}",
-            dir.display(),
-            view.objective.name()
+            record.dir().display(),
+            record.config().objective.name()
         );
     }
-    let rows = crate::run::compare::compare_runs(&sa, &sb).map_err(|e| match e {
+    let rows = crate::run::compare::compare_runs(&ra, &rb).map_err(|e| match e {
         crate::run::compare::CompareError::NotComparable(why) => Failure::input(format!(
             "{} and {} cannot be compared: {why}",
             a.display(),
@@ -110,7 +107,12 @@ fn pooled(dirs: &[PathBuf]) -> Result<(), Failure> {
         .iter()
         .map(|d| open(d))
         .collect::<Result<Vec<_>, _>>()?;
-    let refs: Vec<&crate::store::Store> = stores.iter().collect();
+    let records = dirs
+        .iter()
+        .zip(&stores)
+        .map(|(d, s)| open_record(d, s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let refs: Vec<&crate::run::RunRecord> = records.iter().collect();
     let pooling = pool_runs(&refs).map_err(|e| match e {
         CompareError::NotComparable(why) => {
             Failure::input(format!("the runs cannot be pooled: {why}"))

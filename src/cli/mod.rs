@@ -177,6 +177,21 @@ pub fn open_run_store(
     })
 }
 
+/// Reads the run in `dir` from its opened store ([`crate::run::RunRecord`]): a run that cannot be read is the
+/// user's input (exit code 2), a store that fails underneath is not.
+pub fn open_record<'s>(
+    dir: &Path,
+    store: &'s crate::store::Store,
+) -> Result<crate::run::RunRecord<'s>, Failure> {
+    crate::run::RunRecord::open(dir, store).map_err(|e| {
+        if e.is_input() {
+            Failure::input(e)
+        } else {
+            Failure::internal(e)
+        }
+    })
+}
+
 /// A number of seconds given on the command line: finite and ≥ 0, else bad input naming the flag.
 fn seconds_at_least_zero(flag: &str, s: f64) -> Result<f64, Failure> {
     if s.is_finite() && s >= 0.0 {

@@ -29,7 +29,7 @@ pub use crate::run::config::{
     CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, FingertipsConfig, GridConfig,
     Objective, StageConfig,
 };
-pub use outputs::{chosen_design, write_outputs};
+pub use outputs::write_outputs;
 pub use stage3::paper_best;
 
 use crate::design::Design;
@@ -65,6 +65,9 @@ pub enum PipelineError {
     /// The report could not be written.
     #[error(transparent)]
     Report(#[from] crate::report::ReportError),
+    /// The run, as its store holds it, cannot be read back.
+    #[error(transparent)]
+    Record(#[from] crate::run::RecordError),
     /// An evaluation the run waited for is no longer in the store.
     #[error("evaluation {search}#{step} vanished")]
     Vanished { search: String, step: i64 },
@@ -86,6 +89,7 @@ impl PipelineError {
         match self {
             PipelineError::Store(s)
             | PipelineError::Report(crate::report::ReportError::Store(s)) => s.is_input(),
+            PipelineError::Record(r) => r.is_input(),
             _ => false,
         }
     }
@@ -293,6 +297,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             _ => e.into(),
         });
     }
+    crate::run::record::pin_config_version(&store)?;
     let hand = cfg.load_hand()?;
     let hand_base = hand.baseline();
     if let Some(p) = cfg.stage1.params.iter().find(|p| !hand_base.has(**p)) {
@@ -425,10 +430,11 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     stage3::run(&ctx, &cells, &|_| b3.inc(1))?;
     b3.finish_and_clear();
 
-    write_outputs(&store, cfg, &hand, dir)?;
+    let record = crate::run::RunRecord::open(dir, &store)?;
+    write_outputs(&record)?;
     store.set_finished(true)?;
-    crate::report::media::render_for_run(&store, dir, &mut |line| println!("{line}"));
-    for t in crate::run::stage3_tests(&store)? {
+    crate::report::media::render_for_run(&record, &mut |line| println!("{line}"));
+    for t in record.stage3() {
         println!(
             "stage 3 {} {}: {} {:+.3} (95% CI {}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
             crate::protocol::controller_name(t.controller),

@@ -4,10 +4,9 @@
 //! verdict, DIAL-MPC against MPPI), every figure with its print width, the config, links to the best design.
 
 use super::ReportError;
-use crate::run::{self, RunView};
-use crate::store::{EvalStatus, Store};
+use crate::run::{self, RunRecord};
+use crate::store::EvalStatus;
 use std::fmt::Write as _;
-use std::path::Path;
 
 /// The figures the report draws, in the page's order, with the question each answers.
 pub const FIGURES: [(&str, &str); 9] = [
@@ -159,12 +158,12 @@ th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:1
 figure{margin:1.5em 0}figcaption{color:#444;font-size:.95em}pre{background:#f6f6f6;padding:.8em;overflow:auto}\
 .note{color:#8a4b00}video{max-width:100%}";
 
-/// Writes `dir/report/index.html` from the run store and the files beside it.
-pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
-    let cfg = RunView::from_store(store)?;
-    let out = dir.join("report");
+/// Writes `report/index.html` in the run's directory from the run and the files beside it.
+pub fn write(record: &RunRecord) -> Result<(), ReportError> {
+    let (store, cfg) = (record.store(), record.config());
+    let out = record.dir().join("report");
     std::fs::create_dir_all(&out)?;
-    let results = run::stage1_of_run(store, &cfg.stage1_params(), cfg.delta, cfg.objective)?;
+    let results = record.stage1();
     let mut h = String::new();
     let _ = write!(
         h,
@@ -173,7 +172,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
          <h1>dexco codesign run <small>({preset} preset)</small></h1>\n",
         preset = esc(&cfg.preset)
     );
-    let provenance = run::provenance::provenance(store)?;
+    let provenance = run::provenance::provenance(store, cfg)?;
     let _ = writeln!(
         h,
         "<p class=\"{}\">{}</p>",
@@ -184,7 +183,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
         },
         esc(&provenance.line())
     );
-    if let Some(c) = super::conclusion(&run::stage3_tests(store)?) {
+    if let Some(c) = super::conclusion(record.stage3()) {
         let _ = writeln!(h, "<p><b>{}</b></p>", esc(&c));
     }
     let all = store.all()?;
@@ -270,7 +269,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
 
     // Figures.
     h.push_str("<h2>Figures</h2>\n");
-    let omitted = super::left_out(store)?;
+    let omitted = super::left_out(record)?;
     for (name, caption) in FIGURES {
         if let Some((_, why)) = omitted.iter().find(|(n, _)| *n == name) {
             let _ = writeln!(
@@ -299,7 +298,7 @@ pub fn write(store: &Store, dir: &Path) -> Result<(), ReportError> {
     let _ = writeln!(
         h,
         "<h2>Config</h2>\n<details><summary>config.toml (resolved)</summary><pre>{}</pre></details>\n{CHECK}</body></html>",
-        esc(&cfg.text)
+        esc(record.config_text())
     );
     Ok(std::fs::write(out.join("index.html"), h)?)
 }

@@ -4,72 +4,32 @@
 
 use super::ReportError;
 use crate::render::{Entrant, RenderJob, RenderOutcome};
+use crate::run::RunRecord;
 use crate::scene::ObjectSpec;
-use crate::settings::{ControllerKind, Preset, Settings};
-use crate::store::Store;
-use std::path::Path;
+use crate::settings::{ControllerKind, Settings};
 
 /// Longest clip at the end of `codesign` (control steps, 0.02 s each): stage 3's episode length up to 4 s,
 /// so the `quick` preset (100 steps) stays within its time budget.
 pub const CLIP_STEPS: usize = 200;
 
-/// The render job of a run: best and baseline, the first stage-3 object and seed, stage 3's MPPI settings.
-pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> {
-    let text = store
-        .config()?
-        .ok_or(crate::run::StoredConfigError::Missing)?;
-    let cfg: toml::Value = toml::from_str(&text)?;
-    let get = |path: &[&str]| {
-        path.iter()
-            .try_fold(&cfg, |v, k| v.get(k))
-            .cloned()
-            .ok_or_else(|| ReportError::MissingKey(path.join(".")))
-    };
-    let preset: Preset = get(&["evaluator"])
-        .and_then(|v| {
-            v.try_into()
-                .map_err(|e: toml::de::Error| ReportError::from(e))
-        })
-        .unwrap_or(Preset::Default);
+/// The render job of a run: the chosen hand and the baseline, the first stage-3 object and seed, stage 3's MPPI
+/// settings. An error for a run that has not chosen a hand yet: there is no best hand to show.
+pub fn job_for_run(record: &RunRecord) -> Result<RenderJob, ReportError> {
+    let cfg = record.config();
+    let preset = cfg.evaluator;
     let mut settings: Settings = preset.settings();
-    if let Ok(v) = get(&["reward"]) {
-        settings.reward = v
-            .try_into()
-            .map_err(|e: toml::de::Error| ReportError::from(e))?;
-    }
-    settings.mppi = get(&["stage3", "mppi"])?
-        .try_into()
-        .map_err(|e: toml::de::Error| ReportError::from(e))?;
-    if let Some(t) = get(&["threads"]).ok().and_then(|v| v.as_integer()) {
-        settings.threads = t.max(1) as usize;
-    }
-    let steps = get(&["stage3", "steps"])?
-        .as_integer()
-        .unwrap_or(100)
-        .max(1) as usize;
-    settings.episode.steps = steps.min(CLIP_STEPS);
-    let object = get(&["stage3", "objects"])?
-        .as_array()
-        .and_then(|a| a.first().and_then(|o| o.as_str().map(String::from)))
-        .unwrap_or_else(|| "cube".into());
-    let seed = get(&["stage3", "seeds"])?
-        .as_array()
-        .and_then(|a| a.first().and_then(|s| s.as_integer()))
-        .unwrap_or(0)
-        .max(0) as u64;
-    let best = crate::run::best_design(store, dir)?;
-    let baseline = preset
-        .hand()
-        .onto(&crate::design::Design::baseline_in(&best.space()))
-        .unwrap_or_else(|_| crate::design::Design::baseline_in(&best.space()));
-    // The run's hand: the file its store recorded, the config's, or the built-in hand.
-    let path_of = |key: &str| {
-        cfg.get(key)
-            .and_then(|v| v.as_str())
-            .map(std::path::PathBuf::from)
-    };
-    let (hand_path, map_path) = (path_of("hand"), path_of("hand_map"));
-    let hand = crate::run::hand_file::run_hand(store, (hand_path.as_deref(), map_path.as_deref()))?;
+    settings.reward = cfg.reward.clone();
+    settings.mppi = cfg.stage3.mppi.clone();
+    settings.threads = cfg.threads.get();
+    settings.episode.steps = cfg.stage3.steps.get().min(CLIP_STEPS);
+    let object = cfg.stage3.objects.first();
+    let seed = *cfg.stage3.seeds.first();
+    let best = record
+        .chosen()
+        .ok_or_else(|| ReportError::NotChosen(record.dir().display().to_string()))?
+        .clone();
+    let baseline = record.baseline().clone();
+    let hand = record.hand().clone();
     // The best hand beside the baseline and, where stage 3 judged it, the paper's hand; a hand that is one of
     // the others is drawn once, under both names.
     let mut entrants: Vec<Entrant> = vec![Entrant {
@@ -77,11 +37,7 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
         design: best.clone(),
     }];
     let mut beside = vec![("baseline", baseline.clone())];
-    let paper_judged = get(&["stage3", "paper_reference"])
-        .ok()
-        .and_then(|v| v.as_bool())
-        .unwrap_or(true);
-    if paper_judged {
+    if cfg.stage3.paper_reference {
         beside.push((
             "paper's hand",
             crate::pipeline::paper_best(&baseline, &hand),
@@ -99,7 +55,7 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
     Ok(RenderJob {
         hand,
         entrants,
-        object: ObjectSpec::named(&object)?,
+        object: ObjectSpec::named(object)?,
         controller: ControllerKind::Mppi,
         settings,
         seed,
@@ -110,11 +66,11 @@ pub fn job_for_run(store: &Store, dir: &Path) -> Result<RenderJob, ReportError> 
 
 /// Renders the run's clips into `report/media/` and rewrites `index.html` with them. Never fails the run: a
 /// machine without ffmpeg or EGL gets one line saying what to install, and the page says so too.
-pub fn render_for_run(store: &Store, dir: &Path, progress: &mut dyn FnMut(&str)) {
-    let media = dir.join("report").join("media");
+pub fn render_for_run(record: &RunRecord, progress: &mut dyn FnMut(&str)) {
+    let media = record.dir().join("report").join("media");
     let _ = std::fs::create_dir_all(&media);
     let _ = std::fs::remove_file(media.join("missing.txt"));
-    let outcome: Result<RenderOutcome, ReportError> = job_for_run(store, dir).and_then(|job| {
+    let outcome: Result<RenderOutcome, ReportError> = job_for_run(record).and_then(|job| {
         let out = crate::render::render(&job, &media, progress)?;
         let caption = format!(
             "{} on {} (seed {}), MPPI at stage 3's settings (K = {}, H = {}), {} control steps ({:.1} s){}.",
@@ -151,7 +107,7 @@ pub fn render_for_run(store: &Store, dir: &Path, progress: &mut dyn FnMut(&str))
             let _ = std::fs::write(media.join("missing.txt"), why.to_string());
         }
     }
-    if let Err(e) = super::html::write(store, dir) {
+    if let Err(e) = super::html::write(record) {
         eprintln!("dexco: could not write report/index.html: {e}");
     }
 }

@@ -10,10 +10,8 @@ mod summary;
 pub use figures::Hands;
 pub use summary::{STAGE3_COLUMNS, bounds, conclusion, stage3_row};
 
-use crate::design::Design;
 use crate::protocol::SearchId;
-use crate::run::{self, CodesignConfig};
-use crate::store::Store;
+use crate::run::{self, RunRecord};
 use figures::{
     STAGE1_HEAD, STAGE1_PANEL_H, convergence, e, stage1_columns, stage1_panels, stage3_cells,
     stage3_differences, stage3_figure,
@@ -36,8 +34,9 @@ pub enum ReportError {
     Json(#[from] serde_json::Error),
     #[error("{0}")]
     Toml(#[from] toml::de::Error),
+    /// The run cannot be read back.
     #[error(transparent)]
-    StoredConfig(#[from] crate::run::StoredConfigError),
+    Record(#[from] crate::run::RecordError),
     #[error(transparent)]
     Object(#[from] crate::scene::ObjectError),
     /// The episode could not be rendered.
@@ -49,9 +48,9 @@ pub enum ReportError {
     /// The run's hand record cannot be read.
     #[error(transparent)]
     RunHand(#[from] crate::run::hand_file::RunHandError),
-    /// The stored config lacks a key the report reads.
-    #[error("the stored config has no {0}")]
-    MissingKey(String),
+    /// The run has not chosen a hand yet (it stopped before the race), so there is no best hand to render.
+    #[error("{0}: the run has not chosen a hand yet (it stopped before the race)")]
+    NotChosen(String),
     /// A figure could not be drawn: plotters' error, generic over its backend, as its debug text.
     #[error("{0}")]
     Draw(String),
@@ -135,20 +134,16 @@ fn importance_height(stage1_params: usize) -> u32 {
 }
 
 /// Writes every figure and `summary.md` into `dir/report/`.
-pub fn write(
-    store: &Store,
-    cfg: &CodesignConfig,
-    dir: &Path,
-    best: &Design,
-) -> Result<(), ReportError> {
-    let out = dir.join("report");
+pub fn write(record: &RunRecord) -> Result<(), ReportError> {
+    let (store, cfg) = (record.store(), record.config());
+    let out = record.dir().join("report");
     std::fs::create_dir_all(&out)?;
-    let results = run::stage1_results(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
+    let results = record.stage1();
     let cols = stage1_columns(results.len());
     let rows_n = (results.len().max(1) as u32).div_ceil(cols as u32);
     let stage1_size = (TWO_COLUMNS, STAGE1_HEAD + STAGE1_PANEL_H * rows_n);
     figure!(&out, "stage1", stage1_size, |a| {
-        stage1_panels(a, store, &results, cfg.delta)
+        stage1_panels(a, store, results, cfg.delta)
     })?;
     let rows2 = store.search(SearchId::Stage2)?;
     let base2 = store
@@ -172,7 +167,7 @@ pub fn write(
         (false, false) => searched_params.join(", "),
         (true, _) => active.join(", "),
     };
-    let omitted = left_out(store)?;
+    let omitted = left_out(record)?;
     let skip = |name: &str| -> bool {
         let out_of_it = omitted.iter().any(|(n, _)| *n == name);
         if out_of_it {
@@ -194,9 +189,8 @@ pub fn write(
             figures::damping_friction(a, &grid)
         })?;
     }
-    let view = run::stage1_of_run(store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
+    let hands = Hands::of(record);
     if !skip("tip_damping") {
-        let hands = Hands::of(store)?;
         figure!(&out, "tip_damping", (TWO_COLUMNS, 620), |a| {
             figures::tip_damping(a, store, hands)
         })?;
@@ -210,8 +204,8 @@ pub fn write(
     figure!(
         &out,
         "importance",
-        (TWO_COLUMNS, importance_height(view.len())),
-        |a| { figures::importance(a, &imp, &view) }
+        (TWO_COLUMNS, importance_height(results.len())),
+        |a| { figures::importance(a, &imp, results) }
     )?;
     if !skip("friction_objects") {
         figure!(&out, "friction_objects", (TWO_COLUMNS, 720), |a| {
@@ -219,8 +213,7 @@ pub fn write(
         })?;
     }
     let cells = stage3_cells(store)?;
-    let tests = run::stage3_tests(store)?;
-    let hands = Hands::of(store)?;
+    let tests = record.stage3();
     if !skip("stage3") {
         figure!(
             &out,
@@ -229,7 +222,7 @@ pub fn write(
                 TWO_COLUMNS,
                 88 + 2 * (70 + 80 * (tests.len() as u32 / 2).max(1))
             ),
-            |a| { stage3_differences(a, &tests, hands) }
+            |a| { stage3_differences(a, tests, hands) }
         )?;
     }
     if !skip("stage3_hands") {
@@ -237,21 +230,18 @@ pub fn write(
             a, &cells, hands
         ))?;
     }
-    let mut text = summary(store, cfg, &results, best, &cells, &omitted)?;
+    let mut text = summary(record, &cells, &omitted)?;
     text.push_str(&importance_summary(&imp));
-    text.push_str(&stage3_summary(
-        cfg,
-        &tests,
-        run::stage3_missing(store)?.as_deref(),
-    ));
+    text.push_str(&stage3_summary(cfg, tests, record.stage3_missing()));
     text.push_str(&controller_summary(&run::controller_comparisons(store)?));
     std::fs::write(out.join("summary.md"), text)?;
-    html::write(store, dir)
+    html::write(record)
 }
 
 /// The figures a run's store cannot fill, each with the reason (said in `summary.md` and on the page instead
 /// of drawing an empty figure).
-pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, ReportError> {
+pub fn left_out(record: &RunRecord) -> Result<Vec<(&'static str, String)>, ReportError> {
+    let store = record.store();
     let mut out = Vec::new();
     if store.search(SearchId::Stage2)?.is_empty() {
         out.push(("convergence", "stage 2 has not run".to_string()));
@@ -282,7 +272,7 @@ pub fn left_out(store: &Store) -> Result<Vec<(&'static str, String)>, ReportErro
             "stage 1 did not sweep `tip_friction` in this run".to_string(),
         ));
     }
-    if run::stage3_tests(store)?.is_empty() {
+    if record.stage3().is_empty() {
         out.push(("stage3", "stage 3 has no finished pair yet".to_string()));
     }
     if stage3_cells(store)?.is_empty() {

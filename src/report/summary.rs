@@ -6,26 +6,24 @@ use super::{ReportError, html};
 use crate::design::{Design, Param};
 use crate::protocol::{CandidateSource, KnownHand, controller_name};
 use crate::run::results::metric_label;
-use crate::run::{self, CodesignConfig, ParamResult};
+use crate::run::{self, CodesignConfig, ParamResult, RunRecord};
 use crate::settings::ControllerKind;
 use crate::stats;
-use crate::store::{EvalStatus, Store};
+use crate::store::EvalStatus;
 use std::fmt::Write as _;
 
 pub(super) fn summary(
-    store: &Store,
-    cfg: &CodesignConfig,
-    results: &[ParamResult],
-    best: &Design,
+    record: &RunRecord,
     cells: &[Cell],
     omitted: &[(&'static str, String)],
 ) -> Result<String, ReportError> {
+    let (store, cfg, results) = (record.store(), record.config(), record.stage1());
     let mut s = String::new();
     let all = store.all()?;
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
-    let _ = writeln!(s, "{}\n", run::provenance::provenance(store)?.line());
+    let _ = writeln!(s, "{}\n", run::provenance::provenance(store, cfg)?.line());
     let _ = writeln!(s, "{}\n", run::hand_file::line(store)?);
-    if let Some(c) = conclusion(&run::stage3_tests(store)?) {
+    if let Some(c) = conclusion(record.stage3()) {
         let _ = writeln!(s, "**{c}**\n");
     }
     let _ = writeln!(
@@ -42,11 +40,15 @@ pub(super) fn summary(
         all.iter().filter_map(|r| r.wall_s).sum::<f64>()
     );
     s.push_str(&stage1_summary(cfg, results));
-    s.push_str(&choice_summary(store, cfg)?);
+    if let Some(choice) = record.choice() {
+        s.push_str(&choice_summary(choice, cfg));
+    }
     let _ = writeln!(
         s,
         "\n## Best design against the baseline\n\n| parameter | baseline | best |\n|---|---|---|"
     );
+    // Before the race the table compares the run's starting hand, as `best_design.toml` holds it.
+    let best = record.chosen().unwrap_or(record.baseline());
     let base = Design::baseline_in(&best.space());
     let diff = best.differences();
     if diff.is_empty() {
@@ -109,6 +111,16 @@ fn opt_or(v: Option<f64>, digits: usize, why: &str) -> String {
     stats::shown(v.unwrap_or(f64::NAN), why, |x| format!("{x:.digits$}"))
 }
 
+/// A confirmation's sample as the table states it: its pairs and objects (a result stored before the objects
+/// were counted states its pairs alone).
+fn sample(d: &stats::PairedDifference) -> String {
+    if d.clusters == 0 {
+        format!("n = {}", d.n)
+    } else {
+        format!("n = {}, {} objects", d.n, d.clusters)
+    }
+}
+
 /// Stage 1's table: each parameter's pick by posterior mean and its improvement confirmed on fresh pairs.
 fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
     let mut s = String::new();
@@ -161,8 +173,8 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
                 _ => "—".into(),
             },
             match (r.detectable, &r.confirmed) {
-                (Some(e), Some(d)) => format!("{e:.3} (n = {}, {} objects)", d.n, d.clusters),
-                (None, Some(d)) => format!("none (n = {}, {} objects)", d.n, d.clusters),
+                (Some(e), Some(d)) => format!("{e:.3} ({})", sample(d)),
+                (None, Some(d)) => format!("none ({})", sample(d)),
                 _ => "—".into(),
             },
             if r.active { "yes" } else { "no" }
@@ -172,12 +184,8 @@ fn stage1_summary(cfg: &CodesignConfig, results: &[ParamResult]) -> String {
 }
 
 /// Stage 2's choice: the top designs by posterior mean and their confirmed means.
-fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportError> {
+fn choice_summary(choice: &run::Choice, cfg: &CodesignConfig) -> String {
     let mut s = String::new();
-    let Some(v) = store.meta("choice")? else {
-        return Ok(s);
-    };
-    let choice: run::Choice = serde_json::from_value(v)?;
     let rule = &cfg.confirm.race;
     let _ = writeln!(
         s,
@@ -234,7 +242,7 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportE
             if choice.chosen == Some(k) { "yes" } else { "" }
         );
     }
-    let _ = writeln!(s, "\n{}", race_choice_text(&choice, rule));
+    let _ = writeln!(s, "\n{}", race_choice_text(choice, rule));
     if choice
         .chosen
         .is_some_and(|k| choice.candidates[k].source == CandidateSource::Known(KnownHand::Paper))
@@ -244,13 +252,13 @@ fn choice_summary(store: &Store, cfg: &CodesignConfig) -> Result<String, ReportE
             "\n**The chosen hand is the paper's published hand**: nothing the search found beat it in the race."
         );
     }
-    if baseline_unbeaten(&choice) {
+    if baseline_unbeaten(choice) {
         let _ = writeln!(
             s,
             "\n**No candidate's confirmed mean beat the baseline's**: the chosen design is the best of the candidates, not a hand shown better than the baseline; stage 3 tests it on held-out pairs."
         );
     }
-    Ok(s)
+    s
 }
 
 /// A candidate as a sentence names it.

@@ -5,6 +5,7 @@
 //! the same evaluator give paired values: A's chosen hand and B's on the same (object, seed). Runs that differ in
 //! any of those cannot be compared pair by pair, and the comparison says which.
 
+use super::RunRecord;
 use super::provenance::recorded;
 use super::results::{RAW_ROTATION, fxhash, paired};
 use crate::protocol::{SearchId, Stage3Hand, controller_name};
@@ -44,7 +45,8 @@ fn best_rows(store: &Store, kind: ControllerKind) -> Result<Vec<Evaluation>, Sto
 /// A's chosen hand − B's on the held-out pairs both ran, per controller both ran, in rotation, return and
 /// rotation under the other drop rule, with Holm's correction across the rows. An error when the two runs'
 /// stage 3 used different settings or evaluators, or share no pair.
-pub fn compare_runs(a: &Store, b: &Store) -> Result<Vec<RunDifference>, CompareError> {
+pub fn compare_runs(a: &RunRecord, b: &RunRecord) -> Result<Vec<RunDifference>, CompareError> {
+    let (a, b) = (a.store(), b.store());
     let (ea, eb) = (recorded(a)?, recorded(b)?);
     match (ea.last(), eb.last()) {
         (Some(x), Some(y)) if x.deciding_fingerprint() == y.deciding_fingerprint() => {}
@@ -195,9 +197,10 @@ fn held_out(store: &Store) -> Result<HeldOut, StoreError> {
 type RowKey = (ControllerKind, String, [serde_json::Value; 4]);
 
 /// The stage-3 tests of a run keyed by what they compare.
-fn keyed_tests(store: &Store) -> Result<Vec<(RowKey, super::Stage3Test)>, CompareError> {
+fn keyed_tests(record: &RunRecord) -> Result<Vec<(RowKey, super::Stage3Test)>, CompareError> {
+    let store = record.store();
     let mut out = Vec::new();
-    for t in super::stage3_tests(store)? {
+    for t in record.stage3().iter().cloned() {
         let Some((ha, hb)) = super::results::comparison_hands(&t.comparison) else {
             continue;
         };
@@ -234,15 +237,15 @@ fn keyed_tests(store: &Store) -> Result<Vec<(RowKey, super::Stage3Test)>, Compar
 ///
 /// An error when the runs were made on different evaluators, or are not independent: two runs that share a
 /// held-out object or seed are not replications of each other.
-pub fn pool_runs(stores: &[&Store]) -> Result<Pooling, CompareError> {
-    if stores.len() < 2 {
+pub fn pool_runs(records: &[&RunRecord]) -> Result<Pooling, CompareError> {
+    if records.len() < 2 {
         return Err(CompareError::NotComparable(
             "pooling needs two or more runs".into(),
         ));
     }
-    let evaluators = stores
+    let evaluators = records
         .iter()
-        .map(|s| recorded(s))
+        .map(|r| recorded(r.store()))
         .collect::<Result<Vec<_>, _>>()?;
     for (i, e) in evaluators.iter().enumerate() {
         match (evaluators[0].last(), e.last()) {
@@ -262,9 +265,9 @@ pub fn pool_runs(stores: &[&Store]) -> Result<Pooling, CompareError> {
             }
         }
     }
-    let runs = stores
+    let runs = records
         .iter()
-        .map(|s| held_out(s))
+        .map(|r| held_out(r.store()))
         .collect::<Result<Vec<_>, _>>()?;
     for i in 0..runs.len() {
         for j in i + 1..runs.len() {
@@ -295,9 +298,9 @@ pub fn pool_runs(stores: &[&Store]) -> Result<Pooling, CompareError> {
             }
         }
     }
-    let tests = stores
+    let tests = records
         .iter()
-        .map(|s| keyed_tests(s))
+        .map(|r| keyed_tests(r))
         .collect::<Result<Vec<_>, _>>()?;
     let (mut rows, mut left_out) = (Vec::new(), Vec::new());
     for (key, first) in &tests[0] {

@@ -255,33 +255,19 @@ impl Provenance {
     }
 }
 
-/// Whether the run in `store` was made on today's evaluator of its name. Reads only the store (its records and
-/// the evaluator and reward of its pinned config, tolerantly: a run written by another dexco still reads).
-pub fn provenance(store: &Store) -> Result<Provenance, crate::run::StoredConfigError> {
-    use crate::run::StoredConfigError;
-    let text = store.config()?.ok_or(StoredConfigError::Missing)?;
-    let table: toml::Table = text.parse().map_err(StoredConfigError::NotToml)?;
-    let evaluator: Preset = table
-        .get("evaluator")
-        .and_then(|v| v.clone().try_into().ok())
-        .unwrap_or(Preset::Default);
+/// Whether the run in `store`, pinned with config `cfg`, was made on today's evaluator of its name.
+pub fn provenance(store: &Store, cfg: &CodesignConfig) -> Result<Provenance, StoreError> {
+    let evaluator = cfg.evaluator;
     let today = EvaluatorRecord::today(evaluator);
     let reported_by = (build_commit().map(short_commit), today.fingerprint.clone());
     let records = recorded(store)?;
     let freshness = if records.is_empty() {
         // What the config shows: the reward it pinned against today's.
-        let differences = match table
-            .get("reward")
-            .map(|r| r.clone().try_into::<crate::task::TaskConfig>())
-        {
-            Some(Ok(reward)) => EvaluatorRecord::new(evaluator, &reward)
-                .differences(&today)
-                .into_iter()
-                .filter(|d| d.starts_with("reward."))
-                .collect(),
-            Some(Err(_)) => vec!["reward: keys this dexco does not know".into()],
-            None => vec![],
-        };
+        let differences = EvaluatorRecord::of_run(cfg)
+            .differences(&today)
+            .into_iter()
+            .filter(|d| d.starts_with("reward."))
+            .collect();
         Freshness::Unrecorded { differences }
     } else {
         match records
@@ -355,7 +341,7 @@ mod tests {
         let cfg = quick();
         store.pin_config(&cfg.pinned_toml()).unwrap();
         // No record yet: stale, with no config difference to name.
-        let f = provenance(&store).unwrap();
+        let f = provenance(&store, &cfg).unwrap();
         assert_eq!(
             f.freshness,
             Freshness::Unrecorded {
@@ -365,7 +351,7 @@ mod tests {
         assert!(f.is_stale() && f.line().starts_with("STALE"));
         let (rec, changed) = record(&store, &cfg).unwrap();
         assert!(!changed);
-        let f = provenance(&store).unwrap();
+        let f = provenance(&store, &cfg).unwrap();
         assert!(!f.is_stale(), "{f:?}");
         assert!(f.line().contains(&rec.fingerprint));
         // Recording again with the same binary adds nothing.
@@ -378,7 +364,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old, &rec]).unwrap())
             .unwrap();
-        let f = provenance(&store).unwrap();
+        let f = provenance(&store, &cfg).unwrap();
         assert!(f.is_stale());
         let line = f.line();
         assert!(line.contains("defaults.plan.dt: 0.005 → 0.01"), "{line}");
@@ -400,7 +386,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
             .unwrap();
-        let f = provenance(&store).unwrap();
+        let f = provenance(&store, &cfg).unwrap();
         assert!(!f.is_stale(), "{f:?}");
         assert!(old.differences(&EvaluatorRecord::of_run(&cfg)).is_empty());
         let (_, changed) = record(&store, &cfg).unwrap();
@@ -410,7 +396,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
             .unwrap();
-        assert!(provenance(&store).unwrap().is_stale());
+        assert!(provenance(&store, &cfg).unwrap().is_stale());
     }
 
     #[test]
@@ -420,7 +406,7 @@ mod tests {
         let mut cfg = quick();
         (cfg.reward.w_center, cfg.reward.omega_target) = (100.0, [0.0, 0.0, 0.5]);
         store.pin_config(&cfg.pinned_toml()).unwrap();
-        let line = provenance(&store).unwrap().line();
+        let line = provenance(&store, &cfg).unwrap().line();
         assert!(
             line.contains("reward.w_center: 100.0 → 100000.0")
                 && line.contains("reward.omega_target"),

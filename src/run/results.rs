@@ -500,19 +500,19 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
 
 /// What a store's stage 3 lacks that this dexco runs: the search's own best, absent from runs made before it
 /// was judged (their verdict table has no "search best − paper" row; the report says so rather than fail).
-pub fn stage3_missing(store: &Store) -> Result<Option<String>, StoreError> {
+pub fn stage3_missing(
+    store: &Store,
+    choice: Option<&Choice>,
+) -> Result<Option<String>, StoreError> {
     let mppi = |h| store.search(SearchId::stage3(h, ControllerKind::Mppi));
     if mppi(Stage3Hand::Best)?.is_empty() || !mppi(Stage3Hand::SearchBest)?.is_empty() {
         return Ok(None);
     }
-    let had_candidates = store
-        .meta("choice")?
-        .and_then(|v| serde_json::from_value::<Choice>(v).ok())
-        .is_some_and(|c| {
-            c.candidates
-                .iter()
-                .any(|c| !matches!(c.source, CandidateSource::Known(_)))
-        });
+    let had_candidates = choice.is_some_and(|c| {
+        c.candidates
+            .iter()
+            .any(|c| !matches!(c.source, CandidateSource::Known(_)))
+    });
     Ok(had_candidates.then(|| {
         "the search's own best was not run on the held-out pairs: this run was made before stage 3 judged it, so the table has no \"search best − paper\" row (not run)".to_string()
     }))
@@ -774,6 +774,6 @@ mod tests {
             comparisons(&store),
             ["best − baseline", "search best − paper"]
         );
-        assert_eq!(stage3_missing(&store).unwrap(), None);
+        assert_eq!(stage3_missing(&store, None).unwrap(), None);
     }
 }

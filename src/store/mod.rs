@@ -395,6 +395,12 @@ impl Store {
             .and_then(|t| serde_json::from_str(&t).ok()))
     }
 
+    /// A named document's text as stored, for a reader that refuses one it cannot parse ([`Store::meta`]
+    /// takes such a document as absent).
+    pub fn meta_text(&self, key: &str) -> Result<Option<String>, StoreError> {
+        self.storage.meta(&self.study, key)
+    }
+
     /// The stored config, if any.
     pub fn config(&self) -> Result<Option<String>, StoreError> {
         self.storage.meta(&self.study, "config")

@@ -3,10 +3,9 @@
 //! drawn from fewer points than it needs says so.
 
 use crate::design::Param;
-use crate::protocol::{CandidateSource, KnownHand, Objective};
+use crate::protocol::Objective;
 use crate::report::{R, ReportError, TEXT};
-use crate::run;
-use crate::store::{Evaluation, Store};
+use crate::store::Evaluation;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -148,18 +147,11 @@ pub struct Hands {
 }
 
 impl Hands {
-    /// From the store's record of the race.
-    pub fn of(store: &Store) -> Result<Hands, ReportError> {
-        let best_is_paper = match store.meta("choice")? {
-            Some(v) => {
-                let choice: run::Choice = serde_json::from_value(v)?;
-                choice.chosen.is_some_and(|k| {
-                    choice.candidates[k].source == CandidateSource::Known(KnownHand::Paper)
-                })
-            }
-            None => false,
-        };
-        Ok(Hands { best_is_paper })
+    /// From the run's record of the race.
+    pub fn of(record: &crate::run::RunRecord) -> Hands {
+        Hands {
+            best_is_paper: record.chosen_is_paper(),
+        }
     }
 
     /// The colour of role `hand` (`best`, `baseline`, `paper`): the paper's orange for a best that is the
