@@ -345,7 +345,9 @@ class Run:
     ``objects``, ``seeds``, ``controller``); ``pairs``: one row per evaluated (object, seed) pair of each
     evaluation; ``config`` the resolved config (``config_toml`` as stored); ``stage1`` each parameter's
     verdict; ``stage3`` the paired tests of the held-out comparison (best and the paper's hand − baseline per
-    controller and metric, with the 95 % interval); ``finished`` whether the pipeline ran to its end.
+    controller and metric, with the 95 % interval); ``chosen`` the chosen design's every parameter, name →
+    value, as ``best_design.toml``, ``dexco report`` and ``dexco compare`` hold it (``None`` for a run stopped
+    before the race chose one); ``finished`` whether the pipeline ran to its end.
     """
 
     config: dict
@@ -353,6 +355,7 @@ class Run:
     raw_evaluations: list[dict]
     raw_stage1: list[dict]
     raw_stage3: list[dict]
+    chosen: dict[str, float] | None
     finished: bool
 
     @property
@@ -442,6 +445,7 @@ def open_run(dir: str | os.PathLike, store: str | None = None, study: str | None
         raw_evaluations=doc["evaluations"],
         raw_stage1=doc["stage1"],
         raw_stage3=doc["stage3"],
+        chosen=doc["chosen"],
         finished=doc["finished"],
     )
 

@@ -507,9 +507,11 @@ fn open_store(
     })
 }
 
-/// A run's store read whole, as JSON: `config` (the resolved config as TOML text, and as a table),
-/// `evaluations` (every stored row), `stage1` (each parameter's verdict), `stage3` (the paired tests of the
-/// best and the paper's hand against the baseline), `finished`.
+/// A run read whole ([`dexco::run::RunRecord`], as `dexco report` and `dexco compare` read it), as JSON: `config`
+/// (the resolved config as TOML text, and as a table), `evaluations` (every stored row), `stage1` (each
+/// parameter's verdict as the pipeline stored it), `stage3` (the paired tests of the best and the paper's hand
+/// against the baseline), `chosen` (the chosen design's values, `null` before the race has chosen one),
+/// `finished`.
 #[pyfunction]
 #[pyo3(signature = (dir, url=None, study=None))]
 fn read_run(
@@ -521,23 +523,23 @@ fn read_run(
     let doc = py.detach(move || -> PyResult<serde_json::Value> {
         let store = open_store(&dir, url, study)?;
         let runtime = |e: dexco::store::StoreError| PyRuntimeError::new_err(e.to_string());
-        let text = store
-            .config()
-            .map_err(runtime)?
-            .ok_or_else(|| input("the run store has no config"))?;
-        let table: toml::Table = toml::from_str(&text)
+        let record = dexco::run::RunRecord::open(&dir, &store).map_err(|e| {
+            if e.is_input() {
+                input(e)
+            } else {
+                PyRuntimeError::new_err(e.to_string())
+            }
+        })?;
+        let table: toml::Table = toml::from_str(record.config_text())
             .map_err(|e| input(format!("the run's stored config: {}", e.message().trim())))?;
-        let view = dexco::run::RunView::from_store(&store).map_err(input)?;
-        let stage1 =
-            dexco::run::stage1_of_run(&store, &view.stage1_params(), view.delta, view.objective)
-                .map_err(runtime)?;
-        let stage3 = dexco::run::stage3_tests(&store).map_err(runtime)?;
+        let chosen = record.chosen().map(|d| d.to_map());
         Ok(serde_json::json!({
-            "config_toml": text,
+            "config_toml": record.config_text(),
             "config": table,
             "evaluations": store.all().map_err(runtime)?,
-            "stage1": stage1,
-            "stage3": stage3,
+            "stage1": record.stage1(),
+            "stage3": record.stage3(),
+            "chosen": chosen,
             "finished": store.finished().map_err(runtime)?,
         }))
     })?;

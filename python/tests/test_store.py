@@ -89,6 +89,33 @@ def test_codesign_resumes_a_run_and_reads_it_back(run):
     assert len(rows(again.evaluations)) == before
 
 
+def test_the_chosen_design_is_the_one_the_report_and_compare_read(dexco_bin, run):
+    _, out = run
+    r = dexco.open_run(out)
+    best = dexco.Design.from_file(out / "best_design.toml")
+    assert r.chosen == best.values()
+    changes = best.changes()
+    named = ", ".join(f"{k} {v:.4f}" for k, v in sorted(changes.items())) or "the baseline"
+    done = run_cli(dexco_bin, "compare", str(out), str(out))
+    assert done.returncode == 0, done.stderr
+    assert f"chosen hand {named}\n" in done.stdout, done.stdout
+
+
+def test_a_run_whose_choice_cannot_be_read_raises_the_cli_message(dexco_bin, run, tmp_path):
+    _, out = run
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "runs.sqlite").write_bytes((out / "runs.sqlite").read_bytes())
+    db = sqlite3.connect(copy / "runs.sqlite")
+    db.execute("UPDATE meta SET value = '{\"candidates\": 3}' WHERE key = 'choice'")
+    db.commit()
+    db.close()
+    with pytest.raises(ValueError) as e:
+        dexco.open_run(copy)
+    assert str(e.value) == cli_error(dexco_bin, "report", str(copy))
+    assert "the stored `choice` cannot be read" in str(e.value)
+
+
 def test_bad_runs_and_configs_raise_the_cli_message(dexco_bin, tmp_path):
     with pytest.raises(ValueError) as e:
         dexco.open_run(tmp_path)
