@@ -1,4 +1,5 @@
-//! The report of a run: figures (PNG and SVG) and `summary.md`, made from the run store alone. This module
+//! The report of a run: figures (PNG and SVG) and `summary.md`, made from the run alone, as
+//! [`RunRecord`](crate::run::RunRecord) reads it from its store. This module
 //! writes them and says which figures a run cannot fill; the figures are drawn in [`figures`], `summary.md`'s
 //! text is made in `summary`, and `index.html` in [`html`].
 
