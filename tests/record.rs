@@ -88,7 +88,7 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
     }
 
     // Each damage, and what the one line must name. `dexco report` and `dexco compare` refuse it alike.
-    let cases: [(&str, &str, &[&str]); 5] = [
+    let cases: [(&str, &str, &[&str]); 6] = [
         (
             "unknown-key",
             "UPDATE meta SET value = 'warp = 9' || char(10) || value WHERE key = 'config'",
@@ -108,6 +108,11 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
             "bad-choice",
             "UPDATE meta SET value = '{\"candidates\": 3}' WHERE key = 'choice'",
             &["the stored `choice` cannot be read"],
+        ),
+        (
+            "chosen-out-of-range",
+            "UPDATE meta SET value = json_set(value, '$.chosen', 99) WHERE key = 'choice'",
+            &["the stored `choice` cannot be read (`chosen` is candidate 99 of"],
         ),
         (
             "bad-stage1",
@@ -138,7 +143,8 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
         );
     }
 
-    // A run stopped before the race has chosen nothing: compare says so rather than compare its baseline.
+    // A run stopped before the race has chosen nothing: compare says so rather than compare its baseline, and
+    // the report says so rather than call the baseline best.
     let copy = copy_run(&run, &tmp.path().join("before-the-race"));
     sql(&copy, "DELETE FROM meta WHERE key = 'choice'");
     let c = copy.display().to_string();
@@ -148,4 +154,12 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
         stderr.contains(&format!("{c}: the run has not chosen a hand yet")),
         "{stderr}"
     );
+    let (code, _, stderr) = dexco(&["report", &c]);
+    assert_eq!(code, 0, "{stderr}");
+    let summary = std::fs::read_to_string(copy.join("report/summary.md")).unwrap();
+    assert!(
+        summary.contains("| (none chosen yet: the run stopped before the race;"),
+        "{summary}"
+    );
+    assert!(!summary.contains("## Choosing the best"), "{summary}");
 }

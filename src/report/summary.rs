@@ -51,7 +51,12 @@ pub(super) fn summary(
     let best = record.chosen().unwrap_or(record.baseline());
     let base = Design::baseline_in(&best.space());
     let diff = best.differences();
-    if diff.is_empty() {
+    if record.chosen().is_none() {
+        let _ = writeln!(
+            s,
+            "| (none chosen yet: the run stopped before the race; `best_design.toml` holds the baseline) | | |"
+        );
+    } else if diff.is_empty() {
         let _ = writeln!(s, "| (none: the baseline stayed best) | | |");
     }
     for (k, v) in &diff {

@@ -137,6 +137,19 @@ impl<'s> RunRecord<'s> {
         let choice: Option<Choice> = meta(CHOICE_KEY)?
             .map(|v| typed(&run, CHOICE_KEY, v))
             .transpose()?;
+        if let Some(c) = &choice {
+            let n = c.candidates.len();
+            if let Some((what, k)) = [("chosen", c.chosen), ("search_best", c.search_best)]
+                .into_iter()
+                .find_map(|(what, k)| k.filter(|&k| k >= n).map(|k| (what, k)))
+            {
+                return Err(RecordError::Meta {
+                    run,
+                    key: CHOICE_KEY,
+                    problem: format!("`{what}` is candidate {k} of {n}"),
+                });
+            }
+        }
         let baseline = config
             .evaluator
             .hand()
