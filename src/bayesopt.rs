@@ -22,8 +22,9 @@ use linfa::prelude::{Dataset, Fit};
 use ndarray::{Array1, Array2};
 use rand::{Rng, SeedableRng};
 
-/// One searched parameter and the part of its range searched.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One searched parameter and the part of its range searched (stored with its search as
+/// `{"param": name, "lo": …, "hi": …}`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Dimension {
     pub param: Param,
     pub lo: f64,

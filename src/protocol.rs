@@ -180,7 +180,7 @@ impl Stage3Hand {
 
 /// The search a stored row belongs to. Its stored text is its `Display` (`stage1/kp`, `stage2`,
 /// `stage3/best/dial`, …), which `FromStr` reads back.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 pub enum SearchId {
     /// Stage 1: `stage1/baseline`, `stage1/baseline-friction`, `stage1/<param>`.
     Stage1(Stage1Of),
@@ -228,6 +228,11 @@ impl SearchId {
     /// What the checkpoint keys of every step of this search begin with.
     pub fn checkpoint_prefix(self) -> String {
         format!("checkpoint {self}#")
+    }
+
+    /// The meta key under which the search's dimensions are stored when its first row is written.
+    pub fn dimensions_key(self) -> String {
+        format!("dimensions {self}")
     }
 }
 

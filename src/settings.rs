@@ -8,7 +8,19 @@ use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 
 /// Which controller drives the episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum ControllerKind {
     /// MPPI, the paper's Algorithm 2: the evaluator of hand designs.

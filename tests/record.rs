@@ -1,6 +1,7 @@
 //! A run is read one way: `dexco report` and `dexco compare` read the same chosen design from it, and a run whose
-//! config, config version or stored choice cannot be read is refused by both with one line naming the run and
-//! what is wrong (exit code 2), never reported with a default.
+//! config, config version, stored choice, evaluator records, hand entries or searches' dimensions cannot be read
+//! is refused by both with one line naming the run and what is wrong (exit code 2), never reported with a
+//! default. The record's rows are the store's.
 
 mod common;
 
@@ -88,7 +89,7 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
     }
 
     // Each damage, and what the one line must name. `dexco report` and `dexco compare` refuse it alike.
-    let cases: [(&str, &str, &[&str]); 6] = [
+    let cases: [(&str, &str, &[&str]); 10] = [
         (
             "unknown-key",
             "UPDATE meta SET value = 'warp = 9' || char(10) || value WHERE key = 'config'",
@@ -118,6 +119,26 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
             "bad-stage1",
             "UPDATE meta SET value = '[{\"param\": 1}]' WHERE key = 'stage1_results'",
             &["the stored `stage1_results` cannot be read"],
+        ),
+        (
+            "bad-evaluators",
+            "UPDATE meta SET value = '[{\"evaluator\": 1}]' WHERE key = 'evaluators'",
+            &["the stored `evaluators` cannot be read"],
+        ),
+        (
+            "evaluators-not-json",
+            "UPDATE meta SET value = 'evaluators' WHERE key = 'evaluators'",
+            &["the stored `evaluators` cannot be read"],
+        ),
+        (
+            "bad-hand-entry",
+            "INSERT INTO meta (study, key, value) SELECT study, 'hand_sha256', '7' FROM meta WHERE key = 'config'",
+            &["the stored `hand_sha256` cannot be read"],
+        ),
+        (
+            "bad-dimensions",
+            "UPDATE meta SET value = '[{\"param\": \"warp\"}]' WHERE key = 'dimensions stage2'",
+            &["the stored `dimensions stage2` cannot be read"],
         ),
     ];
     for (name, damage, says) in cases {
@@ -162,4 +183,47 @@ fn report_and_compare_read_one_chosen_design_and_refuse_a_run_they_cannot_read()
         "{summary}"
     );
     assert!(!summary.contains("## Choosing the best"), "{summary}");
+}
+
+#[test]
+fn the_records_rows_are_the_stores_and_each_search_keeps_the_dimensions_it_was_stored_with() {
+    use dexco::protocol::SearchId;
+    use dexco::run::{RunRecord, SearchDimensions, searched_params};
+    use dexco::store::Store;
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, _) = LEAST.run_in(tmp.path());
+    let store = Store::open(&run).unwrap();
+    let record = RunRecord::open(&run, &store).unwrap();
+    let all = store.all().unwrap();
+    assert!(!all.is_empty());
+    let read: Vec<_> = record.rows().all().into_iter().cloned().collect();
+    assert_eq!(read, all, "every row, by id");
+    let mut searches: Vec<SearchId> = all.iter().map(|r| r.search).collect();
+    searches.dedup();
+    for s in &searches {
+        assert_eq!(record.rows().search(*s), store.search(*s).unwrap(), "{s}");
+    }
+    // Stage 2's dimensions as stored with it: those its rows' coordinates read back to.
+    let stage2 = store.search(SearchId::Stage2).unwrap();
+    let SearchDimensions::Stored(dims) = record.rows().dimensions(SearchId::Stage2) else {
+        panic!("stage 2's dimensions are stored with it")
+    };
+    assert!(!dims.is_empty());
+    let stored: Vec<_> = dims.iter().map(|d| Some(d.param)).collect();
+    assert_eq!(stored, searched_params(&stage2));
+    for d in &dims {
+        let i = d.param.info();
+        assert_eq!((d.lo, d.hi), (i.lo, i.hi), "a whole-range dimension");
+    }
+    // A run stored before searches kept their dimensions: they are read back from the rows.
+    let copy = copy_run(&run, &tmp.path().join("before-dimensions"));
+    sql(&copy, "DELETE FROM meta WHERE key LIKE 'dimensions %'");
+    let old = Store::open(&copy).unwrap();
+    let record = RunRecord::open(&copy, &old).unwrap();
+    assert_eq!(
+        record.rows().dimensions(SearchId::Stage2),
+        SearchDimensions::ReadBack(searched_params(&stage2))
+    );
+    let (code, _, stderr) = dexco(&["report", &copy.display().to_string()]);
+    assert_eq!(code, 0, "{stderr}");
 }

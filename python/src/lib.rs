@@ -522,7 +522,6 @@ fn read_run(
 ) -> PyResult<String> {
     let doc = py.detach(move || -> PyResult<serde_json::Value> {
         let store = open_store(&dir, url, study)?;
-        let runtime = |e: dexco::store::StoreError| PyRuntimeError::new_err(e.to_string());
         let record = dexco::run::RunRecord::open(&dir, &store).map_err(|e| {
             if e.is_input() {
                 input(e)
@@ -536,11 +535,11 @@ fn read_run(
         Ok(serde_json::json!({
             "config_toml": record.config_text(),
             "config": table,
-            "evaluations": store.all().map_err(runtime)?,
+            "evaluations": record.rows().all(),
             "stage1": record.stage1(),
             "stage3": record.stage3(),
             "chosen": chosen,
-            "finished": store.finished().map_err(runtime)?,
+            "finished": record.finished(),
         }))
     })?;
     json_text(&doc)

@@ -67,8 +67,6 @@ fn paired(a: &Path, b: &Path) -> Result<(), Failure> {
             a.display(),
             b.display()
         )),
-        crate::run::compare::CompareError::Store(s) if s.is_input() => Failure::input(s),
-        other => Failure::internal(other),
     })?;
     for r in rows {
         println!(
@@ -117,8 +115,6 @@ fn pooled(dirs: &[PathBuf]) -> Result<(), Failure> {
         CompareError::NotComparable(why) => {
             Failure::input(format!("the runs cannot be pooled: {why}"))
         }
-        CompareError::Store(s) if s.is_input() => Failure::input(s),
-        other => Failure::internal(other),
     })?;
     for (i, (dir, h)) in dirs.iter().zip(&pooling.runs).enumerate() {
         println!(

@@ -179,10 +179,10 @@ pub fn open_run_store(
 
 /// Reads the run in `dir` from its opened store ([`crate::run::RunRecord`]): a run that cannot be read is the
 /// user's input (exit code 2), a store that fails underneath is not.
-pub fn open_record<'s>(
+pub fn open_record(
     dir: &Path,
-    store: &'s crate::store::Store,
-) -> Result<crate::run::RunRecord<'s>, Failure> {
+    store: &crate::store::Store,
+) -> Result<crate::run::RunRecord, Failure> {
     crate::run::RunRecord::open(dir, store).map_err(|e| {
         if e.is_input() {
             Failure::input(e)

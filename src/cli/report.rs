@@ -32,10 +32,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
             Failure::internal(e)
         }
     })?;
-    match crate::run::provenance::provenance(&store, record.config()) {
-        Ok(p) if p.is_stale() => eprintln!("{}", p.line()),
-        Ok(p) => println!("{}", p.line()),
-        Err(e) => eprintln!("dexco: the run's evaluator could not be read: {e}"),
+    let p = record.provenance();
+    if p.is_stale() {
+        eprintln!("{}", p.line());
+    } else {
+        println!("{}", p.line());
     }
     if render {
         crate::report::media::render_for_run(&record, &mut |line| eprintln!("{line}"));

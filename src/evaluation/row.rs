@@ -143,10 +143,12 @@ impl<'a> StoreJournal<'a> {
 
 impl Observer for StoreJournal<'_> {
     fn load(&mut self) -> Option<EvaluationCheckpoint> {
-        let value = self.store.meta(&self.key).ok()??;
+        let text = self.store.meta_text(&self.key).ok()??;
         // Something is kept under the key, so it is to be cleared at the end whatever this run writes.
         self.written = true;
-        let kept: EvaluationCheckpoint = serde_json::from_value(value).ok()?;
+        // A checkpoint that does not read is progress lost, not a fault: the evaluation starts from its first
+        // episode.
+        let kept: EvaluationCheckpoint = serde_json::from_str(&text).ok()?;
         (kept.request == self.tag).then_some(kept)
     }
 

@@ -455,7 +455,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             t.verdict.text()
         );
     }
-    for c in crate::run::controller_comparisons(&store)? {
+    for c in crate::run::controller_comparisons(record.rows()) {
         use crate::stats::{interval_shown, shown, why_no_spread, why_uncomputable};
         let why = why_no_spread(&c.spread);
         let sd = |x: f64| shown(x, why, |x| format!("{x:.3}"));

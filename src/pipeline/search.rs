@@ -68,6 +68,7 @@ fn ensure_row_or(
         Some(row) if row.status.is_done() => return Ok(Some(row)),
         Some(_) => {}
         None => {
+            store_dimensions(store, spec)?;
             if let Some(row) = stand_in()? {
                 return Ok(Some(row));
             }
@@ -76,6 +77,19 @@ fn ensure_row_or(
         }
     }
     Ok(None)
+}
+
+/// Stores the search's dimensions with it ([`SearchId::dimensions_key`]) before its first row, so that what
+/// each coordinate of its rows is need not be read back from the rows' designs.
+fn store_dimensions(store: &Store, spec: &SearchSpec) -> Result<(), PipelineError> {
+    let key = spec.search.dimensions_key();
+    if store.meta_text(&key)?.is_none() {
+        store.set_meta(
+            &key,
+            &serde_json::to_value(&spec.dims).unwrap_or(serde_json::Value::Null),
+        )?;
+    }
+    Ok(())
 }
 
 /// The row step `step` of a search stores, pending, at coordinates `x`: everything an evaluator needs.

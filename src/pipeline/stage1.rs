@@ -97,7 +97,8 @@ pub(super) fn search(
 /// run as meta `stage1_results`) and the active parameters.
 pub(super) fn verdict(ctx: &Ctx) -> Result<(Vec<ParamResult>, Vec<Param>), PipelineError> {
     let cfg = ctx.cfg;
-    let results = stage1_results(ctx.store, &cfg.stage1.params, cfg.delta, cfg.objective)?;
+    let rows = crate::run::RunRows::read(ctx.store)?;
+    let results = stage1_results(&rows, &cfg.stage1.params, cfg.delta, cfg.objective);
     ctx.store.set_meta(
         "stage1_results",
         &serde_json::to_value(&results).unwrap_or_default(),

@@ -4,7 +4,7 @@
 //! verdict, DIAL-MPC against MPPI), every figure with its print width, the config, links to the best design.
 
 use super::ReportError;
-use crate::run::{self, RunRecord};
+use crate::run::RunRecord;
 use crate::store::EvalStatus;
 use std::fmt::Write as _;
 
@@ -160,7 +160,7 @@ figure{margin:1.5em 0}figcaption{color:#444;font-size:.95em}pre{background:#f6f6
 
 /// Writes `report/index.html` in the run's directory from the run and the files beside it.
 pub fn write(record: &RunRecord) -> Result<(), ReportError> {
-    let (store, cfg) = (record.store(), record.config());
+    let cfg = record.config();
     let out = record.dir().join("report");
     std::fs::create_dir_all(&out)?;
     let results = record.stage1();
@@ -172,7 +172,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
          <h1>dexco codesign run <small>({preset} preset)</small></h1>\n",
         preset = esc(&cfg.preset)
     );
-    let provenance = run::provenance::provenance(store, cfg)?;
+    let provenance = record.provenance();
     let _ = writeln!(
         h,
         "<p class=\"{}\">{}</p>",
@@ -186,7 +186,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
     if let Some(c) = super::conclusion(record.stage3()) {
         let _ = writeln!(h, "<p><b>{}</b></p>", esc(&c));
     }
-    let all = store.all()?;
+    let all = record.rows().all();
     let count = |s: EvalStatus| all.iter().filter(|r| r.status == s).count();
     let mut links = Vec::new();
     for (file, what) in [
@@ -269,7 +269,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
 
     // Figures.
     h.push_str("<h2>Figures</h2>\n");
-    let omitted = super::left_out(record)?;
+    let omitted = super::left_out(record);
     for (name, caption) in FIGURES {
         if let Some((_, why)) = omitted.iter().find(|(n, _)| *n == name) {
             let _ = writeln!(

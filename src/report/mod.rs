@@ -136,7 +136,7 @@ fn importance_height(stage1_params: usize) -> u32 {
 
 /// Writes every figure and `summary.md` into `dir/report/`.
 pub fn write(record: &RunRecord) -> Result<(), ReportError> {
-    let (store, cfg) = (record.store(), record.config());
+    let (store, cfg) = (record.rows(), record.config());
     let out = record.dir().join("report");
     std::fs::create_dir_all(&out)?;
     let results = record.stage1();
@@ -146,16 +146,16 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
     figure!(&out, "stage1", stage1_size, |a| {
         stage1_panels(a, store, results, cfg.delta)
     })?;
-    let rows2 = store.search(SearchId::Stage2)?;
-    let base2 = store
-        .get(SearchId::Stage2Baseline, 0)?
-        .and_then(|r| r.score);
+    let rows2 = store.search(SearchId::Stage2);
+    let base2 = store.get(SearchId::Stage2Baseline, 0).and_then(|r| r.score);
     let active: Vec<String> = results
         .iter()
         .filter(|r| r.active)
         .map(|r| r.param.clone())
         .collect();
-    let searched_params: Vec<String> = run::searched_params(&rows2)
+    let searched_params: Vec<String> = store
+        .dimensions(SearchId::Stage2)
+        .params()
         .into_iter()
         .flatten()
         .map(|p| p.name())
@@ -168,7 +168,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
         (false, false) => searched_params.join(", "),
         (true, _) => active.join(", "),
     };
-    let omitted = left_out(record)?;
+    let omitted = left_out(record);
     let skip = |name: &str| -> bool {
         let out_of_it = omitted.iter().any(|(n, _)| *n == name);
         if out_of_it {
@@ -181,13 +181,13 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
     };
     if !skip("convergence") {
         figure!(&out, "convergence", (ONE_COLUMN, 520), |a| convergence(
-            a, &rows2, base2, &searched
+            a, rows2, base2, &searched
         ))?;
     }
-    let grid = store.search(SearchId::Grid)?;
+    let grid = store.search(SearchId::Grid);
     if !skip("damping_friction") {
         figure!(&out, "damping_friction", (TWO_COLUMNS, 720), |a| {
-            figures::damping_friction(a, &grid)
+            figures::damping_friction(a, grid)
         })?;
     }
     let hands = Hands::of(record);
@@ -201,7 +201,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
             figures::fingertips(a, store)
         })?;
     }
-    let imp = figures::stage2_importance(store)?;
+    let imp = figures::stage2_importance(store);
     figure!(
         &out,
         "importance",
@@ -213,7 +213,7 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
             figures::friction_objects(a, store)
         })?;
     }
-    let cells = stage3_cells(store)?;
+    let cells = stage3_cells(store);
     let tests = record.stage3();
     if !skip("stage3") {
         figure!(
@@ -234,40 +234,40 @@ pub fn write(record: &RunRecord) -> Result<(), ReportError> {
     let mut text = summary(record, &cells, &omitted)?;
     text.push_str(&importance_summary(&imp));
     text.push_str(&stage3_summary(cfg, tests, record.stage3_missing()));
-    text.push_str(&controller_summary(&run::controller_comparisons(store)?));
+    text.push_str(&controller_summary(&run::controller_comparisons(store)));
     std::fs::write(out.join("summary.md"), text)?;
     html::write(record)
 }
 
-/// The figures a run's store cannot fill, each with the reason (said in `summary.md` and on the page instead
+/// The figures a run's rows cannot fill, each with the reason (said in `summary.md` and on the page instead
 /// of drawing an empty figure).
-pub fn left_out(record: &RunRecord) -> Result<Vec<(&'static str, String)>, ReportError> {
-    let store = record.store();
+pub fn left_out(record: &RunRecord) -> Vec<(&'static str, String)> {
+    let store = record.rows();
     let mut out = Vec::new();
-    if store.search(SearchId::Stage2)?.is_empty() {
+    if store.search(SearchId::Stage2).is_empty() {
         out.push(("convergence", "stage 2 has not run".to_string()));
     }
-    if store.search(SearchId::Grid)?.is_empty() {
+    if store.search(SearchId::Grid).is_empty() {
         out.push((
             "damping_friction",
             "no joint damping × fingertip friction grid in this run (`grid.points` is 0)"
                 .to_string(),
         ));
     }
-    if !figures::tip_damping_drawn(store)? {
+    if !figures::tip_damping_drawn(store) {
         out.push((
             "tip_damping",
             "no design in this run moved the fingertip length or the contact time constant"
                 .to_string(),
         ));
     }
-    if !figures::fingertips_drawn(store)? {
+    if !figures::fingertips_drawn(store) {
         out.push((
             "fingertips",
             "no single finger's length was swept in this run (`fingertips.values` is empty and stage 1 searched no `tip_length_scale.<finger>`)".to_string(),
         ));
     }
-    if !figures::friction_objects_drawn(store)? {
+    if !figures::friction_objects_drawn(store) {
         out.push((
             "friction_objects",
             "stage 1 did not sweep `tip_friction` in this run".to_string(),
@@ -276,11 +276,11 @@ pub fn left_out(record: &RunRecord) -> Result<Vec<(&'static str, String)>, Repor
     if record.stage3().is_empty() {
         out.push(("stage3", "stage 3 has no finished pair yet".to_string()));
     }
-    if stage3_cells(store)?.is_empty() {
+    if stage3_cells(store).is_empty() {
         out.push((
             "stage3_hands",
             "stage 3 has no finished episode yet".to_string(),
         ));
     }
-    Ok(out)
+    out
 }

@@ -17,12 +17,12 @@ pub(super) fn summary(
     cells: &[Cell],
     omitted: &[(&'static str, String)],
 ) -> Result<String, ReportError> {
-    let (store, cfg, results) = (record.store(), record.config(), record.stage1());
+    let (cfg, results) = (record.config(), record.stage1());
     let mut s = String::new();
-    let all = store.all()?;
+    let all = record.rows().all();
     let _ = writeln!(s, "# dexco codesign run ({} preset)\n", cfg.preset);
-    let _ = writeln!(s, "{}\n", run::provenance::provenance(store, cfg)?.line());
-    let _ = writeln!(s, "{}\n", run::hand_file::line(store)?);
+    let _ = writeln!(s, "{}\n", record.provenance().line());
+    let _ = writeln!(s, "{}\n", record.hand_line());
     if let Some(c) = conclusion(record.stage3()) {
         let _ = writeln!(s, "**{c}**\n");
     }

@@ -5,19 +5,16 @@
 //! the same evaluator give paired values: A's chosen hand and B's on the same (object, seed). Runs that differ in
 //! any of those cannot be compared pair by pair, and the comparison says which.
 
-use super::RunRecord;
-use super::provenance::recorded;
 use super::results::{RAW_ROTATION, fxhash, paired};
+use super::{RunRecord, RunRows};
 use crate::protocol::{SearchId, Stage3Hand, controller_name};
 use crate::settings::ControllerKind;
 use crate::stats::{PairedDifference, Verdict, holm};
-use crate::store::{Evaluation, Store, StoreError};
+use crate::store::Evaluation;
 
 /// Why two runs cannot be compared.
 #[derive(Debug, thiserror::Error)]
 pub enum CompareError {
-    #[error(transparent)]
-    Store(#[from] StoreError),
     /// The runs' stage 3 cannot be paired (the user's input: two runs that were not made alike).
     #[error("{0}")]
     NotComparable(String),
@@ -38,16 +35,16 @@ pub struct RunDifference {
 }
 
 /// The stage-3 rows of a run's chosen hand under `kind`.
-fn best_rows(store: &Store, kind: ControllerKind) -> Result<Vec<Evaluation>, StoreError> {
-    store.search(SearchId::stage3(Stage3Hand::Best, kind))
+fn best_rows(rows: &RunRows, kind: ControllerKind) -> &[Evaluation] {
+    rows.search(SearchId::stage3(Stage3Hand::Best, kind))
 }
 
 /// A's chosen hand − B's on the held-out pairs both ran, per controller both ran, in rotation, return and
 /// rotation under the other drop rule, with Holm's correction across the rows. An error when the two runs'
 /// stage 3 used different settings or evaluators, or share no pair.
 pub fn compare_runs(a: &RunRecord, b: &RunRecord) -> Result<Vec<RunDifference>, CompareError> {
-    let (a, b) = (a.store(), b.store());
-    let (ea, eb) = (recorded(a)?, recorded(b)?);
+    let (ea, eb) = (a.evaluators(), b.evaluators());
+    let (a, b) = (a.rows(), b.rows());
     match (ea.last(), eb.last()) {
         (Some(x), Some(y)) if x.deciding_fingerprint() == y.deciding_fingerprint() => {}
         (Some(x), Some(y)) => {
@@ -65,7 +62,7 @@ pub fn compare_runs(a: &RunRecord, b: &RunRecord) -> Result<Vec<RunDifference>, 
     let mut out = Vec::new();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
         let ctrl = controller_name(kind);
-        let (ra, rb) = (best_rows(a, kind)?, best_rows(b, kind)?);
+        let (ra, rb) = (best_rows(a, kind), best_rows(b, kind));
         if ra.is_empty() || rb.is_empty() {
             continue;
         }
@@ -79,12 +76,7 @@ pub fn compare_runs(a: &RunRecord, b: &RunRecord) -> Result<Vec<RunDifference>, 
             )));
         }
         for metric in ["rotation", "return", RAW_ROTATION] {
-            let diff = paired(
-                &ra,
-                &rb,
-                metric,
-                fxhash(&format!("compare {ctrl} {metric}")),
-            );
+            let diff = paired(ra, rb, metric, fxhash(&format!("compare {ctrl} {metric}")));
             if diff.n == 0 {
                 return Err(CompareError::NotComparable(format!(
                     "stage 3 under {ctrl}: the runs share no held-out pair"
@@ -170,11 +162,11 @@ fn resolved(name: &str) -> Option<crate::scene::ObjectSpec> {
 }
 
 /// Every (object, seed) of a run's stage-3 rows.
-fn held_out(store: &Store) -> Result<HeldOut, StoreError> {
+fn held_out(rows: &RunRows) -> HeldOut {
     let mut h = HeldOut::default();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
         for hand in Stage3Hand::ALL {
-            for r in store.search(SearchId::stage3(hand, kind))? {
+            for r in rows.search(SearchId::stage3(hand, kind)) {
                 for o in &r.objects {
                     if !h.objects.contains(o) {
                         h.objects.push(o.clone());
@@ -189,7 +181,7 @@ fn held_out(store: &Store) -> Result<HeldOut, StoreError> {
         }
     }
     h.seeds.sort_unstable();
-    Ok(h)
+    h
 }
 
 /// What identifies one comparison across runs: the controller, the metric, the two hands' designs and the
@@ -197,20 +189,15 @@ fn held_out(store: &Store) -> Result<HeldOut, StoreError> {
 type RowKey = (ControllerKind, String, [serde_json::Value; 4]);
 
 /// The stage-3 tests of a run keyed by what they compare.
-fn keyed_tests(record: &RunRecord) -> Result<Vec<(RowKey, super::Stage3Test)>, CompareError> {
-    let store = record.store();
+fn keyed_tests(record: &RunRecord) -> Vec<(RowKey, super::Stage3Test)> {
+    let rows = record.rows();
     let mut out = Vec::new();
     for t in record.stage3().iter().cloned() {
         let Some((ha, hb)) = super::results::comparison_hands(&t.comparison) else {
             continue;
         };
-        let first = |h| -> Result<Option<Evaluation>, StoreError> {
-            Ok(store
-                .search(SearchId::stage3(h, t.controller))?
-                .into_iter()
-                .next())
-        };
-        let (Some(a), Some(b)) = (first(ha)?, first(hb)?) else {
+        let first = |h| rows.search(SearchId::stage3(h, t.controller)).first();
+        let (Some(a), Some(b)) = (first(ha), first(hb)) else {
             continue;
         };
         let key = (
@@ -225,7 +212,7 @@ fn keyed_tests(record: &RunRecord) -> Result<Vec<(RowKey, super::Stage3Test)>, C
         );
         out.push((key, t));
     }
-    Ok(out)
+    out
 }
 
 /// Pools stage 3's comparisons over independent replications `stores` (two or more runs): every comparison of
@@ -243,10 +230,8 @@ pub fn pool_runs(records: &[&RunRecord]) -> Result<Pooling, CompareError> {
             "pooling needs two or more runs".into(),
         ));
     }
-    let evaluators = records
-        .iter()
-        .map(|r| recorded(r.store()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let evaluators: Vec<&[super::provenance::EvaluatorRecord]> =
+        records.iter().map(|r| r.evaluators()).collect();
     for (i, e) in evaluators.iter().enumerate() {
         match (evaluators[0].last(), e.last()) {
             (Some(x), Some(y)) if x.deciding_fingerprint() == y.deciding_fingerprint() => {}
@@ -265,10 +250,7 @@ pub fn pool_runs(records: &[&RunRecord]) -> Result<Pooling, CompareError> {
             }
         }
     }
-    let runs = records
-        .iter()
-        .map(|r| held_out(r.store()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let runs: Vec<HeldOut> = records.iter().map(|r| held_out(r.rows())).collect();
     for i in 0..runs.len() {
         for j in i + 1..runs.len() {
             for o in &runs[i].objects {
@@ -298,10 +280,8 @@ pub fn pool_runs(records: &[&RunRecord]) -> Result<Pooling, CompareError> {
             }
         }
     }
-    let tests = records
-        .iter()
-        .map(|r| keyed_tests(r))
-        .collect::<Result<Vec<_>, _>>()?;
+    let tests: Vec<Vec<(RowKey, super::Stage3Test)>> =
+        records.iter().map(|r| keyed_tests(r)).collect();
     let (mut rows, mut left_out) = (Vec::new(), Vec::new());
     for (key, first) in &tests[0] {
         let name = format!(

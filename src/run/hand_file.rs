@@ -53,9 +53,12 @@ pub enum RunHandError {
         "study '{study}' runs on a hand file: a worker serves one hand, so start it with --study {study} (a worker without --study serves only studies on the built-in hand)"
     )]
     StudyNeedsItsWorker { study: String },
-    /// The run's store could not be read or written.
+    /// The run's store could not be read or written, or a hand entry it holds does not read.
     #[error(transparent)]
     Store(#[from] crate::store::StoreError),
+    /// The hand a run's config names cannot be loaded.
+    #[error(transparent)]
+    Hand(#[from] HandError),
 }
 
 impl RunHandError {
@@ -75,9 +78,11 @@ const PATH_META: &str = "hand_path";
 /// The store key of the hand's mapping file, an absolute canonical path.
 const MAP_META: &str = "hand_map_path";
 
-/// The text a run's store recorded under `key`, if any.
+/// The text a run's store recorded under `key`, if any: an error naming the key when what is stored there is
+/// not a text (an entry that does not read is not taken for none, which would make a file hand's run look like
+/// one on the built-in hand).
 fn recorded(store: &crate::store::Store, key: &str) -> Result<Option<String>, RunHandError> {
-    Ok(store.meta(key)?.and_then(|v| v.as_str().map(String::from)))
+    Ok(store.meta_as::<String>(key)?)
 }
 
 /// The hand file's hash a run's store recorded, if any.
@@ -185,14 +190,15 @@ pub fn line(store: &crate::store::Store) -> Result<String, RunHandError> {
 
 /// The hand of a finished or stopped run, for its report: the file its store recorded when that still loads
 /// with the recorded hash, else the config's `hand` and `hand_map` (relative paths from here), else the
-/// built-in hand.
+/// built-in hand. A hand entry of the store that does not read is an error, not a reason to fall back.
 pub fn run_hand(
     store: &crate::store::Store,
     configured: (Option<&std::path::Path>, Option<&std::path::Path>),
-) -> Result<std::sync::Arc<HandSpec>, HandError> {
+) -> Result<std::sync::Arc<HandSpec>, RunHandError> {
     match recorded_hand(store) {
         Ok(Some(hand)) => Ok(std::sync::Arc::new(hand)),
-        _ => crate::hands::load(configured.0, configured.1),
+        Err(RunHandError::Store(e)) => Err(RunHandError::Store(e)),
+        _ => Ok(crate::hands::load(configured.0, configured.1)?),
     }
 }
 

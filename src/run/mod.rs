@@ -3,7 +3,8 @@
 //! The report is rebuilt from this alone (`dexco report DIR`), so it does not depend on the pipeline that
 //! wrote the run (the pipeline calls the report, never the other way round): [`config`] is the run's config
 //! type, [`results`] what its stored rows add up to (the rules the pipeline decides by and the report shows),
-//! and [`RunRecord`] the run read once, as the report, `dexco compare` and Python read it.
+//! [`RunRows`] its stored rows read once, and [`RunRecord`] the run read once, as the report, `dexco compare`
+//! and Python read it.
 
 pub mod compare;
 pub mod config;
@@ -13,6 +14,7 @@ pub mod provenance;
 pub mod race;
 pub mod record;
 pub mod results;
+pub mod rows;
 
 pub use crate::protocol::is_friction;
 pub use config::{CodesignConfig, Objective};
@@ -23,14 +25,15 @@ pub use results::{
     paired, ranked_by_posterior, search_best, stage1_results, stage3_missing, stage3_tests,
     training_data,
 };
+pub use rows::{RunRows, SearchDimensions};
 
 use crate::design::Param;
 use crate::store::Evaluation;
 
 /// The parameter behind each coordinate of a search's rows: the one whose value, normalised over its whole
-/// range, equals that coordinate in every row (`tip_length_scale` only when all fingers agree). The store
-/// keeps designs and coordinates, not the search's dimensions, so they are read back from the two. `None` for
-/// a coordinate no parameter explains.
+/// range, equals that coordinate in every row (`tip_length_scale` only when all fingers agree). A search stored
+/// before dexco stored its dimensions with it keeps only designs and coordinates, so for such a run they are
+/// read back from the two ([`RunRows::dimensions`]). `None` for a coordinate no parameter explains.
 pub fn searched_params(rows: &[Evaluation]) -> Vec<Option<Param>> {
     let Some(dim) = rows.first().map(|r| r.x.len()) else {
         return vec![];

@@ -140,12 +140,11 @@ fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, Strin
     }
 }
 
-/// The evaluator records a run holds, oldest first (none for a run written before dexco recorded them).
+/// The evaluator records a run holds, oldest first: none for a run written before dexco recorded them, an
+/// error naming [`META_KEY`] when they are stored but do not read (a run whose evaluator cannot be shown is
+/// not taken for one that records none).
 pub fn recorded(store: &Store) -> Result<Vec<EvaluatorRecord>, StoreError> {
-    Ok(store
-        .meta(META_KEY)?
-        .and_then(|v| serde_json::from_value(v).ok())
-        .unwrap_or_default())
+    Ok(store.meta_as(META_KEY)?.unwrap_or_default())
 }
 
 /// Adds this binary's record of the evaluator of `cfg` to the run, unless the last record is the same
@@ -255,12 +254,12 @@ impl Provenance {
     }
 }
 
-/// Whether the run in `store`, pinned with config `cfg`, was made on today's evaluator of its name.
-pub fn provenance(store: &Store, cfg: &CodesignConfig) -> Result<Provenance, StoreError> {
+/// Whether the run pinned with config `cfg`, whose evaluator records ([`recorded`]) are `records`, was made on
+/// today's evaluator of its name.
+pub fn provenance(records: &[EvaluatorRecord], cfg: &CodesignConfig) -> Provenance {
     let evaluator = cfg.evaluator;
     let today = EvaluatorRecord::today(evaluator);
     let reported_by = (build_commit().map(short_commit), today.fingerprint.clone());
-    let records = recorded(store)?;
     let freshness = if records.is_empty() {
         // What the config shows: the reward it pinned against today's.
         let differences = EvaluatorRecord::of_run(cfg)
@@ -290,12 +289,12 @@ pub fn provenance(store: &Store, cfg: &CodesignConfig) -> Result<Provenance, Sto
             commits.push(short);
         }
     }
-    Ok(Provenance {
+    Provenance {
         evaluator,
         freshness,
         commits,
         reported_by,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -341,7 +340,7 @@ mod tests {
         let cfg = quick();
         store.pin_config(&cfg.pinned_toml()).unwrap();
         // No record yet: stale, with no config difference to name.
-        let f = provenance(&store, &cfg).unwrap();
+        let f = provenance(&recorded(&store).unwrap(), &cfg);
         assert_eq!(
             f.freshness,
             Freshness::Unrecorded {
@@ -351,7 +350,7 @@ mod tests {
         assert!(f.is_stale() && f.line().starts_with("STALE"));
         let (rec, changed) = record(&store, &cfg).unwrap();
         assert!(!changed);
-        let f = provenance(&store, &cfg).unwrap();
+        let f = provenance(&recorded(&store).unwrap(), &cfg);
         assert!(!f.is_stale(), "{f:?}");
         assert!(f.line().contains(&rec.fingerprint));
         // Recording again with the same binary adds nothing.
@@ -364,7 +363,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old, &rec]).unwrap())
             .unwrap();
-        let f = provenance(&store, &cfg).unwrap();
+        let f = provenance(&recorded(&store).unwrap(), &cfg);
         assert!(f.is_stale());
         let line = f.line();
         assert!(line.contains("defaults.plan.dt: 0.005 → 0.01"), "{line}");
@@ -386,7 +385,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
             .unwrap();
-        let f = provenance(&store, &cfg).unwrap();
+        let f = provenance(&recorded(&store).unwrap(), &cfg);
         assert!(!f.is_stale(), "{f:?}");
         assert!(old.differences(&EvaluatorRecord::of_run(&cfg)).is_empty());
         let (_, changed) = record(&store, &cfg).unwrap();
@@ -396,7 +395,7 @@ mod tests {
         store
             .set_meta(META_KEY, &serde_json::to_value([&old]).unwrap())
             .unwrap();
-        assert!(provenance(&store, &cfg).unwrap().is_stale());
+        assert!(provenance(&recorded(&store).unwrap(), &cfg).is_stale());
     }
 
     #[test]
@@ -406,7 +405,7 @@ mod tests {
         let mut cfg = quick();
         (cfg.reward.w_center, cfg.reward.omega_target) = (100.0, [0.0, 0.0, 0.5]);
         store.pin_config(&cfg.pinned_toml()).unwrap();
-        let line = provenance(&store, &cfg).unwrap().line();
+        let line = provenance(&recorded(&store).unwrap(), &cfg).line();
         assert!(
             line.contains("reward.w_center: 100.0 → 100000.0")
                 && line.contains("reward.omega_target"),

@@ -1,12 +1,15 @@
-//! A run read once: its config (parsed with this dexco's type, its version checked), its hand, the stage results
-//! the pipeline stored with it, stage 3's tests and the chosen design under one rule. The report (`summary.md`,
-//! `index.html`, the figures, the rendered media), `dexco compare` and Python's `open_run` all read a run
-//! through [`RunRecord`], so that they cannot disagree on what the run is; a run that cannot be read is a
-//! [`RecordError`] naming the run and what is wrong, never a default.
+//! A run read once: its config (parsed with this dexco's type, its version checked), its hand, its evaluator
+//! records, its rows typed per search with their dimensions, the stage results the pipeline stored with it,
+//! stage 3's tests and the chosen design under one rule. The report (`summary.md`, `index.html`, the figures,
+//! the rendered media), `dexco compare` and Python's `open_run` all read a run through [`RunRecord`], so that
+//! they cannot disagree on what the run is; a run that cannot be read is a [`RecordError`] naming the run and
+//! what is wrong, never a default.
 
-use super::hand_file::run_hand;
+use super::hand_file::{RunHandError, run_hand};
+use super::provenance::{EvaluatorRecord, Provenance, provenance, recorded};
 use super::{
-    Choice, CodesignConfig, ParamResult, Stage3Test, stage1_results, stage3_missing, stage3_tests,
+    Choice, CodesignConfig, ParamResult, RunRows, Stage3Test, stage1_results, stage3_missing,
+    stage3_tests,
 };
 use crate::design::Design;
 use crate::hands::HandSpec;
@@ -63,10 +66,7 @@ pub enum RecordError {
     },
     /// The run's hand file cannot be loaded.
     #[error("{run}: the run's hand: {source}")]
-    Hand {
-        run: String,
-        source: crate::hands::HandError,
-    },
+    Hand { run: String, source: RunHandError },
     /// The stored choice names a design that is not one of the run's hand.
     #[error("{run}: the stored `choice` names a design this hand cannot take ({source})")]
     Chosen {
@@ -85,13 +85,18 @@ impl RecordError {
     }
 }
 
-/// A codesign run as its store holds it, read once ([`RunRecord::open`]).
-pub struct RunRecord<'s> {
-    store: &'s Store,
+/// A codesign run as its store holds it, read once ([`RunRecord::open`]). It holds everything its readers use,
+/// so none of them goes back to the store: what they show is what was read here.
+pub struct RunRecord {
     dir: PathBuf,
     config: CodesignConfig,
     config_text: String,
     hand: Arc<HandSpec>,
+    hand_line: String,
+    evaluators: Vec<EvaluatorRecord>,
+    provenance: Provenance,
+    rows: RunRows,
+    finished: bool,
     baseline: Design,
     stage1: Vec<ParamResult>,
     choice: Option<Choice>,
@@ -100,22 +105,31 @@ pub struct RunRecord<'s> {
     stage3_missing: Option<String>,
 }
 
-impl<'s> RunRecord<'s> {
-    /// Reads the run in `dir` whose store is `store`: an error naming what is wrong when its config, its hand, its
-    /// stored stage-1 results or its stored choice cannot be read.
-    pub fn open(dir: &Path, store: &'s Store) -> Result<RunRecord<'s>, RecordError> {
+impl RunRecord {
+    /// Reads the run in `dir` whose store is `store`: an error naming what is wrong when its config, its hand
+    /// entries or hand, its evaluator records, a row or a search's dimensions, its stored stage-1 results or its
+    /// stored choice cannot be read.
+    pub fn open(dir: &Path, store: &Store) -> Result<RunRecord, RecordError> {
         let run = dir.display().to_string();
         let config_text = store
             .config()?
             .ok_or_else(|| RecordError::NoConfig { run: run.clone() })?;
         let version = store.meta_text(CONFIG_VERSION_KEY)?;
         let config = config_of(&run, &config_text, version.as_deref())?;
+        let hand_line = super::hand_file::line(store).map_err(|source| RecordError::Hand {
+            run: run.clone(),
+            source,
+        })?;
         let hand = run_hand(store, (config.hand.as_deref(), config.hand_map.as_deref())).map_err(
             |source| RecordError::Hand {
                 run: run.clone(),
                 source,
             },
         )?;
+        let evaluators = recorded(store)?;
+        let provenance = provenance(&evaluators, &config);
+        let rows = RunRows::read(store)?;
+        let finished = store.finished()?;
         let meta = |key: &'static str| -> Result<Option<serde_json::Value>, RecordError> {
             store
                 .meta_text(key)?
@@ -132,7 +146,7 @@ impl<'s> RunRecord<'s> {
         // the rows add up to so far.
         let stage1: Vec<ParamResult> = match meta(STAGE1_KEY)? {
             Some(v) => typed(&run, STAGE1_KEY, v)?,
-            None => stage1_results(store, &config.stage1.params, config.delta, config.objective)?,
+            None => stage1_results(&rows, &config.stage1.params, config.delta, config.objective),
         };
         let choice: Option<Choice> = meta(CHOICE_KEY)?
             .map(|v| typed(&run, CHOICE_KEY, v))
@@ -170,14 +184,18 @@ impl<'s> RunRecord<'s> {
                 Some(d)
             }
         };
-        let stage3 = stage3_tests(store)?;
-        let stage3_missing = stage3_missing(store, choice.as_ref())?;
+        let stage3 = stage3_tests(&rows);
+        let stage3_missing = stage3_missing(&rows, choice.as_ref());
         Ok(RunRecord {
-            store,
             dir: dir.to_path_buf(),
             config,
             config_text,
             hand,
+            hand_line,
+            evaluators,
+            provenance,
+            rows,
+            finished,
             baseline,
             stage1,
             choice,
@@ -185,11 +203,6 @@ impl<'s> RunRecord<'s> {
             stage3,
             stage3_missing,
         })
-    }
-
-    /// The run's store.
-    pub fn store(&self) -> &'s Store {
-        self.store
     }
 
     /// The run directory.
@@ -210,6 +223,31 @@ impl<'s> RunRecord<'s> {
     /// The run's hand.
     pub fn hand(&self) -> &Arc<HandSpec> {
         &self.hand
+    }
+
+    /// The run's hand in one line: the file and hash its store recorded, or the built-in hand.
+    pub fn hand_line(&self) -> &str {
+        &self.hand_line
+    }
+
+    /// The evaluator records the run holds, oldest first (none for a run made before dexco recorded them).
+    pub fn evaluators(&self) -> &[EvaluatorRecord] {
+        &self.evaluators
+    }
+
+    /// The run's evaluator against today's.
+    pub fn provenance(&self) -> &Provenance {
+        &self.provenance
+    }
+
+    /// Every stored row, typed, per search.
+    pub fn rows(&self) -> &RunRows {
+        &self.rows
+    }
+
+    /// Whether the run was finished when it was read (a stopped or running one is not).
+    pub fn finished(&self) -> bool {
+        self.finished
     }
 
     /// The design the run started from: its evaluator's hand on the run's hand.

@@ -5,11 +5,12 @@
 
 use super::config::Objective;
 use super::is_friction;
+use super::rows::RunRows;
 use crate::bayesopt;
 use crate::design::{Design, Param};
 use crate::protocol::{CandidateSource, SearchId, Stage1Of, Stage3Hand, controller_name};
 use crate::settings::ControllerKind;
-use crate::store::{Evaluation, Store, StoreError};
+use crate::store::Evaluation;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -283,41 +284,39 @@ fn common_pairs(a: &[Evaluation], b: &[Evaluation], key: &str) -> (Vec<f64>, Vec
 /// correction for testing several parameters: without it, four parameters with no effect give a false
 /// "active" about one run in five).
 pub fn stage1_results(
-    store: &Store,
+    rows: &RunRows,
     params: &[Param],
     delta: f64,
     objective: Objective,
-) -> Result<Vec<ParamResult>, StoreError> {
-    let score = |of: Stage1Of| -> Result<f64, StoreError> {
-        Ok(store
-            .get(SearchId::Stage1(of), 0)?
+) -> Vec<ParamResult> {
+    let store = rows;
+    let score = |of: Stage1Of| -> f64 {
+        store
+            .get(SearchId::Stage1(of), 0)
             .and_then(|r| r.score)
-            .unwrap_or(f64::NAN))
+            .unwrap_or(f64::NAN)
     };
-    let (base, base_f) = (
-        score(Stage1Of::Baseline)?,
-        score(Stage1Of::BaselineFriction)?,
-    );
+    let (base, base_f) = (score(Stage1Of::Baseline), score(Stage1Of::BaselineFriction));
     let (cbase, cbase_f) = (
-        store.search(SearchId::Confirm1(Stage1Of::Baseline))?,
-        store.search(SearchId::Confirm1(Stage1Of::BaselineFriction))?,
+        store.search(SearchId::Confirm1(Stage1Of::Baseline)),
+        store.search(SearchId::Confirm1(Stage1Of::BaselineFriction)),
     );
     let key = objective.name();
     let mut out = Vec::new();
     for &p in params {
         let name = p.name();
-        let rows = store.search(SearchId::stage1(p))?;
+        let rows = store.search(SearchId::stage1(p));
         let b = if is_friction(p) { base_f } else { base };
-        let pick = ranked_by_posterior(&rows).first().copied();
-        let confirm = store.search(SearchId::Confirm1(Stage1Of::Param(p)))?;
-        let cb = if is_friction(p) { &cbase_f } else { &cbase };
+        let pick = ranked_by_posterior(rows).first().copied();
+        let confirm = store.search(SearchId::Confirm1(Stage1Of::Param(p)));
+        let cb = if is_friction(p) { cbase_f } else { cbase };
         // Over the pairs the pick raced on (the baseline's rows are shared by every parameter's race, so it
         // may have more); a pick that failed on a pair is not confirmed.
         let ok = |v: &[Evaluation]| v.iter().all(|r| r.score.is_some()) && !v.is_empty();
-        let (confirmed, confirmed_baseline) = if ok(&confirm) && ok(cb) {
-            let (_, xb) = common_pairs(&confirm, cb, key);
+        let (confirmed, confirmed_baseline) = if ok(confirm) && ok(cb) {
+            let (_, xb) = common_pairs(confirm, cb, key);
             (
-                Some(paired(&confirm, cb, key, fxhash(&name))),
+                Some(paired(confirm, cb, key, fxhash(&name))),
                 Some(crate::stats::mean_se(&xb).0).filter(|m| m.is_finite()),
             )
         } else {
@@ -342,7 +341,7 @@ pub fn stage1_results(
         });
     }
     decide_active(&mut out, delta);
-    Ok(out)
+    out
 }
 
 /// Sets each confirmed parameter's Holm-adjusted p, power figures and `active` (see [`stage1_results`]).
@@ -446,17 +445,17 @@ fn design_of(rows: &[Evaluation]) -> Option<&Design> {
 /// itself (the chosen hand is the paper's: best − paper is zero by construction) or one that repeats an earlier
 /// row's two designs (the search's best is the chosen hand: best − paper is search best − paper) is left out,
 /// so that Holm counts only real tests. One computation for the summary, the page and the log.
-pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
+pub fn stage3_tests(store: &RunRows) -> Vec<Stage3Test> {
     let mut out = Vec::new();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
-        let rows: BTreeMap<Stage3Hand, Vec<Evaluation>> = Stage3Hand::ALL
+        let rows: BTreeMap<Stage3Hand, &[Evaluation]> = Stage3Hand::ALL
             .into_iter()
-            .map(|h| Ok((h, store.search(SearchId::stage3(h, kind))?)))
-            .collect::<Result<_, StoreError>>()?;
+            .map(|h| (h, store.search(SearchId::stage3(h, kind))))
+            .collect();
         let ctrl = controller_name(kind);
         let mut seen: Vec<(&Design, &Design)> = Vec::new();
         for (ha, hb, label) in STAGE3_COMPARISONS {
-            let (a, b) = (&rows[&ha], &rows[&hb]);
+            let (a, b) = (rows[&ha], rows[&hb]);
             let (Some(da), Some(db)) = (design_of(a), design_of(b)) else {
                 continue;
             };
@@ -495,27 +494,24 @@ pub fn stage3_tests(store: &Store) -> Result<Vec<Stage3Test>, StoreError> {
         t.verdict = t.diff.verdict_at(adj);
         t.detectable = t.diff.detectable(power);
     }
-    Ok(out)
+    out
 }
 
 /// What a store's stage 3 lacks that this dexco runs: the search's own best, absent from runs made before it
 /// was judged (their verdict table has no "search best − paper" row; the report says so rather than fail).
-pub fn stage3_missing(
-    store: &Store,
-    choice: Option<&Choice>,
-) -> Result<Option<String>, StoreError> {
+pub fn stage3_missing(store: &RunRows, choice: Option<&Choice>) -> Option<String> {
     let mppi = |h| store.search(SearchId::stage3(h, ControllerKind::Mppi));
-    if mppi(Stage3Hand::Best)?.is_empty() || !mppi(Stage3Hand::SearchBest)?.is_empty() {
-        return Ok(None);
+    if mppi(Stage3Hand::Best).is_empty() || !mppi(Stage3Hand::SearchBest).is_empty() {
+        return None;
     }
     let had_candidates = choice.is_some_and(|c| {
         c.candidates
             .iter()
             .any(|c| !matches!(c.source, CandidateSource::Known(_)))
     });
-    Ok(had_candidates.then(|| {
+    had_candidates.then(|| {
         "the search's own best was not run on the held-out pairs: this run was made before stage 3 judged it, so the table has no \"search best − paper\" row (not run)".to_string()
-    }))
+    })
 }
 
 /// DIAL-MPC against MPPI on one hand, over the held-out pairs both ran: the paired difference in rotation
@@ -531,12 +527,12 @@ pub struct ControllerComparison {
 }
 
 /// For each hand that ran under both controllers in stage 3, DIAL-MPC against MPPI on their shared pairs.
-pub fn controller_comparisons(store: &Store) -> Result<Vec<ControllerComparison>, StoreError> {
+pub fn controller_comparisons(store: &RunRows) -> Vec<ControllerComparison> {
     let mut out = Vec::new();
     for hand in [Stage3Hand::Best, Stage3Hand::Baseline] {
         let rows_of = |kind| store.search(SearchId::stage3(hand, kind));
-        let dial = pair_map(&rows_of(ControllerKind::Dial)?, "rotation");
-        let mppi = pair_map(&rows_of(ControllerKind::Mppi)?, "rotation");
+        let dial = pair_map(rows_of(ControllerKind::Dial), "rotation");
+        let mppi = pair_map(rows_of(ControllerKind::Mppi), "rotation");
         let hand = hand.name();
         let (a, b, objects) = common_pairs_of(&dial, &mppi);
         if a.is_empty() {
@@ -549,7 +545,7 @@ pub fn controller_comparisons(store: &Store) -> Result<Vec<ControllerComparison>
             spread: crate::stats::spread_comparison(&a, &b, seed),
         });
     }
-    Ok(out)
+    out
 }
 
 /// FNV-1a of a name: a seed that names give the same on every build and platform.
@@ -563,6 +559,7 @@ pub fn fxhash(s: &str) -> u64 {
 mod tests {
     use super::*;
     use crate::stats::paired_difference;
+    use crate::store::Store;
 
     fn confirmed(diffs: &[f64], baseline: f64) -> ParamResult {
         let mut r = ParamResult::picked("kp", Some(1.0), false);
@@ -694,7 +691,7 @@ mod tests {
             stage3_row(&store, Stage3Hand::Paper, seed, 1.4 + 2.0 * x, false, 11.0);
             stage3_row(&store, Stage3Hand::SearchBest, seed, 1.3, false, 11.5);
         }
-        let tests = stage3_tests(&store).unwrap();
+        let tests = stage3_tests(&RunRows::read(&store).unwrap());
         let labels: Vec<(&str, &str)> = tests
             .iter()
             .map(|t| (t.comparison.as_str(), t.metric.as_str()))
@@ -761,8 +758,7 @@ mod tests {
             stage3_row(&store, Stage3Hand::SearchBest, seed, 1.2, false, 10.5);
         }
         let comparisons = |store: &Store| -> Vec<String> {
-            let mut c: Vec<String> = stage3_tests(store)
-                .unwrap()
+            let mut c: Vec<String> = stage3_tests(&RunRows::read(store).unwrap())
                 .into_iter()
                 .map(|t| t.comparison)
                 .collect();
@@ -774,6 +770,6 @@ mod tests {
             comparisons(&store),
             ["best − baseline", "search best − paper"]
         );
-        assert_eq!(stage3_missing(&store, None).unwrap(), None);
+        assert_eq!(stage3_missing(&RunRows::read(&store).unwrap(), None), None);
     }
 }

@@ -62,6 +62,13 @@ pub enum StoreError {
     /// A stored row whose search, design, controller, objective or pair values this dexco cannot read.
     #[error("run store {path}: {row}")]
     Row { path: String, row: Box<CorruptRow> },
+    /// A stored document (meta `key`) that is there but does not read as what dexco stores under the key.
+    #[error("run store {path}: the stored `{key}` cannot be read ({problem})")]
+    Meta {
+        path: String,
+        key: String,
+        problem: String,
+    },
 }
 
 /// A stored row that does not read back: where it is, as stored, and why. Boxed in [`StoreError`], which it
@@ -371,13 +378,16 @@ impl Store {
         self.storage.set_meta(&self.study, "config", config_toml)
     }
 
-    /// Deletes search `search`: its rows and its evaluations' checkpoints; the number of rows deleted.
+    /// Deletes search `search`: its rows, its evaluations' checkpoints and its stored dimensions; the number
+    /// of rows deleted.
     pub fn delete_search(&self, search: SearchId) -> Result<usize, StoreError> {
         let n = self.storage.delete_search(
             &self.study,
             &search.to_string(),
             &search.checkpoint_prefix(),
         )?;
+        self.storage
+            .delete_meta(&self.study, &search.dimensions_key())?;
         self.announce();
         Ok(n)
     }
@@ -387,16 +397,31 @@ impl Store {
         self.storage.set_meta(&self.study, key, &value.to_string())
     }
 
-    /// A named JSON document, if stored.
+    /// A named JSON document, if stored: `None` when absent, an error naming the key when the stored text is
+    /// not JSON (never taken as absent).
     pub fn meta(&self, key: &str) -> Result<Option<serde_json::Value>, StoreError> {
-        Ok(self
-            .storage
-            .meta(&self.study, key)?
-            .and_then(|t| serde_json::from_str(&t).ok()))
+        self.meta_as(key)
     }
 
-    /// A named document's text as stored, for a reader that refuses one it cannot parse ([`Store::meta`]
-    /// takes such a document as absent).
+    /// A named document as the type dexco stores under `key`, if stored: `None` when absent, an error naming
+    /// the key when the stored text does not read as that type.
+    pub fn meta_as<T: serde::de::DeserializeOwned>(
+        &self,
+        key: &str,
+    ) -> Result<Option<T>, StoreError> {
+        self.storage
+            .meta(&self.study, key)?
+            .map(|t| {
+                serde_json::from_str(&t).map_err(|e| StoreError::Meta {
+                    path: self.storage.path().into(),
+                    key: key.into(),
+                    problem: e.to_string(),
+                })
+            })
+            .transpose()
+    }
+
+    /// A named document's text as stored, for a reader that parses it itself (the config version).
     pub fn meta_text(&self, key: &str) -> Result<Option<String>, StoreError> {
         self.storage.meta(&self.study, key)
     }

@@ -134,6 +134,15 @@ pub(crate) trait Storage: Send + Sync {
         )
     }
 
+    /// Deletes `key` of `study`, if stored.
+    fn delete_meta(&self, study: &str, key: &str) -> Result<(), StoreError> {
+        self.execute(
+            "DELETE FROM meta WHERE study = ?1 AND key = ?2",
+            &[text(study), text(key)],
+        )?;
+        Ok(())
+    }
+
     /// Deletes every row of search `search` of `study` and every meta key that begins with `key_prefix`; the
     /// number of rows deleted.
     fn delete_search(

@@ -3,42 +3,34 @@
 use super::{GREY_LINE, NAME_FONT, e, failed_marks, note, pair_count, range_of, score_name, tick};
 use crate::design::{FingerName, Param};
 use crate::protocol::{SearchId, Stage1Of};
-use crate::report::{LABEL, R, ReportError, TEXT};
-use crate::store::{Evaluation, Store};
+use crate::report::{LABEL, R, TEXT};
+use crate::run::RunRows;
+use crate::store::Evaluation;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 /// Fig. 4: one panel per finger, the score against `tip_length_scale.<finger>` (the other fingers and every
 /// other parameter at the baseline), from the finger's own sweep (`fingertips/…`) and any stage-1 search of
 /// it, all on stage 1's pairs, so the baseline (grey line and diamond at 1) is the paired reference.
-pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let base_row = store.get(SearchId::Stage1(Stage1Of::Baseline), 0)?;
-    let base = base_row.as_ref().and_then(|r| r.score);
+pub fn fingertips<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &RunRows) -> R {
+    let base_row = store.get(SearchId::Stage1(Stage1Of::Baseline), 0);
+    let base = base_row.and_then(|r| r.score);
     let (title, body) = root.split_vertically(44);
-    let fingers = hand_fingers(store)?;
-    let swept: Vec<Vec<Evaluation>> = fingers
-        .iter()
-        .map(|&f| -> Result<Vec<Evaluation>, ReportError> {
-            let p = Param::TipLengthScale(f);
-            let mut rows = store.search(SearchId::Fingertips(f))?;
-            rows.extend(store.search(SearchId::stage1(p))?);
-            rows.retain(|r| r.status.is_done());
-            Ok(rows)
-        })
-        .collect::<Result<_, _>>()?;
+    let fingers = hand_fingers(store);
+    let swept: Vec<Vec<Evaluation>> = fingers.iter().map(|&f| swept_rows(store, f)).collect();
     let score = score_name(
         &swept
             .iter()
             .flatten()
             .cloned()
-            .chain(base_row.clone())
+            .chain(base_row.cloned())
             .collect::<Vec<_>>(),
     );
     title
         .draw(&Text::new(
             format!(
                 "Fig. 4: each fingertip's length alone (MPPI; each point the mean of {} of stage 1's pairs; grey: baseline)",
-                base_row.as_ref().and_then(pair_count).unwrap_or(0)
+                base_row.and_then(pair_count).unwrap_or(0)
             ),
             (10, 10),
             ("sans-serif", TEXT),
@@ -130,22 +122,28 @@ fn panel_grid(n: usize) -> (usize, usize) {
 
 /// The fingers of the run's hand: those of its stage-1 baseline row's design (a stored design holds every
 /// finger of its hand), else the built-in hand's.
-fn hand_fingers(store: &Store) -> Result<Vec<FingerName>, ReportError> {
-    Ok(store
-        .get(SearchId::Stage1(Stage1Of::Baseline), 0)?
+fn hand_fingers(store: &RunRows) -> Vec<FingerName> {
+    store
+        .get(SearchId::Stage1(Stage1Of::Baseline), 0)
         .map(|r| r.design.space().fingers)
-        .unwrap_or_else(|| crate::design::DesignSpace::allegro().fingers))
+        .unwrap_or_else(|| crate::design::DesignSpace::allegro().fingers)
+}
+
+/// The done rows that swept finger `f`'s length: its own sweep's, then its stage-1 search's.
+fn swept_rows(store: &RunRows, f: FingerName) -> Vec<Evaluation> {
+    let p = Param::TipLengthScale(f);
+    store
+        .search(SearchId::Fingertips(f))
+        .iter()
+        .chain(store.search(SearchId::stage1(p)))
+        .filter(|r| r.status.is_done())
+        .cloned()
+        .collect()
 }
 
 /// Whether Fig. 4 has anything to draw: some finger's length swept (its own sweep or a stage-1 search).
-pub fn fingertips_drawn(store: &Store) -> Result<bool, ReportError> {
-    for f in hand_fingers(store)? {
-        let p = Param::TipLengthScale(f);
-        let mut rows = store.search(SearchId::Fingertips(f))?;
-        rows.extend(store.search(SearchId::stage1(p))?);
-        if rows.iter().any(|r| r.status.is_done()) {
-            return Ok(true);
-        }
-    }
-    Ok(false)
+pub fn fingertips_drawn(store: &RunRows) -> bool {
+    hand_fingers(store)
+        .into_iter()
+        .any(|f| !swept_rows(store, f).is_empty())
 }

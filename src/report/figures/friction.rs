@@ -3,9 +3,10 @@
 use super::{e, legend, note, range_of, score_name, tick, wrap};
 use crate::design::Param;
 use crate::protocol::SearchId;
-use crate::report::{LABEL, R, ReportError, TEXT};
+use crate::report::{LABEL, R, TEXT};
+use crate::run::RunRows;
 use crate::scene::{ObjectSpec, Shape};
-use crate::store::{EvalStatus, Store};
+use crate::store::EvalStatus;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -69,9 +70,9 @@ pub type FrictionSeries = (String, &'static str, f64, Vec<(f64, f64)>);
 
 /// The stage-1 `tip_friction` sweep split by object, on the run's objective (each pair's score as the search
 /// saw it: rotation with a drop counted only when negative, or return), and the objective's name.
-pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static str), ReportError> {
-    let rows = store.search(SearchId::stage1(Param::TipFriction))?;
-    let score = score_name(&rows);
+pub fn friction_series(store: &RunRows) -> (Vec<FrictionSeries>, &'static str) {
+    let rows = store.search(SearchId::stage1(Param::TipFriction));
+    let score = score_name(rows);
     let rotation = score.contains("rotation");
     let mut out: Vec<FrictionSeries> = Vec::new();
     for r in rows.iter().filter(|r| r.status == EvalStatus::Ok) {
@@ -99,13 +100,13 @@ pub fn friction_series(store: &Store) -> Result<(Vec<FrictionSeries>, &'static s
     for s in &mut out {
         s.3.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
-    Ok((out, score))
+    (out, score)
 }
 
 /// The friction study per object (lines coloured by shape): the run's objective against fingertip friction, each
 /// object's least-squares slope with its 95 % interval and n, and how many slopes are shown above zero.
-pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &Store) -> R {
-    let (series, score) = friction_series(store)?;
+pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store: &RunRows) -> R {
+    let (series, score) = friction_series(store);
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(80));
     let fits: Vec<Vec<(f64, f64)>> = series.iter().map(|s| fit_line(&s.3)).collect();
     let (ylo, yhi) = range_of(
@@ -207,6 +208,6 @@ pub fn friction_objects<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, store:
 }
 
 /// Whether the friction study has anything to draw: a `tip_friction` sweep with per-pair values.
-pub fn friction_objects_drawn(store: &Store) -> Result<bool, ReportError> {
-    Ok(friction_series(store)?.0.iter().any(|s| !s.3.is_empty()))
+pub fn friction_objects_drawn(store: &RunRows) -> bool {
+    friction_series(store).0.iter().any(|s| !s.3.is_empty())
 }

@@ -4,9 +4,10 @@
 use super::{Chart, NAME_FONT, e, note, range_of, tick, vertical_reference, wrap};
 use crate::protocol::SearchId;
 use crate::report::{LABEL, R, ReportError, TEXT, TITLE};
+use crate::run::RunRows;
 use crate::run::{self, ParamResult};
 use crate::sensitivity::{HALF_SAMPLE_REFITS, SurrogateImportance, surrogate_importance};
-use crate::store::{Evaluation, Store};
+use crate::store::Evaluation;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -30,20 +31,23 @@ pub fn importance_method(imp: &SurrogateImportance) -> String {
 }
 
 /// Fits the search's GP to the stored stage-2 evaluations and reads each parameter's importance from it.
-pub fn stage2_importance(store: &Store) -> Result<Stage2Importance, ReportError> {
+pub fn stage2_importance(store: &RunRows) -> Stage2Importance {
     let rows: Vec<Evaluation> = store
-        .search(SearchId::Stage2)?
-        .into_iter()
+        .search(SearchId::Stage2)
+        .iter()
         .filter(|r| r.status.is_done())
+        .cloned()
         .collect();
-    let params = run::searched_params(&rows)
+    let params = store
+        .dimensions(SearchId::Stage2)
+        .params()
         .into_iter()
         .enumerate()
         .map(|(j, p)| p.map(|p| p.name()).unwrap_or_else(|| format!("x{j}")))
         .collect();
     let (xs, scores, ses) = run::training_data(&rows);
     let result = surrogate_importance(&xs, &scores, &ses, HALF_SAMPLE_REFITS, 0);
-    Ok(Stage2Importance { params, result })
+    Stage2Importance { params, result }
 }
 
 /// Parameter importance: the Sobol' indices of the stage-2 surrogate's posterior mean (first order and total)

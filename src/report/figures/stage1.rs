@@ -5,7 +5,8 @@ use crate::design::Param;
 use crate::protocol::SearchId;
 use crate::report::{LABEL, R, TEXT, TITLE};
 use crate::run::ParamResult;
-use crate::store::{EvalStatus, Store};
+use crate::run::RunRows;
+use crate::store::EvalStatus;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -26,7 +27,7 @@ pub(crate) fn stage1_columns(params: usize) -> usize {
 /// above it). A parameter is active when the diamond reaches the threshold and the interval clears the baseline.
 pub(crate) fn stage1_panels<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
-    store: &Store,
+    store: &RunRows,
     results: &[ParamResult],
     delta: f64,
 ) -> R {
@@ -137,7 +138,7 @@ pub(crate) fn stage1_panels<DB: DrawingBackend>(
         let Ok(p) = Param::parse(&r.param) else {
             continue;
         };
-        let evals = store.search(SearchId::stage1(p))?;
+        let evals = store.search(SearchId::stage1(p));
         let pts: Vec<(f64, f64)> = evals
             .iter()
             .filter_map(|ev| ev.score.map(|s| (ev.design.get(p), s)))
@@ -226,7 +227,7 @@ pub(crate) fn stage1_panels<DB: DrawingBackend>(
             } else {
                 format!("value ({unit})")
             })
-            .y_desc(score_name(&evals))
+            .y_desc(score_name(evals))
             .x_labels(5)
             .y_labels(6)
             .x_label_formatter(&tick)

@@ -3,10 +3,10 @@
 
 use super::{Hands, e, legend, range_of, tick, vertical_reference};
 use crate::protocol::{SearchId, Stage3Hand, controller_name};
-use crate::report::{LABEL, R, ReportError, TEXT, TITLE};
+use crate::report::{LABEL, R, TEXT, TITLE};
 use crate::run;
+use crate::run::RunRows;
 use crate::settings::ControllerKind;
-use crate::store::Store;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -14,7 +14,7 @@ use plotters::prelude::*;
 pub(crate) type Cell = (String, Vec<f64>, Vec<f64>, usize, usize);
 
 /// The stage-3 cells: (label, summary over the cell's episodes).
-pub(crate) fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
+pub(crate) fn stage3_cells(store: &RunRows) -> Vec<Cell> {
     let mut out = Vec::new();
     for kind in [ControllerKind::Mppi, ControllerKind::Dial] {
         for hand in [
@@ -23,7 +23,7 @@ pub(crate) fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
             Stage3Hand::Paper,
             Stage3Hand::SearchBest,
         ] {
-            let rows = store.search(SearchId::stage3(hand, kind))?;
+            let rows = store.search(SearchId::stage3(hand, kind));
             if rows.is_empty() {
                 continue;
             }
@@ -62,7 +62,7 @@ pub(crate) fn stage3_cells(store: &Store) -> Result<Vec<Cell>, ReportError> {
             ));
         }
     }
-    Ok(out)
+    out
 }
 
 /// Mean and sample standard deviation (n − 1, as the DIAL-MPC against MPPI table's spreads) over the pairs; the

@@ -8,8 +8,9 @@ use super::{
 };
 use crate::design::Param;
 use crate::protocol::{SearchId, Stage1Of};
-use crate::report::{R, ReportError, TEXT, TITLE};
-use crate::store::{EvalStatus, Store};
+use crate::report::{R, TEXT, TITLE};
+use crate::run::RunRows;
+use crate::store::EvalStatus;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -126,13 +127,13 @@ fn star_outline(r: i32) -> Vec<(i32, i32)> {
 /// only reads as one-dimensional). The paper's hand (2.1×, 0.075 s) is marked either way.
 pub fn tip_damping<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
-    store: &Store,
+    store: &RunRows,
     hands: Hands,
 ) -> R {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
-    let points = tip_damping_points(store)?;
+    let points = tip_damping_points(store);
     let n2 = points.iter().filter(|p| p.3).count();
-    let objective = store.search(SearchId::Stage2)?.first().map(|r| r.objective);
+    let objective = store.search(SearchId::Stage2).first().map(|r| r.objective);
     let (body, foot) = root.split_vertically(root.dim_in_pixel().1.saturating_sub(44));
     let moved = |f: &dyn Fn(&ScatterPoint) -> bool, stage2: bool| {
         points.iter().filter(|p| p.3 == stage2 || !stage2).any(f)
@@ -197,7 +198,7 @@ pub fn tip_damping<DB: DrawingBackend>(
             .filter(|(_, _, k)| if *k == 0 { varied_x } else { varied_y })
             .collect();
         let base = store
-            .get(SearchId::Stage1(Stage1Of::Baseline), 0)?
+            .get(SearchId::Stage1(Stage1Of::Baseline), 0)
             .and_then(|r| r.score);
         let cols = shown.len().max(1);
         for (area, (p, paper_at, k)) in panels.split_evenly((1, cols)).into_iter().zip(&shown) {
@@ -298,11 +299,11 @@ pub fn tip_damping<DB: DrawingBackend>(
 }
 
 /// The designs Fig. 2 draws: stage 2's and the stage-1 sweeps of either parameter.
-fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, ReportError> {
+fn tip_damping_points(store: &RunRows) -> Vec<ScatterPoint> {
     let (px, py) = (Param::TipLengthScaleAll, Param::TipSolrefTimeconst);
     let mut points = Vec::new();
     for search in [SearchId::Stage2, SearchId::stage1(px), SearchId::stage1(py)] {
-        for r in store.search(search)? {
+        for r in store.search(search) {
             if r.status == EvalStatus::Pending {
                 continue;
             }
@@ -310,12 +311,12 @@ fn tip_damping_points(store: &Store) -> Result<Vec<ScatterPoint>, ReportError> {
             points.push((d.get(px), d.get(py), r.score, search == SearchId::Stage2));
         }
     }
-    Ok(points)
+    points
 }
 
 /// Whether Fig. 2 has anything to show: some design that moves either parameter off the baseline.
-pub fn tip_damping_drawn(store: &Store) -> Result<bool, ReportError> {
-    Ok(tip_damping_points(store)?
+pub fn tip_damping_drawn(store: &RunRows) -> bool {
+    tip_damping_points(store)
         .iter()
-        .any(|p| (p.0 - 1.0).abs() > 1e-9 || (p.1 - 0.02).abs() > 1e-9))
+        .any(|p| (p.0 - 1.0).abs() > 1e-9 || (p.1 - 0.02).abs() > 1e-9)
 }
