@@ -875,6 +875,37 @@ impl Design {
         Ok(d)
     }
 
+    /// `base` with the design file `file` (if any) over it, then the `name=value` assignments `params` in
+    /// order: the design a `--design FILE --param NAME=VALUE …` command line gives.
+    pub fn load_over(
+        file: Option<&Path>,
+        params: &[String],
+        base: &Design,
+    ) -> Result<Design, DesignError> {
+        let mut design = match file {
+            Some(path) => Design::from_file_over(path, base)?,
+            None => base.clone(),
+        };
+        for text in params {
+            let (p, v) = Design::parse_assignment(text)?;
+            design.set(p, v)?;
+        }
+        Ok(design)
+    }
+
+    /// "baseline", or the changed parameters as `name=value, …`: how outputs name a design.
+    pub fn label(&self) -> String {
+        let diff = self.differences();
+        if diff.is_empty() {
+            "baseline".into()
+        } else {
+            diff.iter()
+                .map(|(k, v)| format!("{k}={v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    }
+
     /// Reads a design file (TOML, or JSON by extension `.json`). Missing names keep the baseline.
     pub fn from_file(path: &Path) -> Result<Design, DesignError> {
         Design::from_file_over(path, &Design::baseline())

@@ -40,6 +40,29 @@ pub enum Preset {
 }
 
 impl Preset {
+    /// The preset's settings with the `KEY=VALUE` assignments `set` over them (a `--set` command line), checked
+    /// as a whole: the first assignment or check that fails, naming its key.
+    pub fn settings_with(self, set: &[String]) -> Result<Settings, SettingError> {
+        let base = self.settings();
+        let mut settings = base.clone();
+        for s in set {
+            settings.set(s)?;
+        }
+        settings.check()?;
+        for spec in SETTINGS {
+            let value = spec.get(&settings);
+            if value != spec.get(&base) {
+                tracing::debug!(
+                    "setting {} = {value} (the {} preset's is {})",
+                    spec.key,
+                    self.name(),
+                    spec.get(&base)
+                );
+            }
+        }
+        Ok(settings)
+    }
+
     /// The preset's name in outputs.
     pub fn name(self) -> &'static str {
         match self {

@@ -1,11 +1,11 @@
 //! `dexco._dexco`: the dexco library seen from Python. The pure-Python package `dexco` (python/dexco/) wraps it
 //! into the public API: numpy arrays, tables, progress bars.
 //!
-//! Every check is the library's own (the CLI's functions), so bad input raises `ValueError` with the CLI's
-//! one-line message. Results cross as JSON text, exactly as the CLI writes them (floats round-trip), and
+//! Every check is the library's own (the loaders the CLI also calls, with their typed errors), so bad input
+//! raises `ValueError` with the CLI's one-line message. Results cross as JSON text, exactly as the CLI writes them (floats round-trip), and
 //! trajectories as bytes of native `f64`, which numpy reads without a copy.
 
-use dexco::cli::{Failure, load_design, load_settings};
+use dexco::cli::Failure;
 use dexco::design::{Design, Param};
 use dexco::evaluation::{Episode, EpisodeObserver};
 use dexco::hands::HandSpec;
@@ -28,7 +28,8 @@ const MUJOCO_LIB_DIR: &str = env!("DEXCO_MUJOCO_LIB_DIR");
 /// How often the waiting thread looks for Ctrl-C and reports progress.
 const POLL: Duration = Duration::from_millis(100);
 
-/// A CLI failure as a Python exception: bad input is a `ValueError`, anything else a `RuntimeError`.
+/// A failure of the command line (`codesign`, which runs it) as a Python exception: bad input is a
+/// `ValueError`, anything else a `RuntimeError`.
 fn raise(f: Failure) -> PyErr {
     if f.code == 2 {
         PyValueError::new_err(f.message)
@@ -37,8 +38,9 @@ fn raise(f: Failure) -> PyErr {
     }
 }
 
+/// Bad input (a library loader's typed error, or a check of this module's) as a `ValueError` with its one line.
 fn input(e: impl std::fmt::Display) -> PyErr {
-    raise(Failure::input(e))
+    PyValueError::new_err(e.to_string())
 }
 
 fn json_text(v: &impl serde::Serialize) -> PyResult<String> {
@@ -89,7 +91,7 @@ impl DesignCore {
 
     /// "baseline" or the changed parameters, as the CLI prints it.
     fn label(&self) -> String {
-        dexco::cli::design_label(&self.design)
+        self.design.label()
     }
 }
 
@@ -99,7 +101,7 @@ type ParamRow = (String, f64, f64, String, String, f64, Option<String>);
 
 /// A hand file with its mapping (`hand_map`, or FILE.toml beside it), or the built-in Allegro hand for `None`.
 fn hand_of(hand: Option<PathBuf>, hand_map: Option<PathBuf>) -> PyResult<Arc<HandSpec>> {
-    dexco::cli::load_hand(hand.as_deref(), hand_map.as_deref()).map_err(raise)
+    dexco::hands::load(hand.as_deref(), hand_map.as_deref()).map_err(input)
 }
 
 /// A design (of the built-in hand's joints and fingers, as Python's `Design` makes them) on `hand`, as the
@@ -160,7 +162,7 @@ fn load(
         .hand()
         .onto(&hand.baseline())
         .map_err(input)?;
-    let design = load_design(file.as_deref(), &assignments, &base).map_err(raise)?;
+    let design = Design::load_over(file.as_deref(), &assignments, &base).map_err(input)?;
     Ok(DesignCore { design })
 }
 
@@ -194,7 +196,9 @@ fn scene_xml(
 /// Settings checked as `--set key=value` are.
 #[pyfunction]
 fn settings(preset_name: &str, assignments: Vec<String>) -> PyResult<String> {
-    let s = load_settings(preset(preset_name)?, &assignments).map_err(raise)?;
+    let s = preset(preset_name)?
+        .settings_with(&assignments)
+        .map_err(input)?;
     json_text(&s)
 }
 
@@ -392,12 +396,12 @@ fn evaluate<'py>(
     let on = on_hand(&design.design, &hand)?;
     let preset = preset(preset_name)?;
     let kind = controller(controller_name)?;
-    let settings = load_settings(preset, &assignments).map_err(raise)?;
-    if seeds.is_empty() || seeds.len() > dexco::cli::MAX_EPISODES {
+    let settings = preset.settings_with(&assignments).map_err(input)?;
+    if seeds.is_empty() || seeds.len() > dexco::evaluation::MAX_EPISODES {
         return Err(input(format!(
             "seeds: {} episodes per object is out of range [1, {}]",
             seeds.len(),
-            dexco::cli::MAX_EPISODES
+            dexco::evaluation::MAX_EPISODES
         )));
     }
     if objects.is_empty() {

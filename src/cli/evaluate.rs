@@ -1,7 +1,8 @@
 //! `dexco evaluate`: run closed-loop episodes of a design under MPPI or DIAL-MPC and write their metrics (JSON).
 
-use super::{DesignArgs, Failure, MAX_EPISODES, check_writable, load_settings, write_file};
+use super::{DesignArgs, Failure, check_writable, load_settings, write_file};
 use crate::design::Design;
+use crate::evaluation::MAX_EPISODES;
 use crate::evaluation::{
     EvaluationError, FileJournal, Job, checkpoint_path, report_json, request_json,
 };

@@ -1,5 +1,6 @@
 //! The command line: one module per subcommand (its arguments and the library calls it makes), and here what
-//! they share: the parsed command line, failures as exit codes, and loading designs and settings.
+//! they share: the parsed command line, and failures as exit codes (the library loaders' typed errors as bad
+//! input).
 
 pub mod bench;
 pub mod codesign;
@@ -203,9 +204,6 @@ fn seconds_at_least_zero(flag: &str, s: f64) -> Result<f64, Failure> {
     }
 }
 
-/// The most episodes per object `evaluate` runs.
-pub const MAX_EPISODES: usize = 10_000;
-
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<(), Failure> {
     match cli.command {
@@ -221,39 +219,9 @@ pub fn run(cli: Cli) -> Result<(), Failure> {
     }
 }
 
-/// Parses `--set` settings over the defaults.
+/// Parses `--set` settings over the preset's ([`Preset::settings_with`]); a bad one is bad input.
 pub fn load_settings(preset: Preset, set: &[String]) -> Result<Settings, Failure> {
-    let base = preset.settings();
-    let mut settings = base.clone();
-    for s in set {
-        settings.set(s).map_err(Failure::input)?;
-    }
-    settings.check().map_err(Failure::input)?;
-    for spec in crate::settings::SETTINGS {
-        let value = spec.get(&settings);
-        if value != spec.get(&base) {
-            tracing::debug!(
-                "setting {} = {value} (the {} preset's is {})",
-                spec.key,
-                preset.name(),
-                spec.get(&base)
-            );
-        }
-    }
-    Ok(settings)
-}
-
-/// "baseline" or the list of changed parameters.
-pub fn design_label(d: &Design) -> String {
-    let diff = d.differences();
-    if diff.is_empty() {
-        "baseline".into()
-    } else {
-        diff.iter()
-            .map(|(k, v)| format!("{k}={v}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    }
+    preset.settings_with(set).map_err(Failure::input)
 }
 
 /// The hand a subcommand runs on: a design file and `--param` overrides over the `--preset` hand.
@@ -305,21 +273,14 @@ pub fn load_hand(hand: Option<&Path>, map: Option<&Path>) -> Result<Arc<HandSpec
     crate::hands::load(hand, map).map_err(Failure::input)
 }
 
-/// Reads the design file (if any) and applies `name=value` overrides.
+/// Reads the design file (if any) and applies `name=value` overrides ([`Design::load_over`]); a bad one is bad
+/// input.
 pub fn load_design(
     file: Option<&Path>,
     params: &[String],
     base: &Design,
 ) -> Result<Design, Failure> {
-    let mut design = match file {
-        Some(path) => Design::from_file_over(path, base).map_err(Failure::input)?,
-        None => base.clone(),
-    };
-    for text in params {
-        let (p, v) = Design::parse_assignment(text).map_err(Failure::input)?;
-        design.set(p, v).map_err(Failure::input)?;
-    }
-    Ok(design)
+    Design::load_over(file, params, base).map_err(Failure::input)
 }
 
 /// Writes a file whole (`evaluation::write_whole`), creating its folder; an unwritable path is bad input.

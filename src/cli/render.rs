@@ -1,6 +1,6 @@
 //! `dexco render`: render an episode: an H.264 video, a frame strip and the episode's metrics.
 
-use super::{Failure, design_label, load_design, load_settings};
+use super::{Failure, load_design, load_settings};
 use crate::design::Design;
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Preset};
@@ -141,7 +141,7 @@ fn render_entrants(
             let name = f
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| design_label(&design));
+                .unwrap_or_else(|| design.label());
             Ok(crate::render::Entrant { name, design })
         })
         .collect()

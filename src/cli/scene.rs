@@ -1,6 +1,6 @@
 //! `dexco scene`: write the MJCF of a hand and object, with the settled start as keyframe `home`.
 
-use super::{DesignArgs, Failure, design_label, write_file};
+use super::{DesignArgs, Failure, write_file};
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::Preset;
 use std::path::PathBuf;
@@ -37,7 +37,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "wrote {} ({} on the {} design, keyframe 'home')",
         out.display(),
         object.name,
-        design_label(&design)
+        design.label()
     );
     Ok(())
 }

@@ -8,6 +8,10 @@
 //! `files.rs` holds the JSON report, the checkpoint an evaluation keeps and the journal that keeps it in a file.
 
 mod closed_loop;
+
+/// The most episodes per object one evaluation request (`dexco evaluate`, Python's `evaluate`) runs.
+pub const MAX_EPISODES: usize = 10_000;
+
 mod files;
 mod job;
 mod row;
