@@ -553,7 +553,7 @@ fn table(
         judged("baseline").unwrap_or(f64::NAN),
         judged("paper").unwrap_or(f64::NAN),
     );
-    s += "| arm | judged pick, mean (95 % CI over repeats) | picks' finger counts | search's best posterior mean | CPU-s per repeat |\n|---|---|---|---|---|\n";
+    s += "| arm | judged pick, mean (95 % CI over repeats) | picks' finger counts | picks' score on the search pairs, mean | CPU-s per repeat |\n|---|---|---|---|---|\n";
     for arm in Arm::ALL {
         let mine: Vec<&(Evaluated, Judged)> =
             (0..repeats).filter_map(|r| picks.get(&(arm, r))).collect();
