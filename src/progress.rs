@@ -146,7 +146,7 @@ impl crate::evaluation::Observer for EpisodeProgress {
         self.last_line = Instant::now();
     }
 
-    fn step(&mut self, t: usize) {
+    fn step(&mut self, t: usize, _u: &[f64], _sim: &crate::sim::Sim) -> ControlFlow<()> {
         let (index, object, seed) = &self.at;
         self.bar.set_position(*index as u64 * self.steps + t as u64);
         if self.bar.is_hidden() && self.last_line.elapsed().as_secs_f64() >= self.line_every_s {
@@ -158,6 +158,7 @@ impl crate::evaluation::Observer for EpisodeProgress {
             );
             self.last_line = Instant::now();
         }
+        ControlFlow::Continue(())
     }
 
     fn finished(&mut self, _done: &[EpisodeResult]) -> ControlFlow<()> {

@@ -1,7 +1,7 @@
 //! Rendered episodes: `dexco render` and the best-vs-baseline clips at the end of `codesign`.
 //!
-//! An episode runs exactly as `evaluate` runs it (same scene, task, engine and controller; the controller is
-//! wrapped only to pass on the state it is shown at each control step). A drawing thread replays those states
+//! An episode runs exactly as `evaluate` runs it (same scene, task, engine and controller; an observer
+//! passes on the state the controller is shown at each control step). A drawing thread replays those states
 //! through MuJoCo's offscreen renderer (EGL, see [`crate::sim::Renderer`]) while the episode runs, one frame
 //! per control step, with the time, the rotation so far and the design's name drawn on each frame. Frames go
 //! to Debian's `ffmpeg` (H.264, 50 fps) through a pipe; six of them, at even times, make the strip (the
@@ -13,10 +13,8 @@
 //! episode shows in the episode's own wall time, so the render's cost is the whole against `evaluate`'s
 //! episode (docs/rendering.md, "Cost").
 
-use crate::control::Controller;
 use crate::design::Design;
 use crate::metrics::{EpisodeResult, Summary};
-use crate::rollout::RolloutEngine;
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Preset, Settings};
 use crate::sim::{CameraView, RenderError, Renderer, Sim};
@@ -157,30 +155,34 @@ enum Step {
     End(Box<EpisodeResult>),
 }
 
-/// Passes every call to the controller it wraps and sends the state shown at each step to the drawing thread:
-/// the frames are drawn from these states, and the episode is the one `evaluate` runs.
-struct Recording<'c> {
-    inner: &'c mut dyn Controller,
+/// Sends the drawing thread the state the controller is shown at each control step (the world at the start
+/// and after every step but the last): the frames are drawn from these states, and the episode is the one
+/// `evaluate` runs, since observing does not change it.
+struct Recording {
     states: Sender<Step>,
+    /// The latest state, sent once another control step follows it.
+    pending: Option<Vec<f64>>,
 }
 
-impl Controller for Recording<'_> {
-    fn name(&self) -> &'static str {
-        self.inner.name()
+impl Recording {
+    fn keep(&mut self, sim: &Sim) {
+        let mut state = self.pending.take().unwrap_or_default();
+        sim.save_state(&mut state);
+        self.pending = Some(state);
     }
-    fn reset(&mut self, home_ctrl: &[f64], seed: u64) {
-        self.inner.reset(home_ctrl, seed);
+}
+
+impl crate::evaluation::Observer for Recording {
+    fn start(&mut self, sim: &Sim) {
+        self.keep(sim);
     }
-    fn act(&mut self, engine: &RolloutEngine, state: &[f64], u_prev: &[f64]) -> Vec<f64> {
-        // A drawing thread that has stopped (it failed) says why after the episode; the episode goes on.
-        let _ = self.states.send(Step::State(state.to_vec()));
-        self.inner.act(engine, state, u_prev)
-    }
-    fn save(&self) -> serde_json::Value {
-        self.inner.save()
-    }
-    fn load(&mut self, state: &serde_json::Value) -> Result<(), crate::control::StateError> {
-        self.inner.load(state)
+    fn step(&mut self, _steps: usize, _u: &[f64], sim: &Sim) -> std::ops::ControlFlow<()> {
+        if let Some(state) = self.pending.take() {
+            // A drawing thread that has stopped (it failed) says why after the episode; the episode goes on.
+            let _ = self.states.send(Step::State(state));
+        }
+        self.keep(sim);
+        std::ops::ControlFlow::Continue(())
     }
 }
 
@@ -983,19 +985,13 @@ fn render_unguarded(
                 "episode: {} on {} (seed {}, {} steps)",
                 entrant.name, job.object.name, job.seed, job.settings.episode.steps
             ));
-            let mut inner =
-                crate::evaluation::make_controller(job.controller, &job.settings, scene.model.nu());
             let mut rec = Recording {
-                inner: inner.as_mut(),
                 states,
+                pending: None,
             };
-            let result = crate::evaluation::Episode::with_controller(
-                scene,
-                &mut rec,
-                &job.settings,
-                job.seed,
-            )
-            .run(&mut crate::evaluation::Unobserved);
+            let result =
+                crate::evaluation::Episode::new(scene, job.controller, &job.settings, job.seed)
+                    .run(&mut rec);
             let _ = rec.states.send(Step::End(Box::new(result)));
         }
         let episode_end = Instant::now();

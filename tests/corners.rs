@@ -5,7 +5,7 @@
 //! `cargo test --release --test corners -- --ignored --nocapture` (prints the table of statuses).
 
 use dexco::design::{Design, Param};
-use dexco::evaluation::{Job, Unwatched};
+use dexco::evaluation::{Job, Unobserved};
 use dexco::metrics::Status;
 use dexco::run::Objective;
 use dexco::scene::ObjectSpec;
@@ -74,7 +74,7 @@ fn sweep(indices: impl Iterator<Item = usize>) -> Vec<(String, Status, String)> 
             settings: &settings,
             objective: Objective::default(),
         }
-        .run(&mut Unwatched)
+        .run(&mut Unobserved)
         .episodes
         .remove(0);
         let steps_ok = r.status != Status::Ok || r.steps == 20 || r.dropped;

@@ -1,7 +1,7 @@
 //! An episode's observer sees the world at the start and after every control step without changing the episode,
 //! and can stop it (what the Python package records trajectories and answers Ctrl-C with).
 
-use dexco::evaluation::{Episode, EpisodeObserver, Unobserved};
+use dexco::evaluation::{Episode, Observer, Unobserved};
 use dexco::metrics::{EpisodeResult, Status};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
@@ -29,7 +29,7 @@ struct Keep {
     stop_after: Option<usize>,
 }
 
-impl EpisodeObserver for Keep {
+impl Observer for Keep {
     fn start(&mut self, sim: &Sim) {
         self.qpos.push(sim.qpos().to_vec());
     }

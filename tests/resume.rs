@@ -4,7 +4,7 @@
 
 mod common;
 use common::dexco;
-use dexco::evaluation::{Episode, EpisodeObserver, EvaluationCheckpoint, Unobserved};
+use dexco::evaluation::{Episode, EvaluationCheckpoint, Observer, Unobserved};
 use dexco::metrics::{EpisodeCheckpoint, EpisodeResult};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
@@ -48,7 +48,7 @@ fn episode_from(
     settings: &Settings,
     seed: u64,
     resume: Option<&EpisodeCheckpoint>,
-    observer: &mut dyn EpisodeObserver,
+    observer: &mut dyn Observer,
 ) -> EpisodeResult {
     let scene = Scene::build(&Preset::Default.hand(), object).unwrap();
     Episode::new(&scene, kind, settings, seed)
@@ -64,12 +64,12 @@ struct Seen {
     only_first: bool,
 }
 
-impl EpisodeObserver for Seen {
+impl Observer for Seen {
     fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
         self.steps.push(steps);
         ControlFlow::Continue(())
     }
-    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
+    fn checkpoint(&mut self, _done: &[EpisodeResult], make: &dyn Fn() -> EpisodeCheckpoint) {
         if !self.only_first || self.checkpoints.is_empty() {
             self.checkpoints.push(make());
         }
@@ -380,7 +380,7 @@ impl dexco::evaluation::Observer for Memory {
 /// checkpoint whose return so far is doctored by +1000 ends exactly 1000 higher.
 #[test]
 fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
-    use dexco::evaluation::{Job, Observer, Unwatched};
+    use dexco::evaluation::{Job, Observer, Unobserved};
     use dexco::run::Objective;
     let settings = small(ControllerKind::Dial);
     let design = Preset::Default.hand();
@@ -398,7 +398,7 @@ fn a_codesign_evaluation_goes_on_from_its_journal_inside_an_episode() {
         }
         .run(observer)
     };
-    let straight = run(&mut Unwatched);
+    let straight = run(&mut Unobserved);
     let mut record = Memory::of(None);
     let recorded = run(&mut record);
     let timeless_all = |v: &[EpisodeResult]| v.iter().cloned().map(timeless).collect::<Vec<_>>();

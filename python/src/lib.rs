@@ -7,7 +7,7 @@
 
 use dexco::cli::Failure;
 use dexco::design::{Design, Param};
-use dexco::evaluation::{Episode, EpisodeObserver};
+use dexco::evaluation::{Episode, Observer};
 use dexco::hands::HandSpec;
 use dexco::metrics::{EpisodeResult, Summary};
 use dexco::scene::{ObjectSpec, Scene};
@@ -241,7 +241,7 @@ struct Watcher<'a> {
     scratch: Vec<f64>,
 }
 
-impl EpisodeObserver for Watcher<'_> {
+impl Observer for Watcher<'_> {
     fn start(&mut self, sim: &Sim) {
         if let Some(t) = &mut self.trajectory {
             t.push(sim, &mut self.scratch);

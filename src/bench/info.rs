@@ -12,7 +12,7 @@
 //! objects.
 
 use crate::design::Design;
-use crate::evaluation::{Episode, EpisodeObserver};
+use crate::evaluation::{Episode, Observer};
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status};
 use crate::scene::{ObjectSpec, Scene};
 use crate::settings::{ControllerKind, Settings};
@@ -192,7 +192,7 @@ impl Prefixes {
     }
 }
 
-impl EpisodeObserver for Prefixes {
+impl Observer for Prefixes {
     fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
         if self.lengths.contains(&steps) {
             self.pending = Some((steps, process_cpu_s() - self.cpu0));
@@ -200,7 +200,7 @@ impl EpisodeObserver for Prefixes {
         ControlFlow::Continue(())
     }
 
-    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
+    fn checkpoint(&mut self, _done: &[EpisodeResult], make: &dyn Fn() -> EpisodeCheckpoint) {
         if let Some((steps, cpu)) = self.pending.take() {
             self.seen.push((steps, make().rotation, cpu));
         }

@@ -21,7 +21,7 @@
 
 use crate::bayesopt::{self, Dimension, Draw};
 use crate::design::{Design, Param};
-use crate::evaluation::{Job, Unwatched};
+use crate::evaluation::{Job, Unobserved};
 use crate::hands::HandSpec;
 use crate::run::config::{CodesignConfig, Objective};
 use crate::settings::{ControllerKind, Settings};
@@ -264,7 +264,7 @@ impl Bench {
             settings: &self.settings,
             objective: Objective::Rotation,
         }
-        .run(&mut Unwatched);
+        .run(&mut Unobserved);
         let per_pair: Vec<f64> = out
             .pair_values
             .iter()

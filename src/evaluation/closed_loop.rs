@@ -1,6 +1,7 @@
 //! One closed-loop episode: the only code that runs one. Everything else that evaluates (a design on its pairs,
 //! `dexco render`, the Python package, the tests) describes an [`Episode`] and calls [`Episode::run`].
 
+use super::observer::Observer;
 use crate::control::Controller;
 use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
@@ -8,9 +9,7 @@ use crate::metrics::{EpisodeCheckpoint, EpisodeConfig, EpisodeResult, ROTATION_I
 use crate::rollout::{PlanModel, RolloutEngine};
 use crate::scene::{ObjectSpec, Scene, SceneError};
 use crate::settings::{ControllerKind, Settings};
-use crate::sim::Sim;
 use crate::task::{RewardTerms, Task};
-use std::ops::ControlFlow;
 use std::time::Instant;
 
 /// Builds the controller a settings block describes.
@@ -40,32 +39,6 @@ pub(super) fn scene_status(error: &SceneError) -> Status {
         Status::Failed
     }
 }
-
-/// Watches an episode as it runs: its progress, its world (the Python package records trajectories from it), its
-/// checkpoints (`dexco evaluate --out` and the store keep them), and whether to stop it (an interrupted caller).
-/// Observing does not change the episode: the observer sees the simulation read-only, after the step.
-pub trait EpisodeObserver {
-    /// The world before the first control step: the settled state, or where a resumed episode goes on from.
-    fn start(&mut self, sim: &Sim) {
-        let _ = sim;
-    }
-    /// The world after control step `steps` (counted from 1), `u` the control held over it. `Break` stops the
-    /// episode there: it ends `failed`, its error saying where.
-    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
-        let _ = (steps, u, sim);
-        ControlFlow::Continue(())
-    }
-    /// Offered after each control step that does not end the episode: `make` makes a checkpoint to go on from
-    /// there (making one copies the simulation and controller state, so call it only when one is wanted).
-    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
-        let _ = make;
-    }
-}
-
-/// An observer that watches nothing and never stops the episode.
-pub struct Unobserved;
-
-impl EpisodeObserver for Unobserved {}
 
 /// Who drives an episode: a controller made from the settings, or one the caller holds.
 enum Driver<'a> {
@@ -134,7 +107,7 @@ impl<'a, 'e> Episode<'a, 'e> {
     /// the result is the one an unobserved, uninterrupted episode gives, to the bit, but for the wall time. A
     /// MuJoCo error inside it (`mju_error`) makes the episode `failed` with MuJoCo's message; the simulations it
     /// left mid-step are dropped with the episode's engine.
-    pub fn run(self, observer: &mut dyn EpisodeObserver) -> EpisodeResult {
+    pub fn run(self, observer: &mut dyn Observer) -> EpisodeResult {
         let Episode {
             scene,
             driver,
@@ -186,7 +159,7 @@ fn closed_loop(
     config: &EpisodeConfig,
     seed: u64,
     resume: Option<&EpisodeCheckpoint>,
-    observer: &mut dyn EpisodeObserver,
+    observer: &mut dyn Observer,
 ) -> EpisodeResult {
     let started = Instant::now();
     let physics_before = engine.physics_steps();
@@ -272,7 +245,7 @@ fn closed_loop(
             break;
         }
         if steps < config.steps {
-            observer.checkpoint(&|| {
+            observer.checkpoint(&[], &|| {
                 let mut sim_state = Vec::new();
                 sim.save_state(&mut sim_state);
                 EpisodeCheckpoint {

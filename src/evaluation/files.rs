@@ -2,11 +2,13 @@
 //! under way keeps, and the journal that keeps it in a file.
 
 use super::EvaluationError;
-use super::job::{Job, Observer, Outcome};
+use super::job::{Job, Outcome};
+use super::observer::Observer;
 use crate::design::Design;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Summary};
 use crate::scene::ObjectSpec;
 use crate::settings::{ControllerKind, Settings};
+use crate::sim::Sim;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -249,8 +251,12 @@ impl Observer for Journaled<'_, '_> {
         self.journal.last_write = Instant::now();
     }
 
-    fn step(&mut self, steps: usize) {
-        self.progress.step(steps);
+    fn start(&mut self, sim: &Sim) {
+        self.progress.start(sim);
+    }
+
+    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
+        self.progress.step(steps, u, sim)
     }
 
     fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
@@ -294,7 +300,7 @@ pub fn write_whole(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluation::Unwatched;
+    use crate::evaluation::Unobserved;
     use crate::run::Objective;
 
     /// The built-in hand, for jobs that borrow it.
@@ -328,7 +334,7 @@ mod tests {
 
         let mut journal = FileJournal::open(path.clone(), request.clone(), &job, 0.0).unwrap();
         assert!(journal.kept().is_none());
-        let out = journal.run(&job, &mut Unwatched).unwrap();
+        let out = journal.run(&job, &mut Unobserved).unwrap();
         let kept = EvaluationCheckpoint::read(&path).unwrap().unwrap();
         assert_eq!((kept.done, kept.current), (out.episodes, None));
         let journal = FileJournal::open(path.clone(), request.clone(), &job, 0.0).unwrap();

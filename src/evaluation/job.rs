@@ -1,7 +1,7 @@
 //! Evaluating one design on (object, seed) pairs: what `dexco evaluate`, the coordinator and every worker run.
 
-use super::closed_loop::{Episode, EpisodeObserver, scene_status};
-use super::files::EvaluationCheckpoint;
+use super::closed_loop::{Episode, scene_status};
+use super::observer::Observer;
 use crate::design::Design;
 use crate::hands::HandSpec;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
@@ -57,54 +57,21 @@ pub struct Outcome {
     pub error: Option<String>,
 }
 
-/// Watches an evaluation as it runs and keeps its progress, so that a killed evaluation goes on from there, bit
-/// for bit, instead of starting over (a DIAL-MPC evaluation takes minutes): the progress of the episode under
-/// way, its checkpoints, and each finished episode. When to save a checkpoint is the observer's choice.
-pub trait Observer {
-    /// The progress an earlier, interrupted run of this very evaluation kept (its finished episodes and the one
-    /// under way), if any. Progress of other pairs, or in another order, is not taken up.
-    fn load(&mut self) -> Option<EvaluationCheckpoint> {
-        None
-    }
-    /// Episode `index` (of the job's pairs) is about to run on `object` with `seed`, from control step
-    /// `from_step` (0, or where a checkpoint left it).
-    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
-        let _ = (index, object, seed, from_step);
-    }
-    /// Control step `steps` of the episode under way is done.
-    fn step(&mut self, steps: usize) {
-        let _ = steps;
-    }
-    /// Offered after each control step that does not end an episode: `done` the finished episodes, `current`
-    /// makes a checkpoint of the one under way.
-    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
-        let _ = (done, current);
-    }
-    /// An episode ended; `done` are the finished ones so far. `Break` stops the evaluation there.
-    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
-        let _ = done;
-        ControlFlow::Continue(())
-    }
-}
-
-/// An observer that keeps nothing: every evaluation starts from its beginning.
-pub struct Unwatched;
-
-impl Observer for Unwatched {}
-
 /// One episode of a job seen by the job's observer.
 struct Watched<'o, 'd> {
     observer: &'o mut dyn Observer,
     done: &'d [EpisodeResult],
 }
 
-impl EpisodeObserver for Watched<'_, '_> {
-    fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
-        self.observer.step(steps);
-        ControlFlow::Continue(())
+impl Observer for Watched<'_, '_> {
+    fn start(&mut self, sim: &Sim) {
+        self.observer.start(sim);
     }
-    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
-        self.observer.checkpoint(self.done, make);
+    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
+        self.observer.step(steps, u, sim)
+    }
+    fn checkpoint(&mut self, _done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        self.observer.checkpoint(self.done, current);
     }
 }
 

@@ -14,14 +14,16 @@ pub const MAX_EPISODES: usize = 10_000;
 
 mod files;
 mod job;
+mod observer;
 mod row;
 
-pub use closed_loop::{Episode, EpisodeObserver, Unobserved, make_controller, scene_failure};
+pub use closed_loop::{Episode, make_controller, scene_failure};
 pub use files::{
     EvaluationCheckpoint, FileJournal, checkpoint_path, report_json, request_json, temporary_path,
     write_whole,
 };
-pub use job::{Job, Observer, Outcome, Unwatched, rotation_score};
+pub use job::{Job, Outcome, rotation_score};
+pub use observer::{Observer, Unobserved};
 pub use row::{CHECKPOINT_EVERY_S, apply_outcome, job_of, run_leased};
 
 use std::path::PathBuf;

@@ -7,7 +7,8 @@
 
 use super::EvaluationError;
 use super::files::EvaluationCheckpoint;
-use super::job::{Job, Observer, Outcome};
+use super::job::{Job, Outcome};
+use super::observer::Observer;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult};
 use crate::run::Objective;
 use crate::settings::{ControllerKind, Settings};
