@@ -980,6 +980,12 @@ fn render_unguarded(
             scenes.len(),
             out.join("rollout.mp4").display()
         ));
+        // One hand after another: the drawing thread draws frame `k` once every hand has reached it.
+        let runner = crate::evaluation::Runner {
+            controller: job.controller,
+            settings: &job.settings,
+            workers: 1,
+        };
         for ((entrant, scene), states) in job.entrants.iter().zip(&scenes).zip(senders) {
             progress(&format!(
                 "episode: {} on {} (seed {}, {} steps)",
@@ -989,9 +995,11 @@ fn render_unguarded(
                 states,
                 pending: None,
             };
-            let result =
-                crate::evaluation::Episode::new(scene, job.controller, &job.settings, job.seed)
-                    .run(&mut rec);
+            let object = crate::evaluation::ObjectScene {
+                object: &job.object.name,
+                scene: Ok(scene),
+            };
+            let result = runner.run_one(object, job.seed, None, &mut rec);
             let _ = rec.states.send(Step::End(Box::new(result)));
         }
         let episode_end = Instant::now();

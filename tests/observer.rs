@@ -79,3 +79,72 @@ fn an_observer_stops_the_episode_where_it_says() {
     );
     assert_eq!(keep.ctrl.len(), 7);
 }
+
+/// Pairs run several at once give the episodes they give run one after another, and those `Job::run` (what
+/// `dexco evaluate` and every worker run) gives, in the pairs' order, each pair's observer seeing its own
+/// episode; an object without a scene fails its pairs without running them.
+#[test]
+fn the_runner_gives_the_same_episodes_run_at_once_as_one_after_another() {
+    use dexco::evaluation::{Job, ObjectScene, Runner, Unbuilt};
+    let mut settings = small();
+    settings.set("episode.steps=12").unwrap();
+    settings.set("threads=1").unwrap();
+    let hand = dexco::hands::HandSpec::allegro();
+    let design = Preset::Default.hand();
+    let names = ["cube".to_string(), "cylinder".to_string()];
+    let scenes: Vec<Scene> = names
+        .iter()
+        .map(|n| Scene::build_on(hand.clone(), &design, &ObjectSpec::named(n).unwrap()).unwrap())
+        .collect();
+    let missing = Unbuilt {
+        error: "no such object".into(),
+        status: Status::Failed,
+    };
+    let mut objects: Vec<ObjectScene> = names
+        .iter()
+        .zip(&scenes)
+        .map(|(n, s)| ObjectScene {
+            object: n,
+            scene: Ok(s),
+        })
+        .collect();
+    objects.push(ObjectScene {
+        object: "nonesuch",
+        scene: Err(&missing),
+    });
+    let pairs = [(0, 4), (0, 5), (1, 4), (1, 5), (2, 4)];
+    let run = |workers: usize| {
+        Runner {
+            controller: ControllerKind::Mppi,
+            settings: &settings,
+            workers,
+        }
+        .run_all(&objects, &pairs, |_| Keep::default())
+    };
+    let (one, three) = (run(1), run(3));
+    let episodes = |ran: &[(Option<EpisodeResult>, Keep)]| -> Vec<EpisodeResult> {
+        ran.iter()
+            .map(|(r, _)| timeless(r.clone().expect("every pair ran")))
+            .collect()
+    };
+    assert_eq!(episodes(&three), episodes(&one));
+    for ((r, keep), (o, seed)) in three.iter().zip(pairs) {
+        let r = r.as_ref().unwrap();
+        assert_eq!((r.object.as_str(), r.seed), (objects[o].object, seed));
+        let ran = if o < 2 { 12 } else { 0 };
+        assert_eq!((r.steps, keep.ctrl.len()), (ran, ran), "{r:?}");
+    }
+    assert_eq!(three[4].0.as_ref().unwrap().status, Status::Failed);
+    let job = Job {
+        hand: &hand,
+        design: &design,
+        objects: &names,
+        seeds: &[4, 5],
+        controller: ControllerKind::Mppi,
+        settings: &settings,
+        objective: Default::default(),
+    }
+    .run(&mut Unobserved);
+    let from_job: Vec<EpisodeResult> = job.episodes.into_iter().map(timeless).collect();
+    assert_eq!(from_job, episodes(&three)[..4]);
+}

@@ -7,7 +7,7 @@
 
 use dexco::cli::Failure;
 use dexco::design::{Design, Param};
-use dexco::evaluation::{Episode, Observer};
+use dexco::evaluation::{ObjectScene, Observer, Runner, Unbuilt};
 use dexco::hands::HandSpec;
 use dexco::metrics::{EpisodeResult, Summary};
 use dexco::scene::{ObjectSpec, Scene};
@@ -254,7 +254,24 @@ impl Observer for Watcher<'_> {
             t.ctrl.extend_from_slice(u);
         }
         self.shared.steps_done.fetch_add(1, Ordering::Relaxed);
-        if self.shared.stop.load(Ordering::Relaxed) {
+        self.shared.stopped()
+    }
+
+    fn finished(&mut self, _done: &[EpisodeResult]) -> ControlFlow<()> {
+        *self
+            .shared
+            .finished
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) += 1;
+        self.shared.finished_moved.notify_all();
+        // Once stopped, the runner starts no further episode.
+        self.shared.stopped()
+    }
+}
+
+impl Shared {
+    fn stopped(&self) -> ControlFlow<()> {
+        if self.stop.load(Ordering::Relaxed) {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
@@ -265,12 +282,13 @@ impl Observer for Watcher<'_> {
 /// One episode's outcome: its result and, if recorded, its trajectory.
 type Finished = (EpisodeResult, Option<Trajectory>);
 
-/// Runs the episodes (`objects` × `seeds`, object by object) on `workers` threads, the GIL released; the calling
-/// thread waits, reports progress to `progress(steps_done, steps_total)` and watches for Ctrl-C, which stops
-/// every episode at its next control step and joins the threads before `KeyboardInterrupt` is raised.
+/// Runs the episodes (`objects` × `seeds`, object by object) through the library's runner, `workers` at once,
+/// the GIL released; the calling thread waits, reports progress to `progress(steps_done, steps_total)` and
+/// watches for Ctrl-C, which stops every episode at its next control step and waits for the runner to end
+/// before `KeyboardInterrupt` is raised.
 fn run_episodes(
     py: Python<'_>,
-    scenes: &[(ObjectSpec, Result<Scene, dexco::scene::SceneError>)],
+    objects: &[ObjectScene<'_>],
     pairs: &[(usize, u64)],
     (kind, settings): (ControllerKind, &Settings),
     workers: usize,
@@ -283,45 +301,27 @@ fn run_episodes(
         finished: Mutex::new(0),
         finished_moved: Condvar::new(),
     };
-    let next = AtomicU64::new(0);
-    let slots: Vec<Mutex<Option<Finished>>> = pairs.iter().map(|_| Mutex::new(None)).collect();
     let total = pairs.len() as u64 * settings.episode.steps as u64;
-    let run_one = |i: usize| -> Finished {
-        let (o, seed) = pairs[i];
-        let (object, scene) = &scenes[o];
-        let scene = match scene {
-            Ok(s) => s,
-            Err(e) => return (dexco::evaluation::scene_failure(object, seed, e), None),
-        };
-        let mut watcher = Watcher {
-            shared: &shared,
-            trajectory: record.then(Trajectory::default),
-            scratch: Vec::new(),
-        };
-        let result = Episode::new(scene, kind, settings, seed).run(&mut watcher);
-        (result, watcher.trajectory)
-    };
-    let worker = || {
-        loop {
-            let i = next.fetch_add(1, Ordering::Relaxed) as usize;
-            if i >= pairs.len() || shared.stop.load(Ordering::Relaxed) {
-                break;
-            }
-            let done = run_one(i);
-            *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(done);
-            *shared.finished.lock().unwrap_or_else(|e| e.into_inner()) += 1;
-            shared.finished_moved.notify_all();
-        }
-        // Wakes the waiting thread also when a worker ends early (stopped).
-        shared.finished_moved.notify_all();
+    let runner = Runner {
+        controller: kind,
+        settings,
+        workers,
     };
     let mut reported = u64::MAX;
-    let outcome: PyResult<()> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..workers.clamp(1, pairs.len().max(1)))
-            .map(|_| s.spawn(worker))
-            .collect();
-        let join_all = |handles: Vec<std::thread::ScopedJoinHandle<'_, ()>>| {
-            py.detach(move || handles.into_iter().all(|h| h.join().is_ok()))
+    let ran = std::thread::scope(|s| {
+        let handle = s.spawn(|| {
+            let ran = runner.run_all(objects, pairs, |_| Watcher {
+                shared: &shared,
+                trajectory: record.then(Trajectory::default),
+                scratch: Vec::new(),
+            });
+            // Wakes the waiting thread also when the runner ends early (stopped).
+            shared.finished_moved.notify_all();
+            ran
+        });
+        let join = |handle: std::thread::ScopedJoinHandle<'_, _>| {
+            py.detach(move || handle.join())
+                .map_err(|_| PyRuntimeError::new_err("an episode thread panicked"))
         };
         loop {
             let all_done = py.detach(|| {
@@ -343,25 +343,19 @@ fn run_episodes(
             }
             if let Err(e) = checked {
                 shared.stop.store(true, Ordering::Relaxed);
-                join_all(handles);
+                join(handle)?;
                 return Err(e);
             }
-            if all_done || handles.iter().all(|h| h.is_finished()) {
+            if all_done || handle.is_finished() {
                 break;
             }
         }
-        if join_all(handles) {
-            Ok(())
-        } else {
-            Err(PyRuntimeError::new_err("an episode thread panicked"))
-        }
-    });
-    outcome?;
-    slots
-        .into_iter()
-        .map(|m| {
-            m.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
+        join(handle)
+    })?;
+    ran.into_iter()
+        .map(|(result, watcher)| {
+            result
+                .map(|r| (r, watcher.trajectory))
                 .ok_or_else(|| PyRuntimeError::new_err("an episode did not run"))
         })
         .collect()
@@ -412,21 +406,28 @@ fn evaluate<'py>(
         .map(|o| ObjectSpec::named(o).map_err(input))
         .collect::<PyResult<_>>()?;
     let d = on;
-    let scenes: Vec<(ObjectSpec, Result<Scene, _>)> = py.detach(|| {
+    let scenes: Vec<(ObjectSpec, Result<Scene, Unbuilt>)> = py.detach(|| {
         specs
             .into_iter()
             .map(|o| {
-                let scene = Scene::build_on(hand.clone(), &d, &o);
+                let scene = Scene::build_on(hand.clone(), &d, &o).map_err(|e| Unbuilt::of(&e));
                 (o, scene)
             })
             .collect()
     });
+    let runnable: Vec<ObjectScene<'_>> = scenes
+        .iter()
+        .map(|(o, s)| ObjectScene {
+            object: &o.name,
+            scene: s.as_ref(),
+        })
+        .collect();
     let pairs: Vec<(usize, u64)> = (0..scenes.len())
         .flat_map(|o| seeds.iter().map(move |s| (o, *s)))
         .collect();
     let done = run_episodes(
         py,
-        &scenes,
+        &runnable,
         &pairs,
         (kind, &settings),
         workers,

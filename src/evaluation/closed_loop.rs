@@ -7,7 +7,7 @@ use crate::control::dial::Dial;
 use crate::control::mppi::Mppi;
 use crate::metrics::{EpisodeCheckpoint, EpisodeConfig, EpisodeResult, ROTATION_INCREMENT, Status};
 use crate::rollout::{PlanModel, RolloutEngine};
-use crate::scene::{ObjectSpec, Scene, SceneError};
+use crate::scene::{Scene, SceneError};
 use crate::settings::{ControllerKind, Settings};
 use crate::task::{RewardTerms, Task};
 use std::time::Instant;
@@ -22,13 +22,6 @@ pub fn make_controller(
         ControllerKind::Mppi => Box::new(Mppi::new(settings.mppi.clone(), nu)),
         ControllerKind::Dial => Box::new(Dial::new(settings.dial.clone(), nu)),
     }
-}
-
-/// The result of an episode whose scene could not be built: failed, or diverged if settling diverged.
-pub fn scene_failure(object: &ObjectSpec, seed: u64, error: &SceneError) -> EpisodeResult {
-    let mut r = EpisodeResult::failed(&object.name, seed, error.to_string());
-    r.status = scene_status(error);
-    r
 }
 
 /// The status of an episode whose scene could not be built.

@@ -1,7 +1,7 @@
 //! Evaluating one design on (object, seed) pairs: what `dexco evaluate`, the coordinator and every worker run.
 
-use super::closed_loop::{Episode, scene_status};
 use super::observer::Observer;
+use super::runner::{ObjectScene, Runner, Unbuilt};
 use crate::design::Design;
 use crate::hands::HandSpec;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
@@ -88,6 +88,15 @@ impl Job<'_> {
             .collect()
     }
 
+    /// The runner of the job's episodes, `workers` pairs at once.
+    pub fn runner(&self, workers: usize) -> Runner<'_> {
+        Runner {
+            controller: self.controller,
+            settings: self.settings,
+            workers,
+        }
+    }
+
     /// Runs the job: one episode per pair, the same pairs for every design of a stage and its baseline (common
     /// random numbers). Any failed episode makes the design failed, any diverged one diverged (score: none). An
     /// object whose scene cannot be built fails its pairs without running them; its scene is built once for
@@ -99,6 +108,7 @@ impl Job<'_> {
         let kept = observer.load().filter(|k| k.fits(&order));
         let (mut episodes, mut current) = kept.map_or((Vec::new(), None), |k| (k.done, k.current));
         let seeds = self.seeds;
+        let runner = self.runner(1);
         // The finished episodes are a prefix of `order`; each object's scene is built only if one of its pairs
         // is left.
         'objects: for (o, name) in self.objects.iter().enumerate() {
@@ -112,38 +122,34 @@ impl Job<'_> {
                 continue;
             }
             let scene = ObjectSpec::named(name)
-                .map_err(|e| (e.to_string(), Status::Failed))
+                .map_err(|e| Unbuilt {
+                    error: e.to_string(),
+                    status: Status::Failed,
+                })
                 .and_then(|object| {
                     Scene::build_on(self.hand.clone(), self.design, &object)
-                        .map_err(|e| (e.to_string(), scene_status(&e)))
+                        .map_err(|e| Unbuilt::of(&e))
                 });
-            let scene = match scene {
-                Ok(scene) => scene,
-                Err((error, status)) => {
-                    for &seed in &left {
-                        observer.episode(episodes.len(), name, seed, 0);
-                        let mut r = EpisodeResult::failed(name, seed, error.clone());
-                        r.status = status;
-                        episodes.push(r);
-                        if observer.finished(&episodes).is_break() {
-                            break 'objects;
-                        }
-                    }
-                    continue;
-                }
+            let object = ObjectScene {
+                object: name,
+                scene: scene.as_ref(),
             };
             for &seed in &left {
+                // Only an episode that runs goes on from a checkpoint.
                 let resume = current
                     .take()
-                    .filter(|c| &c.object == name && c.seed == seed);
+                    .filter(|c| object.scene.is_ok() && &c.object == name && c.seed == seed);
                 let from_step = resume.as_ref().map_or(0, |c| c.steps);
                 observer.episode(episodes.len(), name, seed, from_step);
-                let r = Episode::new(&scene, self.controller, self.settings, seed)
-                    .resume(resume.as_ref())
-                    .run(&mut Watched {
+                let r = runner.run_one(
+                    object,
+                    seed,
+                    resume.as_ref(),
+                    &mut Watched {
                         observer: &mut *observer,
                         done: &episodes,
-                    });
+                    },
+                );
                 episodes.push(r);
                 if observer.finished(&episodes).is_break() {
                     break 'objects;

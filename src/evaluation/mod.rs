@@ -3,8 +3,10 @@
 //! keeps the checkpoints. `dexco evaluate`, the pipeline, `dexco worker`, `dexco render` and the Python package
 //! all evaluate through it; it sits below `pipeline` and `worker`, which import it and not each other.
 //!
-//! [`Episode::run`] (`closed_loop.rs`) is the only code that runs an episode; [`Job::run`] (`job.rs`) runs a
-//! design's pairs through it; `row.rs` evaluates a stored row under its lease and writes the outcome back;
+//! [`Episode::run`] (`closed_loop.rs`) is the only code that runs an episode; [`Runner`] (`runner.rs`) runs
+//! (object, seed) pairs through it, one after another or several at once, for `dexco evaluate`, the workers,
+//! `dexco render` and Python; [`Job::run`] (`job.rs`) runs a design's pairs through the runner, resuming from a
+//! checkpoint; [`Observer`] (`observer.rs`) is the one way to watch any of them; `row.rs` evaluates a stored row under its lease and writes the outcome back;
 //! `files.rs` holds the JSON report, the checkpoint an evaluation keeps and the journal that keeps it in a file.
 
 mod closed_loop;
@@ -16,8 +18,9 @@ mod files;
 mod job;
 mod observer;
 mod row;
+mod runner;
 
-pub use closed_loop::{Episode, make_controller, scene_failure};
+pub use closed_loop::{Episode, make_controller};
 pub use files::{
     EvaluationCheckpoint, FileJournal, checkpoint_path, report_json, request_json, temporary_path,
     write_whole,
@@ -25,6 +28,7 @@ pub use files::{
 pub use job::{Job, Outcome, rotation_score};
 pub use observer::{Observer, Unobserved};
 pub use row::{CHECKPOINT_EVERY_S, apply_outcome, job_of, run_leased};
+pub use runner::{ObjectScene, Ran, Runner, Unbuilt};
 
 use std::path::PathBuf;
 
