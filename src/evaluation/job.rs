@@ -1,7 +1,7 @@
 //! Evaluating one design on (object, seed) pairs: what `dexco evaluate`, the coordinator and every worker run.
 
-use super::closed_loop::{Episode, EpisodeObserver, scene_status};
-use super::files::EvaluationCheckpoint;
+use super::observer::Observer;
+use super::runner::{ObjectScene, Runner, Unbuilt};
 use crate::design::Design;
 use crate::hands::HandSpec;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status, Summary};
@@ -57,54 +57,21 @@ pub struct Outcome {
     pub error: Option<String>,
 }
 
-/// Watches an evaluation as it runs and keeps its progress, so that a killed evaluation goes on from there, bit
-/// for bit, instead of starting over (a DIAL-MPC evaluation takes minutes): the progress of the episode under
-/// way, its checkpoints, and each finished episode. When to save a checkpoint is the observer's choice.
-pub trait Observer {
-    /// The progress an earlier, interrupted run of this very evaluation kept (its finished episodes and the one
-    /// under way), if any. Progress of other pairs, or in another order, is not taken up.
-    fn load(&mut self) -> Option<EvaluationCheckpoint> {
-        None
-    }
-    /// Episode `index` (of the job's pairs) is about to run on `object` with `seed`, from control step
-    /// `from_step` (0, or where a checkpoint left it).
-    fn episode(&mut self, index: usize, object: &str, seed: u64, from_step: usize) {
-        let _ = (index, object, seed, from_step);
-    }
-    /// Control step `steps` of the episode under way is done.
-    fn step(&mut self, steps: usize) {
-        let _ = steps;
-    }
-    /// Offered after each control step that does not end an episode: `done` the finished episodes, `current`
-    /// makes a checkpoint of the one under way.
-    fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
-        let _ = (done, current);
-    }
-    /// An episode ended; `done` are the finished ones so far. `Break` stops the evaluation there.
-    fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
-        let _ = done;
-        ControlFlow::Continue(())
-    }
-}
-
-/// An observer that keeps nothing: every evaluation starts from its beginning.
-pub struct Unwatched;
-
-impl Observer for Unwatched {}
-
 /// One episode of a job seen by the job's observer.
 struct Watched<'o, 'd> {
     observer: &'o mut dyn Observer,
     done: &'d [EpisodeResult],
 }
 
-impl EpisodeObserver for Watched<'_, '_> {
-    fn step(&mut self, steps: usize, _u: &[f64], _sim: &Sim) -> ControlFlow<()> {
-        self.observer.step(steps);
-        ControlFlow::Continue(())
+impl Observer for Watched<'_, '_> {
+    fn start(&mut self, sim: &Sim) {
+        self.observer.start(sim);
     }
-    fn checkpoint(&mut self, make: &dyn Fn() -> EpisodeCheckpoint) {
-        self.observer.checkpoint(self.done, make);
+    fn step(&mut self, steps: usize, u: &[f64], sim: &Sim) -> ControlFlow<()> {
+        self.observer.step(steps, u, sim)
+    }
+    fn checkpoint(&mut self, _done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        self.observer.checkpoint(self.done, current);
     }
 }
 
@@ -121,6 +88,15 @@ impl Job<'_> {
             .collect()
     }
 
+    /// The runner of the job's episodes, `workers` pairs at once.
+    pub fn runner(&self, workers: usize) -> Runner<'_> {
+        Runner {
+            controller: self.controller,
+            settings: self.settings,
+            workers,
+        }
+    }
+
     /// Runs the job: one episode per pair, the same pairs for every design of a stage and its baseline (common
     /// random numbers). Any failed episode makes the design failed, any diverged one diverged (score: none). An
     /// object whose scene cannot be built fails its pairs without running them; its scene is built once for
@@ -132,6 +108,7 @@ impl Job<'_> {
         let kept = observer.load().filter(|k| k.fits(&order));
         let (mut episodes, mut current) = kept.map_or((Vec::new(), None), |k| (k.done, k.current));
         let seeds = self.seeds;
+        let runner = self.runner(1);
         // The finished episodes are a prefix of `order`; each object's scene is built only if one of its pairs
         // is left.
         'objects: for (o, name) in self.objects.iter().enumerate() {
@@ -145,38 +122,34 @@ impl Job<'_> {
                 continue;
             }
             let scene = ObjectSpec::named(name)
-                .map_err(|e| (e.to_string(), Status::Failed))
+                .map_err(|e| Unbuilt {
+                    error: e.to_string(),
+                    status: Status::Failed,
+                })
                 .and_then(|object| {
                     Scene::build_on(self.hand.clone(), self.design, &object)
-                        .map_err(|e| (e.to_string(), scene_status(&e)))
+                        .map_err(|e| Unbuilt::of(&e))
                 });
-            let scene = match scene {
-                Ok(scene) => scene,
-                Err((error, status)) => {
-                    for &seed in &left {
-                        observer.episode(episodes.len(), name, seed, 0);
-                        let mut r = EpisodeResult::failed(name, seed, error.clone());
-                        r.status = status;
-                        episodes.push(r);
-                        if observer.finished(&episodes).is_break() {
-                            break 'objects;
-                        }
-                    }
-                    continue;
-                }
+            let object = ObjectScene {
+                object: name,
+                scene: scene.as_ref(),
             };
             for &seed in &left {
+                // Only an episode that runs goes on from a checkpoint.
                 let resume = current
                     .take()
-                    .filter(|c| &c.object == name && c.seed == seed);
+                    .filter(|c| object.scene.is_ok() && &c.object == name && c.seed == seed);
                 let from_step = resume.as_ref().map_or(0, |c| c.steps);
                 observer.episode(episodes.len(), name, seed, from_step);
-                let r = Episode::new(&scene, self.controller, self.settings, seed)
-                    .resume(resume.as_ref())
-                    .run(&mut Watched {
+                let r = runner.run_one(
+                    object,
+                    seed,
+                    resume.as_ref(),
+                    &mut Watched {
                         observer: &mut *observer,
                         done: &episodes,
-                    });
+                    },
+                );
                 episodes.push(r);
                 if observer.finished(&episodes).is_break() {
                     break 'objects;
