@@ -3,10 +3,19 @@
 //! steps per second next to the plain loop's and its cost for the same rollouts; MPPI's (and with `--dial`
 //! DIAL-MPC's) wall time per control step and per 10 s episode, planning on the world model and on the planning
 //! model. Measurements alternate and repeat; medians are reported, and ratios are taken within one run.
-//! [`info`] measures what a paired comparison learns per CPU-second (`dexco bench --info-per-cpu`).
+//! [`info`] measures what a paired comparison learns per CPU-second (`dexco bench --info-per-cpu`); [`search`]
+//! compares ways of searching the hand's shape at one budget (`dexco bench --search-strategies`).
 
 pub mod info;
 pub mod search;
+
+/// A measurement's rows file as text, empty when it does not exist yet (a first run), so that a rerun resumes.
+fn read_if_present(path: &std::path::Path) -> std::io::Result<String> {
+    match std::fs::read_to_string(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(String::new()),
+        other => other,
+    }
+}
 
 use crate::control::Controller;
 use crate::control::mppi::Mppi;

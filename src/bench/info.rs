@@ -297,11 +297,7 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> InfoError + '_ {
 }
 
 fn read_rows(path: &Path) -> Result<Vec<Row>, InfoError> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(io(path)(e)),
-    };
+    let text = super::read_if_present(path).map_err(io(path))?;
     text.lines()
         .enumerate()
         .skip(1)
