@@ -466,6 +466,17 @@ fn the_search_strategies_bench_runs_every_arm_and_resumes_to_the_same_table() {
         judge_objects: vec!["heldout10:0".into()],
         judge_seeds: vec![8200],
     };
+    // The tables without their CPU-seconds column, which is measured anew by whatever runs again.
+    let without_cpu = |table: &str| -> String {
+        table
+            .lines()
+            .map(|l| match l.trim_end_matches('|').rfind('|') {
+                Some(cut) if l.matches('|').count() == 6 => l[..cut].to_string(),
+                _ => l.to_string(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
     let table = run(dir.path(), &plan, 1).unwrap();
     for arm in ["bo_rounded", "random", "bo_per_count"] {
         assert!(
@@ -520,11 +531,14 @@ fn the_search_strategies_bench_runs_every_arm_and_resumes_to_the_same_table() {
     let text = std::fs::read_to_string(dir.path().join("judged.jsonl")).unwrap();
     let kept: String = text.lines().take(2).map(|l| format!("{l}\n")).collect();
     std::fs::write(dir.path().join("judged.jsonl"), kept).unwrap();
-    assert_eq!(run(dir.path(), &plan, 1).unwrap(), table);
+    assert_eq!(
+        without_cpu(&run(dir.path(), &plan, 1).unwrap()),
+        without_cpu(&table)
+    );
     assert_eq!(rows("evaluations.jsonl"), evaluations);
     assert_eq!(
-        run(dir.path(), &plan, 1).unwrap(),
-        table,
+        without_cpu(&run(dir.path(), &plan, 1).unwrap()),
+        without_cpu(&table),
         "a finished run reruns to its table"
     );
     assert_eq!(rows("evaluations.jsonl").len(), 9);
