@@ -5,7 +5,6 @@
 use crate::metrics::EpisodeResult;
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// A bar's style: `template` (indicatif's), drawn with `=>`.
@@ -15,13 +14,14 @@ fn bar_style(template: &str) -> indicatif::ProgressStyle {
         .progress_chars("=> ")
 }
 
-/// One stage's progress, shared by the threads that finish its items.
+/// One stage's progress as the command line draws it: a bar on a terminal, a line per finished item off one.
+/// Items found done (a resumed run's) are shown but do not count in the rate and ETA: they cost no time now.
 pub struct Stage {
     name: String,
     total: u64,
     bar: Option<indicatif::ProgressBar>,
-    /// (done, message) for the line-per-item mode.
-    state: Mutex<(u64, String)>,
+    /// The items found done so far.
+    taken_up: u64,
     started: Instant,
 }
 
@@ -32,7 +32,7 @@ impl Stage {
         let bar = std::io::stderr().is_terminal().then(|| {
             let b = indicatif::ProgressBar::new(total as u64);
             b.set_style(bar_style(&format!(
-                "{name} [{{bar:25}}] {{pos}}/{{len}} {unit}, {{msg}}, {{per_sec}}, ETA {{eta}}"
+                "{name:<7} [{{bar:25}}] {{pos}}/{{len}} {unit}, {{msg}}, {{per_sec}}, ETA {{eta}}"
             )));
             b
         });
@@ -40,7 +40,7 @@ impl Stage {
             name: name.trim().to_string(),
             total: total as u64,
             bar,
-            state: Mutex::new((0, String::new())),
+            taken_up: 0,
             started: Instant::now(),
         }
     }
@@ -50,34 +50,47 @@ impl Stage {
         self.bar.is_some()
     }
 
-    /// Sets the text shown beside the count (e.g. the best score so far).
-    pub fn set_message(&self, msg: impl Into<String>) {
-        let msg = msg.into();
-        if let Some(b) = &self.bar {
-            b.set_message(msg.clone());
+    /// `done` items are finished, `taken_up` of them found done; `msg` is shown beside the count (the best score
+    /// so far).
+    pub fn show(&mut self, done: usize, taken_up: usize, msg: &str) {
+        let (done, taken_up) = (done as u64, taken_up as u64);
+        let fresh_taken_up = taken_up != self.taken_up;
+        self.taken_up = taken_up;
+        match &self.bar {
+            Some(b) => {
+                b.set_message(msg.to_owned());
+                b.set_position(done);
+                if fresh_taken_up {
+                    // The rate and ETA count only the work this run does.
+                    b.reset_eta();
+                }
+            }
+            None => println!("{}", self.line(done, msg)),
         }
-        self.state.lock().unwrap_or_else(|e| e.into_inner()).1 = msg;
     }
 
-    /// `n` more items finished.
-    pub fn inc(&self, n: u64) {
-        if let Some(b) = &self.bar {
-            b.inc(n);
-            return;
+    /// A line of the account while the stage is drawn: above the bar, or on its own off a terminal.
+    pub fn println(&self, line: &str) {
+        match &self.bar {
+            Some(b) => b.println(line),
+            None => println!("{line}"),
         }
-        let mut s = self.state.lock().unwrap_or_else(|e| e.into_inner());
-        s.0 += n;
-        println!("{}", self.line(s.0, &s.1));
     }
 
     /// The line printed for an item in line mode.
     pub fn line(&self, done: u64, msg: &str) -> String {
         let elapsed = self.started.elapsed().as_secs_f64();
-        let rate = done as f64 / elapsed.max(1e-9);
+        let ran = done.saturating_sub(self.taken_up);
+        let rate = ran as f64 / elapsed.max(1e-9);
         let eta = if rate > 0.0 {
             format!("{:.0} s", self.total.saturating_sub(done) as f64 / rate)
         } else {
             "?".into()
+        };
+        let taken = if self.taken_up > 0 {
+            format!(" ({} taken up from the store)", self.taken_up)
+        } else {
+            String::new()
         };
         let msg = if msg.is_empty() {
             String::new()
@@ -85,7 +98,7 @@ impl Stage {
             format!(", {msg}")
         };
         format!(
-            "{}: {done}/{} done{msg}, {:.2}/s, ETA {eta}",
+            "{}: {done}/{} done{taken}{msg}, {:.2}/s, ETA {eta}",
             self.name, self.total, rate
         )
     }

@@ -2,7 +2,7 @@
 //! ([`crate::evaluation::run_leased`], what the coordinator runs for its own rows too). A stored row carries
 //! everything needed to evaluate it, so a worker needs nothing but the store.
 
-use crate::evaluation::{EvaluationError, run_leased};
+use crate::evaluation::{Cancel, EvaluationError, run_leased};
 use crate::store::{EvalStatus, Evaluation, Store, StoreError};
 use std::time::{Duration, Instant};
 
@@ -87,6 +87,7 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, WorkerEr
                     &opts.hand,
                     opts.threads,
                     opts.checkpoint_every_s,
+                    &Cancel::new(),
                 )? {
                     report.completed += 1;
                 } else {

@@ -1,4 +1,5 @@
-//! The co-design pipeline: a small real run, killed with SIGKILL and resumed; the report; bad configs.
+//! The co-design pipeline: a small real run, stopped by Ctrl-C or killed with SIGKILL and resumed; the pipeline
+//! called as a library, observed and cancelled; the report; bad configs.
 
 mod common;
 
@@ -285,21 +286,99 @@ fn a_changed_dial_setting_reruns_only_the_dial_check() {
     );
 }
 
+/// Stored progress of the evaluations under way: the meta keys of their checkpoints.
+fn checkpoint_keys(dir: &Path) -> Vec<String> {
+    let conn = Connection::open(dir.join("runs.sqlite")).unwrap();
+    let mut stmt = conn
+        .prepare("SELECT key FROM meta WHERE key LIKE 'checkpoint %' AND value != 'null'")
+        .unwrap();
+    stmt.query_map([], |r| r.get(0))
+        .unwrap()
+        .map(Result::unwrap)
+        .collect()
+}
+
+/// Ctrl-C stops a run within seconds, in one line and with exit code 130, every evaluation under way keeping
+/// its progress and giving its row up; the same command resumes it, taking up what was done.
+fn ctrl_c_when_under_way(config: &Path, run: &Path) {
+    let mut child = dexco_command()
+        .args(["codesign", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(run)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let began = Instant::now();
+    // Two evaluations done and another claimed: Ctrl-C then lands inside an evaluation, which keeps its progress.
+    let under_way = |rows: Vec<Row>| {
+        rows.iter().filter(|r| finished(&r.3)).count() >= 2 && rows.iter().any(|r| r.3 == "running")
+    };
+    while !under_way(rows(run)) {
+        assert!(
+            began.elapsed() < Duration::from_secs(120),
+            "the run made no progress"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before Ctrl-C"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let signalled = Instant::now();
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let out = child.wait_with_output().unwrap();
+    let took = signalled.elapsed();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(
+        took < Duration::from_secs(20),
+        "Ctrl-C took {took:?} to stop the run"
+    );
+    assert_eq!(
+        stderr.lines().last(),
+        Some("dexco: error: interrupted; the same command resumes the run"),
+        "{stderr}"
+    );
+    assert!(
+        rows(run).iter().all(|r| r.3 != "running"),
+        "a stopped evaluation kept its row"
+    );
+    assert!(
+        !checkpoint_keys(run).is_empty(),
+        "no evaluation kept its progress at Ctrl-C"
+    );
+}
+
 #[test]
-fn a_killed_run_resumes_without_losing_or_repeating_an_evaluation() {
+fn a_run_stopped_by_ctrl_c_or_killed_resumes_without_losing_or_repeating_an_evaluation() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("tiny.toml");
     std::fs::write(&config, tiny_toml()).unwrap();
     let killed = tmp.path().join("killed");
+    ctrl_c_when_under_way(&config, &killed);
     let mut child = dexco_command()
         .args(["codesign", "--config"])
         .arg(&config)
         .arg("--out")
         .arg(&killed)
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
+    // The resumed run's progress says what it took up from the store: its rate and ETA count only new work.
+    let mut resumed_lines = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut resumed_lines, &mut first).unwrap();
+    assert!(
+        first.starts_with("stage 1: 1/") && first.contains("(1 taken up from the store)"),
+        "{first}"
+    );
     kill_when(
         &mut child,
         Duration::from_secs(120),
@@ -555,4 +634,89 @@ fn bad_configs_and_directories_get_one_line_and_exit_code_2() {
             "{err}"
         );
     }
+}
+
+/// Records what a run tells it, and cancels the run at the `cancel_at`-th progress event.
+struct Recorder {
+    progress: Vec<dexco::pipeline::StageProgress>,
+    lines: Vec<String>,
+    cancel: dexco::pipeline::Cancel,
+    cancel_at: Option<usize>,
+}
+
+impl dexco::pipeline::RunObserver for Recorder {
+    fn progress(&mut self, p: &dexco::pipeline::StageProgress) {
+        self.progress.push(p.clone());
+        if Some(self.progress.len()) == self.cancel_at {
+            self.cancel.cancel();
+        }
+    }
+
+    fn line(&mut self, line: &str) {
+        self.lines.push(line.to_owned());
+    }
+}
+
+#[test]
+fn the_pipeline_as_a_library_tells_its_observer_and_a_cancelled_run_resumes() {
+    use dexco::pipeline::{Cancel, PipelineError, Request, RunOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("least.toml");
+    std::fs::write(&config, common::tiny::LEAST.toml()).unwrap();
+    let request = Request {
+        preset: "quick".into(),
+        config: Some(config.clone()),
+        ..Request::default()
+    };
+    let (cfg, notes) = request.config().unwrap();
+    assert!(notes.is_empty(), "{notes:?}");
+    let dir = tmp.path().join("run");
+    let cancel = Cancel::new();
+    let mut first = Recorder {
+        progress: vec![],
+        lines: vec![],
+        cancel: cancel.clone(),
+        cancel_at: Some(1),
+    };
+    let stopped = dexco::pipeline::run(&cfg, &dir, &RunOptions::default(), &mut first, &cancel);
+    assert!(
+        matches!(stopped, Err(PipelineError::Cancelled)),
+        "{stopped:?}"
+    );
+    assert_eq!(first.progress.len(), 1, "the run went on after its cancel");
+    assert_eq!(first.progress[0].stage, "stage 1");
+    assert_eq!(first.progress[0].taken_up, 0);
+
+    let cancel = Cancel::new();
+    let mut second = Recorder {
+        progress: vec![],
+        lines: vec![],
+        cancel: cancel.clone(),
+        cancel_at: None,
+    };
+    dexco::pipeline::run(&cfg, &dir, &RunOptions::default(), &mut second, &cancel).unwrap();
+    let p = &second.progress[0];
+    assert_eq!((p.stage, p.done, p.taken_up), ("stage 1", 1, 1), "{p:?}");
+    for stage in ["stage 1", "stage 2", "grid", "stage 3"] {
+        let last = second.progress.iter().rfind(|p| p.stage == stage).unwrap();
+        assert_eq!(last.done, last.total, "{stage}: {last:?}");
+    }
+    assert!(
+        second.lines.iter().any(|l| l.starts_with("choice: ")),
+        "{:?}",
+        second.lines
+    );
+    assert!(
+        second
+            .lines
+            .last()
+            .unwrap()
+            .starts_with("codesign finished in "),
+        "{:?}",
+        second.lines
+    );
+    // Every evaluation as an uncut run makes it.
+    let straight = tmp.path().join("straight");
+    codesign_to_end(&config, &straight);
+    assert_eq!(outcomes(&dir), outcomes(&straight));
 }

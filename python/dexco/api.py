@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -450,7 +448,39 @@ def open_run(dir: str | os.PathLike, store: str | None = None, study: str | None
     )
 
 
-_ERROR_PREFIX = "dexco: error: "
+def _stage_progress(progress: bool | Callable[..., Any] | None, echo: bool):
+    """A ``(stage, done, total, taken_up, best)`` callback and a closer: tqdm's bar per stage (the notebook one in
+    a notebook) for ``True`` when tqdm is installed, else the command line's lines when ``echo``."""
+    if callable(progress):
+        return progress, lambda: None
+    if not progress:
+        return None, lambda: None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        tqdm = None
+    bars: dict[str, Any] = {}
+
+    def close() -> None:
+        for bar in bars.values():
+            bar.close()
+        bars.clear()
+
+    def update(stage: str, done: int, total: int, taken_up: int, best: str) -> None:
+        if tqdm is None:
+            if echo:
+                taken = f" ({taken_up} taken up from the store)" if taken_up else ""
+                print(f"{stage}: {done}/{total} done{taken}{', ' + best if best else ''}", flush=True)
+            return
+        if stage not in bars:
+            close()
+            bars[stage] = tqdm(total=total, unit="evaluation", desc=stage)
+        bar = bars[stage]
+        bar.update(done - bar.n)
+        if best:
+            bar.set_postfix_str(best)
+
+    return update, close
 
 
 def codesign(
@@ -461,47 +491,45 @@ def codesign(
     store: str | None = None,
     study: str | None = None,
     hand: str | os.PathLike | None = None,
-    echo: bool = True,
+    hand_map: str | os.PathLike | None = None,
+    start: str | os.PathLike | None = None,
+    echo: bool | Callable[[str], Any] = True,
+    progress: bool | Callable[[str, int, int, int, str], Any] | None = True,
 ) -> Run:
     """``dexco codesign``: runs the whole pipeline in the run directory ``out``, or resumes it where it stopped
-    (the same call again). ``preset`` is ``quick``, ``study``, ``paper`` or ``morphology``; ``config`` a TOML file merged over
-    it; ``hand`` an MJCF hand file (its mapping beside it), as ``--hand``. It runs in a child process, its output echoed; Ctrl-C stops it (a later call resumes) and raises
-    ``KeyboardInterrupt``. Returns the run read back (:func:`open_run`)."""
-    args = json.dumps(
-        [preset, _path(config), os.fspath(out), store, study, _path(hand)]
-    )
-    script = (
-        "import json, sys\n"
-        "from dexco._core import _dexco\n"
-        "try:\n"
-        "    _dexco.codesign(*json.loads(sys.argv[1]))\n"
-        "except ValueError as e:\n"
-        f"    print({_ERROR_PREFIX!r} + str(e), flush=True); sys.exit(2)\n"
-        "except RuntimeError as e:\n"
-        f"    print({_ERROR_PREFIX!r} + str(e), flush=True); sys.exit(1)\n"
-    )
-    child = subprocess.Popen(
-        [sys.executable, "-c", script, args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        bufsize=1,
-    )
-    last_error = None
+    (the same call again). ``preset`` is ``quick``, ``study``, ``paper`` or ``morphology``; ``config`` a TOML
+    file merged over it; ``hand`` an MJCF hand file (its mapping beside it, or ``hand_map``), as ``--hand``;
+    ``start`` a design file of yours that races beside the baseline and the paper's hand, as ``--start``.
+
+    It runs in this process, the GIL released. The run's account (each stage's verdicts, the choice, stage 3's
+    comparisons) is printed, or given line by line to ``echo`` when it is callable (``False``: neither).
+    ``progress`` shows a tqdm bar per stage (``True``, when tqdm is installed) or is called as
+    ``progress(stage, done, total, taken_up, best)``, ``taken_up`` being the evaluations a resumed run found
+    done. Ctrl-C stops every evaluation at its next control step, each keeping its progress, and raises
+    ``KeyboardInterrupt`` once the run has stopped; the same call again resumes. Bad input (a config, a hand
+    file, a design, a store's refusal) raises ``ValueError``, anything else ``RuntimeError``. Returns the run
+    read back (:func:`open_run`)."""
+    if callable(echo):
+        line = echo
+    elif echo:
+        def line(text: str) -> None:
+            print(text, flush=True)
+    else:
+        line = None
+    update, close = _stage_progress(progress, bool(echo))
     try:
-        assert child.stdout is not None
-        for line in child.stdout:
-            if line.startswith(_ERROR_PREFIX):
-                last_error = line[len(_ERROR_PREFIX):].rstrip("\n")
-            elif echo:
-                print(line, end="", flush=True)
-        code = child.wait()
-    except BaseException:
-        child.terminate()
-        child.wait()
-        raise
-    if code == 2:
-        raise ValueError(last_error or "bad input")
-    if code != 0:
-        raise RuntimeError(last_error or f"codesign ended with exit code {code}")
+        _dexco.codesign(
+            preset,
+            _path(config),
+            os.fspath(out),
+            store,
+            study,
+            _path(hand),
+            _path(hand_map),
+            _path(start),
+            update,
+            line,
+        )
+    finally:
+        close()
     return open_run(out, store, study)

@@ -5,11 +5,11 @@
 //! raises `ValueError` with the CLI's one-line message. Results cross as JSON text, exactly as the CLI writes them (floats round-trip), and
 //! trajectories as bytes of native `f64`, which numpy reads without a copy.
 
-use dexco::cli::Failure;
 use dexco::design::{Design, Param};
-use dexco::evaluation::{ObjectScene, Observer, Runner, Unbuilt};
+use dexco::evaluation::{Cancel, ObjectScene, Observer, Runner, Unbuilt};
 use dexco::hands::HandSpec;
 use dexco::metrics::{EpisodeResult, Summary};
+use dexco::pipeline::{PipelineError, Request, RunObserver, RunOptions, StageProgress};
 use dexco::scene::{ObjectSpec, Scene};
 use dexco::settings::{ControllerKind, Preset, Settings};
 use dexco::sim::Sim;
@@ -18,7 +18,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Duration;
 
@@ -27,16 +27,6 @@ const MUJOCO_LIB_DIR: &str = env!("DEXCO_MUJOCO_LIB_DIR");
 
 /// How often the waiting thread looks for Ctrl-C and reports progress.
 const POLL: Duration = Duration::from_millis(100);
-
-/// A failure of the command line (`codesign`, which runs it) as a Python exception: bad input is a
-/// `ValueError`, anything else a `RuntimeError`.
-fn raise(f: Failure) -> PyErr {
-    if f.code == 2 {
-        PyValueError::new_err(f.message)
-    } else {
-        PyRuntimeError::new_err(f.message)
-    }
-}
 
 /// Bad input (a library loader's typed error, or a check of this module's) as a `ValueError` with its one line.
 fn input(e: impl std::fmt::Display) -> PyErr {
@@ -229,7 +219,7 @@ impl Trajectory {
 /// What one episode's thread shares with the waiting thread: the steps done so far and the order to stop.
 struct Shared {
     steps_done: AtomicU64,
-    stop: AtomicBool,
+    cancel: Cancel,
     finished: Mutex<usize>,
     finished_moved: Condvar,
 }
@@ -271,7 +261,7 @@ impl Observer for Watcher<'_> {
 
 impl Shared {
     fn stopped(&self) -> ControlFlow<()> {
-        if self.stop.load(Ordering::Relaxed) {
+        if self.cancel.is_cancelled() {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
@@ -297,7 +287,7 @@ fn run_episodes(
 ) -> PyResult<Vec<Finished>> {
     let shared = Shared {
         steps_done: AtomicU64::new(0),
-        stop: AtomicBool::new(false),
+        cancel: Cancel::new(),
         finished: Mutex::new(0),
         finished_moved: Condvar::new(),
     };
@@ -342,7 +332,7 @@ fn run_episodes(
                 checked = callback.call1((done, total)).map(|_| ());
             }
             if let Err(e) = checked {
-                shared.stop.store(true, Ordering::Relaxed);
+                shared.cancel.cancel();
                 join(handle)?;
                 return Err(e);
             }
@@ -550,10 +540,42 @@ fn read_run(
     json_text(&doc)
 }
 
-/// `dexco codesign`: the whole pipeline in `out`, started or resumed, in this thread (the Python package runs it
-/// in a child process, so that Ctrl-C stops it as it stops the CLI, and the run resumes).
+/// What the pipeline's thread tells the waiting thread.
+enum RunEvent {
+    Progress(StageProgress),
+    Line(String),
+}
+
+/// Sends the run's progress and account lines to the waiting thread, which hands them to Python.
+struct Relay(std::sync::mpsc::Sender<RunEvent>);
+
+impl RunObserver for Relay {
+    fn progress(&mut self, progress: &StageProgress) {
+        let _ = self.0.send(RunEvent::Progress(progress.clone()));
+    }
+
+    fn line(&mut self, line: &str) {
+        let _ = self.0.send(RunEvent::Line(line.to_owned()));
+    }
+}
+
+/// A pipeline's error as a Python exception: bad input a `ValueError`, anything else a `RuntimeError`.
+fn pipeline_error(e: PipelineError) -> PyErr {
+    if e.is_input() {
+        PyValueError::new_err(e.to_string())
+    } else {
+        PyRuntimeError::new_err(e.to_string())
+    }
+}
+
+/// `dexco codesign`: the whole pipeline in `out`, started or resumed, on a thread of its own with the GIL
+/// released. The calling thread hands each stage's progress to `progress(stage, done, total, taken_up, best)`
+/// and each line of the run's account to `line(text)`, and watches for Ctrl-C: an interrupt (or an exception in
+/// a callback) cancels the run, which keeps every evaluation's progress at its next control step, and is raised
+/// once the run has stopped. The same call again resumes.
 #[pyfunction]
-#[pyo3(signature = (preset_name, config, out, url=None, study=None, hand=None))]
+#[pyo3(signature = (preset_name, config, out, url=None, study=None, hand=None, hand_map=None, start=None, progress=None, line=None))]
+#[allow(clippy::too_many_arguments)]
 fn codesign(
     py: Python<'_>,
     preset_name: String,
@@ -562,27 +584,74 @@ fn codesign(
     url: Option<String>,
     study: Option<String>,
     hand: Option<PathBuf>,
+    hand_map: Option<PathBuf>,
+    start: Option<PathBuf>,
+    progress: Option<Bound<'_, PyAny>>,
+    line: Option<Bound<'_, PyAny>>,
 ) -> PyResult<()> {
-    // Parsed as the command line would be, so that every option this call does not set takes the CLI's default,
-    // whatever options `codesign` gains.
-    let mut argv: Vec<std::ffi::OsString> = vec!["dexco".into(), "codesign".into()];
-    argv.extend(["--preset".into(), preset_name.into()]);
-    argv.extend(["--out".into(), out.into_os_string()]);
-    if let Some(config) = config {
-        argv.extend(["--config".into(), config.into_os_string()]);
+    let request = Request {
+        preset: preset_name,
+        config,
+        hand,
+        hand_map,
+        start,
+    };
+    let (cfg, notes) = request.config().map_err(pipeline_error)?;
+    let say = |text: &str| -> PyResult<()> {
+        match &line {
+            Some(f) => f.call1((text,)).map(|_| ()),
+            None => Ok(()),
+        }
+    };
+    for note in &notes {
+        say(note)?;
     }
-    if let Some(url) = url {
-        argv.extend(["--store".into(), url.into()]);
+    let opts = RunOptions {
+        store_url: url,
+        study,
+        ..RunOptions::default()
+    };
+    let cancel = Cancel::new();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let worker = {
+        let cancel = cancel.clone();
+        std::thread::spawn(move || dexco::pipeline::run(&cfg, &out, &opts, &mut Relay(tx), &cancel))
+    };
+    // The first interrupt or callback error; the run is cancelled and waited for before it is raised.
+    let mut raised: Option<PyErr> = None;
+    // The receiver is not `Sync`: it crosses into the GIL-free closure by value and back.
+    let mut rx = rx;
+    loop {
+        let (back, event) = py.detach(move || {
+            let event = rx.recv_timeout(POLL);
+            (rx, event)
+        });
+        rx = back;
+        let told = match event {
+            Ok(RunEvent::Progress(p)) => match (&progress, &raised) {
+                (Some(f), None) => f
+                    .call1((p.stage, p.done, p.total, p.taken_up, p.message()))
+                    .map(|_| ()),
+                _ => Ok(()),
+            },
+            Ok(RunEvent::Line(text)) if raised.is_none() => say(&text),
+            Ok(RunEvent::Line(_)) | Err(std::sync::mpsc::RecvTimeoutError::Timeout) => Ok(()),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        if raised.is_none()
+            && let Err(e) = told.and_then(|()| py.check_signals())
+        {
+            cancel.cancel();
+            raised = Some(e);
+        }
     }
-    if let Some(study) = study {
-        argv.extend(["--study".into(), study.into()]);
+    let result = py
+        .detach(move || worker.join())
+        .map_err(|_| PyRuntimeError::new_err("the codesign thread panicked"))?;
+    match (raised, result) {
+        (Some(e), _) => Err(e),
+        (None, r) => r.map_err(pipeline_error),
     }
-    if let Some(hand) = hand {
-        argv.extend(["--hand".into(), hand.into_os_string()]);
-    }
-    let cli = <dexco::cli::Cli as clap::Parser>::try_parse_from(argv)
-        .map_err(|e| PyValueError::new_err(e.to_string().trim().to_string()))?;
-    py.detach(move || dexco::cli::run(cli)).map_err(raise)
 }
 
 /// The directory of the libmujoco this module was built against.

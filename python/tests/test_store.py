@@ -1,8 +1,10 @@
-"""A run written by `dexco codesign` read back as tables; `dexco.codesign` resumes it."""
+"""A run written by `dexco codesign` read back as tables; `dexco.codesign` runs, stops and resumes it in-process."""
 
 import json
 import os
+import signal
 import sqlite3
+import time
 
 import pytest
 
@@ -87,6 +89,53 @@ def test_codesign_resumes_a_run_and_reads_it_back(run):
     before = len(rows(dexco.open_run(out).evaluations))
     again = dexco.codesign("quick", out, config=config, echo=False)
     assert len(rows(again.evaluations)) == before
+
+
+def outcomes(r):
+    """What two runs of one config must agree on, whatever stopped them: each evaluation's search, step,
+    status and score."""
+    return sorted((e["search"], e["step"], e["status"], e["score"]) for e in rows(r.evaluations))
+
+
+def test_ctrl_c_stops_codesign_in_process_and_the_same_call_resumes_to_the_cli_run(run, tmp_path):
+    config, cli_out = run
+    out = tmp_path / "py"
+    seen, interrupted = [], []
+
+    def progress(stage, done, total, taken_up, best):
+        seen.append((stage, done, total, taken_up))
+        # Once stage 1 is under way, SIGINT to this process, as a terminal's Ctrl-C; the callback waits for it,
+        # so that the interrupt lands while evaluations run.
+        if stage == "stage 1" and done == 2 and not interrupted:
+            interrupted.append(done)
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(30)
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        began = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            dexco.codesign("quick", out, config=config, echo=False, progress=progress)
+        stopped_in = time.monotonic() - began
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert stopped_in < 25, f"the run took {stopped_in:.1f} s to stop"
+    db = sqlite3.connect(out / "runs.sqlite")
+    statuses = [s for (s,) in db.execute("SELECT status FROM evaluations")]
+    db.close()
+    assert "running" not in statuses, "a cancelled evaluation kept its lease"
+    assert dexco.open_run(out).finished is False
+    # The same call resumes: the stage's first evaluations are taken up, not run again; the account arrives
+    # line by line; the rows are the command line's.
+    seen.clear()
+    lines = []
+    resumed = dexco.codesign("quick", out, config=config, echo=lines.append, progress=progress)
+    first = next(p for p in seen if p[0] == "stage 1")
+    assert first[3] == 1, f"the resumed stage 1 did not take up its done evaluations: {seen[:3]}"
+    assert any(line.startswith("choice: ") for line in lines), lines
+    assert lines[-1].startswith("codesign finished in "), lines
+    assert resumed.finished
+    assert outcomes(resumed) == outcomes(dexco.open_run(cli_out))
 
 
 def test_the_chosen_design_is_the_one_the_report_and_compare_read(dexco_bin, run):

@@ -1,7 +1,7 @@
 //! `dexco codesign`: co-design the hand: stages 1–3 and the report; the same command again resumes.
 
 use super::{Failure, SharedStore, seconds_at_least_zero};
-use crate::design::Param;
+use crate::pipeline::{Cancel, PipelineError, Request, RunObserver, StageProgress};
 use std::path::PathBuf;
 
 /// The arguments of `dexco codesign`.
@@ -48,7 +48,9 @@ pub struct Args {
     pub redo_dial_check: bool,
 }
 
-/// Runs `dexco codesign`.
+/// Runs `dexco codesign`. Ctrl-C stops it at the next control step of every evaluation under way, each keeping
+/// its progress, and exits with code 130; the same command resumes. A second Ctrl-C ends it at once, as a kill
+/// does (the run still resumes, from the last checkpoints).
 pub fn run(args: Args) -> Result<(), Failure> {
     let Args {
         config,
@@ -73,100 +75,89 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "--checkpoint-every",
         checkpoint_every,
     )?);
-    let mut cfg = crate::pipeline::CodesignConfig::load(&preset, config.as_deref())
-        .map_err(Failure::input)?;
-    if hand.is_some() {
-        cfg.hand = hand;
-        cfg.hand_map = hand_map;
+    let request = Request {
+        preset,
+        config,
+        hand,
+        hand_map,
+        start,
+    };
+    let (cfg, notes) = request.config().map_err(failure)?;
+    let mut printed = Printed::default();
+    for note in &notes {
+        printed.line(note);
     }
-    let hand = cfg.load_hand().map_err(Failure::input)?;
-    fit_to_hand(&mut cfg, &hand);
-    if let Some(file) = start {
-        let design = crate::design::Design::from_file_over(&file, &hand.baseline())
-            .map_err(|e| Failure::input(format!("--start {}: {e}", file.display())))?;
-        cfg.start = design.differences();
-    }
-    crate::pipeline::run_with(&cfg, &out, &opts).map_err(|e| match &e {
-        crate::pipeline::PipelineError::Config(_)
-        | crate::pipeline::PipelineError::HandFile(_)
-        | crate::pipeline::PipelineError::Design(_)
-        | crate::pipeline::PipelineError::OutDir { .. } => Failure::input(e),
-        crate::pipeline::PipelineError::Hand(h) if h.is_input() => Failure::input(h),
-        e if e.is_store_input() => Failure::input(e),
-        crate::pipeline::PipelineError::Lock(l) if l.is_input() => Failure::input(e),
-        _ => Failure::internal(e),
-    })
+    let cancel = Cancel::new();
+    stop_on_ctrl_c(&cancel);
+    crate::pipeline::run(&cfg, &out, &opts, &mut printed, &cancel).map_err(failure)
 }
 
-/// Fits stage 1's parameters to the hand: a per-joint or per-finger parameter of a joint or finger the hand does
-/// not have (a preset names the built-in hand's) gives way to the same family on each of the hand's own, and on a
-/// hand whose fingertips cannot be lengthened the fingertip-length parameters and the sweep are left out, as are
-/// the morphology families on a hand whose shape they cannot edit.
-fn fit_to_hand(cfg: &mut crate::pipeline::CodesignConfig, hand: &crate::hands::HandSpec) {
-    let base = hand.baseline();
-    let foreign: Vec<Param> = cfg
-        .stage1
-        .params
-        .iter()
-        .copied()
-        .filter(|p| !base.has(*p))
-        .collect();
-    if !foreign.is_empty() {
-        cfg.stage1.params.retain(|p| base.has(*p));
-        let families = |p: &Param| match p {
-            Param::RangeExpand(_) => 0,
-            _ => 1,
-        };
-        for p in base.params() {
-            let wanted = matches!(p, Param::RangeExpand(_) | Param::TipLengthScale(_))
-                && foreign.iter().any(|f| families(f) == families(&p))
-                && !cfg.stage1.params.contains(&p);
-            if wanted {
-                cfg.stage1.params.push(p);
-            }
+/// The command line's failure for a pipeline's error: bad input exits with 2, an interrupt with 130 (as a shell
+/// reports a process ended by SIGINT), anything else with 1.
+fn failure(e: PipelineError) -> Failure {
+    match &e {
+        PipelineError::Start { path, source } => {
+            Failure::input(format!("--start {}: {source}", path.display()))
         }
-        println!(
-            "hand {}: stage 1 searches its own joints and fingers ({} parameters in place of {})",
-            hand.name,
-            cfg.stage1
-                .params
-                .iter()
-                .filter(|p| matches!(p, Param::RangeExpand(_) | Param::TipLengthScale(_)))
-                .count(),
-            foreign.len()
-        );
+        PipelineError::Cancelled => Failure {
+            message: e.to_string(),
+            code: 130,
+        },
+        e if e.is_input() => Failure::input(e),
+        _ => Failure::internal(e),
     }
-    // Stage 2's always-searched parameters the hand has and can take; the fingertip length's family rule
-    // below applies to them too.
-    cfg.stage2
-        .params
-        .retain(|p| base.has(*p) && (!p.is_morphology() || hand.applies(*p)));
-    let shape: Vec<Param> = cfg
-        .stage1
-        .params
-        .iter()
-        .copied()
-        .filter(|p| p.is_morphology() && !hand.applies(*p))
-        .collect();
-    if let Some(why) = shape.first().and_then(|p| hand.why_not(*p)) {
-        cfg.stage1.params.retain(|p| !shape.contains(p));
-        println!(
-            "hand {}: no search of its shape ({} morphology parameters left out: {why})",
-            hand.name,
-            shape.len()
+}
+
+/// Makes Ctrl-C (SIGINT) set `cancel`, and a second one exit at once.
+fn stop_on_ctrl_c(cancel: &Cancel) {
+    let cancel = cancel.clone();
+    let handler = move || {
+        if cancel.is_cancelled() {
+            std::process::exit(130);
+        }
+        eprintln!(
+            "dexco: stopping at the next control step (every evaluation under way keeps its progress); Ctrl-C again to quit at once"
         );
+        cancel.cancel();
+    };
+    // Without a handler (one was set already in this process) Ctrl-C ends the run as a kill does: it resumes.
+    if let Err(e) = ctrlc::set_handler(handler) {
+        tracing::warn!("Ctrl-C will end the run at once: {e}");
     }
-    if let Some(why) = &hand.no_tip_length {
-        let before = cfg.stage1.params.len() + cfg.fingertips.values.len();
-        cfg.stage1
-            .params
-            .retain(|p| !matches!(p, Param::TipLengthScaleAll | Param::TipLengthScale(_)));
-        cfg.stage2
-            .params
-            .retain(|p| !matches!(p, Param::TipLengthScaleAll | Param::TipLengthScale(_)));
-        cfg.fingertips.values.clear();
-        if cfg.stage1.params.len() + cfg.fingertips.values.len() != before {
-            println!("hand {}: no fingertip-length search ({why})", hand.name);
+}
+
+/// The run's progress and account on the terminal: a bar per stage on stderr when it is a terminal, a line per
+/// finished evaluation on stdout otherwise, the account's lines on stdout.
+#[derive(Default)]
+struct Printed {
+    stage: Option<(&'static str, crate::progress::Stage)>,
+}
+
+impl RunObserver for Printed {
+    fn stage_began(&mut self, stage: &'static str, total: usize) {
+        self.stage_done(stage);
+        self.stage = Some((
+            stage,
+            crate::progress::Stage::new(total, stage, "evaluations"),
+        ));
+    }
+
+    fn progress(&mut self, p: &StageProgress) {
+        if let Some((_, bar)) = self.stage.as_mut().filter(|(name, _)| *name == p.stage) {
+            bar.show(p.done, p.taken_up, &p.message());
+        }
+    }
+
+    fn stage_done(&mut self, _stage: &'static str) {
+        if let Some((_, bar)) = self.stage.take() {
+            bar.finish_and_clear();
+        }
+    }
+
+    fn line(&mut self, line: &str) {
+        match &self.stage {
+            Some((_, bar)) => bar.println(line),
+            None => println!("{line}"),
         }
     }
 }

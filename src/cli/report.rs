@@ -25,7 +25,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let opts = shared.options(None)?;
     let store = open_run_store(&dir, &opts)?;
     let record = super::open_record(&dir, &store)?;
-    crate::pipeline::write_outputs(&record).map_err(|e| {
+    crate::pipeline::write_outputs(&record, &mut |line| println!("{line}")).map_err(|e| {
         if e.is_store_input() {
             Failure::input(e)
         } else {

@@ -9,6 +9,7 @@
 //! checkpoint; [`Observer`] (`observer.rs`) is the one way to watch any of them; `row.rs` evaluates a stored row under its lease and writes the outcome back;
 //! `files.rs` holds the JSON report, the checkpoint an evaluation keeps and the journal that keeps it in a file.
 
+mod cancel;
 mod closed_loop;
 
 /// The most episodes per object one evaluation request (`dexco evaluate`, Python's `evaluate`) runs.
@@ -20,6 +21,7 @@ mod observer;
 mod row;
 mod runner;
 
+pub use cancel::Cancel;
 pub use closed_loop::{Episode, make_controller};
 pub use files::{
     EvaluationCheckpoint, FileJournal, checkpoint_path, report_json, request_json, temporary_path,
@@ -62,6 +64,9 @@ pub enum EvaluationError {
         path: PathBuf,
         source: std::io::Error,
     },
+    /// The work was cancelled ([`Cancel`]) before the evaluation ended; its progress is kept for the resume.
+    #[error("interrupted")]
+    Cancelled,
 }
 
 impl EvaluationError {
@@ -75,6 +80,7 @@ impl EvaluationError {
             | EvaluationError::CheckpointOfAnotherRequest { .. }
             | EvaluationError::CheckpointOutOfOrder { .. }
             | EvaluationError::CheckpointUnwritable { .. } => true,
+            EvaluationError::Cancelled => false,
         }
     }
 }

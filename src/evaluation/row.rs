@@ -5,10 +5,10 @@
 //! settings, objective), so an evaluator needs nothing but the store. While an evaluation runs, a heartbeat
 //! thread extends its lease every third of the lease's length; the result is written only while the lease holds.
 
-use super::EvaluationError;
 use super::files::EvaluationCheckpoint;
 use super::job::{Job, Outcome};
 use super::observer::Observer;
+use super::{Cancel, EvaluationError};
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult};
 use crate::run::Objective;
 use crate::settings::{ControllerKind, Settings};
@@ -44,7 +44,9 @@ pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
 
 /// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, keeping its
 /// progress in the store at most every `checkpoint_every_s` seconds, and stores the result if the lease still
-/// holds. Returns whether it was stored.
+/// holds. Returns whether it was stored. When `cancel` is set before the evaluation ends, it keeps a checkpoint
+/// at its next control step, stores no result, gives its lease up (the row is free to claim at once) and
+/// returns [`EvaluationError::Cancelled`].
 pub fn run_leased(
     store: &Store,
     lease: &Lease,
@@ -52,9 +54,10 @@ pub fn run_leased(
     hand: &std::sync::Arc<crate::hands::HandSpec>,
     threads: usize,
     checkpoint_every_s: f64,
+    cancel: &Cancel,
 ) -> Result<bool, EvaluationError> {
     let mut done = row.clone();
-    let mut journal = StoreJournal::of(store, row, checkpoint_every_s);
+    let mut journal = StoreJournal::of(store, row, checkpoint_every_s, cancel);
     // The store read the design (a row whose design is not one does not read back).
     let (controller, settings, objective) = job_of(row, threads);
     let stop = AtomicBool::new(false);
@@ -73,6 +76,10 @@ pub fn run_leased(
         stop.store(true, Ordering::Relaxed);
         out
     });
+    if journal.stopped {
+        store.release(lease)?;
+        return Err(EvaluationError::Cancelled);
+    }
     apply_outcome(&mut done, out);
     let stored = store.complete_leased(lease, &done)?;
     if stored {
@@ -85,9 +92,12 @@ pub fn run_leased(
 /// next (this process after a restart, or another worker) goes on from it. The progress is tagged with the row's
 /// design, pairs, controller and objective, and taken up only by the same evaluation. A checkpoint is written
 /// at most every `every_s` seconds of an episode, and after an episode once the evaluation has
-/// run that long.
+/// run that long; and at once when `cancel` is set, which then stops the evaluation.
 struct StoreJournal<'a> {
     store: &'a Store,
+    cancel: &'a Cancel,
+    /// Stopped by `cancel`, its progress kept: the outcome is not a result.
+    stopped: bool,
     key: String,
     tag: serde_json::Value,
     written: bool,
@@ -97,9 +107,16 @@ struct StoreJournal<'a> {
 }
 
 impl<'a> StoreJournal<'a> {
-    fn of(store: &'a Store, row: &Evaluation, every_s: f64) -> StoreJournal<'a> {
+    fn of(
+        store: &'a Store,
+        row: &Evaluation,
+        every_s: f64,
+        cancel: &'a Cancel,
+    ) -> StoreJournal<'a> {
         StoreJournal {
             store,
+            cancel,
+            stopped: false,
             key: row.search.checkpoint_key(row.step),
             tag: serde_json::json!({
                 "design": row.design,
@@ -157,7 +174,24 @@ impl Observer for StoreJournal<'_> {
         self.last = Instant::now();
     }
 
+    fn step(&mut self, _steps: usize, _u: &[f64], _sim: &crate::sim::Sim) -> ControlFlow<()> {
+        // The checkpoint of the step before was kept when the cancel was seen: this one is not a result.
+        if self.stopped {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+
     fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
+        if self.stopped {
+            return;
+        }
+        if self.cancel.is_cancelled() {
+            self.keep(done, Some(current()));
+            self.stopped = true;
+            return;
+        }
         if self.last.elapsed().as_secs_f64() >= self.every_s {
             self.keep(done, Some(current()));
             self.last = Instant::now();
@@ -165,6 +199,15 @@ impl Observer for StoreJournal<'_> {
     }
 
     fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
+        // An episode stopped by the cancel is not among the finished ones: the checkpoint before it stands.
+        if self.stopped {
+            return ControlFlow::Break(());
+        }
+        if self.cancel.is_cancelled() {
+            self.keep(done, None);
+            self.stopped = true;
+            return ControlFlow::Break(());
+        }
         if self.began.elapsed().as_secs_f64() >= self.every_s {
             self.keep(done, None);
         }

@@ -52,10 +52,10 @@ fn run_race(
         racing.dedup();
         let racing: Vec<String> = racing.iter().map(SearchId::to_string).collect();
         let upto = need.iter().map(|&(_, k)| k + 1).max().unwrap_or(0);
-        println!(
+        ctx.watch.line(format!(
             "race: {} on {upto} pairs ({total} evaluations in this race so far)",
             racing.join(" against ")
-        );
+        ));
         Ok(rows.into_iter().map(|r| r.score).collect())
     })
 }
@@ -317,12 +317,15 @@ mod tests {
         let settings = super::super::search::settings_for(&cfg, &mppi, 5, 1);
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
+        let (mut silent, cancel) = (super::super::Silent, super::super::Cancel::new());
+        let watch = super::super::Watch::new(&mut silent, &cancel);
         let ctx = Ctx {
             cfg: &cfg,
             hand: crate::hands::HandSpec::allegro(),
             store: &store,
             base: cfg.evaluator.hand(),
             share: Default::default(),
+            watch: &watch,
         };
         test(&ctx, &settings);
     }

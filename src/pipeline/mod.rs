@@ -10,14 +10,16 @@
 //! seeds. Every evaluation goes through the [`Store`] (`search.rs`); running
 //! the same command again resumes.
 //!
-//! This module is the orchestration: [`run_with`] calls the stages in order and is the only place that
-//! draws progress or prints. The run's config and the rules its results are judged by live in
+//! This module is the orchestration: [`run`] calls the stages in order. Nothing here prints: progress and the
+//! run's account go to the caller's [`RunObserver`] (`observe.rs`), which the command line prints and Python
+//! hands to its callbacks, and a [`Cancel`] stops the run between control steps, resumable. The run's config and the rules its results are judged by live in
 //! [`crate::run`], which the report reads; the pipeline writes the outputs through the report
 //! ([`write_outputs`]), never the other way round.
 
 mod confirm;
 mod fingertips;
 mod grid;
+mod observe;
 mod outputs;
 mod search;
 mod share;
@@ -29,15 +31,17 @@ pub use crate::run::config::{
     CodesignConfig, ConfigError, ConfirmConfig, FinalConfig, FingertipsConfig, GridConfig,
     Objective, StageConfig,
 };
+pub use observe::{RunObserver, Silent, StageProgress};
 pub use outputs::write_outputs;
 pub use search::{coords_of, settings_for};
 pub use stage3::paper_best;
 
 use crate::design::Design;
+pub use crate::evaluation::Cancel;
 use crate::protocol::{CandidateSource, KnownHand};
-use crate::store::{Evaluation, Store};
-use std::path::Path;
-use std::sync::Mutex;
+use crate::store::Store;
+use observe::{Progress, Watch};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Why a codesign run could not run.
@@ -81,9 +85,35 @@ pub enum PipelineError {
         path: std::path::PathBuf,
         source: std::io::Error,
     },
+    /// The start design's file ([`Request::start`]) cannot be read as a design of the run's hand.
+    #[error("start design {}: {source}", path.display())]
+    Start {
+        path: PathBuf,
+        source: crate::design::DesignError,
+    },
+    /// The run was cancelled ([`Cancel`]): every evaluation under way kept its progress, and the same run
+    /// started again goes on from there.
+    #[error("interrupted; the same command resumes the run")]
+    Cancelled,
 }
 
 impl PipelineError {
+    /// Whether the user's input caused it (exit code 2 on the command line, `ValueError` in Python): the config,
+    /// the hand file, a design, the run directory, a hand of another run, a store's bad input, a lock another
+    /// run holds.
+    pub fn is_input(&self) -> bool {
+        match self {
+            PipelineError::Config(_)
+            | PipelineError::HandFile(_)
+            | PipelineError::Design(_)
+            | PipelineError::OutDir { .. }
+            | PipelineError::Start { .. } => true,
+            PipelineError::Hand(h) => h.is_input(),
+            PipelineError::Lock(l) => l.is_input(),
+            e => e.is_store_input(),
+        }
+    }
+
     /// Whether the error is a store's that the user's input caused (a corrupt row, a store of another version,
     /// a refused connection), whether the pipeline or the report met it.
     pub fn is_store_input(&self) -> bool {
@@ -101,6 +131,7 @@ impl From<crate::evaluation::EvaluationError> for PipelineError {
     fn from(e: crate::evaluation::EvaluationError) -> PipelineError {
         match e {
             crate::evaluation::EvaluationError::Store(s) => PipelineError::Store(s),
+            crate::evaluation::EvaluationError::Cancelled => PipelineError::Cancelled,
             other => PipelineError::Evaluation(other),
         }
     }
@@ -143,16 +174,42 @@ fn in_parallel<T: Send>(
 
 /// What every stage reads: the run's config, its store, the evaluator's hand (the searches' baseline) and this
 /// process's share of the evaluating.
-struct Ctx<'a> {
+struct Ctx<'a, 'w> {
     cfg: &'a CodesignConfig,
     /// The hand every design is built on: the config's.
     hand: std::sync::Arc<crate::hands::HandSpec>,
     store: &'a Store,
     base: Design,
     share: share::Share,
+    /// The caller's observer and cancel flag.
+    watch: &'a Watch<'w>,
 }
 
-impl Ctx<'_> {
+impl<'a, 'w> Ctx<'a, 'w> {
+    /// [`PipelineError::Cancelled`] once the run is cancelled: looked at between evaluations and while waiting.
+    fn go_on(&self) -> Result<(), PipelineError> {
+        if self.watch.cancel.is_cancelled() {
+            Err(PipelineError::Cancelled)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// A stage's progress, told to the observer.
+    fn progress(
+        &self,
+        stage: &'static str,
+        total: usize,
+    ) -> Result<Progress<'a, 'w>, PipelineError> {
+        Ok(Progress::new(
+            self.watch,
+            self.store,
+            stage,
+            total,
+            self.cfg.objective,
+        )?)
+    }
+
     /// Rollout threads of each evaluation when `parallel` evaluations run at once: the run's threads shared out,
     /// at least one each.
     fn threads_each(&self, parallel: usize) -> usize {
@@ -171,38 +228,6 @@ impl Ctx<'_> {
         }
         Ok(known)
     }
-}
-
-/// A stage's progress: its bar (or lines), with the best score so far as the message.
-struct Progress {
-    stage: crate::progress::Stage,
-    best: Mutex<f64>,
-    objective: Objective,
-}
-
-impl Progress {
-    fn new(total: usize, name: &str, objective: Objective) -> Progress {
-        Progress {
-            stage: bar(total, name),
-            best: Mutex::new(f64::NEG_INFINITY),
-            objective,
-        }
-    }
-
-    /// One more evaluation finished.
-    fn tick(&self, row: &Evaluation) {
-        if let Some(s) = row.score {
-            let mut b = self.best.lock().unwrap_or_else(|e| e.into_inner());
-            *b = b.max(s);
-            self.stage
-                .set_message(format!("best {} {:.2}", self.objective.name(), *b));
-        }
-        self.stage.inc(1);
-    }
-}
-
-fn bar(total: usize, stage: &str) -> crate::progress::Stage {
-    crate::progress::Stage::new(total, stage, "evaluations")
 }
 
 /// The chosen candidate as the log names it.
@@ -269,13 +294,66 @@ pub fn open_store(dir: &Path, opts: &RunOptions) -> Result<Store, PipelineError>
     })
 }
 
-/// Runs the whole pipeline in `dir` (resuming whatever the store already holds) and writes the outputs.
-pub fn run(cfg: &CodesignConfig, dir: &Path) -> Result<(), PipelineError> {
-    run_with(cfg, dir, &RunOptions::default())
+/// What a codesign run is asked for, as the command line and Python give it: a preset, a config file merged
+/// over it, a hand file (over the config's) and a start design.
+#[derive(Debug, Clone, Default)]
+pub struct Request {
+    /// `quick`, `study`, `paper` or `morphology`.
+    pub preset: String,
+    /// A TOML file merged over the preset.
+    pub config: Option<PathBuf>,
+    /// An MJCF hand file (sets the config's `hand`), its mapping beside it or `hand_map`.
+    pub hand: Option<PathBuf>,
+    pub hand_map: Option<PathBuf>,
+    /// A design file of the user's: it races for the best beside the baseline and the paper's hand.
+    pub start: Option<PathBuf>,
 }
 
-/// [`run`] on the store and with the evaluation share `opts` give.
-pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(), PipelineError> {
+impl Request {
+    /// The run's config: the preset, the file over it, the hand, fitted to that hand; and a line for each
+    /// change the fitting made.
+    pub fn config(&self) -> Result<(CodesignConfig, Vec<String>), PipelineError> {
+        let mut cfg = CodesignConfig::load(&self.preset, self.config.as_deref())?;
+        if self.hand.is_some() {
+            cfg.hand = self.hand.clone();
+            cfg.hand_map = self.hand_map.clone();
+        }
+        let hand = cfg.load_hand()?;
+        let notes = cfg.fit_to_hand(&hand);
+        if let Some(file) = &self.start {
+            let design = Design::from_file_over(file, &hand.baseline()).map_err(|source| {
+                PipelineError::Start {
+                    path: file.clone(),
+                    source,
+                }
+            })?;
+            cfg.start = design.differences();
+        }
+        Ok((cfg, notes))
+    }
+}
+
+/// Runs the whole pipeline in `dir` (resuming whatever the store already holds) on the store and with the
+/// evaluation share `opts` give, and writes the outputs. Progress and the run's account go to `observer`. When
+/// `cancel` is set, every evaluation under way keeps a checkpoint at its next control step and the run returns
+/// [`PipelineError::Cancelled`]: nothing is lost, and the same call again goes on from there.
+pub fn run(
+    cfg: &CodesignConfig,
+    dir: &Path,
+    opts: &RunOptions,
+    observer: &mut dyn RunObserver,
+    cancel: &Cancel,
+) -> Result<(), PipelineError> {
+    let watch = Watch::new(observer, cancel);
+    run_watched(cfg, dir, opts, &watch)
+}
+
+fn run_watched(
+    cfg: &CodesignConfig,
+    dir: &Path,
+    opts: &RunOptions,
+    watch: &Watch,
+) -> Result<(), PipelineError> {
     std::fs::create_dir_all(dir).map_err(|source| PipelineError::OutDir {
         path: dir.to_path_buf(),
         source,
@@ -285,7 +363,9 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     let pinned = cfg.pinned_toml();
     if opts.redo_dial_check {
         let deleted = stage3::redo_dial_check(&store, &pinned)?;
-        println!("stage 3: the DIAL-MPC check runs again ({deleted} rows deleted)");
+        watch.line(format!(
+            "stage 3: the DIAL-MPC check runs again ({deleted} rows deleted)"
+        ));
     }
     if let Err(e) = store.pin_config(&pinned) {
         return Err(match store.config()? {
@@ -310,10 +390,10 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
     crate::run::hand_file::record(&store, &hand)?;
     let (evaluator, changed) = crate::run::provenance::record(&store, cfg)?;
     if changed {
-        println!(
+        watch.line(format!(
             "warning: this run was begun on another evaluator than this dexco's ({}): its evaluations mix the two; `dexco report` marks it stale",
             evaluator.fingerprint
-        );
+        ));
     }
     store.set_finished(false)?;
     std::fs::write(dir.join("config.toml"), cfg.to_toml())?;
@@ -330,18 +410,18 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             opts.checkpoint_every_s
                 .unwrap_or(crate::evaluation::CHECKPOINT_EVERY_S),
         ),
+        watch,
     };
     let objective = cfg.objective;
 
     // Stage 1, each pick confirmed as its search ends; then the baselines on the confirmation pairs.
     let params = &cfg.stage1.params;
-    let p1 = Progress::new(
-        stage1::evaluations(params, cfg.stage1.samples.get()),
+    let p1 = ctx.progress(
         "stage 1",
-        objective,
-    );
+        stage1::evaluations(params, cfg.stage1.samples.get()),
+    )?;
     stage1::search(&ctx, params, &|r| p1.tick(r))?;
-    p1.stage.finish_and_clear();
+    p1.finish();
     let (results, active) = stage1::verdict(&ctx)?;
     for r in &results {
         if let Some(d) = &r.confirmed {
@@ -351,7 +431,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             } else {
                 why
             };
-            println!(
+            watch.line(format!(
                 "stage 1 {}: confirmed {:+.3} on {} pairs of {} objects (95% CI {}, Holm p {}); objects needed for δ·|baseline| at 80% power: {}; smallest detectable: {}",
                 r.param,
                 d.mean,
@@ -365,10 +445,10 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
                 r.detectable
                     .map(|e| format!("{e:.3}"))
                     .unwrap_or_else(|| format!("— ({why})")),
-            );
+            ));
         }
     }
-    println!(
+    watch.line(format!(
         "stage 1: {} evaluations; active parameters (δ = {}, confirmed on fresh pairs, Holm-corrected): {}",
         store.all()?.iter().filter(|e| e.stage == 1).count(),
         cfg.delta,
@@ -381,17 +461,17 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
                 .collect::<Vec<_>>()
                 .join(", ")
         }
-    );
+    ));
 
     // Stage 2, then the choice of the best among its top designs on fresh pairs.
     let dims = stage2::dims(&results, &active, &cfg.stage2.params);
-    let p2 = Progress::new(cfg.stage2.samples.get(), "stage 2", objective);
+    let p2 = ctx.progress("stage 2", cfg.stage2.samples.get())?;
     let rows2 = stage2::search(&ctx, &dims, &results, &|r| p2.tick(r))?;
-    p2.stage.finish_and_clear();
+    p2.finish();
     let stage2_base = stage2::baseline(&ctx)?;
     let (choice, best, search_best) =
         confirm::choose(&ctx, &rows2, &results, &stage2::settings(&ctx))?;
-    println!(
+    watch.line(format!(
         "stage 2: {} evaluations over {} (baseline {} {} on the search pairs)",
         rows2.len(),
         dims.iter()
@@ -400,43 +480,43 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             .join(", "),
         objective.name(),
         score_text(stage2_base.score),
-    );
-    println!(
+    ));
+    watch.line(format!(
         "choice: {} candidates raced the baseline on the confirmation pairs ({} evaluations); chosen: {} (its improvement is measured on stage 3's held-out pairs, not on the pairs that chose it)",
         choice.candidates.len(),
         choice.evaluations,
         chosen_text(&choice),
-    );
+    ));
 
     // The damping × friction grid (paper Fig. 1).
     if cfg.grid.points.get() > 0 {
-        let bg = bar(grid::evaluations(cfg.grid.points.get()), "grid   ");
-        grid::run(&ctx, &|_| bg.inc(1))?;
-        bg.finish_and_clear();
+        let pg = ctx.progress("grid", grid::evaluations(cfg.grid.points.get()))?;
+        grid::run(&ctx, &|r| pg.tick(r))?;
+        pg.finish();
     }
 
     // Each finger's length alone (paper Fig. 4).
     if !cfg.fingertips.values.is_empty() {
-        let bf = bar(
-            fingertips::evaluations(&cfg.fingertips.values, ctx.hand.fingers.len()),
+        let pf = ctx.progress(
             "fingers",
-        );
-        fingertips::run(&ctx, &|_| bf.inc(1))?;
-        bf.finish_and_clear();
+            fingertips::evaluations(&cfg.fingertips.values, ctx.hand.fingers.len()),
+        )?;
+        fingertips::run(&ctx, &|r| pf.tick(r))?;
+        pf.finish();
     }
 
     // Stage 3 on the held-out pairs.
     let cells = stage3::cells(&ctx, &best, search_best.as_ref());
-    let b3 = bar(stage3::evaluations(&cells), "stage 3");
-    stage3::run(&ctx, &cells, &|_| b3.inc(1))?;
-    b3.finish_and_clear();
+    let p3 = ctx.progress("stage 3", stage3::evaluations(&cells))?;
+    stage3::run(&ctx, &cells, &|r| p3.tick(r))?;
+    p3.finish();
 
     let record = crate::run::RunRecord::open(dir, &store)?;
-    write_outputs(&record)?;
+    write_outputs(&record, &mut |line| watch.line(line))?;
     store.set_finished(true)?;
-    crate::report::media::render_for_run(&record, &mut |line| println!("{line}"));
+    crate::report::media::render_for_run(&record, &mut |line| watch.line(line));
     for t in record.stage3() {
-        println!(
+        watch.line(format!(
             "stage 3 {} {}: {} {:+.3} (95% CI {}, Wilcoxon p {:.3}, Holm p {:.3}, {}/{} wins): {}",
             crate::protocol::controller_name(t.controller),
             t.comparison,
@@ -453,7 +533,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             t.diff.wins,
             t.diff.n,
             t.verdict.text()
-        );
+        ));
     }
     for c in crate::run::controller_comparisons(record.rows()) {
         use crate::stats::{interval_shown, shown, why_no_spread, why_uncomputable};
@@ -470,7 +550,7 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
         } else {
             format!("— ({why})")
         };
-        println!(
+        watch.line(format!(
             "stage 3 {} hand, DIAL-MPC − MPPI rotation over {} pairs: {:+.3} rad (95% CI {}, Wilcoxon p {:.3}); sd over the pairs DIAL-MPC {}, MPPI {}, ratio {ratio}",
             c.hand,
             c.diff.n,
@@ -484,12 +564,12 @@ pub fn run_with(cfg: &CodesignConfig, dir: &Path, opts: &RunOptions) -> Result<(
             c.diff.p,
             sd(c.spread.sd_a),
             sd(c.spread.sd_b),
-        );
+        ));
     }
-    println!(
+    watch.line(format!(
         "codesign finished in {:.1} s; outputs in {}",
         began.elapsed().as_secs_f64(),
         dir.display()
-    );
+    ));
     Ok(())
 }

@@ -130,6 +130,7 @@ pub(super) fn await_row(
 ) -> Result<Evaluation, PipelineError> {
     let (store, share) = (ctx.store, &ctx.share);
     loop {
+        ctx.go_on()?;
         let seen = store.changes_seen();
         let row = store
             .get(search, step)?
@@ -150,6 +151,7 @@ pub(super) fn await_row(
                 &ctx.hand,
                 threads,
                 share.checkpoint_every(),
+                ctx.watch.cancel,
             )?;
             continue;
         }
@@ -205,6 +207,7 @@ pub(super) fn run_search(
     if q <= 1 {
         let mut rows: Vec<Evaluation> = Vec::new();
         for step in 0..samples as i64 {
+            ctx.go_on()?;
             let row = run_step(ctx, spec, base, step, &mut || {
                 given(step).unwrap_or_else(|| {
                     let (xs, scores, ses) = training_data(&rows);

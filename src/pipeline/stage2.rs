@@ -43,7 +43,7 @@ pub(super) fn settings(ctx: &Ctx) -> Settings {
     )
 }
 
-fn spec<'a>(ctx: &Ctx<'a>, search: SearchId, dims: &[Dimension]) -> SearchSpec<'a> {
+fn spec<'a>(ctx: &Ctx<'a, '_>, search: SearchId, dims: &[Dimension]) -> SearchSpec<'a> {
     let cfg = ctx.cfg;
     SearchSpec {
         search,

@@ -226,12 +226,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let store = crate::store::Store::open(dir.path()).unwrap();
         let names = |cfg: &crate::run::config::CodesignConfig| -> Vec<(SearchId, usize)> {
+            let (mut silent, cancel) = (super::super::Silent, super::super::Cancel::new());
+            let watch = super::super::Watch::new(&mut silent, &cancel);
             let ctx = Ctx {
                 cfg,
                 hand: crate::hands::HandSpec::allegro(),
                 store: &store,
                 base: cfg.evaluator.hand(),
                 share: Default::default(),
+                watch: &watch,
             };
             cells(&ctx, &Design::baseline(), Some(&Design::baseline()))
                 .into_iter()

@@ -13,6 +13,7 @@ use crate::task::TaskConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod fit;
 mod values;
 pub use values::{Count, CountError, EmptyList, NonEmpty, ObjectName};
 

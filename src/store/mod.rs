@@ -480,6 +480,11 @@ impl Store {
         self.storage.select(&self.study, Rows::All, false)
     }
 
+    /// Every evaluation, by id, without the large fields (as [`Store::search_light`]).
+    pub fn all_light(&self) -> Result<Vec<Evaluation>, StoreError> {
+        self.storage.select(&self.study, Rows::All, true)
+    }
+
     /// Writes a pending evaluation (the design chosen, not yet run). An existing row is left as it is.
     pub fn insert_pending(&self, e: &Evaluation) -> Result<(), StoreError> {
         if self.storage.insert_pending(&self.study, e)? {
@@ -521,6 +526,14 @@ impl Store {
     /// expired first).
     pub fn heartbeat(&self, lease: &Lease) -> Result<bool, StoreError> {
         self.storage.heartbeat(lease)
+    }
+
+    /// Gives `lease` up without a result (the evaluation was cancelled): the row is pending again, and this
+    /// process or a worker may claim it at once.
+    pub fn release(&self, lease: &Lease) -> Result<(), StoreError> {
+        self.storage.release(lease)?;
+        self.announce();
+        Ok(())
     }
 
     /// Records the result of a claimed evaluation, in one statement that succeeds only while `lease` holds.

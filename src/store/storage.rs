@@ -277,6 +277,16 @@ pub(crate) trait Storage: Send + Sync {
         Ok(n == 1)
     }
 
+    /// Gives `lease` up: its row is pending again, free to claim at once, if the lease still held.
+    fn release(&self, lease: &Lease) -> Result<(), StoreError> {
+        self.execute(
+            "UPDATE evaluations SET status = 'pending', lease_token = NULL, lease_expires = NULL
+             WHERE id = ?1 AND lease_token = ?2 AND status = 'running'",
+            &[Value::Int(lease.id), text(&lease.token)],
+        )?;
+        Ok(())
+    }
+
     /// Stores `e`'s result in the row `lease` holds, in one statement that succeeds only while the lease holds;
     /// whether it was stored.
     fn complete_leased(&self, lease: &Lease, e: &Evaluation) -> Result<bool, StoreError> {
