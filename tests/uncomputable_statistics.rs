@@ -1,5 +1,5 @@
 //! A statistic that cannot be computed — an sd over one pair, an interval over one object — is printed as "—"
-//! with the reason, never as NaN or ∞: in `codesign`'s lines, `summary.md`, `index.html`, `dexco compare` and
+//! with the reason, never as NaN or ∞: in `codesign`'s lines, `summary.md`, `index.html`, the stage-1 figure, `dexco compare` and
 //! `dexco evaluate`. A tiny run has one held-out pair, so every stage-3 statistic but the mean is such a one.
 
 mod common;
@@ -31,6 +31,9 @@ fn statistics_of_one_pair_are_printed_as_a_dash_with_the_reason() {
     no_nan("summary.md", &summary, " ± — (one pair) |");
     let html = std::fs::read_to_string(run.join("report/index.html")).unwrap();
     no_nan("index.html", &html, "— (one pair)");
+    // The stage-1 figure's label of a pick confirmed on too few objects for an interval.
+    let svg = std::fs::read_to_string(run.join("report/stage1.svg")).unwrap();
+    no_nan("stage1.svg", &svg, "[— (");
 
     let (code, out, err) =
         common::dexco(&["compare", run.to_str().unwrap(), run.to_str().unwrap()]);

@@ -103,11 +103,13 @@ pub fn render_for_run(record: &RunRecord, progress: &mut dyn FnMut(&str)) {
             100.0 * o.render_share()
         )),
         Err(why) => {
-            eprintln!("dexco: the report has no rendered episode: {why}");
+            progress(&format!(
+                "warning: the report has no rendered episode: {why}"
+            ));
             let _ = std::fs::write(media.join("missing.txt"), why.to_string());
         }
     }
     if let Err(e) = super::html::write(record) {
-        eprintln!("dexco: could not write report/index.html: {e}");
+        progress(&format!("warning: could not write report/index.html: {e}"));
     }
 }

@@ -191,10 +191,14 @@ pub(crate) fn stage1_panels<DB: DrawingBackend>(
             ),
             match decided {
                 Some((d, _, _)) => format!(
-                    "confirmed {:+.3} [{:+.3}, {:+.3}], n = {}{}",
+                    "confirmed {:+.3} [{}], n = {}{}",
                     d.mean,
-                    d.ci_lo,
-                    d.ci_hi,
+                    crate::stats::interval_shown(
+                        d.ci_lo,
+                        d.ci_hi,
+                        crate::stats::why_uncomputable(d),
+                        |x| format!("{x:+.3}")
+                    ),
                     d.n,
                     r.p_holm
                         .map(|p| format!(", Holm p {p:.3}"))
