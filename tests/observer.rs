@@ -148,3 +148,49 @@ fn the_runner_gives_the_same_episodes_run_at_once_as_one_after_another() {
     let from_job: Vec<EpisodeResult> = job.episodes.into_iter().map(timeless).collect();
     assert_eq!(from_job, episodes(&three)[..4]);
 }
+
+/// Counts the episodes open at once across the runner's threads.
+struct Open<'a> {
+    open: &'a std::sync::atomic::AtomicUsize,
+    most: &'a std::sync::atomic::AtomicUsize,
+}
+
+impl Observer for Open<'_> {
+    fn episode(&mut self, _index: usize, _object: &str, _seed: u64, _from_step: usize) {
+        use std::sync::atomic::Ordering::SeqCst;
+        let now = self.open.fetch_add(1, SeqCst) + 1;
+        self.most.fetch_max(now, SeqCst);
+    }
+
+    fn finished(&mut self, _done: &[EpisodeResult]) -> ControlFlow<()> {
+        self.open.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
+        ControlFlow::Continue(())
+    }
+}
+
+/// `workers` pairs at once means at most that many episodes open, however the episodes' rollout threads wait:
+/// a pool whose waiting threads take up further pairs (rayon's) held all 8 of these open at once with 2 workers.
+#[test]
+fn the_runner_holds_no_more_episodes_open_than_its_workers() {
+    use dexco::evaluation::{ObjectScene, Runner};
+    let mut settings = small();
+    settings.set("episode.steps=10").unwrap();
+    let scene = Scene::build(&Preset::Default.hand(), &ObjectSpec::cube()).unwrap();
+    let objects = [ObjectScene {
+        object: "cube",
+        scene: Ok(&scene),
+    }];
+    let pairs: Vec<(usize, u64)> = (0..8).map(|seed| (0, seed)).collect();
+    let (open, most) = Default::default();
+    let ran = Runner {
+        controller: ControllerKind::Mppi,
+        settings: &settings,
+        workers: 2,
+    }
+    .run_all(&objects, &pairs, |_| Open {
+        open: &open,
+        most: &most,
+    });
+    assert!(ran.iter().all(|(r, _)| r.is_some()));
+    assert_eq!(most.into_inner(), 2);
+}

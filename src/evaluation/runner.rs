@@ -106,6 +106,10 @@ impl Runner<'_> {
                 *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some((result, observer));
             }
         };
+        // Scoped threads taking the next index, not a rayon pool: a rayon thread that waits (here, for its
+        // episode's rollout pool) runs its own pool's pending tasks meanwhile, so each waiting pair would open
+        // another. Measured: 8 pairs with 2 workers held all 8 episodes open at once on a rayon pool, 2 on these
+        // threads (test `the_runner_holds_no_more_episodes_open_than_its_workers`).
         let workers = self.workers.clamp(1, pairs.len().max(1));
         if workers == 1 {
             work();

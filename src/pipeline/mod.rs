@@ -148,6 +148,8 @@ fn in_parallel<T: Send>(
     if parallel <= 1 || n <= 1 {
         return (0..n).map(job).collect();
     }
+    // Scoped threads, as the episode runner's and for its measured reason: on a rayon pool, a job waiting for
+    // its episode's rollouts would start the next search on the same thread.
     let next = std::sync::atomic::AtomicUsize::new(0);
     let out: std::sync::Mutex<Vec<Option<Result<T, PipelineError>>>> =
         std::sync::Mutex::new((0..n).map(|_| None).collect());
