@@ -35,7 +35,7 @@
 //! the names dexco needs), [`allegro`] and [`scene`] (the generated Allegro MJCF, objects, the settled start), [`sim`]
 //! (the MuJoCo boundary, the only `unsafe`), [`task`] (the reward), [`rollout`] (parallel rollouts), [`control`]
 //! (MPPI, DIAL-MPC), [`metrics`] (an episode's metrics, checkpoint and summary) and [`evaluation`] (closed-loop episodes, a
-//! design on its pairs, a stored row under its lease), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
+//! design on its pairs, a stored row under its lease; their threads are [`parallel`]'s), [`settings`] (settings and presets). The co-design: [`pipeline`] (the stages),
 //! [`bayesopt`] (noise-aware Bayesian optimisation), [`stats`] (paired comparisons), [`sensitivity`] (parameter
 //! importance), [`protocol`] (what a stored row is for: its search, controller and objective), [`store`] (SQLite or
 //! PostgreSQL), [`worker`] (evaluating on other machines), [`run`] (a run as its directory holds it) and [`report`]
@@ -52,6 +52,7 @@ pub mod evaluation;
 pub mod hands;
 pub mod metrics;
 pub mod morphology;
+pub mod parallel;
 pub mod pipeline;
 pub mod progress;
 pub mod protocol;

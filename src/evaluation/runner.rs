@@ -7,8 +7,7 @@ use super::observer::Observer;
 use crate::metrics::{EpisodeCheckpoint, EpisodeResult, Status};
 use crate::scene::{Scene, SceneError};
 use crate::settings::{ControllerKind, Settings};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Why an object has no scene: its pairs fail without running, with this error and status.
 #[derive(Debug, Clone)]
@@ -83,51 +82,20 @@ impl Runner<'_> {
         pairs: &[(usize, u64)],
         observe: impl Fn(usize) -> O + Sync,
     ) -> Vec<Ran<O>> {
-        let slots: Vec<Mutex<Option<Ran<O>>>> = pairs.iter().map(|_| Mutex::new(None)).collect();
-        let next = AtomicUsize::new(0);
         let stop = AtomicBool::new(false);
-        let work = || {
-            loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= pairs.len() {
-                    break;
+        crate::parallel::for_each_index(self.workers, pairs.len(), |i| {
+            let (o, seed) = pairs[i];
+            let mut observer = observe(i);
+            // Pairs claimed after a stop do not run, but keep their observer.
+            let result = (!stop.load(Ordering::Relaxed)).then(|| {
+                observer.episode(i, objects[o].object, seed, 0);
+                let r = self.run_one(objects[o], seed, None, &mut observer);
+                if observer.finished(std::slice::from_ref(&r)).is_break() {
+                    stop.store(true, Ordering::Relaxed);
                 }
-                let (o, seed) = pairs[i];
-                let mut observer = observe(i);
-                // Pairs claimed after a stop do not run, but keep their observer.
-                let result = (!stop.load(Ordering::Relaxed)).then(|| {
-                    observer.episode(i, objects[o].object, seed, 0);
-                    let r = self.run_one(objects[o], seed, None, &mut observer);
-                    if observer.finished(std::slice::from_ref(&r)).is_break() {
-                        stop.store(true, Ordering::Relaxed);
-                    }
-                    r
-                });
-                *slots[i].lock().unwrap_or_else(|e| e.into_inner()) = Some((result, observer));
-            }
-        };
-        // Scoped threads taking the next index, not a rayon pool: a rayon thread that waits (here, for its
-        // episode's rollout pool) runs its own pool's pending tasks meanwhile, so each waiting pair would open
-        // another. Measured: 8 pairs with 2 workers held all 8 episodes open at once on a rayon pool, 2 on these
-        // threads (test `the_runner_holds_no_more_episodes_open_than_its_workers`).
-        let workers = self.workers.clamp(1, pairs.len().max(1));
-        if workers == 1 {
-            work();
-        } else {
-            std::thread::scope(|s| {
-                for _ in 0..workers {
-                    s.spawn(work);
-                }
+                r
             });
-        }
-        slots
-            .into_iter()
-            .enumerate()
-            .map(|(i, m)| {
-                m.into_inner()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .unwrap_or_else(|| (None, observe(i)))
-            })
-            .collect()
+            (result, observer)
+        })
     }
 }

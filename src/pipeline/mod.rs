@@ -137,9 +137,11 @@ impl From<crate::evaluation::EvaluationError> for PipelineError {
     }
 }
 
-/// Runs `job(0)`, …, `job(n − 1)` with up to `parallel` of them at once, in order of their index, and returns
-/// their values in that order, or the first error by index (the other jobs still finish: each leaves its row in
-/// the store, for the resume).
+/// Runs `job(0)`, …, `job(n − 1)` with up to `parallel` of them at once ([`for_each_index`]'s threads) and returns
+/// their values in index order, or the first error by index. Run at once, the other jobs still finish, each
+/// leaving its row in the store for the resume; run one at a time, the first error stops the rest.
+///
+/// [`for_each_index`]: crate::parallel::for_each_index
 fn in_parallel<T: Send>(
     parallel: usize,
     n: usize,
@@ -148,29 +150,8 @@ fn in_parallel<T: Send>(
     if parallel <= 1 || n <= 1 {
         return (0..n).map(job).collect();
     }
-    // Scoped threads, as the episode runner's and for its measured reason: on a rayon pool, a job waiting for
-    // its episode's rollouts would start the next search on the same thread.
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let out: std::sync::Mutex<Vec<Option<Result<T, PipelineError>>>> =
-        std::sync::Mutex::new((0..n).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..parallel.min(n) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if i >= n {
-                        break;
-                    }
-                    let r = job(i);
-                    out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
-                }
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap_or_else(|e| e.into_inner())
+    crate::parallel::for_each_index(parallel, n, job)
         .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(PipelineError::Lost("a job did not run"))))
         .collect()
 }
 
