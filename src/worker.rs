@@ -36,6 +36,10 @@ pub struct WorkerOptions {
     pub checkpoint_every_s: f64,
     /// The hand the study's designs are built on.
     pub hand: std::sync::Arc<crate::hands::HandSpec>,
+    /// Set to stop: the evaluation under way keeps a checkpoint at its next control step and gives its lease
+    /// back, so that any worker claims it at once and goes on from there; the worker then returns
+    /// [`EvaluationError::Cancelled`].
+    pub cancel: Cancel,
 }
 
 impl Default for WorkerOptions {
@@ -47,6 +51,7 @@ impl Default for WorkerOptions {
             max_evaluations: None,
             checkpoint_every_s: crate::evaluation::CHECKPOINT_EVERY_S,
             hand: crate::hands::HandSpec::allegro(),
+            cancel: Cancel::new(),
         }
     }
 }
@@ -60,10 +65,14 @@ pub struct WorkerReport {
     pub refused: usize,
 }
 
-/// Claims and evaluates pending rows one at a time until the study is done (or `max_evaluations`).
+/// Claims and evaluates pending rows one at a time until the study is done (or `max_evaluations`, or
+/// `opts.cancel`).
 pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, WorkerError> {
     let mut report = WorkerReport::default();
     loop {
+        if opts.cancel.is_cancelled() {
+            return Err(EvaluationError::Cancelled.into());
+        }
         if opts
             .max_evaluations
             .is_some_and(|m| report.completed + report.refused >= m)
@@ -87,7 +96,7 @@ pub fn run(store: &Store, opts: &WorkerOptions) -> Result<WorkerReport, WorkerEr
                     &opts.hand,
                     opts.threads,
                     opts.checkpoint_every_s,
-                    &Cancel::new(),
+                    &opts.cancel,
                 )? {
                     report.completed += 1;
                 } else {

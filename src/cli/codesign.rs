@@ -88,41 +88,20 @@ pub fn run(args: Args) -> Result<(), Failure> {
         printed.line(note);
     }
     let cancel = Cancel::new();
-    stop_on_ctrl_c(&cancel);
+    super::stop_on_ctrl_c(&cancel);
     crate::pipeline::run(&cfg, &out, &opts, &mut printed, &cancel).map_err(failure)
 }
 
-/// The command line's failure for a pipeline's error: bad input exits with 2, an interrupt with 130 (as a shell
-/// reports a process ended by SIGINT), anything else with 1.
+/// The command line's failure for a pipeline's error: bad input exits with 2, an interrupt with 130, anything
+/// else with 1.
 fn failure(e: PipelineError) -> Failure {
     match &e {
         PipelineError::Start { path, source } => {
             Failure::input(format!("--start {}: {source}", path.display()))
         }
-        PipelineError::Cancelled => Failure {
-            message: e.to_string(),
-            code: 130,
-        },
+        PipelineError::Cancelled => Failure::interrupted(e),
         e if e.is_input() => Failure::input(e),
         _ => Failure::internal(e),
-    }
-}
-
-/// Makes Ctrl-C (SIGINT) set `cancel`, and a second one exit at once.
-fn stop_on_ctrl_c(cancel: &Cancel) {
-    let cancel = cancel.clone();
-    let handler = move || {
-        if cancel.is_cancelled() {
-            std::process::exit(130);
-        }
-        eprintln!(
-            "dexco: stopping at the next control step (every evaluation under way keeps its progress); Ctrl-C again to quit at once"
-        );
-        cancel.cancel();
-    };
-    // Without a handler (one was set already in this process) Ctrl-C ends the run as a kill does: it resumes.
-    if let Err(e) = ctrlc::set_handler(handler) {
-        tracing::warn!("Ctrl-C will end the run at once: {e}");
     }
 }
 

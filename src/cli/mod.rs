@@ -23,7 +23,7 @@ use std::sync::Arc;
 #[derive(Debug)]
 pub struct Failure {
     pub message: String,
-    /// 2 for bad input, 1 for anything else.
+    /// 2 for bad input, 130 for an interrupt, 1 for anything else.
     pub code: i32,
 }
 
@@ -40,6 +40,13 @@ impl Failure {
         Failure {
             message: message.to_string(),
             code: 1,
+        }
+    }
+    /// Stopped by Ctrl-C: exit code 130, as a shell reports a process ended by SIGINT.
+    pub fn interrupted(message: impl std::fmt::Display) -> Failure {
+        Failure {
+            message: message.to_string(),
+            code: 130,
         }
     }
 }
@@ -135,7 +142,9 @@ pub enum Command {
     /// Evaluate a study's pending designs from a PostgreSQL store, on any machine.
     ///
     /// Joins a running study: claims one pending evaluation at a time under a lease, keeps the lease alive with
-    /// a heartbeat, stores the result while the lease holds; exits when the study is done.
+    /// a heartbeat, stores the result while the lease holds; exits when the study is done. Ctrl-C stops the
+    /// evaluation under way at its next control step, keeps its progress in the store and gives its lease back,
+    /// so that any worker claims it at once and goes on from there; the worker exits with code 130.
     Worker(worker::Args),
     /// Redraw a run's figures, summary.md and index.html from its store.
     ///
@@ -313,4 +322,22 @@ fn prepare_to_write(path: &Path) -> Result<(), Failure> {
         )));
     }
     Ok(())
+}
+
+/// Makes Ctrl-C (SIGINT) set `cancel`, and a second one exit at once.
+fn stop_on_ctrl_c(cancel: &crate::evaluation::Cancel) {
+    let cancel = cancel.clone();
+    let handler = move || {
+        if cancel.is_cancelled() {
+            std::process::exit(130);
+        }
+        eprintln!(
+            "dexco: stopping at the next control step (every evaluation under way keeps its progress); Ctrl-C again to quit at once"
+        );
+        cancel.cancel();
+    };
+    // Without a handler (one was set already in this process) Ctrl-C stops as a kill does: the work resumes.
+    if let Err(e) = ctrlc::set_handler(handler) {
+        tracing::warn!("Ctrl-C will stop at once, as a kill does: {e}");
+    }
 }

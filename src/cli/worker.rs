@@ -33,7 +33,7 @@ pub struct Args {
     pub hand_map: Option<std::path::PathBuf>,
 }
 
-/// Runs `dexco worker`.
+/// Runs `dexco worker`; Ctrl-C gives the evaluation under way back with its progress and exits with code 130.
 pub fn run(args: Args) -> Result<(), Failure> {
     let Args {
         store,
@@ -91,8 +91,14 @@ pub fn run(args: Args) -> Result<(), Failure> {
         hand,
         ..Default::default()
     };
+    super::stop_on_ctrl_c(&opts.cancel);
     // A row the worker claimed that does not read back (another program wrote it) is the user's to fix.
     let r = crate::worker::run(&s, &opts).map_err(|e| match &e {
+        crate::worker::WorkerError::Evaluation(crate::evaluation::EvaluationError::Cancelled) => {
+            Failure::interrupted(
+                "interrupted; the evaluation under way was given back with its progress, for any worker to go on from",
+            )
+        }
         crate::worker::WorkerError::Store(s) if s.is_input() => Failure::input(e),
         _ => Failure::internal(e),
     })?;
