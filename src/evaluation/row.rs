@@ -44,7 +44,8 @@ pub fn apply_outcome(row: &mut Evaluation, out: Outcome) {
 
 /// Evaluates a claimed row with `threads` rollout threads while a heartbeat keeps `lease` alive, keeping its
 /// progress in the store at most every `checkpoint_every_s` seconds, and stores the result if the lease still
-/// holds. Returns whether it was stored. When `cancel` is set before the evaluation ends, it keeps a checkpoint
+/// holds. Returns whether it was stored; once the heartbeat finds the lease lost (the row is someone else's now),
+/// the evaluation stops at its next control step and returns false. When `cancel` is set before the evaluation ends, it keeps a checkpoint
 /// at its next control step, stores no result, gives its lease up (the row is free to claim at once) and
 /// returns [`EvaluationError::Cancelled`].
 pub fn run_leased(
@@ -57,12 +58,13 @@ pub fn run_leased(
     cancel: &Cancel,
 ) -> Result<bool, EvaluationError> {
     let mut done = row.clone();
-    let mut journal = StoreJournal::of(store, row, checkpoint_every_s, cancel);
+    let lost = AtomicBool::new(false);
+    let mut journal = StoreJournal::of(store, row, checkpoint_every_s, cancel, &lost);
     // The store read the design (a row whose design is not one does not read back).
     let (controller, settings, objective) = job_of(row, threads);
     let stop = AtomicBool::new(false);
     let out = std::thread::scope(|s| {
-        s.spawn(|| heartbeat(store, lease, &stop));
+        s.spawn(|| heartbeat(store, lease, &stop, &lost));
         let out = Job {
             hand,
             design: &row.design,
@@ -76,6 +78,9 @@ pub fn run_leased(
         stop.store(true, Ordering::Relaxed);
         out
     });
+    if journal.lease_lost() {
+        return Ok(false);
+    }
     if journal.stopped {
         store.release(lease)?;
         return Err(EvaluationError::Cancelled);
@@ -96,6 +101,9 @@ pub fn run_leased(
 struct StoreJournal<'a> {
     store: &'a Store,
     cancel: &'a Cancel,
+    /// Set by the heartbeat when the lease is lost: the result would be refused, and the progress is the new
+    /// holder's to keep.
+    lost: &'a AtomicBool,
     /// Stopped by `cancel`, its progress kept: the outcome is not a result.
     stopped: bool,
     key: String,
@@ -112,10 +120,12 @@ impl<'a> StoreJournal<'a> {
         row: &Evaluation,
         every_s: f64,
         cancel: &'a Cancel,
+        lost: &'a AtomicBool,
     ) -> StoreJournal<'a> {
         StoreJournal {
             store,
             cancel,
+            lost,
             stopped: false,
             key: row.search.checkpoint_key(row.step),
             tag: serde_json::json!({
@@ -149,6 +159,11 @@ impl<'a> StoreJournal<'a> {
         }
     }
 
+    /// Whether the heartbeat found the lease lost.
+    fn lease_lost(&self) -> bool {
+        self.lost.load(Ordering::Relaxed)
+    }
+
     /// Forgets the progress once the result is stored (a finished row is never evaluated again).
     fn clear(&self) {
         if self.written
@@ -176,7 +191,7 @@ impl Observer for StoreJournal<'_> {
 
     fn step(&mut self, _steps: usize, _u: &[f64], _sim: &crate::sim::Sim) -> ControlFlow<()> {
         // The checkpoint of the step before was kept when the cancel was seen: this one is not a result.
-        if self.stopped {
+        if self.stopped || self.lease_lost() {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
@@ -184,7 +199,7 @@ impl Observer for StoreJournal<'_> {
     }
 
     fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
-        if self.stopped {
+        if self.stopped || self.lease_lost() {
             return;
         }
         if self.cancel.is_cancelled() {
@@ -200,7 +215,7 @@ impl Observer for StoreJournal<'_> {
 
     fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
         // An episode stopped by the cancel is not among the finished ones: the checkpoint before it stands.
-        if self.stopped {
+        if self.stopped || self.lease_lost() {
             return ControlFlow::Break(());
         }
         if self.cancel.is_cancelled() {
@@ -215,8 +230,8 @@ impl Observer for StoreJournal<'_> {
     }
 }
 
-/// Extends `lease` every third of its length until `stop`; gives up once the lease is lost.
-fn heartbeat(store: &Store, lease: &Lease, stop: &AtomicBool) {
+/// Extends `lease` every third of its length until `stop`; once the lease is lost, sets `lost` and gives up.
+fn heartbeat(store: &Store, lease: &Lease, stop: &AtomicBool, lost: &AtomicBool) {
     let every = Duration::from_secs_f64((lease.seconds / 3.0).max(0.05));
     let mut last = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -228,7 +243,8 @@ fn heartbeat(store: &Store, lease: &Lease, stop: &AtomicBool) {
         match store.heartbeat(lease) {
             Ok(true) => {}
             Ok(false) => {
-                tracing::warn!("lease of evaluation {} lost", lease.id);
+                tracing::warn!("lease of evaluation {} lost; stopping it", lease.id);
+                lost.store(true, Ordering::Relaxed);
                 return;
             }
             // The store could not be reached for its whole patience: the lease will expire; nothing to do.
