@@ -154,6 +154,122 @@ fn a_killed_workers_evaluation_is_rerun_once_by_another() {
     }
 }
 
+/// A worker whose evaluation someone else stored (the coordinator storing a copy of the same design's result)
+/// stops it at its next heartbeat instead of running it to its end for a result the store would refuse.
+#[test]
+fn a_worker_stops_an_evaluation_whose_lease_it_lost() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "lost");
+    // An episode of minutes: run to its end, it would outlast the wait below many times over.
+    seed_study(&store, 1, 20_000);
+    let a = worker_with(&url, "lost", 1.0, &["--verbose"]);
+    let a_name = host_pid(&a);
+    wait_for(60, "worker A to claim", || {
+        store
+            .get(SearchId::Stage2, 0)
+            .unwrap()
+            .unwrap()
+            .worker
+            .as_deref()
+            == Some(&a_name)
+    });
+    let mut done = store.get(SearchId::Stage2, 0).unwrap().unwrap();
+    done.status = EvalStatus::Ok;
+    done.score = Some(0.0);
+    store.complete(&done).unwrap();
+    store.set_finished(true).unwrap();
+    let (out, log) = finish_with_log(a, 20);
+    assert!(out.contains("0 evaluations stored, 1 refused"), "A: {out}");
+    assert!(log.contains("lost; stopping it"), "A: {log}");
+    let row = store.get(SearchId::Stage2, 0).unwrap().unwrap();
+    assert_eq!((row.status, row.score), (EvalStatus::Ok, Some(0.0)));
+}
+
+/// Ctrl-C stops a worker at its next control step: it exits with code 130 at once, its evaluation is pending
+/// again with its progress in the store rather than held for the rest of a 10-minute lease, and another worker
+/// goes on from that progress to the result of an evaluation never interrupted, to the bit.
+#[test]
+fn a_worker_stopped_by_ctrl_c_gives_its_evaluation_back_with_its_progress() {
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "ctrl-c");
+    seed_study(&store, 1, 400);
+    let start = |study: &str| {
+        dexco_command()
+            .args([
+                "worker", "--store", &url, "--study", study, "--lease", "600",
+            ])
+            .args(["--checkpoint-every", "0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut a = start("ctrl-c");
+    let key = SearchId::Stage2.checkpoint_key(0);
+    let steps_kept = || {
+        store
+            .meta(&key)
+            .unwrap()
+            .and_then(|v| v["current"]["steps"].as_u64())
+    };
+    wait_for(120, "worker A's first checkpoints", || {
+        steps_kept().is_some_and(|s| s >= 5)
+    });
+    signal(&a, "-INT");
+    let began = Instant::now();
+    let status = loop {
+        if let Some(status) = a.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            began.elapsed() < Duration::from_secs(30),
+            "worker A did not stop on Ctrl-C"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let log = String::from_utf8_lossy(&a.wait_with_output().unwrap().stderr).to_string();
+    assert_eq!(status.code(), Some(130), "{log}");
+    assert!(log.contains("given back with its progress"), "{log}");
+    let row = store.all().unwrap().remove(0);
+    assert_eq!(
+        row.status,
+        EvalStatus::Pending,
+        "the lease was not given back"
+    );
+    let kept = steps_kept().expect("the progress was not kept");
+    assert!((5..400).contains(&kept), "{kept} steps kept");
+
+    let b = start("ctrl-c");
+    wait_for(120, "worker B to finish the evaluation", || {
+        all_done(&store)
+    });
+    store.set_finished(true).unwrap();
+    finish(b, 30);
+    assert!(
+        steps_kept().is_none(),
+        "the stored row's checkpoint was left"
+    );
+    let straight = connect(&url, "straight");
+    seed_study(&straight, 1, 400);
+    let c = start("straight");
+    wait_for(120, "the uninterrupted evaluation", || all_done(&straight));
+    straight.set_finished(true).unwrap();
+    finish(c, 30);
+    let (resumed, whole) = (
+        store.all().unwrap().remove(0),
+        straight.all().unwrap().remove(0),
+    );
+    assert_eq!(resumed.status, EvalStatus::Ok, "{:?}", resumed.error);
+    assert_eq!(resumed.attempts, 2);
+    assert_eq!(
+        resumed.score.map(f64::to_bits),
+        whole.score.map(f64::to_bits)
+    );
+    assert_eq!(resumed.pair_values, whole.pair_values);
+}
+
 #[test]
 fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
     let pg = PgServer::start();
