@@ -49,24 +49,28 @@ fn the_study_of_2026_12_15_is_reported_stale_with_the_settings_that_changed() {
     );
 }
 
+/// The committed study and both morphology runs, whose verdicts the README quotes, are on today's evaluator: a
+/// change of its defaults fails here until they are rerun or marked stale.
 #[test]
-fn the_committed_study_is_made_on_todays_evaluator() {
-    let dir = committed_run("study");
-    let out = dexco_command()
-        .arg("report")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
-    assert!(out.status.success(), "{stderr}");
-    assert!(!stderr.contains("STALE"), "{stderr}");
-    assert!(
-        stdout.contains("Evaluator: today's `default` evaluator"),
-        "{stdout}"
-    );
+fn the_committed_study_and_morphology_runs_are_made_on_todays_evaluator() {
+    for name in ["study", "morphology", "morphology-long"] {
+        let dir = committed_run(name);
+        let out = dexco_command()
+            .arg("report")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr),
+        );
+        assert!(out.status.success(), "{name}: {stderr}");
+        assert!(!stderr.contains("STALE"), "{name}: {stderr}");
+        assert!(
+            stdout.contains("Evaluator: today's `default` evaluator"),
+            "{name}: {stdout}"
+        );
+    }
 }
 
 /// Whether every key of `part` is in `whole` with the same value (nested objects likewise).
@@ -89,6 +93,8 @@ fn every_committed_runs_rows_read_back_typed_and_store_the_same_text() {
         ("study", true),
         ("study-long", true),
         ("study-return", true),
+        ("morphology", true),
+        ("morphology-long", true),
         ("study-2026-12-15", false),
     ] {
         let dir = committed_run(name);
