@@ -69,6 +69,19 @@ fn wait_for(secs: u64, what: &str, mut cond: impl FnMut() -> bool) {
     }
 }
 
+/// Waits for worker `name` to hold the study's only row.
+fn wait_for_claim(store: &Store, name: &str) {
+    wait_for(60, "the worker to claim", || {
+        store
+            .get(SearchId::Stage2, 0)
+            .unwrap()
+            .unwrap()
+            .worker
+            .as_deref()
+            == Some(name)
+    });
+}
+
 fn all_done(store: &Store) -> bool {
     store.all().unwrap().iter().all(|r| r.status.is_done())
 }
@@ -165,15 +178,7 @@ fn a_worker_stops_an_evaluation_whose_lease_it_lost() {
     seed_study(&store, 1, 20_000);
     let a = worker_with(&url, "lost", 1.0, &["--verbose"]);
     let a_name = host_pid(&a);
-    wait_for(60, "worker A to claim", || {
-        store
-            .get(SearchId::Stage2, 0)
-            .unwrap()
-            .unwrap()
-            .worker
-            .as_deref()
-            == Some(&a_name)
-    });
+    wait_for_claim(&store, &a_name);
     let mut done = store.get(SearchId::Stage2, 0).unwrap().unwrap();
     done.status = EvalStatus::Ok;
     done.score = Some(0.0);
@@ -278,15 +283,7 @@ fn a_worker_stopped_past_its_lease_has_its_late_result_refused() {
     seed_study(&store, 1, 120);
     let a = worker(&url, "stop", 1.0);
     let a_name = host_pid(&a);
-    wait_for(60, "worker A to claim", || {
-        store
-            .get(SearchId::Stage2, 0)
-            .unwrap()
-            .unwrap()
-            .worker
-            .as_deref()
-            == Some(&a_name)
-    });
+    wait_for_claim(&store, &a_name);
     signal(&a, "-STOP");
     std::thread::sleep(Duration::from_millis(2500)); // well past the 1 s lease
     let b = worker(&url, "stop", 10.0);
