@@ -565,15 +565,23 @@ impl Store {
 
     /// Stores done row `row` again as the same step of search `search` and returns the stored copy: the very
     /// evaluation under a second name, so that a deterministic evaluation is not run twice. A no-op when that
-    /// row is already done.
+    /// row is already done. The copy is stored done in one statement, so no worker is offered it (stored
+    /// pending first, one was claimed between the two statements and run in vain); a pending row of that step
+    /// is completed with it.
     pub fn copy_done(&self, row: &Evaluation, search: SearchId) -> Result<Evaluation, StoreError> {
         if let Some(done) = self.get(search, row.step)?.filter(|r| r.status.is_done()) {
             return Ok(done);
         }
         let mut copy = row.clone();
         copy.search = search;
-        self.insert_pending(&copy)?;
-        self.complete(&copy)?;
+        if self
+            .storage
+            .insert_done(&self.study, &copy, row.worker.as_deref())?
+        {
+            self.announce();
+        } else {
+            self.complete(&copy)?;
+        }
         self.get(search, row.step)?
             .ok_or_else(|| self.mismatch(format!("copy {search}#{} not stored", row.step)))
     }

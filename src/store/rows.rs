@@ -373,6 +373,27 @@ pub(crate) fn insert_pending(study: &str, e: &Evaluation) -> (String, Vec<Value>
     (sql, values)
 }
 
+/// The insert of done row `e` of study `study`, its result with it and `worker` as who evaluated it, leaving an
+/// existing row as it is: a row stored done in one statement, never pending, so no worker can claim it.
+pub(crate) fn insert_done(
+    study: &str,
+    e: &Evaluation,
+    worker: Option<&str>,
+) -> (String, Vec<Value>) {
+    let (names, mut values): (Vec<&str>, Vec<Value>) = written(Written::Pending)
+        .chain(written(Written::Result))
+        .map(|(n, f)| (n, (f.get)(e)))
+        .unzip();
+    values.insert(0, Value::string(study));
+    values.push(Value::Text(worker.map(str::to_string)));
+    let marks: String = (2..=values.len()).map(|i| format!(", ?{i}")).collect();
+    let sql = format!(
+        "INSERT INTO evaluations (study, {}, worker, finished_at) VALUES (?1{marks}, {{STAMP}}) ON CONFLICT DO NOTHING",
+        names.join(", ")
+    );
+    (sql, values)
+}
+
 /// The update that stores `e`'s result in the row `lease` holds, only while the lease holds: parameters 1 and 2
 /// are the lease's row and token, then the result's columns.
 pub(crate) fn complete_leased(id: i64, token: &str, e: &Evaluation) -> (String, Vec<Value>) {

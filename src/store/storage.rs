@@ -211,6 +211,18 @@ pub(crate) trait Storage: Send + Sync {
         Ok(self.execute(&sql, &params)? == 1)
     }
 
+    /// Writes done row `e` of `study`, evaluated by `worker`, unless a row of its step exists; whether it was
+    /// written.
+    fn insert_done(
+        &self,
+        study: &str,
+        e: &Evaluation,
+        worker: Option<&str>,
+    ) -> Result<bool, StoreError> {
+        let (sql, params) = rows::insert_done(study, e, worker);
+        Ok(self.execute(&sql, &params)? == 1)
+    }
+
     /// Gives row `lease.id` to `lease` (held by `who`) if nobody holds it: it is pending, or running on an
     /// expired lease — or, in a store one process owns, running at all (an interrupted run's row). Whether it
     /// was given.
