@@ -167,6 +167,53 @@ fn a_killed_workers_evaluation_is_rerun_once_by_another() {
     }
 }
 
+/// Stage 3 stores a hand's rows again under a twin cell's name when the two are the same evaluation. Each copy
+/// is stored done: a worker claiming as fast as it can beside 100 copies never gets one to run.
+#[test]
+fn a_copied_row_is_never_offered_to_a_worker() {
+    use dexco::protocol::Stage3Hand;
+    use dexco::settings::ControllerKind;
+    let pg = PgServer::start();
+    let url = pg.url();
+    let store = connect(&url, "copies");
+    store.pin_config("test study").unwrap();
+    let settings = Settings::default();
+    let mut originals = Vec::new();
+    for step in 0..100 {
+        let mut row = common::pending_cube_row(step, step as u64, &settings);
+        store.insert_pending(&row).unwrap();
+        row.status = EvalStatus::Ok;
+        row.score = Some(step as f64);
+        store.complete(&row).unwrap();
+        originals.push(store.get(SearchId::Stage2, step).unwrap().unwrap());
+    }
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let claimed = std::thread::scope(|s| {
+        let claimer = s.spawn(|| {
+            let claimer = connect(&url, "copies");
+            let mut claimed = Vec::new();
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Some((row, _)) = claimer.claim_next(60.0).unwrap() {
+                    claimed.push(format!("{}#{}", row.search, row.step));
+                }
+            }
+            claimed
+        });
+        let twin = SearchId::stage3(Stage3Hand::SearchBest, ControllerKind::Mppi);
+        for original in &originals {
+            let copy = store.copy_done(original, twin).unwrap();
+            assert_eq!((copy.status, copy.score), (EvalStatus::Ok, original.score));
+            assert_eq!(copy.worker, original.worker, "who evaluated it");
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        claimer.join().unwrap()
+    });
+    assert!(
+        claimed.is_empty(),
+        "a worker was offered copies: {claimed:?}"
+    );
+}
+
 /// A worker whose evaluation someone else stored (the coordinator storing a copy of the same design's result)
 /// stops it at its next heartbeat instead of running it to its end for a result the store would refuse.
 #[test]
