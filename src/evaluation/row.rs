@@ -164,6 +164,11 @@ impl<'a> StoreJournal<'a> {
         self.lost.load(Ordering::Relaxed)
     }
 
+    /// Whether the evaluation goes no further: stopped by the cancel, or its lease lost.
+    fn halted(&self) -> bool {
+        self.stopped || self.lease_lost()
+    }
+
     /// Forgets the progress once the result is stored (a finished row is never evaluated again).
     fn clear(&self) {
         if self.written
@@ -191,7 +196,7 @@ impl Observer for StoreJournal<'_> {
 
     fn step(&mut self, _steps: usize, _u: &[f64], _sim: &crate::sim::Sim) -> ControlFlow<()> {
         // The checkpoint of the step before was kept when the cancel was seen: this one is not a result.
-        if self.stopped || self.lease_lost() {
+        if self.halted() {
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
@@ -199,7 +204,7 @@ impl Observer for StoreJournal<'_> {
     }
 
     fn checkpoint(&mut self, done: &[EpisodeResult], current: &dyn Fn() -> EpisodeCheckpoint) {
-        if self.stopped || self.lease_lost() {
+        if self.halted() {
             return;
         }
         if self.cancel.is_cancelled() {
@@ -215,7 +220,7 @@ impl Observer for StoreJournal<'_> {
 
     fn finished(&mut self, done: &[EpisodeResult]) -> ControlFlow<()> {
         // An episode stopped by the cancel is not among the finished ones: the checkpoint before it stands.
-        if self.stopped || self.lease_lost() {
+        if self.halted() {
             return ControlFlow::Break(());
         }
         if self.cancel.is_cancelled() {

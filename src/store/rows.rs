@@ -361,16 +361,7 @@ fn written(w: Written) -> impl Iterator<Item = (&'static str, &'static Field)> {
 /// The insert of pending row `e` of study `study` (its status `pending`, whatever `e`'s), leaving an existing
 /// row as it is.
 pub(crate) fn insert_pending(study: &str, e: &Evaluation) -> (String, Vec<Value>) {
-    let (names, mut values): (Vec<&str>, Vec<Value>) = written(Written::Pending)
-        .map(|(n, f)| (n, (f.get)(e)))
-        .unzip();
-    values.insert(0, Value::string(study));
-    let marks: String = (2..=values.len()).map(|i| format!(", ?{i}")).collect();
-    let sql = format!(
-        "INSERT INTO evaluations (study, {}, status) VALUES (?1{marks}, 'pending') ON CONFLICT DO NOTHING",
-        names.join(", ")
-    );
-    (sql, values)
+    insert(study, e, &[Written::Pending], None, ("status", "'pending'"))
 }
 
 /// The insert of done row `e` of study `study`, its result with it and `worker` as who evaluated it, leaving an
@@ -380,16 +371,43 @@ pub(crate) fn insert_done(
     e: &Evaluation,
     worker: Option<&str>,
 ) -> (String, Vec<Value>) {
-    let (names, mut values): (Vec<&str>, Vec<Value>) = written(Written::Pending)
-        .chain(written(Written::Result))
+    let worker = ("worker", Value::Text(worker.map(str::to_string)));
+    insert(
+        study,
+        e,
+        &[Written::Pending, Written::Result],
+        Some(worker),
+        ("finished_at", "{STAMP}"),
+    )
+}
+
+/// `INSERT … ON CONFLICT DO NOTHING` of row `e` of study `study`: the columns the statements `sets` write, then
+/// `extra` (a column and its parameter), then `last` (a column and its SQL).
+fn insert(
+    study: &str,
+    e: &Evaluation,
+    sets: &[Written],
+    extra: Option<(&str, Value)>,
+    last: (&str, &str),
+) -> (String, Vec<Value>) {
+    let (mut names, mut values): (Vec<&str>, Vec<Value>) = sets
+        .iter()
+        .flat_map(|w| written(*w))
         .map(|(n, f)| (n, (f.get)(e)))
         .unzip();
+    names.insert(0, "study");
     values.insert(0, Value::string(study));
-    values.push(Value::Text(worker.map(str::to_string)));
-    let marks: String = (2..=values.len()).map(|i| format!(", ?{i}")).collect();
+    if let Some((name, value)) = extra {
+        names.push(name);
+        values.push(value);
+    }
+    let marks: Vec<String> = (1..=values.len()).map(|i| format!("?{i}")).collect();
     let sql = format!(
-        "INSERT INTO evaluations (study, {}, worker, finished_at) VALUES (?1{marks}, {{STAMP}}) ON CONFLICT DO NOTHING",
-        names.join(", ")
+        "INSERT INTO evaluations ({}, {}) VALUES ({}, {}) ON CONFLICT DO NOTHING",
+        names.join(", "),
+        last.0,
+        marks.join(", "),
+        last.1
     );
     (sql, values)
 }
